@@ -1,0 +1,105 @@
+"""Input checks shared by every public entry point. Each raises a typed error naming the argument."""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence, Union
+
+import torch
+
+from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
+
+__all__ = [
+    "check_descriptor_maps",
+    "check_floating",
+    "check_image",
+    "check_keypoints",
+    "check_odd_positive",
+    "check_positive",
+    "check_same_device",
+    "check_tensor",
+]
+
+
+def check_tensor(x: object, name: str) -> torch.Tensor:
+    """Check that ``x`` is a tensor."""
+    if not isinstance(x, torch.Tensor):
+        raise DTypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    return x
+
+
+def check_floating(x: torch.Tensor, name: str) -> None:
+    if not x.is_floating_point():
+        raise DTypeError(f"{name} must be a floating point tensor, got dtype {x.dtype}")
+
+
+def _shape_str(shape: Sequence[Union[int, str]]) -> str:
+    return "(" + ",".join(str(s) for s in shape) + ")"
+
+
+def check_image(image: object, name: str = "image", channels: Optional[Sequence[int]] = None) -> torch.Tensor:
+    """Check a ``(B,C,H,W)`` floating point image batch."""
+    image = check_tensor(image, name)
+    if image.dim() != 4:
+        raise ShapeError(f"{name} must have shape (B,C,H,W), got {tuple(image.shape)}")
+    check_floating(image, name)
+    if channels is not None and image.shape[1] not in channels:
+        raise ShapeError(f"{name} must have C in {tuple(channels)} channels, got shape {tuple(image.shape)}")
+    if image.shape[-1] < 1 or image.shape[-2] < 1:
+        raise ShapeError(f"{name} must have a non-empty spatial size, got {tuple(image.shape)}")
+    return image
+
+
+def check_keypoints(
+    keypoints: object, name: str = "keypoints", batch: Optional[int] = None, num: Optional[int] = None
+) -> torch.Tensor:
+    """Check a ``(B,N,2)`` floating point keypoint tensor in (x, y) order."""
+    keypoints = check_tensor(keypoints, name)
+    if keypoints.dim() != 3 or keypoints.shape[-1] != 2:
+        expected = _shape_str(["B" if batch is None else batch, "N" if num is None else num, 2])
+        raise ShapeError(f"{name} must have shape {expected} (x, y), got {tuple(keypoints.shape)}")
+    check_floating(keypoints, name)
+    if batch is not None and keypoints.shape[0] != batch:
+        raise ShapeError(f"{name} must have batch size {batch}, got shape {tuple(keypoints.shape)}")
+    if num is not None and keypoints.shape[1] != num:
+        raise ShapeError(f"{name} must have {num} keypoints, got shape {tuple(keypoints.shape)}")
+    return keypoints
+
+
+def check_descriptor_maps(dense: object, name: str = "dense") -> torch.Tensor:
+    """Check a ``(M,D,H,W)`` floating point stack of dense descriptor maps."""
+    dense = check_tensor(dense, name)
+    if dense.dim() != 4:
+        raise ShapeError(f"{name} must have shape (M,D,H,W), got {tuple(dense.shape)}")
+    check_floating(dense, name)
+    return dense
+
+
+def check_same_device(*named: tuple[str, torch.Tensor]) -> None:
+    """Check that all tensors live on one device."""
+    if not named:
+        return
+    first_name, first = named[0]
+    for other_name, other in named[1:]:
+        if other.device != first.device:
+            raise DeviceError(
+                f"{other_name} is on {other.device} but {first_name} is on {first.device}; "
+                "move them to the same device"
+            )
+
+
+def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> None:
+    """Check a positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``)."""
+    kinds = (int,) if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        kind = "an int" if integer else "a number"
+        raise DTypeError(f"{name} must be {kind}, got {type(value).__name__}")
+    if value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueRangeError(f"{name} must be {bound}, got {value}")
+
+
+def check_odd_positive(value: object, name: str) -> None:
+    """Check a positive odd integer (a window size)."""
+    check_positive(value, name, integer=True)
+    if int(value) % 2 != 1:  # type: ignore[call-overload]
+        raise ValueRangeError(f"{name} must be odd, got {value}")

@@ -1,0 +1,218 @@
+"""Differentiable square crops around keypoints, and the maps between patch and image pixels.
+
+A patch of size ``P`` extracted at ``center`` with ``scale`` ``s`` covers image pixels
+``center + (u - P // 2) * s`` for patch pixels ``u = 0 .. P-1`` (x and y alike): the centre falls on patch
+pixel ``P // 2`` (16 for ``P = 32``), so a patch around an integer keypoint reads image pixels exactly.
+Pixel centres sit at integer coordinates, as everywhere in kornia. With ``scale > 1`` (the coarse level of
+the pyramid) the image is first box-filtered by ``floor(scale)`` so the resampled patch is anti-aliased.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ._checks import check_image, check_keypoints, check_positive, check_same_device
+from .errors import ShapeError, ValueRangeError
+
+__all__ = [
+    "PatchExtractor",
+    "antialias_downsample",
+    "extract_patches",
+    "image_to_patch",
+    "patch_to_image",
+]
+
+
+def patch_to_image(
+    points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0
+) -> torch.Tensor:
+    """Map patch pixel coordinates to image pixel coordinates.
+
+    Args:
+        points: positions inside the patches, ``(..., 2)`` as (x, y) patch pixels.
+        centers: image positions of the patch centres, broadcastable to ``points``.
+        patch_size: side ``P`` of the patches.
+        scale: image pixels per patch pixel.
+
+    Returns:
+        image pixel coordinates, same shape as ``points``.
+
+    Example:
+        >>> patch_to_image(torch.tensor([[16.0, 16.0]]), torch.tensor([[100.0, 50.0]]), 32)
+        tensor([[100.,  50.]])
+    """
+    half = float(patch_size // 2)
+    return centers + (points - half) * scale
+
+
+def image_to_patch(
+    points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0
+) -> torch.Tensor:
+    """Map image pixel coordinates to patch pixel coordinates (inverse of :func:`patch_to_image`).
+
+    Example:
+        >>> image_to_patch(torch.tensor([[101.0, 50.5]]), torch.tensor([[100.0, 50.0]]), 32)
+        tensor([[17.0000, 16.5000]])
+    """
+    half = float(patch_size // 2)
+    return (points - centers) / scale + half
+
+
+def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tensor, int]:
+    """Box-filter and subsample ``image`` by ``k = floor(scale)`` so that sampling at ``scale`` does not alias.
+
+    Level pixel ``i`` averages image pixels ``k*i .. k*i + k - 1``; address it with
+    ``x_level = (x - (k - 1) / 2) / k``.
+
+    Returns:
+        the filtered image ``(B,C,H//k,W//k)`` and ``k`` (``1`` returns the image itself).
+    """
+    k = max(1, int(math.floor(scale + 1e-6)))
+    if k == 1 or image.shape[-1] < k or image.shape[-2] < k:
+        return image, 1
+    return F.avg_pool2d(image, kernel_size=k, stride=k), k
+
+
+def _to_level(points: torch.Tensor, k: int) -> torch.Tensor:
+    return (points - (k - 1) / 2.0) / k
+
+
+def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.Tensor:
+    """Bilinearly sample ``image (B,C,H,W)`` at pixel positions ``xy (B,R,S,2)`` -> ``(B,C,R,S)``."""
+    h, w = image.shape[-2:]
+    # align_corners=False convention: pixel centre i sits at (2i + 1) / size - 1; valid for size 1 too.
+    gx = (2.0 * xy[..., 0] + 1.0) / w - 1.0
+    gy = (2.0 * xy[..., 1] + 1.0) / h - 1.0
+    grid = torch.stack([gx, gy], dim=-1)
+    return F.grid_sample(image, grid, mode="bilinear", padding_mode=padding_mode, align_corners=False)
+
+
+def extract_patches(
+    image: torch.Tensor,
+    keypoints: torch.Tensor,
+    patch_size: int = 32,
+    offsets: Optional[torch.Tensor] = None,
+    scale: float = 1.0,
+    antialias: bool = True,
+    padding_mode: str = "border",
+) -> torch.Tensor:
+    r"""Crop a square patch around each keypoint, differentiably (bilinear sampling).
+
+    The patch of keypoint ``n`` is centred at ``keypoints[:, n] + offsets[:, n]``, so with an offset the
+    keypoint is not at the patch centre; :func:`image_to_patch` gives its position inside the patch. Pixels
+    outside the image read as the nearest border pixel (``padding_mode="border"``, the default: a zero
+    frame would add a strong static edge that pins matches near the border) or as zeros (``"zeros"``).
+    Gradients flow to the image and to the keypoints.
+
+    Args:
+        image: images :math:`(B,C,H,W)`, float in [0, 1].
+        keypoints: keypoints :math:`(B,N,2)`, (x, y) in pixels.
+        patch_size: side ``P`` of the output patches.
+        offsets: optional shifts of the patch centres :math:`(B,N,2)` in image pixels.
+        scale: image pixels per patch pixel; ``> 1`` crops a larger window (the coarse pyramid level).
+        antialias: box-filter the image by ``floor(scale)`` before resampling when ``scale >= 2``.
+        padding_mode: ``"border"`` (default) or ``"zeros"``.
+
+    Returns:
+        patches :math:`(B,N,C,P,P)`.
+
+    Example:
+        >>> img = torch.rand(1, 1, 64, 64)
+        >>> kps = torch.tensor([[[10.0, 20.0], [32.5, 40.25]]])
+        >>> extract_patches(img, kps, patch_size=16).shape
+        torch.Size([1, 2, 1, 16, 16])
+    """
+    image = check_image(image)
+    keypoints = check_keypoints(keypoints, batch=image.shape[0])
+    check_positive(patch_size, "patch_size", integer=True)
+    check_positive(scale, "scale")
+    if padding_mode not in ("zeros", "border"):
+        raise ValueRangeError(f"padding_mode must be 'zeros' or 'border', got {padding_mode!r}")
+    check_same_device(("image", image), ("keypoints", keypoints))
+    centers = keypoints.to(image.dtype)
+    if offsets is not None:
+        offsets = check_keypoints(offsets, "offsets", batch=keypoints.shape[0], num=keypoints.shape[1])
+        centers = centers + offsets.to(image.dtype)
+    b, n = centers.shape[:2]
+    c = image.shape[1]
+    p = int(patch_size)
+    if n == 0:
+        return image.new_zeros((b, 0, c, p, p))
+    level, k = antialias_downsample(image, scale) if antialias else (image, 1)
+    centers = _to_level(centers, k)
+    step = scale / k
+    half = float(p // 2)
+    ramp = (torch.arange(p, device=image.device, dtype=image.dtype) - half) * step
+    xs = centers[..., 0, None, None] + ramp.view(1, 1, 1, p)  # (B,N,1,P)
+    ys = centers[..., 1, None, None] + ramp.view(1, 1, p, 1)  # (B,N,P,1)
+    xy = torch.stack(torch.broadcast_tensors(xs, ys), dim=-1)  # (B,N,P,P,2)
+    sampled = _sample(level, xy.reshape(b, n * p, p, 2), padding_mode)  # (B,C,N*P,P)
+    return sampled.reshape(b, c, n, p, p).permute(0, 2, 1, 3, 4)
+
+
+class PatchExtractor(nn.Module):
+    r"""Module form of :func:`extract_patches`; one level of the patch pyramid.
+
+    Args:
+        patch_size: side ``P`` of the output patches (default 32).
+        window_size: side ``S`` of the image window the patch covers. ``None`` (default) means ``S = P``
+            (full resolution). ``S > P`` gives the anti-aliased coarse level of the 2-level pyramid, e.g.
+            ``S = 128`` for 1080p frames.
+        padding_mode: ``"border"`` (default) or ``"zeros"``.
+
+    Shape:
+        - image: :math:`(B,C,H,W)`
+        - keypoints: :math:`(B,N,2)`
+        - offsets: :math:`(B,N,2)` (optional)
+        - output: :math:`(B,N,C,P,P)`
+
+    Example:
+        >>> coarse = PatchExtractor(patch_size=32, window_size=128)
+        >>> coarse(torch.rand(2, 1, 240, 320), torch.rand(2, 5, 2) * 200).shape
+        torch.Size([2, 5, 1, 32, 32])
+        >>> coarse.scale
+        4.0
+    """
+
+    def __init__(
+        self, patch_size: int = 32, window_size: Optional[int] = None, padding_mode: str = "border"
+    ) -> None:
+        super().__init__()
+        check_positive(patch_size, "patch_size", integer=True)
+        if window_size is not None:
+            check_positive(window_size, "window_size", integer=True)
+            if window_size < patch_size:
+                raise ShapeError(f"window_size must be >= patch_size ({patch_size}), got {window_size}")
+        if padding_mode not in ("zeros", "border"):
+            raise ValueRangeError(f"padding_mode must be 'zeros' or 'border', got {padding_mode!r}")
+        self.patch_size = int(patch_size)
+        self.window_size = int(window_size) if window_size is not None else int(patch_size)
+        self.padding_mode = padding_mode
+
+    @property
+    def scale(self) -> float:
+        """Image pixels per patch pixel (``window_size / patch_size``)."""
+        return self.window_size / self.patch_size
+
+    def patch_to_image(self, points: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+        """Patch pixel -> image pixel, for patches of this extractor centred at ``centers``."""
+        return patch_to_image(points, centers, self.patch_size, self.scale)
+
+    def image_to_patch(self, points: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
+        """Image pixel -> patch pixel, for patches of this extractor centred at ``centers``."""
+        return image_to_patch(points, centers, self.patch_size, self.scale)
+
+    def forward(
+        self, image: torch.Tensor, keypoints: torch.Tensor, offsets: Optional[torch.Tensor] = None
+    ) -> torch.Tensor:
+        return extract_patches(
+            image, keypoints, self.patch_size, offsets, self.scale, padding_mode=self.padding_mode
+        )
+
+    def extra_repr(self) -> str:
+        return f"patch_size={self.patch_size}, window_size={self.window_size}, padding_mode={self.padding_mode!r}"

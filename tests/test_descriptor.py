@@ -1,0 +1,125 @@
+import pytest
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from kornia_selc import (
+    DTypeError,
+    SELCDescriptor,
+    ShapeError,
+    ValueRangeError,
+    WeightsError,
+    default_weights_path,
+)
+
+
+def test_shapes_norm_and_dtype() -> None:
+    net = SELCDescriptor().eval()
+    out = net(torch.rand(5, 1, 32, 32))
+    assert out.shape == (5, 32, 32, 32)
+    torch.testing.assert_close(out.norm(dim=1), torch.ones(5, 32, 32))
+    rgb = SELCDescriptor(in_channels=3, descriptor_dim=16).eval()
+    assert rgb(torch.rand(2, 3, 20, 24)).shape == (2, 16, 20, 24)
+    five = net(torch.rand(2, 3, 1, 16, 16))
+    assert five.shape == (2, 3, 32, 16, 16)
+    net64 = SELCDescriptor().double().eval()
+    assert net64(torch.rand(1, 1, 16, 16, dtype=torch.float64)).dtype == torch.float64
+
+
+def test_budget_parameters_and_flops() -> None:
+    net = SELCDescriptor().eval()
+    assert sum(p.numel() for p in net.parameters()) <= 10_000
+    with FlopCounterMode(display=False) as counter:
+        net(torch.rand(1, 1, 32, 32))
+    assert counter.get_total_flops() <= 1_000_000
+
+
+def test_gain_and_offset_invariance() -> None:
+    net = SELCDescriptor().eval()
+    x = torch.rand(3, 1, 32, 32) * 0.5 + 0.2
+    torch.testing.assert_close(net(x), net(0.5 * x + 0.1), atol=2e-3, rtol=0)
+
+
+def test_gradcheck() -> None:
+    net = SELCDescriptor(channels=(2, 2, 2, 2), descriptor_dim=4).double().eval()
+    x = torch.rand(2, 1, 8, 8, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(net, (x,), fast_mode=True)
+
+
+def test_bad_inputs() -> None:
+    net = SELCDescriptor()
+    with pytest.raises(ShapeError, match="channel"):
+        net(torch.rand(1, 3, 32, 32))
+    with pytest.raises(ShapeError, match="8x8"):
+        net(torch.rand(1, 1, 4, 4))
+    with pytest.raises(ShapeError, match="patches"):
+        net(torch.rand(32, 32))
+    with pytest.raises(DTypeError, match="patches"):
+        net(torch.zeros(1, 1, 32, 32, dtype=torch.uint8))
+    with pytest.raises(ValueRangeError, match="in_channels"):
+        SELCDescriptor(in_channels=2)
+
+
+def test_save_and_load_roundtrip(tmp_path) -> None:
+    net = SELCDescriptor(descriptor_dim=16)
+    for p in net.parameters():
+        p.data.normal_()
+    path = tmp_path / "w" / "model.pt"
+    net.save(path, note="test")
+    loaded = SELCDescriptor.from_file(path)
+    assert not loaded.training
+    x = torch.rand(2, 1, 16, 16)
+    torch.testing.assert_close(loaded(x), net.eval()(x))
+    assert SELCDescriptor.from_pretrained(str(path)).descriptor_dim == 16
+    assert not (tmp_path / "w" / "model.pt.tmp").exists()
+
+
+def test_weight_errors_name_the_file(tmp_path) -> None:
+    with pytest.raises(WeightsError, match="not found"):
+        SELCDescriptor.from_file(tmp_path / "missing.pt")
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"this is not a torch file")
+    with pytest.raises(WeightsError, match="corrupt.pt"):
+        SELCDescriptor.from_file(bad)
+    other = tmp_path / "other.pt"
+    torch.save({"config": {"descriptor_dim": 8}, "state_dict": {"nonsense": torch.zeros(1)}}, other)
+    with pytest.raises(WeightsError, match="does not match"):
+        SELCDescriptor.from_file(other)
+    with pytest.raises(WeightsError, match="no-such-weights.pt"):
+        SELCDescriptor.from_pretrained("no-such-weights.pt")
+    assert default_weights_path().name == "selc.pt"
+
+
+def test_torch_compile_matches_eager() -> None:
+    net = SELCDescriptor().eval()
+    x = torch.rand(4, 1, 32, 32)
+    compiled = torch.compile(net, backend="aot_eager")
+    torch.testing.assert_close(compiled(x), net(x), atol=1e-5, rtol=1e-5)
+
+
+def test_onnx_export_matches_onnxruntime(tmp_path) -> None:
+    onnx = pytest.importorskip("onnx")
+    ort = pytest.importorskip("onnxruntime")
+    net = SELCDescriptor().eval()
+    for p in net.parameters():
+        p.data.normal_(0, 0.3)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.normal_(0, 0.1)
+            m.running_var.uniform_(0.5, 1.5)
+    x = torch.rand(3, 1, 32, 32)
+    path = tmp_path / "selc.onnx"
+    torch.onnx.export(
+        net,
+        (x,),
+        str(path),
+        input_names=["patches"],
+        output_names=["descriptors"],
+        dynamic_shapes={"patches": {0: torch.export.Dim("M")}},
+        dynamo=True,
+        verbose=False,
+    )
+    onnx.checker.check_model(onnx.load(str(path)))
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    x2 = torch.rand(5, 1, 32, 32)
+    (out,) = session.run(None, {"patches": x2.numpy()})
+    torch.testing.assert_close(torch.from_numpy(out), net(x2), atol=1e-4, rtol=0)

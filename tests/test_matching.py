@@ -1,0 +1,242 @@
+import cv2
+import numpy as np
+import pytest
+import skimage.color
+import skimage.data
+import torch
+from _handmade import FilterBankDescriptor
+
+from kornia_selc import (
+    LocalMatcher,
+    SELCDescriptor,
+    ShapeError,
+    ValueRangeError,
+    find_peaks,
+    local_match,
+    match_dense,
+    sample_descriptors,
+    similarity_map,
+)
+
+
+@pytest.fixture(scope="module")
+def astronaut() -> np.ndarray:
+    img = skimage.color.rgb2gray(skimage.data.astronaut()).astype(np.float32)
+    return cv2.GaussianBlur(img, (0, 0), 1.0)
+
+
+def _shift(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(img, m, img.shape[::-1], flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+def _corners(img: np.ndarray, margin: int = 40) -> torch.Tensor:
+    pts = cv2.goodFeaturesToTrack((img * 255).astype(np.uint8), 100, 0.01, 10)[:, 0]
+    h, w = img.shape
+    keep = (pts[:, 0] > margin) & (pts[:, 0] < w - margin) & (pts[:, 1] > margin) & (pts[:, 1] < h - margin)
+    return torch.from_numpy(pts[keep])[None]
+
+
+def _t(img: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(img)[None, None]
+
+
+@pytest.mark.parametrize("dx,dy", [(3.0, -2.0), (-5.0, 4.0)])
+def test_integer_shift_recovered(astronaut: np.ndarray, dx: float, dy: float) -> None:
+    kps = _corners(astronaut)
+    out = local_match(
+        _t(astronaut), _t(_shift(astronaut, dx, dy)), kps, FilterBankDescriptor(7, 2, 1.5), temperature=0.005
+    )
+    err = (out["keypoints1"][0] - kps[0] - torch.tensor([dx, dy])).norm(dim=-1)
+    assert kps.shape[1] >= 50
+    assert float(err.median()) < 0.05
+    assert float((err < 0.1).float().mean()) > 0.9
+    assert float(out["valid"].float().mean()) > 0.95
+
+
+@pytest.mark.parametrize("dx,dy", [(0.5, 0.25), (1.3, -2.7), (-0.7, 0.4)])
+def test_subpixel_shift_recovered(astronaut: np.ndarray, dx: float, dy: float) -> None:
+    kps = _corners(astronaut)
+    out = local_match(
+        _t(astronaut),
+        _t(_shift(astronaut, dx, dy)),
+        kps,
+        FilterBankDescriptor(7, 2, 1.5),
+        subpixel="quadratic",
+        iterations=3,
+    )
+    err = (out["keypoints1"][0] - kps[0] - torch.tensor([dx, dy])).norm(dim=-1)
+    assert float(err.median()) < 0.1
+    assert float(torch.quantile(err, 0.9)) < 0.25
+
+
+def test_soft_argmax_subpixel(astronaut: np.ndarray) -> None:
+    kps = _corners(astronaut)
+    out = local_match(
+        _t(astronaut),
+        _t(_shift(astronaut, 1.3, -2.7)),
+        kps,
+        FilterBankDescriptor(7, 2, 1.5),
+        temperature=0.02,
+        iterations=2,
+    )
+    err = (out["keypoints1"][0] - kps[0] - torch.tensor([1.3, -2.7])).norm(dim=-1)
+    assert float(err.median()) < 0.12
+
+
+@pytest.mark.parametrize("name", ["astronaut", "gravel"])
+def test_border_keypoints(name: str) -> None:
+    photo = getattr(skimage.data, name)()
+    photo = skimage.color.rgb2gray(photo) if photo.ndim == 3 else photo / 255.0
+    img = cv2.GaussianBlur(photo.astype(np.float32), (0, 0), 1.0)
+    h, w = img.shape
+    pts = cv2.goodFeaturesToTrack((img * 255).astype(np.uint8), 2000, 0.01, 3)[:, 0]
+    dist = np.minimum.reduce([pts[:, 0], pts[:, 1], w - 1 - pts[:, 0], h - 1 - pts[:, 1]])
+    kps = torch.from_numpy(pts[(dist >= 3) & (dist < 8)])[None]  # 3 to 8 px from the border
+    out = local_match(
+        _t(img), _t(_shift(img, 1.0, -2.0)), kps, FilterBankDescriptor(7, 2, 1.5), temperature=0.005
+    )
+    err = (out["keypoints1"][0] - kps[0] - torch.tensor([1.0, -2.0])).norm(dim=-1)
+    assert kps.shape[1] >= 30
+    assert float(err.median()) < 0.1
+    assert float((err < 0.5).float().mean()) > 0.85
+
+
+def test_pyramid_recovers_large_motion(astronaut: np.ndarray) -> None:
+    kps = _corners(astronaut, margin=80)
+    moved = _t(_shift(astronaut, 22.0, -18.0))
+    net = FilterBankDescriptor(7, 2, 1.5)
+    single = local_match(_t(astronaut), moved, kps, net, patch_size=32, temperature=0.005)
+    pyramid = local_match(_t(astronaut), moved, kps, net, patch_size=32, window_size=128, temperature=0.005)
+    err_single = (single["keypoints1"][0] - kps[0] - torch.tensor([22.0, -18.0])).norm(dim=-1)
+    err_pyr = (pyramid["keypoints1"][0] - kps[0] - torch.tensor([22.0, -18.0])).norm(dim=-1)
+    assert float((err_pyr < 0.5).float().mean()) > 0.8
+    assert float((err_single < 0.5).float().mean()) < 0.2
+
+
+def test_initial_guess_is_search_centre(astronaut: np.ndarray) -> None:
+    kps = _corners(astronaut, margin=80)
+    shift = torch.tensor([40.0, 30.0])
+    out = local_match(
+        _t(astronaut),
+        _t(_shift(astronaut, 40.0, 30.0)),
+        kps,
+        FilterBankDescriptor(7, 2, 1.5),
+        keypoints1_init=kps + shift + 2.0,
+        temperature=0.005,
+    )
+    err = (out["keypoints1"][0] - kps[0] - shift).norm(dim=-1)
+    assert float((err < 0.5).float().mean()) > 0.9
+
+
+def test_mutual_check_rejects_wrong_matches(astronaut: np.ndarray) -> None:
+    kps = _corners(astronaut)
+    noise = torch.from_numpy(np.random.default_rng(0).random(astronaut.shape, dtype=np.float32))
+    out = local_match(
+        _t(astronaut),
+        noise[None, None],
+        kps,
+        FilterBankDescriptor(7, 2, 1.5),
+        temperature=0.005,
+        mutual_threshold=0.5,
+    )
+    same = local_match(
+        _t(astronaut),
+        _t(astronaut),
+        kps,
+        FilterBankDescriptor(7, 2, 1.5),
+        temperature=0.005,
+        mutual_threshold=0.5,
+    )
+    assert float(out["valid"].float().mean()) < 0.3
+    assert float(same["valid"].float().mean()) > 0.95
+    assert float(out["confidence"].mean()) < float(same["confidence"].mean())
+
+
+def test_outside_empty_and_tiny_images() -> None:
+    net = SELCDescriptor().eval()
+    img = torch.rand(2, 1, 40, 50)
+    out = local_match(img, img, torch.zeros(2, 0, 2), net)
+    assert out["keypoints1"].shape == (2, 0, 2) and out["valid"].shape == (2, 0)
+    kps = torch.tensor([[[-10.0, 5.0], [20.0, 20.0]], [[10.0, 100.0], [25.0, 30.0]]])
+    out = local_match(img, img, kps, net)
+    assert not bool(out["valid"][0, 0]) and not bool(out["valid"][1, 0])
+    assert torch.isfinite(out["keypoints1"]).all()
+    tiny = torch.rand(1, 1, 6, 5)
+    out = local_match(tiny, tiny, torch.tensor([[[2.0, 3.0]]]), net)
+    assert out["keypoints1"].shape == (1, 1, 2) and torch.isfinite(out["keypoints1"]).all()
+
+
+def test_rgb_input_is_converted_for_gray_descriptor() -> None:
+    net = SELCDescriptor().eval()
+    img = torch.rand(1, 3, 40, 40)
+    out = local_match(img, img, torch.tensor([[[20.0, 20.0]]]), net)
+    assert out["keypoints1"].shape == (1, 1, 2)
+
+
+def test_gradients_flow_to_descriptor_and_images() -> None:
+    net = SELCDescriptor(channels=(2, 2, 2, 2), descriptor_dim=4).double().eval()
+    img0 = torch.rand(1, 1, 20, 20, dtype=torch.float64, requires_grad=True)
+    img1 = torch.rand(1, 1, 20, 20, dtype=torch.float64, requires_grad=True)
+    kps = torch.tensor([[[9.3, 10.6], [5.0, 7.2]]], dtype=torch.float64)
+
+    def f(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        return local_match(a, b, kps, net, patch_size=8, temperature=0.5, mutual_check=False)["keypoints1"]
+
+    assert torch.autograd.gradcheck(f, (img0, img1), fast_mode=True, atol=1e-5)
+    out = local_match(
+        img0.float().detach(), img1.float().detach(), kps.float(), net.float().train(), patch_size=16
+    )
+    out["keypoints1"].sum().backward()
+    grads = [p.grad for p in net.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    assert sum(float(g.abs().sum()) for g in grads) > 0
+
+
+def test_building_blocks() -> None:
+    dense = torch.nn.functional.normalize(torch.randn(3, 8, 9, 9), dim=1)
+    pts = torch.tensor([[2.0, 3.0], [4.0, 4.0], [8.0, 0.0]])
+    desc = sample_descriptors(dense, pts)
+    torch.testing.assert_close(desc[1], dense[1, :, 4, 4])
+    sim = similarity_map(dense, desc)
+    xy, peak, second = find_peaks(sim, nms_radius=1)
+    torch.testing.assert_close(xy, pts.long())
+    torch.testing.assert_close(peak, torch.ones(3))
+    assert bool((second < peak).all())
+    res = match_dense(dense, dense, pts, temperature=1e-3)
+    torch.testing.assert_close(res["points1"], pts, atol=1e-3, rtol=0)
+    torch.testing.assert_close(res["points0_back"], pts, atol=1e-3, rtol=0)
+    assert bool((res["margin"] > 0).all())
+
+
+def test_module_matches_function() -> None:
+    net = SELCDescriptor().eval()
+    img0, img1 = torch.rand(1, 1, 64, 64), torch.rand(1, 1, 64, 64)
+    kps = torch.rand(1, 6, 2) * 63
+    mod = LocalMatcher(net, patch_size=16, window_size=32, temperature=0.05)
+    a = mod(img0, img1, kps)
+    b = local_match(img0, img1, kps, net, patch_size=16, window_size=32, temperature=0.05)
+    for key in a:
+        torch.testing.assert_close(a[key], b[key])
+
+
+def test_bad_inputs() -> None:
+    net = SELCDescriptor().eval()
+    img = torch.rand(1, 1, 32, 32)
+    kps = torch.rand(1, 3, 2) * 30
+    with pytest.raises(ShapeError, match="image1"):
+        local_match(img, torch.rand(2, 1, 32, 32), kps, net)
+    with pytest.raises(ShapeError, match="keypoints0"):
+        local_match(img, img, torch.rand(3, 2), net)
+    with pytest.raises(ShapeError, match="keypoints1_init"):
+        local_match(img, img, kps, net, keypoints1_init=torch.rand(1, 4, 2))
+    with pytest.raises(ValueRangeError, match="window_size"):
+        local_match(img, img, kps, net, window_size=16)
+    with pytest.raises(ValueRangeError, match="subpixel"):
+        LocalMatcher(net, subpixel="cubic")
+    with pytest.raises(ValueRangeError, match="patch_size"):
+        local_match(img, img, kps, net, patch_size=4)
+    with pytest.raises(ShapeError, match="descriptors"):
+        similarity_map(torch.rand(2, 4, 5, 5), torch.rand(2, 3))
+    with pytest.raises(ShapeError, match="points"):
+        sample_descriptors(torch.rand(2, 4, 5, 5), torch.rand(3, 2))

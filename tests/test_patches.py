@@ -1,0 +1,135 @@
+import pytest
+import torch
+
+from kornia_selc import (
+    DTypeError,
+    PatchExtractor,
+    ShapeError,
+    ValueRangeError,
+    antialias_downsample,
+    extract_patches,
+    image_to_patch,
+    patch_to_image,
+)
+
+
+def _ramp_image(h: int = 40, w: int = 50) -> torch.Tensor:
+    ys, xs = torch.meshgrid(
+        torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
+    )
+    return (xs + 100.0 * ys)[None, None]
+
+
+def test_integer_keypoint_reads_pixels_exactly() -> None:
+    img = torch.rand(1, 1, 30, 40)
+    patches = extract_patches(img, torch.tensor([[[20.0, 15.0]]]), patch_size=8)
+    # patch pixel u maps to image pixel center + (u - P//2): rows 11..18, cols 16..23
+    torch.testing.assert_close(patches[0, 0, 0], img[0, 0, 11:19, 16:24])
+
+
+def test_subpixel_keypoint_is_bilinear() -> None:
+    img = _ramp_image()
+    kp = torch.tensor([[[20.25, 10.5]]], dtype=torch.float64)
+    patches = extract_patches(img, kp, patch_size=5)
+    # a linear image is reproduced exactly by bilinear sampling
+    centre = patches[0, 0, 0, 2, 2]
+    torch.testing.assert_close(centre, torch.tensor(20.25 + 100 * 10.5, dtype=torch.float64))
+
+
+def test_offsets_move_the_keypoint_inside_the_patch() -> None:
+    img = _ramp_image()
+    kp = torch.tensor([[[25.0, 20.0]]], dtype=torch.float64)
+    off = torch.tensor([[[3.0, -2.0]]], dtype=torch.float64)
+    patches = extract_patches(img, kp, patch_size=9, offsets=off)
+    pos = image_to_patch(kp, kp + off, 9)
+    torch.testing.assert_close(pos, torch.tensor([[[1.0, 6.0]]], dtype=torch.float64))
+    u, v = int(pos[0, 0, 0]), int(pos[0, 0, 1])
+    torch.testing.assert_close(patches[0, 0, 0, v, u], img[0, 0, 20, 25])
+
+
+def test_coordinate_maps_are_inverse() -> None:
+    pts = torch.rand(3, 7, 2) * 64
+    centers = torch.rand(3, 7, 2) * 100
+    for scale in (1.0, 2.5, 4.0):
+        back = image_to_patch(patch_to_image(pts, centers, 32, scale), centers, 32, scale)
+        torch.testing.assert_close(back, pts)
+
+
+def test_scaled_patch_covers_window() -> None:
+    img = _ramp_image(200, 200)
+    kp = torch.tensor([[[100.0, 100.0]]], dtype=torch.float64)
+    patches = extract_patches(img, kp, patch_size=16, scale=4.0)  # 64 px window, box-filtered by 4
+    corner_img = patch_to_image(torch.zeros(1, 1, 2, dtype=torch.float64), kp, 16, 4.0)
+    # on a linear image the box filter does not change values at the mapped positions
+    expected = corner_img[0, 0, 0] + 100 * corner_img[0, 0, 1]
+    torch.testing.assert_close(patches[0, 0, 0, 0, 0], expected)
+    torch.testing.assert_close(patches[0, 0, 0, 8, 8], torch.tensor(100.0 + 100 * 100.0, dtype=torch.float64))
+
+
+def test_antialias_removes_high_frequencies() -> None:
+    checker = (torch.arange(128)[None, :] + torch.arange(128)[:, None]) % 2
+    img = checker.float()[None, None]
+    kp = torch.tensor([[[64.0, 64.0]]])
+    aliased = extract_patches(img, kp, 16, scale=4.0, antialias=False)
+    smooth = extract_patches(img, kp, 16, scale=4.0)
+    # point sampling every 4th pixel of a period-2 pattern sees one colour only: the mean is wrong
+    assert abs(float(aliased.mean()) - 0.5) > 0.4
+    torch.testing.assert_close(smooth, torch.full_like(smooth, 0.5))
+    level, k = antialias_downsample(img, 4.0)
+    assert k == 4 and level.shape[-2:] == (32, 32)
+
+
+def test_gradients_reach_image_and_keypoints() -> None:
+    img = torch.rand(1, 1, 12, 14, dtype=torch.float64, requires_grad=True)
+    kp = torch.tensor([[[5.3, 6.7], [2.2, 3.9]]], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda i, k: extract_patches(i, k, 4), (img, kp), fast_mode=True)
+
+
+def test_module_matches_function() -> None:
+    img = torch.rand(2, 3, 50, 60)
+    kp = torch.rand(2, 4, 2) * 50
+    mod = PatchExtractor(patch_size=16, window_size=32)
+    torch.testing.assert_close(mod(img, kp), extract_patches(img, kp, 16, scale=2.0))
+    assert mod.scale == 2.0
+
+
+def test_empty_border_outside_and_tiny() -> None:
+    img = torch.rand(2, 1, 10, 10)
+    assert extract_patches(img, torch.zeros(2, 0, 2), 8).shape == (2, 0, 1, 8, 8)
+    far = torch.tensor([[[-100.0, -100.0]], [[500.0, 3.0]]])
+    assert torch.count_nonzero(extract_patches(img, far, 8, padding_mode="zeros")) == 0
+    replicated = extract_patches(img, far, 8)
+    torch.testing.assert_close(replicated[0, 0, 0], img[0, 0, 0, 0].expand(8, 8))
+    tiny = extract_patches(torch.rand(1, 1, 3, 2), torch.tensor([[[1.0, 1.0]]]), 16)
+    assert tiny.shape == (1, 1, 1, 16, 16)
+    assert torch.isfinite(tiny).all()
+    one = extract_patches(torch.ones(1, 1, 1, 1), torch.tensor([[[0.0, 0.0]]]), 3)
+    assert one[0, 0, 0, 1, 1] == 1.0
+
+
+def test_dtype_and_device_follow_input() -> None:
+    img = torch.rand(1, 1, 20, 20, dtype=torch.float64)
+    out = extract_patches(img, torch.rand(1, 3, 2, dtype=torch.float64) * 19, 8)
+    assert out.dtype == torch.float64 and out.device == img.device
+
+
+def test_bad_inputs_raise_typed_errors() -> None:
+    img = torch.rand(1, 1, 20, 20)
+    with pytest.raises(ShapeError, match="image"):
+        extract_patches(torch.rand(1, 20, 20), torch.rand(1, 3, 2), 8)
+    with pytest.raises(ShapeError, match="keypoints"):
+        extract_patches(img, torch.rand(1, 3, 3), 8)
+    with pytest.raises(ShapeError, match="batch"):
+        extract_patches(img, torch.rand(2, 3, 2), 8)
+    with pytest.raises(DTypeError, match="image"):
+        extract_patches(torch.zeros(1, 1, 20, 20, dtype=torch.uint8), torch.rand(1, 3, 2), 8)
+    with pytest.raises(DTypeError, match="keypoints"):
+        extract_patches(img, [[1.0, 2.0]], 8)  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match="patch_size"):
+        extract_patches(img, torch.rand(1, 3, 2), 0)
+    with pytest.raises(ValueRangeError, match="padding_mode"):
+        extract_patches(img, torch.rand(1, 3, 2), 8, padding_mode="reflect")
+    with pytest.raises(ShapeError, match="offsets"):
+        extract_patches(img, torch.rand(1, 3, 2), 8, offsets=torch.rand(1, 2, 2))
+    with pytest.raises(ShapeError, match="window_size"):
+        PatchExtractor(patch_size=32, window_size=16)
