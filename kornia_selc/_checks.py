@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from typing import Optional, Sequence, Union
 
 import torch
@@ -89,7 +90,7 @@ def check_same_device(*named: tuple[str, torch.Tensor]) -> None:
 
 def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> None:
     """Check a positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``)."""
-    kinds = (int,) if integer else (int, float)
+    kinds = (numbers.Integral,) if integer else (numbers.Real,)
     if isinstance(value, bool) or not isinstance(value, kinds):
         kind = "an int" if integer else "a number"
         raise DTypeError(f"{name} must be {kind}, got {type(value).__name__}")

@@ -40,9 +40,11 @@ class SELCDescriptor(nn.Module):
 
     Four 3x3 convolution blocks (convolution, batch normalisation, leaky ReLU), the first at the patch's
     full resolution and each later one after a 2x2 average pooling. Every scale's map is projected by a
-    1x1 convolution to ``descriptor_dim`` channels, upsampled (bilinear) to the patch size and summed; this
-    equals upsampling, concatenating and projecting (the paper's formulation) but costs a fraction of the
-    FLOPs. The result is L2-normalised per pixel. Each input patch is first standardised (zero mean, unit
+    1x1 convolution to ``descriptor_dim`` channels and the projections are merged coarse to fine (the sum
+    so far is upsampled bilinearly to the next finer scale and added to its projection). Like the paper's
+    "upsample, concatenate, project", every scale reaches the full-resolution output through a linear
+    projection, but the projections run at each scale's own resolution, which costs a fraction of the FLOPs
+    and of the memory traffic. The result is L2-normalised per pixel. Each input patch is first standardised (zero mean, unit
     variance) so that gain and offset changes of the lighting do not reach the network.
 
     With the default configuration: 5,308 parameters and 0.91 MFLOP (multiply-adds counted twice by
@@ -122,11 +124,18 @@ class SELCDescriptor(nn.Module):
             mean = x.mean(dim=(1, 2, 3), keepdim=True)
             var = x.var(dim=(1, 2, 3), keepdim=True, unbiased=False)
             x = (x - mean) / torch.sqrt(var + 1e-4)
-        x = self.blocks[0](x)
-        out = self.heads[0](x)
-        for block, head in zip(self.blocks[1:], self.heads[1:]):
-            x = block(F.avg_pool2d(x, 2))
-            out = out + F.interpolate(head(x), size=(h, w), mode="bilinear", align_corners=False)
+        feats = [self.blocks[0](x)]
+        for block in self.blocks[1:]:
+            feats.append(block(F.avg_pool2d(feats[-1], 2)))
+        # coarse-to-fine: project each scale and add the (bilinearly) upsampled sum of the coarser ones.
+        # channels-last makes CPU bilinear upsampling about 10x faster than the default layout.
+        out = self.heads[-1](feats[-1])
+        for feat, head in zip(feats[-2::-1], self.heads[-2::-1]):
+            up = F.interpolate(
+                out.contiguous(memory_format=torch.channels_last), size=feat.shape[-2:], mode="bilinear",
+                align_corners=False,
+            )
+            out = head(feat) + up
         desc = F.normalize(out, p=2.0, dim=1, eps=1e-8)
         if lead is not None:
             desc = desc.reshape(*lead, *desc.shape[1:])

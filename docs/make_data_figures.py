@@ -1,0 +1,145 @@
+"""Write the example pictures of the data page into ``docs/_static/data/``.
+
+Run from the repository root: ``python docs/make_data_figures.py``. Every picture is fixed by its seed, so a
+rerun writes the same files. The PNGs are palette-quantised to stay small.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from kornia_selc.data import (  # noqa: E402
+    SyntheticPairs,
+    SyntheticSequence,
+    adjust_gamma,
+    defocus_blur,
+    jpeg_compress,
+    load_photo,
+    low_light,
+    motion_blur,
+    sensor_noise,
+    uneven_shading,
+    vignetting,
+    warp_points,
+)
+
+OUT = Path(__file__).resolve().parent / "_static" / "data"
+COLORS = plt.get_cmap("tab10")(np.arange(10))[:, :3]
+
+
+def _save(fig: plt.Figure, path: Path, colors: int = 128) -> int:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=fig.dpi)
+    plt.close(fig)
+    image = Image.open(buffer).convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    image.save(tmp, optimize=True)
+    tmp.replace(path)
+    return path.stat().st_size
+
+
+def _show(ax: plt.Axes, image: torch.Tensor, title: str) -> None:
+    array = image.permute(1, 2, 0).numpy()
+    ax.imshow(array[..., 0] if array.shape[2] == 1 else array, cmap="gray", vmin=0, vmax=1)
+    ax.set_title(title, fontsize=8)
+    ax.set_axis_off()
+
+
+def pairs_figure(path: Path) -> int:
+    """One pair per split with ground-truth correspondences (same colour = same scene point)."""
+    splits = ("illumination", "viewpoint", "low_quality")
+    fig, axes = plt.subplots(len(splits), 2, figsize=(4.8, 5.6), dpi=100)
+    grid = torch.stack(
+        torch.meshgrid(torch.linspace(40, 280, 4), torch.linspace(40, 200, 3), indexing="xy"), -1
+    )
+    points0 = grid.reshape(-1, 2)
+    photos = ("chelsea", "motorcycle_left", "gravel")
+    seeds = (5, 3, 3)
+    for row, (split, photo, seed) in enumerate(zip(splits, photos, seeds)):
+        item = SyntheticPairs(split, photos=photo, num_pairs=1, seed=seed)[0]
+        points1 = warp_points(points0, item["homography"])
+        _show(axes[row, 0], item["image0"], f"{split}: image0")
+        _show(axes[row, 1], item["image1"], f"{split}: image1")
+        for k, (p0, p1) in enumerate(zip(points0.tolist(), points1.tolist())):
+            if not (0 <= p1[0] <= 319 and 0 <= p1[1] <= 239):
+                continue  # leaves image1
+            c = COLORS[k % 10]
+            axes[row, 0].plot(*p0, "o", ms=5, mfc=c, mec="white", mew=0.8)
+            axes[row, 1].plot(*p1, "o", ms=5, mfc=c, mec="white", mew=0.8)
+    fig.tight_layout(pad=0.3)
+    return _save(fig, path)
+
+
+def sequence_figure(path: Path) -> int:
+    """Frames of a low-quality sequence with the ground-truth tracks of a grid of frame-0 points."""
+    seq = SyntheticSequence("coins", num_frames=90, seed=5, motion="moderate", degrade="low_quality")
+    ys, xs = torch.meshgrid(torch.linspace(10, 229, 6), torch.linspace(10, 309, 8), indexing="ij")
+    points0 = torch.stack([xs, ys], -1).reshape(-1, 2)
+    positions, visible = seq.ground_truth(points0)
+    shown = (0, 30, 60, 89)
+    fig, axes = plt.subplots(1, len(shown), figsize=(9.6, 2.2), dpi=100)
+    for ax, t in zip(axes, shown):
+        _show(ax, seq.frame(t), f"frame {t}")
+        for n in range(points0.shape[0]):
+            trail = positions[max(0, t - 20) : t + 1, n]
+            seen = visible[max(0, t - 20) : t + 1, n]
+            if seen[-1]:
+                c = COLORS[n % 10]
+                ax.plot(trail[seen, 0], trail[seen, 1], "-", lw=1.5, color=c)
+                ax.plot(*positions[t, n].tolist(), "o", ms=3, mfc=c, mec="white", mew=0.5)
+        ax.set_xlim(-0.5, 319.5)
+        ax.set_ylim(239.5, -0.5)
+    fig.tight_layout(pad=0.3)
+    return _save(fig, path)
+
+
+def degradations_figure(path: Path) -> int:
+    """Each degradation on the same crop."""
+    photo = load_photo("astronaut")[40:220, 150:390]
+    rng = np.random.default_rng(0)
+    effects = [
+        ("original", photo),
+        ("gamma 2.2", adjust_gamma(photo, 2.2)),
+        ("uneven shading 1.5 stops", uneven_shading(photo, np.random.default_rng(4), 1.5)),
+        ("vignetting 0.6", vignetting(photo, 0.6)),
+        ("low light x0.05", low_light(photo, rng, brightness=0.05, photons=1000, read_noise=3)),
+        ("motion blur 9 px, 30 deg", motion_blur(photo, 9.0, 30.0)),
+        ("defocus r=3 px", defocus_blur(photo, 3.0)),
+        ("shot+read noise", sensor_noise(photo, rng, photons=100.0, sigma=0.02)),
+        ("JPEG q=10", jpeg_compress(photo, 10)),
+    ]
+    fig, axes = plt.subplots(3, 3, figsize=(6.0, 5.0), dpi=100)
+    for ax, (title, image) in zip(axes.ravel(), effects):
+        _show(ax, torch.from_numpy(image)[None], title)
+    fig.tight_layout(pad=0.3)
+    return _save(fig, path)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=OUT, help="output folder (default: docs/_static/data)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    sizes = {
+        "pairs.png": pairs_figure(args.out / "pairs.png"),
+        "sequence.png": sequence_figure(args.out / "sequence.png"),
+        "degradations.png": degradations_figure(args.out / "degradations.png"),
+    }
+    for name, size in sizes.items():
+        print(f"{args.out / name}: {size / 1024:.0f} KB")
+
+
+if __name__ == "__main__":
+    main()
