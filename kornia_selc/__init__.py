@@ -6,6 +6,7 @@ The public names follow kornia's conventions: images ``(B,C,H,W)`` in [0, 1], ke
 
 from __future__ import annotations
 
+from . import losses, supervision
 from .descriptor import SELCDescriptor, default_weights_path
 from .errors import DeviceError, DTypeError, SELCError, ShapeError, ValueRangeError, WeightsError
 from .matching import LocalMatcher, find_peaks, local_match, match_dense, sample_descriptors, similarity_map
@@ -32,10 +33,12 @@ __all__ = [
     "find_peaks",
     "image_to_patch",
     "local_match",
+    "losses",
     "match_dense",
     "patch_to_image",
     "quadratic_refine",
     "sample_descriptors",
     "similarity_map",
     "soft_argmax_refine",
+    "supervision",
 ]

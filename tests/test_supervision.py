@@ -1,0 +1,397 @@
+import cv2
+import numpy as np
+import pytest
+import skimage.color
+import skimage.data
+import torch
+
+from kornia_selc import DTypeError, ShapeError, ValueRangeError, extract_patches, image_to_patch
+from kornia_selc.supervision import (
+    BidirectionalLK,
+    FastDetector,
+    bidirectional_lk,
+    concat_samples,
+    detect_fast,
+    make_pair_samples,
+    make_sequence_samples,
+    track_sequence,
+)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _single_thread():
+    # these tensors are tiny: one thread is faster, and immune to contention on a busy machine
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def camera() -> np.ndarray:
+    return skimage.data.camera().astype(np.float32) / 255.0
+
+
+@pytest.fixture(scope="module")
+def astronaut_rgb() -> np.ndarray:
+    return skimage.data.astronaut()
+
+
+def _warp(img: np.ndarray, h: np.ndarray) -> np.ndarray:
+    return cv2.warpPerspective(
+        img, h, img.shape[1::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+    )
+
+
+def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    ph = np.c_[pts, np.ones(len(pts))] @ h.T
+    return ph[:, :2] / ph[:, 2:]
+
+
+# ------------------------------------------------------------------------------------------------ FAST
+def test_fast_matches_opencv_strongest_first_and_spread(camera: np.ndarray) -> None:
+    u8 = skimage.data.camera()
+    kps, resp = detect_fast(camera, max_points=200, min_distance=12.0, threshold=20)
+    assert kps.shape == (200, 2) and resp.shape == (200,) and kps.dtype == torch.float32
+    assert bool((resp[:-1] >= resp[1:]).all())
+    ref = cv2.FastFeatureDetector.create(threshold=20, nonmaxSuppression=True).detect(u8)
+    ref_pts = {(round(k.pt[0]), round(k.pt[1])): k.response for k in ref}
+    for (x, y), r in zip(kps.tolist(), resp.tolist()):
+        assert (
+            ref_pts[(round(x), round(y))] == r
+        )  # every returned corner is an OpenCV corner with its response
+    dist = torch.cdist(kps, kps) + torch.eye(len(kps)) * 1e9
+    assert float(dist.min()) >= 12.0
+    # the strongest corner is always kept
+    assert float(resp[0]) == max(ref_pts.values())
+
+
+def test_fast_input_forms_agree(camera: np.ndarray, astronaut_rgb: np.ndarray) -> None:
+    u8 = skimage.data.camera()
+    a, _ = detect_fast(u8, 100)
+    b, _ = detect_fast(camera, 100)
+    c, _ = detect_fast(torch.from_numpy(camera)[None], 100)
+    d, rd = detect_fast(torch.from_numpy(camera)[None, None].double(), 100)
+    torch.testing.assert_close(a, b)
+    torch.testing.assert_close(a, c)
+    assert d.shape == (1, 100, 2) and d.dtype == torch.float64 and rd.dtype == torch.float64
+    torch.testing.assert_close(d[0].float(), a)
+    # RGB tensor (kornia order) and RGB numpy give the same gray
+    rgb = torch.from_numpy(astronaut_rgb).permute(2, 0, 1).float() / 255.0
+    e, _ = detect_fast(rgb, 100)
+    f, _ = detect_fast(astronaut_rgb, 100)
+    assert e.shape == f.shape == (100, 2)
+    assert float((e != f).any(-1).float().mean()) <= 0.02  # gray levels may differ by 1 after rounding
+
+
+def test_fast_batch_padding_existing_and_empty(camera: np.ndarray) -> None:
+    flat = np.full_like(camera, 0.5)
+    batch = torch.from_numpy(np.stack([camera, flat]))[:, None]
+    kps, resp = detect_fast(batch, max_points=50)
+    assert kps.shape == (2, 50, 2)
+    assert bool((resp[0] > 0).all()) and bool((resp[1] == 0).all()) and bool((kps[1] == 0).all())
+    none, r = detect_fast(flat)
+    assert none.shape == (0, 2) and r.shape == (0,)
+    # existing points keep new corners away
+    first, _ = detect_fast(camera, 50, min_distance=10.0)
+    more, _ = detect_fast(camera, 50, min_distance=10.0, existing=first)
+    assert float(torch.cdist(more, first).min()) >= 10.0
+    # existing in batch form
+    more_b, _ = detect_fast(batch[:1], 50, min_distance=10.0, existing=first[None])
+    torch.testing.assert_close(more_b[0], more)
+
+
+def test_fast_module_and_errors(camera: np.ndarray) -> None:
+    det = FastDetector(max_points=30, min_distance=5.0, threshold=25)
+    kps, resp = det(camera)
+    ref, ref_resp = detect_fast(camera, 30, 5.0, 25)
+    torch.testing.assert_close(kps, ref)
+    torch.testing.assert_close(resp, ref_resp)
+    with pytest.raises(ShapeError):
+        detect_fast(torch.rand(2, 3, 4, 5, 6))
+    with pytest.raises(ShapeError):
+        detect_fast(torch.rand(1, 2, 32, 32))  # two channels
+    with pytest.raises(DTypeError):
+        detect_fast(torch.zeros(1, 32, 32, dtype=torch.uint8))
+    with pytest.raises(DTypeError):
+        detect_fast(np.zeros((32, 32), np.int32))
+    with pytest.raises(DTypeError):
+        detect_fast([[0.0]])  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError):
+        detect_fast(camera, max_points=0)
+    with pytest.raises(ValueRangeError):
+        FastDetector(min_distance=-1.0)
+
+
+# ------------------------------------------------------------------------------------------------ LK
+@pytest.mark.parametrize(
+    "h",
+    [
+        np.array([[1.0, 0.0, 2.3], [0.0, 1.0, -1.6], [0.0, 0.0, 1.0]]),
+        np.array([[1.02, 0.03, -4.0], [-0.02, 0.99, 3.0], [2e-5, -1e-5, 1.0]]),
+    ],
+    ids=["shift", "homography"],
+)
+def test_lk_kept_points_are_within_threshold_of_truth(camera: np.ndarray, h: np.ndarray) -> None:
+    img1 = _warp(camera, h)
+    kps, _ = detect_fast(camera, 300, 8.0)
+    p1, valid, fb = bidirectional_lk(camera, img1, kps)
+    truth = _apply(h, kps.numpy())
+    err = np.linalg.norm(p1.numpy() - truth, axis=1)
+    kept = valid.numpy()
+    assert kept.sum() >= 150
+    assert bool((fb[valid] <= 0.5).all())
+    # the forward-backward threshold (0.5 px) bounds the error of nearly every kept point
+    assert np.mean(err[kept] <= 0.5) >= 0.97
+    assert np.median(err[kept]) < 0.15
+    # the optional NCC test keeps nearly all of these correct tracks
+    _, valid_ncc, _ = bidirectional_lk(camera, img1, kps, min_ncc=0.8)
+    assert int((valid_ncc & ~valid).sum()) == 0 and int(valid_ncc.sum()) >= 0.9 * int(valid.sum())
+
+
+def test_lk_rejects_textureless_and_changing_regions(camera: np.ndarray) -> None:
+    h = np.array([[1.0, 0.0, 1.5], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])
+    img0 = camera.copy()
+    img1 = _warp(camera, h)
+    rng = np.random.default_rng(0)
+    ys, xs = slice(60, 300), slice(140, 380)
+    img0[ys, xs], img1[ys, xs] = 0.5, 0.5  # flat
+    noise0, noise1 = img0.copy(), img1.copy()
+    noise0[ys, xs] = cv2.GaussianBlur(rng.random((240, 240)).astype(np.float32), (0, 0), 1.0)
+    noise1[ys, xs] = cv2.GaussianBlur(rng.random((240, 240)).astype(np.float32), (0, 0), 1.0)  # changed
+    cells = np.stack(np.meshgrid(np.arange(200, 321, 15), np.arange(120, 241, 15)), -1).reshape(-1, 2)
+    grid = torch.from_numpy(cells.astype(np.float32))
+    _, valid_flat, fb_flat = bidirectional_lk(img0, img1, grid)
+    _, valid_noise, _ = bidirectional_lk(noise0, noise1, grid)
+    _, valid_noise_ncc, _ = bidirectional_lk(noise0, noise1, grid, min_ncc=0.8)
+    # flat: LK itself fails (no gradient), so nothing is kept
+    assert int(valid_flat.sum()) == 0 and bool(torch.isinf(fb_flat).all())
+    # content that changes between the frames: the forward-backward check alone drops most points (LK can
+    # converge to the same wrong local minimum both ways, so not all: 21% are kept here); the optional NCC
+    # test of the two windows drops the rest
+    assert float(valid_noise.float().mean()) <= 0.3
+    assert int(valid_noise_ncc.sum()) == 0
+    # the same grid on the untouched photo is mostly kept, so the rejection comes from the region
+    kps, _ = detect_fast(camera, 200, 8.0)
+    outside = ~((kps[:, 0] >= 140) & (kps[:, 0] < 380) & (kps[:, 1] >= 60) & (kps[:, 1] < 300))
+    _, valid_rest, _ = bidirectional_lk(noise0, noise1, kps[outside])
+    assert float(valid_rest.float().mean()) > 0.6
+
+
+def test_lk_border_batch_init_and_module(camera: np.ndarray) -> None:
+    shift = np.array([[1.0, 0.0, 6.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    img1 = _warp(camera, shift)
+    pts = torch.tensor([[509.0, 200.0], [-3.0, 10.0], [250.0, 250.0], [float("nan"), 5.0]])
+    p1, valid, fb = bidirectional_lk(camera, img1, pts)
+    assert valid.tolist() == [False, False, True, False]  # leaves the image / starts outside / ok / NaN
+    assert bool(torch.isinf(fb[1])) and bool(torch.isinf(fb[3]))
+    # batch form and initial guesses give the same answer on the good point
+    t0 = torch.from_numpy(camera)[None, None].expand(2, 1, -1, -1)
+    t1 = torch.from_numpy(img1)[None, None].expand(2, 1, -1, -1)
+    good = pts[2:3].expand(2, 1, 2).contiguous()
+    pb, vb, _ = bidirectional_lk(t0, t1, good, points1_init=good + 5.0)
+    assert pb.shape == (2, 1, 2) and bool(vb.all())
+    torch.testing.assert_close(pb[0, 0], torch.tensor([256.0, 250.0]), atol=0.1, rtol=0)
+    lk = BidirectionalLK(win_size=15, levels=2, fb_threshold=1.0)
+    torch.testing.assert_close(
+        lk(camera, img1, pts)[0], bidirectional_lk(camera, img1, pts, None, 15, 2, 1.0)[0]
+    )
+    empty = bidirectional_lk(camera, img1, torch.zeros(0, 2, dtype=torch.float64))
+    assert empty[0].shape == (0, 2) and empty[0].dtype == torch.float64 and empty[1].dtype == torch.bool
+    with pytest.raises(ShapeError):
+        bidirectional_lk(camera, img1, torch.zeros(3, 3))
+    with pytest.raises(ShapeError):
+        bidirectional_lk(t0, camera, good)
+    with pytest.raises(ShapeError):
+        bidirectional_lk(camera, img1, pts, points1_init=pts[:2])
+    with pytest.raises(DTypeError):
+        bidirectional_lk(camera, img1, torch.zeros(3, 2, dtype=torch.long))
+    with pytest.raises(ValueRangeError):
+        bidirectional_lk(camera, img1, pts, fb_threshold=0.0)
+    with pytest.raises(ValueRangeError):
+        BidirectionalLK(min_ncc=1.5)
+    with pytest.raises(ValueRangeError):
+        BidirectionalLK(win_size=2)
+
+
+# --------------------------------------------------------------------------------------------- tracks
+def test_track_sequence_keeps_tracks_seen_three_frames(camera: np.ndarray) -> None:
+    t_count = 6
+    shifts = [(1.3 * t, -0.7 * t) for t in range(t_count)]
+    frames = [_warp(camera, np.array([[1, 0, dx], [0, 1, dy], [0, 0, 1.0]])) for dx, dy in shifts]
+    rng = np.random.default_rng(1)
+    for t in range(2, t_count):  # an occluder appears in frame 2 and keeps changing
+        frames[t][300:460, 300:460] = rng.random((160, 160)).astype(np.float32)
+    tracks = track_sequence([torch.from_numpy(f)[None] for f in frames], max_points=150, min_distance=8.0)
+    pos, valid, ids = tracks["positions"], tracks["valid"], tracks["ids"]
+    n = ids.shape[0]
+    assert pos.shape == (t_count, n, 2) and valid.shape == (t_count, n) and n >= 60
+    assert bool((valid.sum(0) >= 3).all())
+    assert bool(torch.isnan(pos[~valid]).all()) and bool(torch.isfinite(pos[valid]).all())
+    truth = pos[0][None] + torch.tensor(shifts, dtype=torch.float32)[:, None]
+    err = (pos - truth).norm(dim=-1)[valid]
+    assert float((err < 1.0).float().mean()) > 0.95
+    # tracks that start inside the occluded square are seen in 2 frames only: none is kept
+    start = pos[0]
+    inside = (start[:, 0] > 305) & (start[:, 0] < 455) & (start[:, 1] > 305) & (start[:, 1] < 455)
+    assert int(inside.sum()) == 0
+    everything = track_sequence(frames, max_points=150, min_distance=8.0, min_length=1)
+    first = everything["positions"][0]
+    assert (
+        int(((first[:, 0] > 305) & (first[:, 0] < 455) & (first[:, 1] > 305) & (first[:, 1] < 455)).sum()) > 0
+    )
+    assert everything["ids"].shape[0] > n and bool((torch.diff(ids) > 0).all())
+
+
+def test_track_sequence_redetect_and_forms(camera: np.ndarray) -> None:
+    frames = torch.from_numpy(np.stack([np.roll(camera, 3 * t, axis=1) for t in range(5)]))[:, None]
+    tracks = track_sequence(frames, max_points=80, min_distance=10.0, redetect=True)
+    ids = tracks["ids"]
+    assert ids.unique().numel() == ids.numel()
+    assert tracks["positions"].dtype == frames.dtype
+    # with redetection, tracks starting after frame 0 exist, and the live count per frame stays <= 80
+    starts = tracks["valid"].float().argmax(dim=0)
+    assert int((starts > 0).sum()) > 0
+    assert int(tracks["valid"].sum(1).max()) <= 80
+    empty = track_sequence([])
+    assert empty["positions"].shape == (0, 0, 2)
+    with pytest.raises(ShapeError):
+        track_sequence(torch.rand(4, 32, 32))
+    with pytest.raises(ShapeError):
+        track_sequence([camera, camera[:100]])
+    with pytest.raises(DTypeError):
+        track_sequence("frames")  # type: ignore[arg-type]
+
+
+# -------------------------------------------------------------------------------------------- samples
+def _ramp(h: int = 120, w: int = 160) -> torch.Tensor:
+    ys, xs = torch.meshgrid(
+        torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
+    )
+    return torch.stack([xs / w, ys / h])  # bilinear sampling of a linear image is exact: values = positions
+
+
+def test_pair_samples_place_the_point_where_the_centers_say() -> None:
+    img = _ramp()
+    pts_a = torch.tensor([[40.0, 50.0], [100.5, 60.25], [80.0, 70.0]], dtype=torch.float64)
+    pts_b = pts_a + torch.tensor([3.25, -1.5], dtype=torch.float64)
+    gen = torch.Generator().manual_seed(3)
+    s = make_pair_samples(
+        img, img, pts_a, pts_b, patch_size=32, num_offsets=3, max_offset=7.0, margin=4.0, generator=gen
+    )
+    assert s["patches_a"].shape == (3, 3, 2, 32, 32) and s["centers_b"].shape == (3, 3, 2)
+    assert s["patches_a"].dtype == torch.float64
+    torch.testing.assert_close(s["points_b"], pts_b)
+    for key, pts in (("a", pts_a), ("b", pts_b)):
+        inner = image_to_patch(pts[:, None], s[f"centers_{key}"], 32)
+        assert float((inner - 16).abs().max()) <= 7.0 + 1e-9
+        assert float((s[f"centers_{key}"] - pts[:, None]).abs().amin(dim=(0, 1)).max()) > 0  # offsets vary
+        # patch pixel (16, 16) reads the image at the patch centre
+        patches = s[f"patches_{key}"]
+        torch.testing.assert_close(
+            patches[:, :, 0, 16, 16], s[f"centers_{key}"][..., 0] / 160, atol=1e-9, rtol=0
+        )
+        torch.testing.assert_close(
+            patches[:, :, 1, 16, 16], s[f"centers_{key}"][..., 1] / 120, atol=1e-9, rtol=0
+        )
+    again = make_pair_samples(img, img, pts_a, pts_b, 32, 3, 7.0, 4.0, torch.Generator().manual_seed(3))
+    torch.testing.assert_close(again["centers_a"], s["centers_a"])
+    # the bound keeps the point `margin` pixels inside the patch even with a large max_offset
+    wide = make_pair_samples(img, img, pts_a, pts_b, 16, 50, max_offset=100.0, margin=3.0)
+    assert float((image_to_patch(pts_a[:, None], wide["centers_a"], 16) - 8).abs().max()) <= 5.0
+    both = concat_samples([s, again])
+    assert both["patches_b"].shape == (6, 3, 2, 32, 32) and both["points_a"].shape == (6, 2)
+
+
+def test_pair_samples_errors_and_empty() -> None:
+    img = torch.rand(1, 64, 64)
+    empty = make_pair_samples(img, img, torch.zeros(0, 2), torch.zeros(0, 2), patch_size=16)
+    assert empty["patches_a"].shape == (0, 2, 1, 16, 16)
+    with pytest.raises(ShapeError):
+        make_pair_samples(img, img, torch.zeros(3, 2), torch.zeros(2, 2))
+    with pytest.raises(ShapeError):
+        make_pair_samples(img, torch.rand(3, 64, 64), torch.zeros(3, 2), torch.zeros(3, 2))
+    with pytest.raises(ShapeError):
+        make_pair_samples(torch.rand(2, 1, 64, 64), img, torch.zeros(3, 2), torch.zeros(3, 2))
+    with pytest.raises(ValueRangeError):
+        make_pair_samples(img, img, torch.zeros(3, 2), torch.zeros(3, 2), patch_size=16, margin=9.0)
+    with pytest.raises(ValueRangeError):
+        make_pair_samples(img, img, torch.zeros(3, 2), torch.zeros(3, 2), num_offsets=0)
+    with pytest.raises(ShapeError):
+        concat_samples([{"a": torch.zeros(1)}, {"b": torch.zeros(1)}])
+    with pytest.raises(ValueRangeError):
+        concat_samples([])
+
+
+def test_sequence_samples_windows_and_patches() -> None:
+    frames = torch.stack([_ramp() + 0.01 * t for t in range(6)])
+    n = 4
+    positions = torch.tensor([[30.0, 40.0], [60.0, 50.0], [90.0, 70.0], [120.0, 80.0]], dtype=torch.float64)
+    positions = positions[None] + torch.arange(6, dtype=torch.float64)[:, None, None]  # moves 1 px per frame
+    valid = torch.ones(6, n, dtype=torch.bool)
+    valid[3, 0] = False  # track 0: frames 0-2 and 4-5 -> only the window 0..2
+    valid[1:, 1] = False  # track 1: one frame -> dropped
+    valid[:4, 2] = False  # track 2: frames 4-5 -> dropped for M=3
+    s = make_sequence_samples(
+        frames,
+        positions,
+        valid,
+        num_frames=3,
+        patch_size=16,
+        max_offset=2.0,
+        generator=torch.Generator().manual_seed(0),
+    )
+    assert s["track"].tolist() == [0, 3]
+    assert s["patches"].shape == (2, 3, 2, 16, 16)
+    assert s["frames"][0].tolist() == [0, 1, 2]
+    f3 = s["frames"][1]
+    assert bool((torch.diff(f3) == 1).all()) and 0 <= int(f3[0]) <= 3
+    torch.testing.assert_close(s["points"][1], positions[f3, 3])
+    # patch centre pixel reads frame f at the centre
+    c = s["centers"]
+    torch.testing.assert_close(
+        s["patches"][:, :, 0, 8, 8], c[..., 0] / 160 + 0.01 * s["frames"], atol=1e-9, rtol=0
+    )
+    assert float((c - s["points"]).abs().max()) <= 2.0
+    starts = {
+        int(
+            make_sequence_samples(
+                frames, positions, valid, 3, 16, generator=torch.Generator().manual_seed(i)
+            )["frames"][1, 0]
+        )
+        for i in range(12)
+    }
+    assert len(starts) > 1  # the window of a long track is drawn at random
+    short = make_sequence_samples(frames[:2], positions[:2], valid[:2], num_frames=3, patch_size=16)
+    assert short["patches"].shape == (0, 3, 2, 16, 16)
+    with pytest.raises(ShapeError):
+        make_sequence_samples(frames, positions[:5], valid, 3, 16)
+    with pytest.raises(DTypeError):
+        make_sequence_samples(frames, positions, valid.float(), 3, 16)
+    with pytest.raises(ValueRangeError):
+        make_sequence_samples(frames, positions, valid, 1, 16)
+
+
+def test_pipeline_on_real_pair_gives_consistent_samples(camera: np.ndarray) -> None:
+    h = np.array([[1.0, 0.01, 3.0], [-0.01, 1.0, 2.0], [0.0, 0.0, 1.0]])
+    img1 = _warp(camera, h)
+    kps, _ = detect_fast(camera, 100, 10.0)
+    p1, valid, _ = bidirectional_lk(camera, img1, kps)
+    s = make_pair_samples(
+        torch.from_numpy(camera)[None],
+        torch.from_numpy(img1)[None],
+        kps[valid],
+        p1[valid],
+        patch_size=32,
+        max_offset=6.0,
+        generator=torch.Generator().manual_seed(0),
+    )
+    # around the point, patch A and patch B show the same content: cut a 9x9 window at the point's position
+    # inside each patch (extract_patches on the patches themselves) and correlate them
+    pa = image_to_patch(s["points_a"][:, None], s["centers_a"], 32)[:, :1]
+    pb = image_to_patch(s["points_b"][:, None], s["centers_b"], 32)[:, :1]
+    wa = extract_patches(s["patches_a"][:, 0], pa, 9)[:, 0].flatten(1)
+    wb = extract_patches(s["patches_b"][:, 0], pb, 9)[:, 0].flatten(1)
+    corr = torch.nn.functional.cosine_similarity(wa - wa.mean(1, keepdim=True), wb - wb.mean(1, keepdim=True))
+    assert int(valid.sum()) >= 50
+    assert float(corr.median()) > 0.95
