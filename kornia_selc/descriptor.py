@@ -44,8 +44,9 @@ class SELCDescriptor(nn.Module):
     so far is upsampled bilinearly to the next finer scale and added to its projection). Like the paper's
     "upsample, concatenate, project", every scale reaches the full-resolution output through a linear
     projection, but the projections run at each scale's own resolution, which costs a fraction of the FLOPs
-    and of the memory traffic. The result is L2-normalised per pixel. Each input patch is first standardised (zero mean, unit
-    variance) so that gain and offset changes of the lighting do not reach the network.
+    and of the memory traffic. The result is L2-normalised per pixel. Each input patch is first standardised
+    (zero mean, unit variance) so that gain and offset changes of the lighting do not reach the network.
+    :meth:`from_pretrained` loads the shipped weights (see the model card, ``kornia_selc/weights/MODEL_CARD.md``).
 
     With the default configuration: 5,308 parameters and 0.91 MFLOP (multiply-adds counted twice by
     :class:`torch.utils.flop_counter.FlopCounterMode`) for one 32x32 grayscale patch.

@@ -60,7 +60,7 @@ class SyntheticClips:
     def clip(self, index: int, which: Optional[Sequence[int]] = None) -> list[np.ndarray]:
         k, c = divmod(index, self.sequences.clips_per_sequence)
         seq = self.sequences.sequence(k)
-        start = c * self.sequences.clip_stride
+        start = c * (self.sequences.clip_stride or self.clip_length)
         which = range(self.clip_length) if which is None else which
         return [np.asarray(seq.render_numpy(start + int(t), clean=True), dtype=np.float32) for t in which]
 

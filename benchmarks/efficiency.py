@@ -1,0 +1,85 @@
+"""Table II on this CPU: parameters, GFLOPs, CPU ms and FPS at 480p, 720p, 1080p and 2K.
+
+Runs ``kornia_selc.eval.benchmark_efficiency``: SELC single patch (32/64/128/256 px patches, as in the paper)
+and pyramid (that window resampled to 32x32, then 32x32 at full resolution), end to end and network alone;
+OpenCV LK one way and bidirectional; kornia's XFeat with random weights (cost only). 500 keypoints per frame.
+Writes ``efficiency.md`` / ``.json`` and ``efficiency_table.rst`` (used by the docs) to ``--out``.
+
+    python benchmarks/efficiency.py              # 2 threads, up to 5 timed runs per entry
+    python benchmarks/efficiency.py --quick      # seconds: 480p, 32 keypoints
+
+The cost of a descriptor does not depend on its weights, so ``--descriptor auto`` falls back to a randomly
+initialised SELCDescriptor when no weights are shipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--descriptor", default="auto", choices=["auto", "pretrained", "random"])
+    parser.add_argument(
+        "--weights", type=Path, default=None, help="SELC weights file (overrides --descriptor)"
+    )
+    parser.add_argument("--resolutions", default="480p,720p,1080p,2K")
+    parser.add_argument("--methods", default="selc-single,selc-pyramid,lk,lk-bidirectional,xfeat")
+    parser.add_argument("--keypoints", type=int, default=500)
+    parser.add_argument("--repetitions", type=int, default=5)
+    parser.add_argument("--time-budget", type=float, default=10.0)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+
+    from kornia_selc.eval import benchmark_efficiency, efficiency_table, rst_table, save_json, save_text
+
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    descriptor, source = choose_descriptor(args.descriptor, args.weights, fallback="random")
+    resolutions = ["480p"] if args.quick else [r for r in args.resolutions.split(",") if r]
+    keypoints = 32 if args.quick else args.keypoints
+    start = time.perf_counter()
+    results = benchmark_efficiency(
+        descriptor,
+        resolutions=resolutions,
+        methods=[m for m in args.methods.split(",") if m],
+        num_keypoints=keypoints,
+        repetitions=1 if args.quick else args.repetitions,
+        time_budget=args.time_budget,
+        descriptor_source=source,
+        progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+    )
+    results["seconds"] = time.perf_counter() - start
+    m = results["machine"]
+    head = (
+        f"CPU: {m['cpu']}, {m['logical_cores']} logical cores; torch {m['torch']} with {m['torch_threads']} "
+        f"threads, OpenCV {m['opencv']} with {m['opencv_threads']} threads; load average at the end "
+        f"{', '.join(f'{v:.2f}' for v in m['load_average'])}; {keypoints} keypoints per frame; "
+        f"descriptor: {results['descriptor']}"
+    )
+    table = efficiency_table(results)
+    out = args.out
+    name = "efficiency_quick" if args.quick else "efficiency"
+    save_text(f"{head}\n\n{table}\n", out / f"{name}.md")
+    save_json(results, out / f"{name}.json")
+    save_text(rst_table(table), out / f"{name}_table.rst")
+    print(head)
+    print(table)
+    print(f"{results['seconds']:.0f} s; wrote {out}/{name}.{{md,json}}, {name}_table.rst")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""Long-term drift: how far tracks wander from the truth over 100+ low-quality frames, and how many survive.
+
+Each sequence is a :class:`~kornia_selc.data.SyntheticSequence` (a camera moving smoothly over an
+evaluation photo, with exposure drift, motion blur, noise and JPEG), so the true position of any point of
+frame 0 is known in every frame. FAST points of frame 0 (those :class:`~kornia_selc.SELCTracker` detects in
+its first frame) are tracked to the end without re-detection by:
+
+- ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift (``anchor="correct"``);
+- ``"selc-check"``: the anchor check only marks drifted tracks lost (``anchor="check"``);
+- ``"selc-noanchor"``: the anchor check switched off (``anchor="off"``), frame-to-frame matching only;
+- ``"lk"``: OpenCV pyramidal LK frame to frame, forward-backward checked
+  (:func:`~kornia_selc.supervision.bidirectional_lk`); a track is dropped the first time the check fails.
+
+Per frame ``t`` and method: ``mean_error`` (pixels, over the surviving tracks whose true position is
+inside frame ``t``), ``within_1px`` (share of those within 1 px), ``survival`` (surviving tracks / tracks in
+frame 0), and ``visible`` (share of the frame-0 points still inside frame ``t``: the most any method can
+keep). Tracks are pooled over the sequences.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Optional, Sequence, Union
+
+import numpy as np
+import torch
+from torch import nn
+
+from .._checks import check_positive
+from ..errors import ValueRangeError
+from ..supervision import bidirectional_lk
+from .hpatches import describe_descriptor
+
+__all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
+
+#: Methods :func:`evaluate_drift` can run.
+DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "lk")
+
+_ANCHOR = {"selc": "correct", "selc-check": "check", "selc-noanchor": "off"}
+_LABELS = {
+    "selc": "SELC tracker (anchor correct)",
+    "selc-check": "SELC tracker (anchor check)",
+    "selc-noanchor": "SELC tracker (no anchor)",
+    "lk": "OpenCV LK (bidirectional, frame to frame)",
+}
+
+
+def track_selc(
+    frames: torch.Tensor,
+    descriptor: nn.Module,
+    max_points: int = 500,
+    anchor: str = "correct",
+    **tracker_kwargs: Any,
+) -> dict[str, torch.Tensor]:
+    """Track the FAST points :class:`~kornia_selc.SELCTracker` detects in frame 0 through ``frames``.
+
+    Args:
+        frames: :math:`(T,C,H,W)` float in [0, 1].
+        descriptor: the dense descriptor module.
+        max_points: FAST points detected in frame 0.
+        anchor: the tracker's anchor mode (``"correct"``, ``"check"`` or ``"off"``).
+        tracker_kwargs: further :class:`~kornia_selc.SELCTracker` arguments (re-detection is always off).
+
+    Returns:
+        dict with ``points0 (N,2)`` (frame 0), ``positions (T,N,2)`` (NaN once a track is lost),
+        ``alive (T,N)`` bool, and ``seconds (T,)`` per update.
+    """
+    from ..tracker import SELCTracker
+
+    tracker = SELCTracker(descriptor, max_points=max_points, anchor=anchor, redetect=False, **tracker_kwargs)
+    t_total = frames.shape[0]
+    seconds = torch.zeros(t_total, dtype=torch.float64)
+    start = time.perf_counter()
+    first = tracker.update(frames[0])
+    seconds[0] = time.perf_counter() - start
+    ids0 = first.ids[first.alive].cpu()
+    points0 = first.positions[first.alive].cpu().to(torch.float64)
+    n = int(ids0.numel())
+    index = {int(i): k for k, i in enumerate(ids0.tolist())}
+    positions = torch.full((t_total, n, 2), math.nan, dtype=torch.float64)
+    alive = torch.zeros((t_total, n), dtype=torch.bool)
+    positions[0] = points0
+    alive[0] = True
+    for t in range(1, t_total):
+        start = time.perf_counter()
+        out = tracker.update(frames[t])
+        seconds[t] = time.perf_counter() - start
+        rows = out.tracked.cpu()
+        ids = out.ids.cpu()[rows].tolist()
+        cols = torch.tensor([index[int(i)] for i in ids], dtype=torch.long)
+        if cols.numel():
+            positions[t, cols] = out.positions.cpu()[rows].to(torch.float64)
+            alive[t, cols] = True
+    return {"points0": points0, "positions": positions, "alive": alive, "seconds": seconds}
+
+
+def track_lk(
+    frames: torch.Tensor,
+    points0: torch.Tensor,
+    fb_threshold: float = 1.0,
+    win_size: int = 21,
+    levels: int = 3,
+) -> dict[str, torch.Tensor]:
+    """Frame-to-frame bidirectional LK from ``points0``; a track is dropped when its check fails once.
+
+    Args:
+        frames: :math:`(T,C,H,W)` float in [0, 1].
+        points0: :math:`(N,2)` points of frame 0.
+        fb_threshold: largest forward-backward error in pixels.
+        win_size: LK window side.
+        levels: LK pyramid levels.
+
+    Returns:
+        dict with ``points0``, ``positions (T,N,2)`` (NaN once lost), ``alive (T,N)`` and ``seconds (T,)``.
+
+    Example:
+        >>> import skimage.data
+        >>> frame = torch.from_numpy(skimage.data.camera()).float()[None] / 255
+        >>> out = track_lk(torch.stack([frame, frame, frame]), torch.tensor([[200.0, 63.0]]))
+        >>> out["alive"].tolist()
+        [[True], [True], [True]]
+    """
+    t_total = frames.shape[0]
+    n = int(points0.shape[0])
+    points0 = points0.to(torch.float64).cpu()
+    positions = torch.full((t_total, n, 2), math.nan, dtype=torch.float64)
+    alive = torch.zeros((t_total, n), dtype=torch.bool)
+    seconds = torch.zeros(t_total, dtype=torch.float64)
+    positions[0] = points0
+    alive[0] = True
+    for t in range(1, t_total):
+        live = alive[t - 1].nonzero().flatten()
+        if live.numel() == 0:
+            continue
+        start = time.perf_counter()
+        p1, valid, _ = bidirectional_lk(
+            frames[t - 1],
+            frames[t],
+            positions[t - 1, live].float(),
+            win_size=win_size,
+            levels=levels,
+            fb_threshold=fb_threshold,
+        )
+        seconds[t] = time.perf_counter() - start
+        keep = live[valid.cpu()]
+        positions[t, keep] = p1.cpu()[valid.cpu()].to(torch.float64)
+        alive[t, keep] = True
+    return {"points0": points0, "positions": positions, "alive": alive, "seconds": seconds}
+
+
+def evaluate_drift(
+    descriptor: Optional[nn.Module] = None,
+    methods: Sequence[str] = ("selc", "selc-noanchor", "lk"),
+    photos: Union[str, Sequence[str]] = "eval",
+    num_frames: int = 120,
+    seeds: Sequence[int] = (0,),
+    max_points: int = 200,
+    image_size: tuple[int, int] = (240, 320),
+    motion: str = "moderate",
+    degrade: Union[bool, str] = "low_quality",
+    summary_frames: Sequence[int] = (10, 50, 100),
+    lk_fb_threshold: float = 1.0,
+    tracker_kwargs: Optional[dict[str, Any]] = None,
+    descriptor_source: Optional[str] = None,
+    progress: Optional[Callable[[str], None]] = None,
+) -> dict[str, Any]:
+    """Per-frame drift and survival of SELC (with and without the anchor check) and LK on synthetic sequences.
+
+    Args:
+        descriptor: the SELC descriptor (default :meth:`~kornia_selc.SELCDescriptor.from_pretrained`).
+        methods: entries of :data:`DRIFT_METHODS`.
+        photos: ``"eval"`` (:data:`~kornia_selc.data.EVAL_PHOTOS`, never seen in training) or photo names.
+        num_frames: frames per sequence (at least the largest of ``summary_frames`` + 1 to report it).
+        seeds: one sequence per photo and seed.
+        max_points: FAST points detected in frame 0.
+        image_size: ``(H, W)`` of the frames.
+        motion: camera motion preset of :class:`~kornia_selc.data.SyntheticSequence`.
+        degrade: degradation preset (``"low_quality"``, ``"mild"``, ``"none"``).
+        summary_frames: frames of the summary table.
+        lk_fb_threshold: forward-backward threshold of the LK baseline.
+        tracker_kwargs: further :class:`~kornia_selc.SELCTracker` arguments for the SELC methods.
+        descriptor_source: how the descriptor was obtained, for the report.
+        progress: called with a short message after each sequence and method.
+
+    Returns:
+        dict with ``benchmark``, ``settings``, ``descriptor``, ``sequences`` (names), ``summary_frames`` and
+        ``methods``: name -> ``label``, ``ms_per_frame``, ``per_frame`` (lists of ``mean_error``,
+        ``within_1px``, ``survival``, ``visible``, one value per frame) and ``summary`` (frame -> the same
+        values at that frame).
+
+    Example:
+        >>> res = evaluate_drift(methods=["lk"], photos=["camera"], num_frames=12, max_points=20,
+        ...                      image_size=(96, 128), summary_frames=(10,))
+        >>> res["methods"]["lk"]["summary"]["10"]["survival"] <= 1.0
+        True
+    """
+    from ..data import EVAL_PHOTOS, SyntheticSequence
+
+    bad = [m for m in methods if m not in DRIFT_METHODS]
+    if bad:
+        raise ValueRangeError(f"unknown method(s) {bad}; choose from {DRIFT_METHODS}")
+    if not methods:
+        raise ValueRangeError("methods must hold at least one method")
+    check_positive(num_frames, "num_frames", integer=True)
+    if num_frames < 2:
+        raise ValueRangeError(f"num_frames must be >= 2, got {num_frames}")
+    check_positive(max_points, "max_points", integer=True)
+    if not seeds:
+        raise ValueRangeError("seeds must hold at least one seed")
+    names = list(EVAL_PHOTOS) if photos == "eval" else ([photos] if isinstance(photos, str) else list(photos))
+    selc = [m for m in methods if m.startswith("selc")]
+    from ..descriptor import SELCDescriptor
+
+    if descriptor is None and selc:
+        descriptor = SELCDescriptor.from_pretrained()
+        descriptor_source = descriptor_source or "shipped weights (from_pretrained)"
+    # FAST detection in frame 0 does not involve the descriptor: an LK-only run detects with a plain one
+    detector = descriptor if descriptor is not None else SELCDescriptor()
+    kwargs = dict(tracker_kwargs or {})
+
+    t_total = num_frames
+    err_sum = {m: np.zeros(t_total) for m in methods}
+    err_count = {m: np.zeros(t_total) for m in methods}
+    within = {m: np.zeros(t_total) for m in methods}
+    alive_sum = {m: np.zeros(t_total) for m in methods}
+    visible_sum = {m: np.zeros(t_total) for m in methods}
+    total = dict.fromkeys(methods, 0)
+    seconds = dict.fromkeys(methods, 0.0)
+    frames_timed = dict.fromkeys(methods, 0)
+    sequences = []
+    for photo in names:
+        for seed in seeds:
+            seq = SyntheticSequence(
+                photo,
+                num_frames=num_frames,
+                image_size=image_size,
+                seed=int(seed),
+                motion=motion,
+                degrade=degrade,
+            )
+            frames = seq.frames
+            sequences.append(f"{seq.name}/seed{seed}")
+            first_points: Optional[torch.Tensor] = None
+            runs: dict[str, dict[str, torch.Tensor]] = {}
+            for m in [*selc, *[m for m in methods if not m.startswith("selc")]]:
+                if m == "lk":
+                    if first_points is None:
+                        # the same FAST points the tracker starts from (its first frame, no tracking)
+                        first_points = track_selc(frames[:1], detector, max_points, **kwargs)["points0"]
+                    runs[m] = track_lk(frames, first_points, fb_threshold=lk_fb_threshold)
+                else:
+                    runs[m] = track_selc(frames, descriptor, max_points, anchor=_ANCHOR[m], **kwargs)  # type: ignore[arg-type]
+                    first_points = runs[m]["points0"] if first_points is None else first_points
+                run = runs[m]
+                truth, visible = seq.ground_truth(run["points0"])
+                err = (run["positions"] - truth).norm(dim=-1)  # (T,N), NaN where lost
+                scored = run["alive"] & visible
+                err_sum[m] += torch.where(scored, err, torch.zeros_like(err)).sum(dim=1).numpy()
+                err_count[m] += scored.sum(dim=1).numpy()
+                within[m] += (scored & (err <= 1.0)).sum(dim=1).numpy()
+                alive_sum[m] += run["alive"].sum(dim=1).numpy()
+                visible_sum[m] += visible.sum(dim=1).numpy()
+                total[m] += int(run["points0"].shape[0])
+                seconds[m] += float(run["seconds"][1:].sum())
+                frames_timed[m] += t_total - 1
+                if progress is not None:
+                    mean = err_sum[m][-1] / max(err_count[m][-1], 1)
+                    progress(
+                        f"{seq.name}/seed{seed} {m}: {int(run['points0'].shape[0])} points, "
+                        f"{int(run['alive'][-1].sum())} alive at frame {t_total - 1}, "
+                        f"last-frame error {mean:.2f} px"
+                    )
+
+    def _ratio(a: np.ndarray, b: Union[np.ndarray, float]) -> list[float]:
+        b = np.broadcast_to(np.asarray(b, dtype=np.float64), a.shape)
+        return [float(x / y) if y > 0 else math.nan for x, y in zip(a, b)]
+
+    frames_kept = [f for f in summary_frames if 0 <= f < t_total]
+    kind = type(descriptor).__name__ if descriptor is not None else "SELCDescriptor"
+    suffix = "" if kind == "SELCDescriptor" else f" + {kind}"
+    out_methods: dict[str, Any] = {}
+    for m in methods:
+        per_frame = {
+            "mean_error": _ratio(err_sum[m], err_count[m]),
+            "within_1px": _ratio(within[m], err_count[m]),
+            "survival": _ratio(alive_sum[m], float(total[m])),
+            "visible": _ratio(visible_sum[m], float(total[m])),
+        }
+        out_methods[m] = {
+            "label": _LABELS[m] if m == "lk" else _LABELS[m].replace("SELC tracker", f"SELC tracker{suffix}"),
+            "ms_per_frame": 1000.0 * seconds[m] / max(frames_timed[m], 1),
+            "num_tracks": total[m],
+            "per_frame": per_frame,
+            "summary": {str(f): {k: v[f] for k, v in per_frame.items()} for f in frames_kept},
+        }
+    return {
+        "benchmark": "drift",
+        "settings": {
+            "num_frames": num_frames,
+            "image_size": list(image_size),
+            "max_points": max_points,
+            "motion": motion,
+            "degrade": degrade,
+            "seeds": [int(s) for s in seeds],
+            "lk_fb_threshold": lk_fb_threshold,
+            "tracker_kwargs": {k: repr(v) for k, v in kwargs.items()},
+        },
+        "descriptor": describe_descriptor(descriptor, descriptor_source) if selc else "none (LK only)",
+        "sequences": sequences,
+        "summary_frames": frames_kept,
+        "methods": out_methods,
+    }

@@ -1,0 +1,216 @@
+"""HPatches matching accuracy, "FAST + X" (paper Sec. VI-C, Table I), on the real folder or the synthetic one.
+
+Protocol (D2-Net's, with FAST keypoints for every method): in each sequence, FAST keypoints (NMS, the
+strongest ``max_keypoints``) are detected in image 1; every method places them in images 2..6; the true
+positions come from the ground-truth homographies ``H_1_k``. MMA and recall at 1..10 px
+(:mod:`kornia_selc.eval.metrics`) are averaged over the pairs of each split: ``i_`` illumination, ``v_``
+viewpoint and, in the synthetic stand-in written by :func:`kornia_selc.data.write_hpatches`, ``l_`` low
+quality. The eight over-size sequences of the D2-Net protocol are dropped with ``exclude_oversize=True``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Mapping
+from typing import Any, Callable, Optional, Sequence, Union
+
+import torch
+from torch import nn
+
+from .._checks import check_positive
+from ..errors import ValueRangeError
+from .methods import FastConfig, build_methods
+from .metrics import DEFAULT_THRESHOLDS, MatchingAccuracy, points_in_image
+
+__all__ = ["DEFAULT_METHODS", "SPLIT_NAMES", "describe_descriptor", "evaluate_hpatches"]
+
+logger = logging.getLogger(__name__)
+
+#: Methods run by default (the kornia learned features join when their weights are on disk).
+DEFAULT_METHODS: tuple[str, ...] = ("selc", "selc-pyramid", "lk", "orb", "sift", "xfeat")
+
+#: Sequence-name prefixes and the splits they belong to.
+SPLIT_NAMES: dict[str, str] = {"i": "illumination", "v": "viewpoint", "l": "low quality"}
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def describe_descriptor(descriptor: Optional[nn.Module], source: Optional[str] = None) -> str:
+    """A one-line description of a descriptor for reports: where its weights came from and its size.
+
+    Example:
+        >>> describe_descriptor(SELCDescriptor(), "random init")
+        'SELCDescriptor (random init), 5,308 parameters'
+    """
+    if descriptor is None:
+        return "none"
+    params = sum(p.numel() for p in descriptor.parameters())
+    text = type(descriptor).__name__
+    if source:
+        text += f" ({source})"
+    return f"{text}, {params:,} parameters"
+
+
+def _split_of(name: str) -> str:
+    prefix = name.split("_", 1)[0]
+    return prefix if prefix in SPLIT_NAMES else "other"
+
+
+def evaluate_hpatches(
+    root: PathLike,
+    methods: Union[Sequence[str], Mapping[str, nn.Module]] = DEFAULT_METHODS,
+    descriptor: Optional[nn.Module] = None,
+    max_keypoints: int = 500,
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+    splits: Optional[Sequence[str]] = None,
+    exclude_oversize: bool = False,
+    fast_min_distance: float = 10.0,
+    fast_threshold: int = 20,
+    patch_size: int = 32,
+    window_size: int = 256,
+    lk_fb_threshold: float = 1.0,
+    kornia_weights: Optional[PathLike] = None,
+    max_sequences: Optional[int] = None,
+    device: Union[str, torch.device] = "cpu",
+    descriptor_source: Optional[str] = None,
+    progress: Optional[Callable[[str], None]] = None,
+    min_confidence: float = 0.8,
+) -> dict[str, Any]:
+    """Evaluate matching methods on an HPatches folder (real or synthetic) with the "FAST + X" protocol.
+
+    Args:
+        root: the folder holding ``<prefix>_<name>/1.ppm .. 6.ppm`` and ``H_1_2 .. H_1_6``.
+        methods: method names (see :data:`~kornia_selc.eval.methods.METHOD_NAMES`) or a mapping name ->
+            module with the call of :mod:`kornia_selc.eval.methods` (``(image0, image1, keypoints0) ->
+            {"keypoints1", "valid"}``; a ``label`` attribute names it in tables).
+        descriptor: the SELC descriptor (default :meth:`~kornia_selc.SELCDescriptor.from_pretrained`, which
+            raises a :class:`~kornia_selc.WeightsError` naming the missing file).
+        max_keypoints: FAST keypoints kept in image 1 (top by response after NMS).
+        thresholds: pixel thresholds of MMA and recall.
+        splits: split prefixes to evaluate (``"i"``, ``"v"``, ``"l"``; default all present).
+        exclude_oversize: drop the eight over-size sequences of the D2-Net protocol.
+        fast_min_distance: smallest distance between two FAST keypoints in pixels.
+        fast_threshold: FAST threshold on the 0..255 scale.
+        patch_size: SELC patch side.
+        window_size: coarse window of the SELC pyramid (256 px covers HPatches-style motion at 480x640).
+        lk_fb_threshold: forward-backward threshold of the LK baseline in pixels.
+        kornia_weights: extra folder where kornia weights may be (see
+            :func:`~kornia_selc.eval.methods.find_kornia_weights`); absent weights skip the method.
+        max_sequences: evaluate at most the first ``max_sequences`` sequences of each split.
+        device: where the images go before the methods run (the OpenCV methods work on CPU copies).
+        descriptor_source: how the descriptor was obtained, for the report (e.g. ``"weights selc.pt"``).
+        progress: called with a short message after each sequence (e.g. ``print`` or a tqdm ``write``).
+        min_confidence: SELC returns a match only when its peak similarity is above this.
+
+    Returns:
+        dict with ``benchmark``, ``root``, ``protocol`` (settings), ``descriptor`` (description),
+        ``splits`` (the evaluated split keys, plus ``"all"``), ``num_sequences`` per split, ``methods``
+        (name -> ``label``, ``ms_per_pair`` and ``splits``: split -> the :meth:`MatchingAccuracy.compute`
+        summary with ``mma`` and ``recall`` at each threshold) and ``skipped`` (name -> reason).
+
+    Example:
+        >>> import tempfile
+        >>> from kornia_selc.data import write_hpatches
+        >>> root = tempfile.mkdtemp()
+        >>> _ = write_hpatches(root, photos=["camera"], image_size=(96, 128), seed=0)
+        >>> res = evaluate_hpatches(root, methods=["lk"], max_keypoints=20)
+        >>> sorted(res["methods"]["lk"]["splits"]) == sorted(res["splits"])
+        True
+    """
+    from ..data import HPatchesDataset, warp_points
+
+    check_positive(max_keypoints, "max_keypoints", integer=True)
+    if max_sequences is not None:
+        check_positive(max_sequences, "max_sequences", integer=True)
+    if splits is not None:
+        bad = [s for s in splits if s not in SPLIT_NAMES]
+        if bad:
+            raise ValueRangeError(f"splits must be among {tuple(SPLIT_NAMES)}, got {list(splits)}")
+    fast = FastConfig(max_keypoints, fast_min_distance, fast_threshold)
+    if isinstance(methods, Mapping):
+        runners: dict[str, nn.Module] = dict(methods)
+        skipped: dict[str, str] = {}
+        if not runners:
+            raise ValueRangeError("methods must hold at least one method")
+    else:
+        runners, skipped = build_methods(
+            list(methods),
+            descriptor,
+            fast=fast,
+            patch_size=patch_size,
+            window_size=window_size,
+            lk_fb_threshold=lk_fb_threshold,
+            kornia_weights=kornia_weights,
+            min_confidence=min_confidence,
+        )
+        if descriptor is None and any(n.startswith("selc") for n in runners):
+            first = next(m for n, m in runners.items() if n.startswith("selc"))
+            descriptor = first.descriptor if isinstance(first.descriptor, nn.Module) else None
+            descriptor_source = descriptor_source or "shipped weights (from_pretrained)"
+    for name, reason in skipped.items():
+        logger.warning("skipping %s: %s", name, reason)
+    for module in runners.values():
+        module.eval()
+
+    dataset = HPatchesDataset(root, split="all", exclude_oversize=exclude_oversize)
+    ts = tuple(float(t) for t in thresholds)
+    accs: dict[str, dict[str, MatchingAccuracy]] = {n: {} for n in runners}
+    seconds = dict.fromkeys(runners, 0.0)
+    num_sequences: dict[str, int] = {}
+    num_pairs = 0
+    for index, name in enumerate(dataset.names):
+        split = _split_of(name)
+        if splits is not None and split not in splits:
+            continue
+        if max_sequences is not None and num_sequences.get(split, 0) >= max_sequences:
+            continue
+        item = dataset[index]
+        num_sequences[split] = num_sequences.get(split, 0) + 1
+        images = [img.to(device) for img in item["images"]]
+        homographies = item["homographies"].to(device)
+        keypoints0 = fast.detect(images[0]).to(device)[None]
+        for k in range(1, len(images)):
+            target = warp_points(keypoints0, homographies[k - 1])
+            in_view = points_in_image(target, images[k].shape[-2], images[k].shape[-1])
+            for mname, module in runners.items():
+                start = time.perf_counter()
+                out = module(images[0][None], images[k][None], keypoints0)
+                seconds[mname] += time.perf_counter() - start
+                for key in (split, "all"):
+                    acc = accs[mname].setdefault(key, MatchingAccuracy(ts))
+                    acc.update(out["keypoints1"], target, out["valid"], in_view)
+            num_pairs += 1
+        if progress is not None:
+            progress(f"{name}: {len(images) - 1} pairs, {keypoints0.shape[1]} keypoints")
+    if num_pairs == 0:
+        raise ValueRangeError(f"no sequence of the splits {list(splits or SPLIT_NAMES)} in {root}")
+    present = [s for s in (*SPLIT_NAMES, "other") if s in num_sequences]
+    num_sequences["all"] = sum(num_sequences.values())
+    return {
+        "benchmark": "hpatches",
+        "root": str(root),
+        "protocol": {
+            "pairs": "image 1 against images 2..6 of each sequence",
+            "keypoints": "FAST with NMS in image 1, strongest first",
+            "max_keypoints": fast.max_points,
+            "fast_min_distance": fast.min_distance,
+            "fast_threshold": fast.threshold,
+            "thresholds": list(ts),
+            "exclude_oversize": exclude_oversize,
+            "num_pairs": num_pairs,
+        },
+        "descriptor": describe_descriptor(descriptor, descriptor_source),
+        "splits": [*present, "all"],
+        "num_sequences": num_sequences,
+        "methods": {
+            name: {
+                "label": str(getattr(module, "label", name)),
+                "ms_per_pair": 1000.0 * seconds[name] / max(num_pairs, 1),
+                "splits": {key: acc.compute() for key, acc in accs[name].items()},
+            }
+            for name, module in runners.items()
+        },
+        "skipped": skipped,
+    }

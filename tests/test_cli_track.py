@@ -1,0 +1,176 @@
+"""The ``kornia-selc track`` and ``kornia-selc demo`` commands on tiny inputs written by the tests."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+
+from kornia_selc import SELCDescriptor
+from kornia_selc import descriptor as descriptor_module
+from kornia_selc.cli import main
+
+_CAMERA = skimage.data.camera()
+COLUMNS = ["frame", "id", "x", "y", "status", "confidence", "age"]
+
+
+def _frames(n: int = 6) -> list[np.ndarray]:
+    return [np.ascontiguousarray(_CAMERA[150 : 150 + 96, 150 + 2 * k : 150 + 2 * k + 128]) for k in range(n)]
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    # random weights: the commands' plumbing, not tracking quality, is under test here
+    path = tmp_path_factory.mktemp("weights") / "selc.pt"
+    SELCDescriptor().eval().save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("video") / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), 10.0, (128, 96))
+    assert writer.isOpened()
+    for frame in _frames():
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
+    writer.release()
+    return path
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("frames")
+    for k, frame in enumerate(_frames(5)):
+        cv2.imwrite(str(path / f"frame{k}.png"), frame)
+    return path
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_track_video_writes_npz_csv_and_video(video: Path, weights: Path, tmp_path: Path, capsys) -> None:
+    prefix = tmp_path / "out" / "clip"
+    annotated = tmp_path / "out" / "annotated.avi"
+    rc = main(
+        [
+            "track",
+            str(video),
+            "--weights",
+            str(weights),
+            "--out",
+            str(prefix),
+            "--max-points",
+            "20",
+            "--video-out",
+            str(annotated),
+            "--threads",
+            "1",
+        ]
+    )
+    assert rc == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("frames=6 ") and "ms_per_frame=" in line
+    data = np.load(prefix.with_suffix(".npz"))
+    assert sorted(data.files) == sorted(COLUMNS)
+    assert set(data["frame"].tolist()) == set(range(6))
+    assert data["x"].dtype == np.float32 and data["id"].dtype == np.int64
+    rows = _read_csv(prefix.with_suffix(".csv"))
+    assert list(rows[0]) == COLUMNS and len(rows) == len(data["id"])
+    assert {r["status"] for r in rows} <= {"tracked", "new", "lost"} and rows[0]["status"] == "new"
+    capture = cv2.VideoCapture(str(annotated))
+    count = 0
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        assert frame.shape == (96, 128, 3)
+        count += 1
+    assert count == 6
+
+
+def test_track_folder_with_options(folder: Path, weights: Path, tmp_path: Path, capsys) -> None:
+    prefix = tmp_path / "tracks"
+    rc = main(
+        [
+            "track",
+            str(folder),
+            "--weights",
+            str(weights),
+            "--out",
+            str(prefix),
+            "--max-points",
+            "10",
+            "--patch-size",
+            "16",
+            "--no-pyramid",
+            "--device",
+            "cpu",
+            "--max-frames",
+            "3",
+            "--quiet",
+        ]
+    )
+    assert rc == 0 and capsys.readouterr().out == ""
+    data = np.load(prefix.with_suffix(".npz"))
+    assert set(data["frame"].tolist()) == {0, 1, 2}
+    assert int((data["frame"] == 0).sum()) == 10
+
+
+def test_track_default_output_name(folder: Path, weights: Path, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["track", str(folder), "--weights", str(weights), "--max-frames", "2", "--quiet"]) == 0
+    assert (tmp_path / f"{folder.name}_tracks.npz").is_file() and (
+        tmp_path / f"{folder.name}_tracks.csv"
+    ).is_file()
+
+
+def test_track_errors(tmp_path: Path, weights: Path, video: Path, capsys) -> None:
+    missing = tmp_path / "nothing.mp4"
+    assert main(["track", str(missing), "--weights", str(weights)]) == 1
+    assert str(missing) in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["track", str(empty), "--weights", str(weights)]) == 1
+    err = capsys.readouterr().err
+    assert "no image files" in err and str(empty) in err
+    garbage = tmp_path / "broken.avi"
+    garbage.write_bytes(b"this is not a video" * 50)
+    assert main(["track", str(garbage), "--weights", str(weights)]) == 1
+    assert str(garbage) in capsys.readouterr().err
+    assert main(["track", str(video), "--weights", str(tmp_path / "none.pt")]) == 1
+    err = capsys.readouterr().err
+    assert "none.pt" in err and "kornia-selc train" in err
+
+
+def test_demo_without_weights_names_the_file_and_how_to_train(tmp_path: Path, monkeypatch, capsys) -> None:
+    missing = tmp_path / "weights" / "selc.pt"
+    monkeypatch.setattr(descriptor_module, "default_weights_path", lambda name="selc.pt": missing)
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo"]) == 1
+    err = capsys.readouterr().err
+    assert str(missing) in err and "kornia-selc train" in err
+    assert not (tmp_path / "selc_demo.png").exists()
+
+
+def test_demo_runs_once_weights_exist(tmp_path: Path, weights: Path, monkeypatch, capsys) -> None:
+    monkeypatch.setattr(descriptor_module, "default_weights_path", lambda name="selc.pt": weights)
+    monkeypatch.chdir(tmp_path)
+    rc = main(["demo", "--frames", "4", "--size", "96x128", "--max-points", "20", "--threads", "1"])
+    assert rc == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 1
+    fields = dict(item.split("=", 1) for item in lines[0].split())
+    assert fields["frames"] == "4" and int(fields["tracks"]) >= 20
+    assert float(fields["mean_error_px"]) >= 0 and 0 <= float(fields["within_1px"]) <= 1
+    assert float(fields["ms_per_frame"]) > 0
+    image = cv2.imread(str(tmp_path / "selc_demo.png"))
+    assert image is not None and image.shape == (96, 128, 3)
+    out = tmp_path / "sub" / "demo.png"
+    assert main(["demo", "--frames", "3", "--size", "64x80", "--max-points", "5", "--out", str(out)]) == 0
+    assert cv2.imread(str(out)).shape == (64, 80, 3)

@@ -1,0 +1,80 @@
+"""Efficiency benchmark: FLOP counting, parameters and the table, on tiny settings."""
+
+import pytest
+import torch
+from _handmade import FilterBankDescriptor
+
+from kornia_selc import SELCDescriptor, ValueRangeError
+from kornia_selc.eval import (
+    SELCMethod,
+    benchmark_efficiency,
+    count_flops,
+    count_parameters,
+    cpu_name,
+    efficiency_table,
+    make_benchmark_pair,
+)
+
+
+def test_count_flops_and_parameters() -> None:
+    assert count_flops(lambda: torch.ones(4, 5) @ torch.ones(5, 6)) == 2 * 4 * 5 * 6
+    net = SELCDescriptor()
+    assert count_parameters(net) == 5308
+    # conv FLOPs of the network on one 32x32 patch (its docstring: 0.92 MFLOP)
+    assert count_flops(lambda: net(torch.rand(1, 1, 32, 32))) == 917504
+    assert count_flops(lambda: net(torch.rand(3, 1, 32, 32))) == 3 * 917504
+    assert isinstance(cpu_name(), str) and cpu_name()
+
+
+def test_selc_flops_are_linear_in_keypoints() -> None:
+    # the benchmark counts 16 keypoints and scales: that is exact only if the count is linear
+    frame0, frame1 = make_benchmark_pair(64, 96)
+    kps = torch.rand(1, 8, 2) * torch.tensor([95.0, 63.0])
+    method = SELCMethod(SELCDescriptor(), patch_size=16, window_size=32)
+    assert count_flops(lambda: method(frame0, frame1, kps)) == 2 * count_flops(
+        lambda: method(frame0, frame1, kps[:, :4])
+    )
+
+
+def test_benchmark_pair_is_a_shift() -> None:
+    frame0, frame1 = make_benchmark_pair(64, 96, shift=(2.0, 0.0))
+    assert frame0.shape == (1, 1, 64, 96) and frame0.dtype == torch.float32
+    assert torch.allclose(frame1[..., 10:50, 12:90], frame0[..., 10:50, 10:88], atol=1e-5)
+
+
+def test_benchmark_efficiency_quick() -> None:
+    # XFeat runs in the command-line test (tests/test_eval_cli.py)
+    res = benchmark_efficiency(
+        SELCDescriptor(),
+        resolutions=["480p"],
+        methods=["selc-single", "lk", "lk-bidirectional"],
+        num_keypoints=8,
+        repetitions=1,
+        descriptor_source="random init",
+    )
+    assert res["machine"]["torch_threads"] == torch.get_num_threads()
+    assert res["settings"]["patch_sizes"] == {"480p": 32}
+    methods = res["methods"]
+    assert list(methods) == ["selc-single", "lk", "lk-bidirectional"]
+    assert methods["selc-single"]["params"] == 5308
+    single = methods["selc-single"]["per_resolution"]["480p"]
+    assert single["fps"] == pytest.approx(1000.0 / single["ms"])
+    assert 0 < single["network_ms"] <= single["ms"]
+    # network: 2 x 8 patches of 32x32; end to end adds the similarity maps
+    assert single["network_gflops"] == pytest.approx(16 * 917504 / 1e9)
+    assert single["gflops"] > single["network_gflops"]
+    assert methods["lk"]["per_resolution"]["480p"]["gflops"] is None
+    table = efficiency_table(res)
+    assert table.splitlines()[0] == "| Model | Params | 480p GFLOPs | net ms | ms | FPS |"
+    assert "| SELC single patch | 0.0053M | 0.0" in table
+
+
+def test_benchmark_efficiency_other_descriptor_and_errors() -> None:
+    res = benchmark_efficiency(
+        FilterBankDescriptor(), resolutions=["480p"], methods=["selc-pyramid"], num_keypoints=4, repetitions=1
+    )
+    assert res["methods"]["selc-pyramid"]["params"] == 0  # a fixed filter bank: buffers, no parameters
+    with pytest.raises(ValueRangeError):
+        benchmark_efficiency(SELCDescriptor(), resolutions=["4K"])
+    with pytest.raises(ValueRangeError):
+        benchmark_efficiency(SELCDescriptor(), methods=["loftr"])

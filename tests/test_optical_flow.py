@@ -1,0 +1,134 @@
+"""calc_optical_flow: OpenCV's calcOpticalFlowPyrLK call and results, SELC underneath."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+import torch
+from _handmade import FilterBankDescriptor
+
+from kornia_selc import DTypeError, SELCDescriptor, ShapeError, ValueRangeError, optical_flow
+from kornia_selc.optical_flow import calc_optical_flow, clear_matcher_cache
+
+_CAMERA = skimage.data.camera()
+
+
+def view(dx: float = 0, dy: float = 0) -> np.ndarray:
+    """A 240x320 window of the camera photo with its content moved by (dx, dy) pixels (sub-pixel allowed)."""
+    m = np.float32([[1, 0, dx - 100], [0, 1, dy - 100]])
+    return cv2.warpAffine(_CAMERA, m, (320, 240), flags=cv2.INTER_LINEAR)
+
+
+@pytest.fixture(scope="module")
+def points() -> np.ndarray:
+    fast = cv2.FastFeatureDetector.create(30, True)
+    kps = sorted(fast.detect(view(), None), key=lambda k: -k.response)
+    pts = np.array([k.pt for k in kps if 30 < k.pt[0] < 290 and 30 < k.pt[1] < 210][:40], np.float32)
+    return pts.reshape(-1, 1, 2)
+
+
+@pytest.fixture(scope="module")
+def net() -> FilterBankDescriptor:
+    return FilterBankDescriptor()
+
+
+@pytest.mark.parametrize("bgr", [False, True])
+@pytest.mark.parametrize("layout", [(-1, 1, 2), (-1, 2)])
+def test_same_types_shapes_dtypes_as_opencv(points: np.ndarray, net, bgr: bool, layout: tuple) -> None:
+    prev, nxt = view(), view(1.5, -0.5)
+    if bgr:
+        prev, nxt = cv2.cvtColor(prev, cv2.COLOR_GRAY2BGR), cv2.cvtColor(nxt, cv2.COLOR_GRAY2BGR)
+    pts = points.reshape(layout)
+    ours = calc_optical_flow(prev, nxt, pts, None, winSize=(21, 21), maxLevel=3, descriptor=net)
+    ref = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, None, winSize=(21, 21), maxLevel=3)
+    assert isinstance(ours, tuple) and len(ours) == len(ref) == 3
+    for a, b in zip(ours, ref):
+        assert type(a) is type(b) and a.shape == b.shape and a.dtype == b.dtype
+
+
+def test_accuracy_and_status(points: np.ndarray, net) -> None:
+    shift = np.array([1.5, -0.5], np.float32)
+    p1, st, err = calc_optical_flow(view(), view(*shift), points, None, descriptor=net)
+    good = st[:, 0] == 1
+    assert good.mean() >= 0.9
+    e = np.linalg.norm(p1[good, 0] - points[good, 0] - shift, axis=1)
+    assert np.median(e) < 0.2 and e.max() < 1.0
+    assert ((err >= 0) & (err <= 2)).all() and float(np.median(err[good])) < 0.1  # err = 1 - similarity
+
+
+def test_use_initial_flow(points: np.ndarray, net) -> None:
+    shift = np.array([30.0, 0.0], np.float32)  # beyond the fine level's reach
+    prev, nxt = view(), view(*shift)
+    p1, st, _ = calc_optical_flow(prev, nxt, points, None, maxLevel=0, descriptor=net)
+    right = np.linalg.norm(p1[:, 0] - points[:, 0] - shift, axis=1) < 1.0
+    assert (right & (st[:, 0] == 1)).sum() <= 4
+    guess = points + shift + np.float32([1.0, -1.5])  # e.g. from an IMU
+    p1, st, _ = calc_optical_flow(
+        prev, nxt, points, guess, maxLevel=0, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net
+    )
+    good = st[:, 0] == 1
+    assert good.mean() >= 0.85
+    assert np.linalg.norm(p1[good, 0] - points[good, 0] - shift, axis=1).max() < 1.0
+    # without the flag next_pts is ignored, as in OpenCV
+    p2, _, _ = calc_optical_flow(prev, prev, points, guess, descriptor=net)
+    assert np.abs(p2 - points).max() < 0.5
+
+
+def test_pyramid_level_follows_large_motion(points: np.ndarray, net) -> None:
+    shift = np.array([22.0, 9.0], np.float32)
+    p1, st, _ = calc_optical_flow(view(), view(*shift), points, None, maxLevel=3, descriptor=net)
+    good = st[:, 0] == 1
+    assert good.mean() >= 0.8
+    assert np.median(np.linalg.norm(p1[good, 0] - points[good, 0] - shift, axis=1)) < 0.3
+
+
+def test_outputs_written_in_place_and_empty(points: np.ndarray, net) -> None:
+    status = np.zeros((len(points), 1), np.uint8)
+    err = np.zeros((len(points), 1), np.float32)
+    _, st, e = calc_optical_flow(view(), view(1), points, None, status, err, descriptor=net)
+    assert st is status and e is err and status.sum() > 0
+    p1, st, e = calc_optical_flow(view(), view(1), np.zeros((0, 1, 2), np.float32), None, descriptor=net)
+    assert p1.shape == (0, 1, 2) and st.shape == (0, 1) and e.shape == (0, 1)
+    assert p1.dtype == np.float32 and st.dtype == np.uint8 and e.dtype == np.float32
+
+
+def test_matcher_is_cached_between_calls(points: np.ndarray, net) -> None:
+    clear_matcher_cache()
+    calc_optical_flow(view(), view(1), points, None, descriptor=net)
+    assert len(optical_flow._MATCHERS) == 1
+    (first,) = optical_flow._MATCHERS.values()
+    calc_optical_flow(view(), view(2), points, None, descriptor=net)
+    assert len(optical_flow._MATCHERS) == 1 and next(iter(optical_flow._MATCHERS.values())) is first
+    assert first.descriptor is net
+    calc_optical_flow(view(), view(2), points, None, maxLevel=0, descriptor=net)  # other settings
+    assert len(optical_flow._MATCHERS) == 2
+    clear_matcher_cache()
+    assert len(optical_flow._MATCHERS) == 0
+
+
+def test_random_descriptor_and_rgb(points: np.ndarray) -> None:
+    rgb_net = SELCDescriptor(in_channels=3).eval()
+    bgr = cv2.cvtColor(view(), cv2.COLOR_GRAY2BGR)
+    p1, st, err = calc_optical_flow(bgr, bgr, points, None, descriptor=rgb_net)
+    assert p1.shape == points.shape and st.shape == (len(points), 1) and np.isfinite(err).all()
+
+
+def test_errors(points: np.ndarray, net) -> None:
+    with pytest.raises(DTypeError, match="prev_img"):
+        calc_optical_flow(torch.zeros(1, 1, 8, 8), view(), points, None, descriptor=net)  # type: ignore[arg-type]
+    with pytest.raises(DTypeError, match="prev_img"):
+        calc_optical_flow(view().astype(np.int32), view(), points, None, descriptor=net)
+    with pytest.raises(ShapeError, match="size"):
+        calc_optical_flow(view(), view()[:100], points, None, descriptor=net)
+    with pytest.raises(ShapeError, match="prev_pts"):
+        calc_optical_flow(view(), view(), np.zeros((3, 3), np.float32), None, descriptor=net)
+    with pytest.raises(DTypeError, match="prev_pts"):
+        calc_optical_flow(view(), view(), points.astype(np.int32), None, descriptor=net)
+    with pytest.raises(ValueRangeError, match="OPTFLOW_USE_INITIAL_FLOW"):
+        calc_optical_flow(view(), view(), points, None, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net)
+    with pytest.raises(ShapeError, match="next_pts"):
+        calc_optical_flow(
+            view(), view(), points, points[:3], flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net
+        )

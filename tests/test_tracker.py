@@ -1,0 +1,347 @@
+"""SELCTracker: accuracy against exact ground truth, track management, inputs and errors."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+import torch
+from _handmade import FilterBankDescriptor
+
+from kornia_selc import DeviceError, DTypeError, SELCDescriptor, ShapeError, ValueRangeError
+from kornia_selc.data import SyntheticSequence
+from kornia_selc.tracker import (
+    SELCTracker,
+    TrackerOutput,
+    TrackStatus,
+    default_min_distance,
+    default_window_size,
+)
+
+TRACKED, NEW, LOST = int(TrackStatus.TRACKED), int(TrackStatus.NEW), int(TrackStatus.LOST)
+
+
+@pytest.fixture(scope="module")
+def sequence() -> SyntheticSequence:
+    # 30 frames, 240x320, moderate camera motion over a real photo, mild blur / noise / JPEG / exposure drift.
+    return SyntheticSequence("astronaut", num_frames=30, seed=0, motion="moderate", degrade="mild")
+
+
+_CAMERA = skimage.data.camera()
+
+
+def view(dx: int = 0, dy: int = 0) -> np.ndarray:
+    """A 240x320 window of the camera photo whose content is moved by (dx, dy) pixels (no wrap-around)."""
+    return np.ascontiguousarray(_CAMERA[100 - dy : 340 - dy, 100 - dx : 420 - dx])
+
+
+@pytest.fixture(scope="module")
+def camera() -> np.ndarray:
+    return view()
+
+
+def _truth(seq: SyntheticSequence, birth_frame: int, birth_xy: np.ndarray, frame: int) -> np.ndarray:
+    h = seq.homographies.numpy()
+    m = h[frame] @ np.linalg.inv(h[birth_frame])
+    q = m @ np.array([birth_xy[0], birth_xy[1], 1.0])
+    return q[:2] / q[2]
+
+
+def _run(tracker: SELCTracker, seq: SyntheticSequence) -> tuple[list[TrackerOutput], np.ndarray]:
+    """Track the whole sequence; returns the outputs and the error of every TRACKED row against the truth."""
+    outputs, births, errors = [], {}, []
+    for t in range(seq.num_frames):
+        out = tracker.update(seq.frames[t])
+        outputs.append(out)
+        for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.status.numpy()):
+            if s == NEW:
+                births[i] = (t, p.astype(np.float64))
+            elif s == TRACKED:
+                errors.append(float(np.linalg.norm(_truth(seq, *births[i], t) - p)))
+    return outputs, np.asarray(errors)
+
+
+def test_tracks_synthetic_sequence_within_one_pixel(sequence: SyntheticSequence) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=50, geometric_check="homography")
+    outputs, errors = _run(tracker, sequence)
+    first, last = outputs[0], outputs[-1]
+    _, visible = sequence.ground_truth(first.positions)
+    visible_at_end = int(visible[-1].sum())
+    survivors = [
+        i for i, s in zip(last.ids.tolist(), last.status.tolist()) if s == TRACKED and i < len(first)
+    ]
+    # Most of the frame-0 points that stay in view are followed through all 30 frames ...
+    assert len(survivors) >= 0.7 * visible_at_end
+    # ... and at least 95 % of the frame-0 survivors lie within 1 px of the truth at frame 29.
+    gt, _ = sequence.ground_truth(first.positions)
+    rows = {i: k for k, i in enumerate(last.ids.tolist())}
+    final = np.array([float((last.positions[rows[i]] - gt[-1, i]).norm()) for i in survivors])
+    assert (final <= 1.0).mean() >= 0.95
+    # Every TRACKED row of every frame (including tracks born later): 95 % within 1 px, mean below 0.5 px.
+    assert errors.size > 1000
+    assert (errors <= 1.0).mean() >= 0.95
+    assert errors.mean() < 0.5
+
+
+def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
+    _, with_anchor = _run(SELCTracker(FilterBankDescriptor(), max_points=30, anchor="correct"), sequence)
+    _, without = _run(SELCTracker(FilterBankDescriptor(), max_points=30, anchor="off"), sequence)
+    assert with_anchor.mean() < 0.5
+    assert with_anchor.mean() < 0.75 * without.mean()
+
+
+def test_reuses_dense_maps_one_patch_per_track(camera: np.ndarray) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=50)
+    tracker.update(camera)
+    out = tracker.update(view(1))
+    # steady state: no coarse retry, no new corner, so one fine patch per track goes through the descriptor
+    assert tracker.stats["coarse"] == 0 and tracker.stats["new"] == 0
+    assert tracker.stats["described"] == tracker.stats["tracked"] == int(out.tracked.sum()) == 50
+
+
+def test_lost_tracks_are_reported_once_and_never_as_tracked(camera: np.ndarray) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, geometric_check="homography")
+    tracker.update(camera)
+    prev = tracker.update(view(1))
+    occluded = view(2).copy()
+    occluded[:, 150:] = 128  # the right half is covered by a flat board
+    out = tracker.update(occluded)
+    before = dict(zip(prev.ids.tolist(), prev.positions.numpy()))
+    covered = {i for i, p in before.items() if p[0] > 150 + 16}
+    status = dict(zip(out.ids.tolist(), out.status.tolist()))
+    assert covered and all(status[i] == LOST for i in covered)
+    # the lost rows keep the last reliable position (previous frame)
+    for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.status.tolist()):
+        if s == LOST:
+            np.testing.assert_allclose(p, before[i])
+    # the scene is replaced by another photo: no track of the old scene is reported as tracked
+    coffee = cv2.cvtColor(skimage.data.coffee(), cv2.COLOR_RGB2GRAY)[50:290, 100:420]
+    old_ids = set(out.ids[out.alive].tolist())
+    later = [tracker.update(coffee), tracker.update(np.roll(coffee, 1, axis=1))]
+    assert not any(
+        i in old_ids and s == TRACKED for i, s in zip(later[0].ids.tolist(), later[0].status.tolist())
+    )
+    # a lost id never comes back
+    lost_ids = set(out.ids[out.lost].tolist()) | set(later[0].ids[later[0].lost].tolist())
+    for o in later[1:]:
+        assert not lost_ids & set(o.ids[o.alive].tolist())
+
+
+def test_redetection_keeps_the_count_at_max_points(sequence: SyntheticSequence) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, min_distance=12.0)
+    seen: set[int] = set()
+    for t in range(12):
+        out = tracker.update(sequence.frames[t])
+        assert int(out.alive.sum()) == tracker.num_tracks == 60
+        new_ids = set(out.ids[out.new].tolist())
+        assert not new_ids & seen  # ids are never reused
+        seen |= set(out.ids.tolist())
+        live = out.positions[out.alive]
+        d = torch.cdist(live, live) + torch.eye(live.shape[0]) * 1e9
+        new_rows = out.new[out.alive]
+        if bool(new_rows.any()):  # new corners keep the minimum distance to every other live track
+            assert float(d[new_rows].min()) >= 12.0 - 1e-3
+    ages = out.age[out.alive]
+    assert int(ages.max()) == 11 and int(ages.min()) >= 0
+
+
+def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
+    shift = 20  # beyond the fine patch's reach (P/2 - 4 = 12 px)
+    moved = view(shift)
+    fine_only = SELCTracker(FilterBankDescriptor(), max_points=40, pyramid=False, motion_model="none")
+    first = fine_only.update(camera)
+    out = fine_only.update(moved)
+    start = dict(zip(first.ids.tolist(), first.positions.numpy()))
+    right = [
+        np.linalg.norm(p - start[i] - [shift, 0]) < 1
+        for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.status.tolist())
+        if s == TRACKED
+    ]
+    assert sum(right) <= 2  # the fine level alone cannot follow
+    # the scene is a plane: the homography check removes the few look-alike matches of the hand-made
+    # descriptor
+    tracker = SELCTracker(
+        FilterBankDescriptor(), max_points=40, motion_model="none", geometric_check="homography"
+    )
+    assert tracker.update(camera).positions.shape == first.positions.shape
+    out = tracker.update(moved)
+    assert tracker.stats["coarse"] >= 30
+    # points whose true position is still in view (the others left the image on the right)
+    err = [
+        np.linalg.norm(p - start[i] - [shift, 0])
+        for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.status.tolist())
+        if s == TRACKED and start[i][0] + shift < 320 - 4
+    ]
+    assert len(err) >= 28 and max(err) < 0.5
+
+
+@pytest.mark.parametrize("coarse", ["always", "auto"])
+def test_coarse_modes_agree(camera: np.ndarray, coarse: str) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, coarse=coarse, motion_model="none")
+    first = tracker.update(camera)
+    out = tracker.update(view(9, -4))
+    start = dict(zip(first.ids.tolist(), first.positions.numpy()))
+    err = [
+        np.linalg.norm(p - start[i] - [9, -4])
+        for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.status.tolist())
+        if s == TRACKED
+    ]
+    assert len(err) >= 24 and np.median(err) < 0.3
+    if coarse == "always":
+        assert tracker.stats["coarse"] == tracker.stats["tracked"] + tracker.stats["lost"]
+
+
+def test_predicted_positions_centre_the_search(camera: np.ndarray) -> None:
+    shift = 25
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, pyramid=False)
+    first = tracker.update(camera)
+    predicted = tracker.positions + torch.tensor([shift + 1.5, -1.0])  # e.g. from an IMU, 1.8 px off
+    out = tracker.update(view(shift), predicted=predicted.numpy())
+    start = dict(zip(first.ids.tolist(), first.positions.numpy()))
+    err = [
+        np.linalg.norm(p - start[i] - [shift, 0])
+        for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.status.tolist())
+        if s == TRACKED
+    ]
+    assert len(err) >= 24 and max(err) < 0.5
+    with pytest.raises(ShapeError, match="predicted"):
+        tracker.update(camera, predicted=torch.zeros(3, 2))
+
+
+def test_constant_velocity_prediction(camera: np.ndarray) -> None:
+    # 18 px per frame: beyond the fine level's reach, so the first step needs the coarse level; then the
+    # constant-velocity prediction centres the fine patches and the coarse level is no longer needed.
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False)
+    still = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False, motion_model="none")
+    coarse, coarse_still = [], []
+    for t in range(4):
+        out = tracker.update(view(18 * t))
+        out_still = still.update(view(18 * t))
+        coarse.append(tracker.stats["coarse"])
+        coarse_still.append(still.stats["coarse"])
+    assert coarse[1] >= 24 and max(coarse[2:]) <= 3
+    assert min(coarse_still[1:]) >= 20
+    assert int(out.tracked.sum()) >= 20 and int(out_still.tracked.sum()) >= 20
+
+
+def test_output_types_and_reset(camera: np.ndarray) -> None:
+    tracker = SELCTracker(SELCDescriptor(), max_points=25)  # random weights: shapes and bookkeeping only
+    out = tracker.update(camera)
+    assert isinstance(out, TrackerOutput) and out.frame_index == 0 and len(out) == 25
+    assert out.ids.dtype == torch.int64 and out.status.dtype == torch.uint8 and out.age.dtype == torch.int64
+    assert out.positions.shape == (25, 2) and out.positions.dtype == torch.float32
+    assert torch.equal(out.ids, torch.arange(25)) and bool(out.new.all())
+    assert torch.equal(out.confidence, torch.ones(25))
+    out = tracker.update(view(0, 1))
+    assert set(out.status.tolist()) <= {TRACKED, NEW, LOST}
+    assert int(out.alive.sum()) == tracker.num_tracks and torch.equal(out.ids[out.alive], tracker.ids)
+    arrays = out.numpy()
+    assert sorted(arrays) == ["age", "confidence", "ids", "positions", "status"]
+    tracker.reset()
+    assert tracker.frame_index == -1 and tracker.num_tracks == 0
+    again = tracker.update(camera)
+    assert torch.equal(again.ids, torch.arange(25))
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [
+        lambda img: img,  # numpy uint8 HxW
+        lambda img: img.astype(np.float32) / 255.0,  # numpy float HxW
+        lambda img: np.stack([img] * 3, axis=-1),  # numpy uint8 HxWx3
+        lambda img: torch.from_numpy(img).float()[None] / 255.0,  # tensor (C,H,W)
+        lambda img: torch.from_numpy(np.stack([img] * 3)).float()[None] / 255.0,  # tensor (1,3,H,W)
+    ],
+)
+def test_frame_kinds_give_the_same_tracks(camera: np.ndarray, frame) -> None:
+    reference = SELCTracker(FilterBankDescriptor(), max_points=20)
+    reference.update(camera)
+    ref = reference.update(view(2))
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=20)
+    tracker.update(frame(camera))
+    out = tracker.update(frame(view(2)))
+    assert torch.equal(out.ids, ref.ids) and torch.equal(out.status, ref.status)
+    torch.testing.assert_close(out.positions, ref.positions, atol=0.02, rtol=0)
+
+
+def test_rgb_descriptor_and_bgr_order() -> None:
+    rgb = np.ascontiguousarray(skimage.data.astronaut()[100:300, 100:340])
+    net = SELCDescriptor(in_channels=3)
+    tracker = SELCTracker(net, max_points=10, color_order="bgr")
+    out = tracker.update(rgb[..., ::-1])
+    assert out.positions.shape == (10, 2)
+    assert tracker.update(torch.from_numpy(rgb).permute(2, 0, 1).float() / 255).positions.shape[1] == 2
+
+
+def test_blank_and_tiny_frames() -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=10)
+    out = tracker.update(np.full((60, 80), 100, np.uint8))
+    assert len(out) == 0 and out.positions.shape == (0, 2)
+    out = tracker.update(np.full((60, 80), 100, np.uint8))
+    assert len(out) == 0
+    tiny = SELCTracker(FilterBankDescriptor(), max_points=5)
+    small = np.ascontiguousarray(skimage.data.camera()[200:220, 200:224])  # smaller than a patch
+    tiny.update(small)
+    out = tiny.update(small)
+    assert out.positions.shape[1] == 2 and set(out.status.tolist()) <= {TRACKED, NEW, LOST}
+
+
+def test_defaults_from_resolution() -> None:
+    assert default_window_size(480, 640) == 64
+    assert default_window_size(1080, 1920) == 128
+    assert default_window_size(1440, 2560) == 192
+    assert default_window_size(100, 100, patch_size=16) == 32
+    assert default_min_distance(480, 640) == 20.0 and default_min_distance(1080, 1920) == 45.0
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=5)
+    tracker.update(np.zeros((1080, 1920), np.uint8))
+    assert tracker.coarse_scale == 4.0
+
+
+def test_input_errors(camera: np.ndarray) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=5)
+    with pytest.raises(ShapeError, match="frame"):
+        tracker.update(torch.rand(2, 1, 32, 32))
+    with pytest.raises(ShapeError, match="frame"):
+        tracker.update(np.zeros((4, 5, 2), np.uint8))
+    with pytest.raises(DTypeError, match="frame"):
+        tracker.update(np.zeros((40, 50), np.int32))
+    with pytest.raises(DTypeError, match="frame"):
+        tracker.update(torch.zeros(1, 40, 50, dtype=torch.uint8))
+    with pytest.raises(DTypeError, match="frame"):
+        tracker.update([[0.0]])  # type: ignore[arg-type]
+    tracker.update(camera)
+    with pytest.raises(ShapeError, match="reset"):
+        tracker.update(camera[:100])
+    with pytest.raises(ValueRangeError, match="coarse"):
+        SELCTracker(FilterBankDescriptor(), coarse="sometimes")
+    with pytest.raises(ValueRangeError, match="anchor"):
+        SELCTracker(FilterBankDescriptor(), anchor="maybe")
+    with pytest.raises(ValueRangeError, match="window_size"):
+        SELCTracker(FilterBankDescriptor(), patch_size=32, window_size=16)
+    with pytest.raises(ValueRangeError, match="min_confidence"):
+        SELCTracker(FilterBankDescriptor(), min_confidence=2.0)
+    with pytest.raises(DTypeError, match="max_points"):
+        SELCTracker(FilterBankDescriptor(), max_points=2.5)  # type: ignore[arg-type]
+    with pytest.raises(DTypeError, match="descriptor"):
+        SELCTracker(lambda x: x)  # type: ignore[arg-type]
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_device_mismatch(camera: np.ndarray) -> None:
+    tracker = SELCTracker(FilterBankDescriptor().cuda(), max_points=5)
+    with pytest.raises(DeviceError, match="frame"):
+        tracker.update(torch.rand(1, 1, 64, 64))
+    out = tracker.update(camera)
+    assert out.positions.device.type == "cuda"
+
+
+@pytest.mark.slow
+def test_compiled_descriptor_gives_the_same_tracks(camera: np.ndarray) -> None:
+    eager = SELCTracker(SELCDescriptor(), max_points=20)
+    compiled = SELCTracker(SELCDescriptor(), max_points=20, compile=True)
+    compiled.descriptor.load_state_dict(eager.descriptor.state_dict())
+    for shift in range(3):
+        a, b = eager.update(view(shift)), compiled.update(view(shift))
+        assert torch.equal(a.ids, b.ids) and torch.equal(a.status, b.status)
+        torch.testing.assert_close(a.positions, b.positions, atol=1e-3, rtol=0)
