@@ -50,6 +50,7 @@ from typing import Any, Optional
 import cv2
 import numpy as np
 import torch
+import torch._dynamo
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
@@ -166,13 +167,13 @@ def load_descriptor(weights: Optional[str]) -> tuple[nn.Module, str]:
         return SELCDescriptor().eval(), "random-init SELCDescriptor (no shipped weights yet)"
 
 
-def compile_descriptor(descriptor: nn.Module, points: int) -> tuple[nn.Module, float]:
+def compile_descriptor(descriptor: nn.Module, points: int, patch_size: int) -> tuple[nn.Module, float]:
     """``torch.compile`` (dynamic shapes) of the channels-last descriptor, warmed up, and the seconds."""
     compiled = torch.compile(descriptor.to(memory_format=torch.channels_last), dynamic=True)
     t0 = time.perf_counter()
     with torch.inference_mode():
         for m in (points, 37):
-            compiled(torch.rand(m, int(getattr(descriptor, "in_channels", 1)), 32, 32))
+            compiled(torch.rand(m, int(getattr(descriptor, "in_channels", 1)), patch_size, patch_size))
     return compiled, time.perf_counter() - t0
 
 
@@ -184,6 +185,7 @@ def run_resolution(
     coarse: str,
     patch_size: int,
     repeats: int,
+    count_flops: bool = True,
 ) -> dict[str, Any]:
     h, w = frames[0].shape[:2]
     timed = TimedDescriptor(descriptor)
@@ -232,11 +234,15 @@ def run_resolution(
 
     selc_ms, selc_cpu, desc_ms = best(selc_runs), best(selc_cpu_runs), best(desc_runs)
     lk_ms, lk_cpu = best(lk_runs), best(lk_cpu_runs)
-    # FLOPs of one more frame (the sequence played backwards one step: the same kind of motion)
-    counter = FlopCounterMode(display=False)
-    with counter:
-        tracker.update(frames[-2])
-    flops = counter.get_total_flops()
+    # FLOPs of one more frame (the sequence played backwards one step: the same kind of motion). A compiled
+    # descriptor is not run under the counter (its dispatch mode and module hooks would make torch.compile
+    # recompile, then fall back to eager): the caller copies the count of the eager run, the same arithmetic.
+    flops = float("nan")
+    if count_flops:
+        counter = FlopCounterMode(display=False)
+        with counter:
+            tracker.update(frames[-2])
+        flops = float(counter.get_total_flops())
     med = statistics.median
     row: dict[str, Any] = {
         "resolution": name,
@@ -323,24 +329,38 @@ def main(argv: Optional[list[str]] = None) -> int:
         if name not in RESOLUTIONS:
             parser.error(f"unknown resolution {name!r}; choose from {', '.join(RESOLUTIONS)}")
     patch_sizes = [int(p) for p in args.patch_sizes.split(",") if p.strip()]
-    compiled_descriptor, compile_seconds = None, None
-    if args.compile:
-        compiled_descriptor, compile_seconds = compile_descriptor(descriptor, args.points)
     variants = [(p, False) for p in patch_sizes] + ([(p, True) for p in patch_sizes] if args.compile else [])
+    sequences = {name: make_sequence(source, *RESOLUTIONS[name], args.frames) for name in names}
+    compile_seconds: dict[str, float] = {}
     rows = []
-    for name in names:
-        h, w = RESOLUTIONS[name]
-        frames = make_sequence(source, h, w, args.frames)
-        for patch_size, compiled in variants:
-            net = compiled_descriptor if compiled and compiled_descriptor is not None else descriptor
-            row = run_resolution(name, frames, net, args.points, args.coarse, patch_size, args.repeats)
+    for patch_size, compiled in variants:
+        net = descriptor
+        if compiled:
+            # one compilation per patch size, from a clean cache: a graph compiled for several patch sizes
+            # turns the spatial size into a symbol and is slower
+            torch._dynamo.reset()
+            net, seconds = compile_descriptor(descriptor, args.points, patch_size)
+            compile_seconds[f"P{patch_size}"] = seconds
+        for name in names:
+            frames = sequences[name]
+            count = not compiled
+            row = run_resolution(
+                name, frames, net, args.points, args.coarse, patch_size, args.repeats, count_flops=count
+            )
             row["compiled"] = compiled
+            if compiled:  # same network, same arithmetic: the eager run's count (see run_resolution)
+                eager = [r for r in rows if r["resolution"] == name and r["patch_size"] == patch_size]
+                if eager:
+                    row["gflop_per_frame"] = eager[0]["gflop_per_frame"]
+                    row["gflops_achieved"] = row["gflop_per_frame"] / (row["selc_ms"] / 1000.0)
             rows.append(row)
             print(
                 f"# {name} P={patch_size} compile={compiled}: SELC {row['selc_ms']:.1f} ms, "
                 f"LK {row['lk_ms']:.1f} ms",
                 file=sys.stderr,
             )
+    order = {name: i for i, name in enumerate(names)}
+    rows.sort(key=lambda r: (order[r["resolution"]], r["compiled"], -r["patch_size"]))
     print(
         f"\nSELCTracker vs OpenCV bidirectional LK, {args.points} points, {args.threads} threads, "
         f"{args.frames - 1} timed frames (median over frames of the best of {args.repeats} passes), "
