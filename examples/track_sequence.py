@@ -33,7 +33,7 @@ def main() -> int:
         return 1
 
     # A camera moving over a real photo, with mild blur, noise and JPEG; exact homographies frame 0 -> t.
-    seq = SyntheticSequence("astronaut", num_frames=args.frames, image_size=(480, 640), degrade="mild")
+    seq = SyntheticSequence("chelsea", num_frames=args.frames, image_size=(480, 640), degrade="mild")
     tracker = SELCTracker(net, max_points=300)
     history = TrackHistory()
     births: dict[int, tuple[int, np.ndarray]] = {}

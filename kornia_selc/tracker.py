@@ -244,8 +244,8 @@ class SELCTracker:
         channels_last: convert the descriptor's weights to channels-last memory format, in place (same
             values, faster convolutions and upsampling on CPU).
         compile: run the descriptor through :func:`torch.compile` (``dynamic=True``): the same network and
-            results to rounding, about three times faster on CPU for :class:`~kornia_selc.SELCDescriptor`,
-            after a one-off compilation of about half a minute that needs a C++ compiler.
+            results to rounding, two to three times faster on CPU for :class:`~kornia_selc.SELCDescriptor`,
+            after a one-off compilation (seconds to a minute; it needs a C++ compiler).
 
     Example:
         >>> import skimage.data
@@ -477,6 +477,7 @@ class SELCTracker:
             gray_u8: Optional[np.ndarray] = gray_np
         else:
             gray_u8 = None
+
         def to_tensor(array: np.ndarray) -> torch.Tensor:
             t = torch.from_numpy(np.ascontiguousarray(array)).to(device).to(dtype)
             return t.mul_(scale) if scale != 1.0 else t

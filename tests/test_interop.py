@@ -13,7 +13,7 @@ from _handmade import FilterBankDescriptor
 from kornia.feature import LoFTR, get_laf_center, get_laf_scale
 from kornia.geometry.ransac import RANSAC
 
-from kornia_selc import SELCDescriptor, ShapeError
+from kornia_selc import SELCDescriptor, ShapeError, default_weights_path
 from kornia_selc.interop import SELCMatcher
 
 #: The output of kornia.feature.LoFTR.forward, per its documentation: key -> shape (NC = number of matches).
@@ -121,3 +121,17 @@ def test_errors(pair) -> None:
         matcher({"image0": _image(img0), "image1": torch.cat([_image(img1)] * 2)})
     with pytest.raises(ShapeError, match="keypoints0"):
         matcher({"image0": _image(img0), "image1": _image(img1), "keypoints0": torch.zeros(1, 3, 3)})
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_shipped_weights_and_ransac(pair) -> None:
+    img0, img1, h = pair
+    out = SELCMatcher(max_keypoints=200)({"image0": _image(img0), "image1": _image(img1)})
+    assert out["keypoints0"].shape[0] >= 40
+    model, inliers = RANSAC("homography", inl_th=1.0, seed=0)(out["keypoints0"], out["keypoints1"])
+    assert int(inliers.sum()) >= 0.8 * out["keypoints0"].shape[0]
+    model = model.double().numpy()
+    model /= model[2, 2]
+    corners = np.array([[0.0, 0.0, 1.0], [319.0, 0.0, 1.0], [0.0, 239.0, 1.0], [319.0, 239.0, 1.0]])
+    a, b = corners @ model.T, corners @ h.T
+    assert np.abs(a[:, :2] / a[:, 2:] - b[:, :2] / b[:, 2:]).max() < 1.0

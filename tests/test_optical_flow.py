@@ -9,7 +9,14 @@ import skimage.data
 import torch
 from _handmade import FilterBankDescriptor
 
-from kornia_selc import DTypeError, SELCDescriptor, ShapeError, ValueRangeError, optical_flow
+from kornia_selc import (
+    DTypeError,
+    SELCDescriptor,
+    ShapeError,
+    ValueRangeError,
+    default_weights_path,
+    optical_flow,
+)
 from kornia_selc.optical_flow import calc_optical_flow, clear_matcher_cache
 
 _CAMERA = skimage.data.camera()
@@ -132,3 +139,18 @@ def test_errors(points: np.ndarray, net) -> None:
         calc_optical_flow(
             view(), view(), points, points[:3], flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net
         )
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_shipped_weights_on_a_low_quality_pair() -> None:
+    from kornia_selc.data import SyntheticSequence
+
+    seq = SyntheticSequence("gravel", num_frames=2, seed=3, degrade="low_quality")  # a held-out photo
+    prev, nxt = (np.rint(f[0].numpy() * 255).astype(np.uint8) for f in seq.frames)
+    pts = cv2.goodFeaturesToTrack(prev, 100, 0.01, 10).astype(np.float32)
+    truth, _ = seq.ground_truth(torch.from_numpy(pts[:, 0]))
+    p1, st, _ = calc_optical_flow(prev, nxt, pts, None, winSize=(21, 21), maxLevel=3)  # shipped descriptor
+    ok = st[:, 0] == 1
+    assert ok.mean() >= 0.9
+    err = np.linalg.norm(p1[ok, 0] - truth[1, ok].numpy(), axis=1)
+    assert (err <= 1.0).mean() >= 0.95

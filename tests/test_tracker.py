@@ -9,7 +9,14 @@ import skimage.data
 import torch
 from _handmade import FilterBankDescriptor
 
-from kornia_selc import DeviceError, DTypeError, SELCDescriptor, ShapeError, ValueRangeError
+from kornia_selc import (
+    DeviceError,
+    DTypeError,
+    SELCDescriptor,
+    ShapeError,
+    ValueRangeError,
+    default_weights_path,
+)
 from kornia_selc.data import SyntheticSequence
 from kornia_selc.tracker import (
     SELCTracker,
@@ -345,3 +352,12 @@ def test_compiled_descriptor_gives_the_same_tracks(camera: np.ndarray) -> None:
         a, b = eager.update(view(shift)), compiled.update(view(shift))
         assert torch.equal(a.ids, b.ids) and torch.equal(a.status, b.status)
         torch.testing.assert_close(a.positions, b.positions, atol=1e-3, rtol=0)
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_shipped_weights_on_a_held_out_photo() -> None:
+    # gravel is an evaluation photo (never seen in training), low-quality degradations, 30 frames
+    seq = SyntheticSequence("gravel", num_frames=30, seed=1, motion="moderate", degrade="low_quality")
+    _, errors = _run(SELCTracker(max_points=60), seq)
+    assert errors.size > 1200
+    assert (errors <= 1.0).mean() >= 0.95 and errors.mean() < 0.5
