@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
+import math
 import numbers
-from typing import Optional, Sequence, Union
+from typing import Any, Optional, Sequence, Union
 
 import torch
 
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 
 __all__ = [
+    "check_choice",
     "check_descriptor_maps",
     "check_floating",
     "check_image",
     "check_keypoints",
     "check_odd_positive",
+    "check_number",
     "check_positive",
+    "check_range",
     "check_same_device",
     "check_tensor",
 ]
@@ -88,15 +92,37 @@ def check_same_device(*named: tuple[str, torch.Tensor]) -> None:
             )
 
 
-def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> None:
-    """Check a positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``)."""
+def check_number(value: object, name: str, integer: bool = False) -> float:
+    """Check a finite real (or integer) scalar; NaN and infinity are refused. Returns it as a float."""
     kinds = (numbers.Integral,) if integer else (numbers.Real,)
     if isinstance(value, bool) or not isinstance(value, kinds):
         kind = "an int" if integer else "a number"
         raise DTypeError(f"{name} must be {kind}, got {type(value).__name__}")
-    if value < 0 or (value == 0 and not allow_zero):
+    if not math.isfinite(float(value)):  # type: ignore[arg-type]
+        raise ValueRangeError(f"{name} must be a finite number, got {value}")
+    return float(value)  # type: ignore[arg-type]
+
+
+def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> None:
+    """Check a finite positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``)."""
+    number = check_number(value, name, integer)
+    if number < 0 or (number == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueRangeError(f"{name} must be {bound}, got {value}")
+
+
+def check_range(value: object, name: str, low: float, high: float, integer: bool = False) -> None:
+    """Check a finite scalar in the closed interval ``[low, high]``."""
+    number = check_number(value, name, integer)
+    if not low <= number <= high:
+        raise ValueRangeError(f"{name} must be in [{low}, {high}], got {value}")
+
+
+def check_choice(value: Any, name: str, choices: Sequence[Any]) -> None:
+    """Check that ``value`` is one of ``choices``."""
+    if value not in tuple(choices):
+        options = ", ".join(repr(c) for c in choices)
+        raise ValueRangeError(f"{name} must be one of {options}; got {value!r}")
 
 
 def check_odd_positive(value: object, name: str) -> None:

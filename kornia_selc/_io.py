@@ -1,0 +1,107 @@
+"""Atomic file writes: every file the package writes goes through :func:`atomic_write`.
+
+A temporary file is written beside the target, flushed to disk and renamed over it with :func:`os.replace`,
+so a reader (or a run killed half way) sees the old file or the new one, never a partial one. When the write
+fails (a full disk, a killed writer raising, a bad path) the temporary file is removed and the error is
+raised again; the old file stays as it was.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Callable, Union
+
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "remove_stale_temps", "temp_pattern"]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def temp_pattern(path: PathLike) -> str:
+    """Glob pattern (in ``path``'s folder) of the temporary files :func:`atomic_write` makes for ``path``.
+
+    The temporary name keeps ``path``'s suffix, so writers that choose the format from the file name
+    (:func:`cv2.imwrite`, :func:`numpy.savez`, matplotlib) write the right format.
+
+    Example:
+        >>> temp_pattern("runs/a/checkpoint.pt")
+        '.checkpoint.pt.*.tmp.pt'
+    """
+    path = Path(path)
+    return f".{path.name}.*.tmp{path.suffix}"
+
+
+def atomic_write(path: PathLike, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path`` atomically.
+
+    Args:
+        path: the file to write; its folder is created when missing.
+        write: writes the whole content to the path it is given (e.g. ``lambda p: torch.save(obj, p)``).
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        OSError: the folder cannot be created or the write fails (the temporary file is removed first).
+
+    Example:
+        >>> import pathlib, tempfile
+        >>> target = pathlib.Path(tempfile.mkdtemp()) / "out.txt"
+        >>> _ = atomic_write(target, lambda p: p.write_text("hello"))
+        >>> target.read_text(), sorted(q.name for q in target.parent.iterdir())
+        ('hello', ['out.txt'])
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        write(tmp)
+        with open(tmp, "rb") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def atomic_write_bytes(path: PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
+
+
+def remove_stale_temps(path: PathLike) -> list[Path]:
+    """Remove the temporary files that interrupted :func:`atomic_write` calls for ``path`` left behind.
+
+    Only call it where no other process is writing ``path`` at the same time (e.g. when a training run
+    starts or resumes in its own folder).
+
+    Returns:
+        the removed files.
+
+    Example:
+        >>> import pathlib, tempfile
+        >>> folder = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (folder / ".ckpt.pt.x1.tmp.pt").write_bytes(b"partial")
+        >>> [p.name for p in remove_stale_temps(folder / "ckpt.pt")]
+        ['.ckpt.pt.x1.tmp.pt']
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    removed = []
+    for stale in sorted(path.parent.glob(temp_pattern(path))):
+        try:
+            stale.unlink()
+        except FileNotFoundError:  # another cleaner was first
+            continue
+        removed.append(stale)
+    return removed
