@@ -12,25 +12,39 @@ and of one training clip::
     tracks = track_sequence(frames)                                      # tracks seen in >= 3 frames
     clips = make_sequence_samples(frames, tracks["positions"], tracks["valid"], num_frames=3)
 
-Detection and tracking run in OpenCV on 8-bit grayscale copies of the images (float images in [0, 1] are
-scaled by 255 and rounded, RGB is converted with the ITU-R 601 weights); their results come back as tensors
-on the device and in the dtype of the input tensor (CPU ``float32`` for numpy input). Nothing here carries a
-gradient: the supervision is a fixed target.
+and the match targets of a learned matcher such as kornia's LightGlue (:func:`lk_match_targets`)::
+
+    targets = lk_match_targets(image0, image1, keypoints0, keypoints1)   # matches0 / matches1, -1 / -2
+
+Detection and tracking run in OpenCV on 8-bit grayscale copies of the images, made by
+:func:`kornia_selc.frames.gray_u8`: uint8 gray numpy images as they are, everything else as ITU-R BT.601
+luma (:math:`0.299 R + 0.587 G + 0.114 B`, via kornia) times 255, rounded. Their results come back as
+tensors on the device and in the dtype of the input tensor (CPU ``float32`` for numpy input). Nothing here
+carries a gradient: the supervision is a fixed target. FAST detection lives in :mod:`kornia_selc.detection`
+(the tracker uses it too); :func:`detect_fast` and :class:`FastDetector` are re-exported here.
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple, Optional, Sequence, Union
 
 import cv2
-import kornia.color
 import numpy as np
 import torch
 from torch import nn
 
-from ._checks import check_floating, check_positive, check_same_device, check_tensor
+from ._checks import check_floating, check_keypoints, check_positive, check_same_device, check_tensor
+from .detection import (
+    FastDetector,
+    ImageLike,
+    PointsLike,
+    detect_fast,
+    gray_batch,
+    points_to_numpy,
+    result_device_dtype,
+)
 from .errors import DTypeError, ShapeError, ValueRangeError
+from .frames import gray_u8
 from .patches import extract_patches
 
 __all__ = [
@@ -39,246 +53,14 @@ __all__ = [
     "bidirectional_lk",
     "concat_samples",
     "detect_fast",
+    "lk_match_targets",
     "make_pair_samples",
     "make_sequence_samples",
     "track_sequence",
 ]
 
-ImageLike = Union[torch.Tensor, np.ndarray]
-PointsLike = Union[torch.Tensor, np.ndarray]
-
 #: Default smallest NCC of the LK windows of a kept pair: no test (see :func:`bidirectional_lk`).
 MIN_NCC: Optional[float] = None
-
-
-# --------------------------------------------------------------------------------------------- conversion
-def _tensor_to_gray_u8(image: torch.Tensor, name: str) -> np.ndarray:
-    """``(B,C,H,W)`` float tensor in [0, 1] -> ``(B,H,W)`` uint8 array."""
-    if image.shape[1] not in (1, 3):
-        raise ShapeError(f"{name} must have 1 or 3 channels, got shape {tuple(image.shape)}")
-    x = image.detach().to("cpu", torch.float32)
-    if x.shape[1] == 3:
-        x = kornia.color.rgb_to_grayscale(x)
-    return np.ascontiguousarray(np.clip(np.rint(x[:, 0].numpy() * 255.0), 0, 255).astype(np.uint8))
-
-
-def _numpy_to_gray_u8(image: np.ndarray, name: str) -> np.ndarray:
-    """``HxW`` / ``HxWx1`` / ``HxWx3`` uint8 or float (in [0, 1]) array -> ``(1,H,W)`` uint8 array."""
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[..., 0]
-    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
-        raise ShapeError(f"{name} must be an HxW or HxWx3 array, got shape {image.shape}")
-    if image.dtype == np.uint8:
-        gray = image
-    elif np.issubdtype(image.dtype, np.floating):
-        gray = np.clip(np.rint(image.astype(np.float32) * 255.0), 0, 255).astype(np.uint8)
-    else:
-        raise DTypeError(f"{name} must be a uint8 or floating point array, got dtype {image.dtype}")
-    if gray.ndim == 3:
-        gray = cv2.cvtColor(np.ascontiguousarray(gray), cv2.COLOR_RGB2GRAY)
-    if gray.shape[0] < 1 or gray.shape[1] < 1:
-        raise ShapeError(f"{name} must have a non-empty spatial size, got shape {image.shape}")
-    return np.ascontiguousarray(gray)[None]
-
-
-def _to_gray_u8(image: object, name: str) -> tuple[np.ndarray, bool]:
-    """Any supported image -> ``((B,H,W) uint8, batched)``."""
-    if isinstance(image, np.ndarray):
-        return _numpy_to_gray_u8(image, name), False
-    image = check_tensor(image, name)
-    if image.dim() not in (3, 4):
-        raise ShapeError(f"{name} must have shape (C,H,W) or (B,C,H,W), got {tuple(image.shape)}")
-    check_floating(image, name)
-    if image.shape[-1] < 1 or image.shape[-2] < 1:
-        raise ShapeError(f"{name} must have a non-empty spatial size, got {tuple(image.shape)}")
-    batched = image.dim() == 4
-    return _tensor_to_gray_u8(image if batched else image[None], name), batched
-
-
-def _points_to_numpy(points: object, name: str, batch: int, batched: bool) -> list[np.ndarray]:
-    """``(N,2)`` (or ``(B,N,2)`` for a batch) tensor or array -> list of ``B`` float32 ``(N,2)`` arrays."""
-    if isinstance(points, torch.Tensor):
-        check_floating(points, name)
-        arr = points.detach().to("cpu", torch.float32).numpy()
-    elif isinstance(points, np.ndarray):
-        if not np.issubdtype(points.dtype, np.floating):
-            raise DTypeError(f"{name} must be a floating point array, got dtype {points.dtype}")
-        arr = points.astype(np.float32)
-    else:
-        raise DTypeError(f"{name} must be a torch.Tensor or numpy array, got {type(points).__name__}")
-    expected = "(B,N,2)" if batched else "(N,2)"
-    if arr.ndim != (3 if batched else 2) or arr.shape[-1] != 2:
-        raise ShapeError(f"{name} must have shape {expected} (x, y), got {tuple(arr.shape)}")
-    if batched and arr.shape[0] != batch:
-        raise ShapeError(f"{name} must have batch size {batch}, got shape {tuple(arr.shape)}")
-    return [np.ascontiguousarray(a) for a in (arr if batched else arr[None])]
-
-
-def _reference(*candidates: object) -> tuple[torch.device, torch.dtype]:
-    """Device and dtype of the first floating point tensor among ``candidates`` (CPU float32 otherwise)."""
-    for c in candidates:
-        if isinstance(c, torch.Tensor) and c.is_floating_point():
-            return c.device, c.dtype
-    return torch.device("cpu"), torch.float32
-
-
-# ------------------------------------------------------------------------------------------------- FAST
-def _check_fast_args(max_points: int, min_distance: float, threshold: int) -> None:
-    check_positive(max_points, "max_points", integer=True)
-    check_positive(min_distance, "min_distance", allow_zero=True)
-    check_positive(threshold, "threshold", integer=True)
-
-
-def _disk(min_distance: float) -> tuple[np.ndarray, int]:
-    """Boolean stencil of the integer offsets closer than ``min_distance`` to the centre, and its radius."""
-    r = max(int(math.ceil(min_distance)) - 1, 0)
-    d = np.arange(-r, r + 1)
-    return (d[None, :] ** 2 + d[:, None] ** 2) < min_distance**2, r
-
-
-def _stamp(mask: np.ndarray, x: int, y: int, disk: np.ndarray, r: int) -> None:
-    h, w = mask.shape
-    x0, x1, y0, y1 = max(x - r, 0), min(x + r + 1, w), max(y - r, 0), min(y + r + 1, h)
-    if x0 < x1 and y0 < y1:
-        mask[y0:y1, x0:x1] |= disk[y0 - (y - r) : y1 - (y - r), x0 - (x - r) : x1 - (x - r)]
-
-
-def _detect_one(
-    gray: np.ndarray,
-    max_points: int,
-    min_distance: float,
-    threshold: int,
-    nms: bool,
-    existing: Optional[np.ndarray],
-) -> tuple[np.ndarray, np.ndarray]:
-    fast = cv2.FastFeatureDetector.create(threshold=int(threshold), nonmaxSuppression=bool(nms))
-    kps = fast.detect(gray, None)
-    if not kps:
-        return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
-    pts = np.array([k.pt for k in kps], dtype=np.float32)
-    resp = np.array([k.response for k in kps], dtype=np.float32)
-    order = np.argsort(-resp, kind="stable")
-    pts, resp = pts[order], resp[order]
-    if min_distance <= 0:
-        return pts[:max_points], resp[:max_points]
-    # Greedy, strongest first (as VINS front ends do): a point is kept when no kept or existing point lies
-    # closer than min_distance. FAST corners sit on integer pixels, so the stencil test is exact for them.
-    h, w = gray.shape
-    taken = np.zeros((h, w), dtype=bool)
-    disk, r = _disk(min_distance)
-    if existing is not None:
-        for x, y in np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64):
-            _stamp(taken, int(x), int(y), disk, r)
-    keep: list[int] = []
-    ixy = np.rint(pts).astype(np.int64)
-    for i, (x, y) in enumerate(ixy):
-        if taken[y, x]:
-            continue
-        keep.append(i)
-        if len(keep) == max_points:
-            break
-        _stamp(taken, int(x), int(y), disk, r)
-    return pts[keep], resp[keep]
-
-
-def detect_fast(
-    image: ImageLike,
-    max_points: int = 500,
-    min_distance: float = 10.0,
-    threshold: int = 20,
-    nms: bool = True,
-    existing: Optional[PointsLike] = None,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    r"""FAST corners (OpenCV ``cv2.FastFeatureDetector``, 9-16 segment test) with NMS, strongest first.
-
-    Candidates are sorted by their FAST response and taken greedily: a corner is kept when no kept corner
-    (and no point of ``existing``) lies closer than ``min_distance`` pixels, until ``max_points`` are kept.
-    This is how VINS-style front ends spread the points over the image and refill lost tracks.
-
-    Args:
-        image: a ``(C,H,W)`` or ``(B,C,H,W)`` float tensor in [0, 1] (C = 1 or 3, RGB), or a numpy ``HxW`` /
-            ``HxWx3`` (RGB) uint8 image or float image in [0, 1].
-        max_points: most corners returned per image.
-        min_distance: smallest distance in pixels between two returned corners (0 disables the test).
-        threshold: FAST intensity threshold on the 0..255 scale.
-        nms: non-maximum suppression of adjacent corners (OpenCV's ``nonmaxSuppression``).
-        existing: points that new corners must keep ``min_distance`` away from, e.g. live tracks:
-            ``(K,2)`` for one image or ``(B,K,2)`` for a batch, (x, y) pixels (rounded to the nearest pixel
-            for the test). Rows with NaN are ignored.
-
-    Returns:
-        ``(keypoints, responses)``: ``(N,2)`` (x, y) pixels and ``(N,)`` FAST responses for one image, or
-        ``(B,N,2)`` and ``(B,N)`` for a batch, where ``N`` is the largest count in the batch and the rows of
-        images with fewer corners are padded with zeros; FAST responses are at least ``threshold``, so
-        ``responses > 0`` marks the real corners. On the device and in the dtype of a tensor ``image``, CPU
-        ``float32`` for numpy input.
-
-    Example:
-        >>> import skimage.data
-        >>> kps, resp = detect_fast(skimage.data.camera(), max_points=100, min_distance=8.0)
-        >>> kps.shape, bool((resp[:-1] >= resp[1:]).all())
-        (torch.Size([100, 2]), True)
-    """
-    _check_fast_args(max_points, min_distance, threshold)
-    grays, batched = _to_gray_u8(image, "image")
-    ex: list[Optional[np.ndarray]] = [None] * grays.shape[0]
-    if existing is not None:
-        ex = list(_points_to_numpy(existing, "existing", grays.shape[0], batched))
-    results = [_detect_one(g, max_points, min_distance, threshold, nms, e) for g, e in zip(grays, ex)]
-    device, dtype = _reference(image)
-    if not batched:
-        pts, resp = results[0]
-        return torch.from_numpy(pts).to(device, dtype), torch.from_numpy(resp).to(device, dtype)
-    n = max(len(p) for p, _ in results)
-    kps = np.zeros((len(results), n, 2), np.float32)
-    resps = np.zeros((len(results), n), np.float32)
-    for b, (p, r) in enumerate(results):
-        kps[b, : len(p)] = p
-        resps[b, : len(r)] = r
-    return torch.from_numpy(kps).to(device, dtype), torch.from_numpy(resps).to(device, dtype)
-
-
-class FastDetector(nn.Module):
-    r"""Module form of :func:`detect_fast`: stores the settings, detects on each call.
-
-    Args:
-        max_points: most corners returned per image (default 500, the evaluation protocol's top 500).
-        min_distance: smallest distance between two corners in pixels (default 10).
-        threshold: FAST threshold on the 0..255 scale (default 20).
-        nms: non-maximum suppression (default on).
-
-    Shape:
-        - image: :math:`(C,H,W)` or :math:`(B,C,H,W)` tensor, or numpy ``HxW`` / ``HxWx3``
-        - output: ``(keypoints (N,2), responses (N,))``, or ``(B,N,2)`` and ``(B,N)`` for a batch
-
-    Example:
-        >>> import skimage.data
-        >>> image = torch.from_numpy(skimage.data.camera()).float()[None, None] / 255
-        >>> kps, resp = FastDetector(max_points=50)(image)
-        >>> kps.shape, resp.shape
-        (torch.Size([1, 50, 2]), torch.Size([1, 50]))
-    """
-
-    def __init__(
-        self, max_points: int = 500, min_distance: float = 10.0, threshold: int = 20, nms: bool = True
-    ):
-        super().__init__()
-        _check_fast_args(max_points, min_distance, threshold)
-        self.max_points = max_points
-        self.min_distance = min_distance
-        self.threshold = threshold
-        self.nms = nms
-
-    def forward(
-        self, image: ImageLike, existing: Optional[PointsLike] = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        return detect_fast(image, self.max_points, self.min_distance, self.threshold, self.nms, existing)
-
-    def extra_repr(self) -> str:
-        return (
-            f"max_points={self.max_points}, min_distance={self.min_distance}, threshold={self.threshold}, "
-            f"nms={self.nms}"
-        )
 
 
 # ------------------------------------------------------------------------------------ bidirectional LK
@@ -432,8 +214,8 @@ def bidirectional_lk(
         (True, True)
     """
     cfg = _LKConfig(win_size, levels, fb_threshold, max_iterations, epsilon, min_ncc).check()
-    gray0, batched = _to_gray_u8(image0, "image0")
-    gray1, batched1 = _to_gray_u8(image1, "image1")
+    gray0, batched = gray_batch(image0, "image0")
+    gray1, batched1 = gray_batch(image1, "image1")
     if batched != batched1 or gray0.shape[0] != gray1.shape[0]:
         raise ShapeError(
             f"image0 and image1 must both be single images or batches of one size, got "
@@ -441,15 +223,15 @@ def bidirectional_lk(
         )
     if isinstance(image0, torch.Tensor) and isinstance(image1, torch.Tensor):
         check_same_device(("image0", image0), ("image1", image1))
-    pts0 = _points_to_numpy(points0, "points0", gray0.shape[0], batched)
+    pts0 = points_to_numpy(points0, "points0", gray0.shape[0], batched)
     inits: list[Optional[np.ndarray]] = [None] * len(pts0)
     if points1_init is not None:
-        inits = list(_points_to_numpy(points1_init, "points1_init", gray0.shape[0], batched))
+        inits = list(points_to_numpy(points1_init, "points1_init", gray0.shape[0], batched))
         for p, i in zip(pts0, inits):
             if i is not None and i.shape != p.shape:
                 raise ShapeError(f"points1_init must have the shape of points0 {p.shape}, got {i.shape}")
     res = [_lk_one(g0, g1, p, i, cfg) for g0, g1, p, i in zip(gray0, gray1, pts0, inits)]
-    device, dtype = _reference(points0, image0)
+    device, dtype = result_device_dtype(points0, image0)
     p1 = torch.from_numpy(np.stack([r[0] for r in res])).to(device, dtype)
     valid = torch.from_numpy(np.stack([r[1] for r in res])).to(device)
     fb = torch.from_numpy(np.stack([r[2] for r in res])).to(device, dtype)
@@ -507,28 +289,162 @@ class BidirectionalLK(nn.Module):
         return ", ".join(f"{k}={v}" for k, v in self.config._asdict().items())
 
 
+# ----------------------------------------------------------------------------------- matcher targets
+#: Match index of a keypoint without a match (glue-factory's convention, also kornia LightGlue's output).
+UNMATCHED = -1
+#: Match index of a keypoint whose status is unknown: the losses ignore it.
+IGNORE = -2
+
+
+def _either(a: torch.Tensor, b: torch.Tensor, reduce_both: str) -> torch.Tensor:
+    """Combine two distance matrices where ``inf`` means "no estimate": the one estimate where only one
+    exists, ``max`` or ``min`` of the two where both do."""
+    both = torch.maximum(a, b) if reduce_both == "max" else torch.minimum(a, b)
+    return torch.where(torch.isinf(a) | torch.isinf(b), torch.minimum(a, b), both)
+
+
+def lk_match_targets(
+    image0: ImageLike,
+    image1: ImageLike,
+    keypoints0: torch.Tensor,
+    keypoints1: torch.Tensor,
+    match_threshold: float = 3.0,
+    unmatched_threshold: float = 6.0,
+    lk: Optional[BidirectionalLK] = None,
+) -> dict[str, torch.Tensor]:
+    r"""Match targets for two keypoint sets from bidirectional Lucas-Kanade, for training a matcher without labels.
+
+    The pseudo ground truth of :func:`bidirectional_lk` stands in for the homography or depth that
+    glue-factory uses to label LightGlue's training pairs. ``keypoints0`` are tracked into ``image1`` and
+    ``keypoints1`` back into ``image0`` (each forward-backward checked); with :math:`d_{01}(i, j)` the
+    distance from the track of keypoint0 ``i`` to keypoint1 ``j`` and :math:`d_{10}(i, j)` the distance
+    from keypoint0 ``i`` to the track of keypoint1 ``j`` (no value where a track failed):
+
+    - ``(i, j)`` is a **match** when every available distance is below ``match_threshold`` and neither ``i``
+      nor ``j`` has another candidate below it (an ambiguous pair is not a match);
+    - ``i`` is **unmatched** (``-1``) when its own track is valid and every available distance to every
+      keypoint1 is above ``unmatched_threshold`` (likewise for ``j`` with its track);
+    - everything else is **unknown** (``-2``): a track that failed (flat texture, occlusion, the point
+      leaves the image), a nearest keypoint between the two thresholds, an ambiguous pair, a non-finite
+      (padding) keypoint. The losses ignore unknown keypoints.
+
+    Args:
+        image0: first images ``(B,C,H,W)`` (or one image ``(C,H,W)`` / numpy, as :func:`bidirectional_lk`).
+        image1: second images, in the same form.
+        keypoints0: keypoints of ``image0`` ``(B,M,2)``, (x, y) pixels.
+        keypoints1: keypoints of ``image1`` ``(B,N,2)``.
+        match_threshold: largest distance (pixels) of a match.
+        unmatched_threshold: smallest distance (pixels) to every other keypoint of an unmatched keypoint;
+            at least ``match_threshold``.
+        lk: the tracker of the pseudo ground truth (default ``BidirectionalLK()``: 21 px window, 3 levels,
+            0.5 px forward-backward threshold).
+
+    Returns:
+        dict with, on the device of ``keypoints0``:
+
+        - ``matches0`` ``(B,M)`` int64: index of the match of each keypoint0 in ``keypoints1``, -1 or -2;
+        - ``matches1`` ``(B,N)`` int64: the same for each keypoint1;
+        - ``assignment`` ``(B,M,N)`` bool: the matches as a matrix (glue-factory's ``gt_assignment``);
+        - ``keypoints0_to_1`` ``(B,M,2)``: the LK position of each keypoint0 in ``image1`` and ``valid0``
+          ``(B,M)`` bool its validity (the targets of
+          :func:`~kornia_selc.losses.match_reprojection_loss`);
+        - ``keypoints1_to_0`` ``(B,N,2)`` and ``valid1`` ``(B,N)``: the same for keypoints1 in ``image0``.
+
+        Positions are in the dtype of ``keypoints0``.
+
+    Raises:
+        ShapeError: keypoints not ``(B,M,2)`` / ``(B,N,2)`` with the images' ``B``, or images of two batch sizes.
+        DTypeError: non-float keypoints, or images of a type :func:`bidirectional_lk` does not take.
+        ValueRangeError: thresholds not positive, or ``unmatched_threshold < match_threshold``.
+
+    Example:
+        >>> import numpy as np, skimage.data
+        >>> img0 = skimage.data.camera()
+        >>> img1 = np.roll(img0, (2, 3), axis=(0, 1))  # content moves by x=+3, y=+2
+        >>> kps0 = torch.tensor([[[200.0, 63.0], [300.0, 250.0], [100.0, 400.0]]])
+        >>> kps1 = torch.tensor([[[303.0, 252.0], [203.0, 65.0], [250.0, 400.0]]])
+        >>> targets = lk_match_targets(img0, img1, kps0, kps1)
+        >>> targets["matches0"].tolist(), targets["matches1"].tolist()
+        ([[1, 0, -1]], [[1, 0, -1]])
+    """
+    check_positive(match_threshold, "match_threshold")
+    check_positive(unmatched_threshold, "unmatched_threshold")
+    if unmatched_threshold < match_threshold:
+        raise ValueRangeError(
+            f"unmatched_threshold ({unmatched_threshold}) must be >= match_threshold ({match_threshold})"
+        )
+    if lk is None:
+        lk = BidirectionalLK()
+    elif not isinstance(lk, BidirectionalLK):
+        raise DTypeError(f"lk must be a BidirectionalLK, got {type(lk).__name__}")
+    gray0, _ = gray_batch(image0, "image0")
+    gray1, _ = gray_batch(image1, "image1")
+    if gray0.shape[0] != gray1.shape[0]:
+        raise ShapeError(f"image0 and image1 must have one batch size, got {gray0.shape[0]} and {gray1.shape[0]}")
+    b = gray0.shape[0]
+    keypoints0 = check_keypoints(keypoints0, "keypoints0", batch=b)
+    keypoints1 = check_keypoints(keypoints1, "keypoints1", batch=b)
+    check_same_device(("keypoints0", keypoints0), ("keypoints1", keypoints1))
+    kp0, kp1 = keypoints0.detach(), keypoints1.detach().to(keypoints0.dtype)
+    tracks = [(lk(g0, g1, p0), lk(g1, g0, p1)) for g0, g1, p0, p1 in zip(gray0, gray1, kp0, kp1)]
+    to1 = torch.stack([f[0] for f, _ in tracks]).to(kp0)  # (B,M,2)
+    to0 = torch.stack([r[0] for _, r in tracks]).to(kp0)  # (B,N,2)
+    valid0 = torch.stack([f[1] for f, _ in tracks]).to(kp0.device) & torch.isfinite(kp0).all(-1)
+    valid1 = torch.stack([r[1] for _, r in tracks]).to(kp0.device) & torch.isfinite(kp1).all(-1)
+    inf = torch.tensor(float("inf"), dtype=kp0.dtype, device=kp0.device)
+    finite1 = torch.isfinite(kp1).all(-1)
+    finite0 = torch.isfinite(kp0).all(-1)
+    d01 = torch.cdist(torch.where(valid0[..., None], to1, 0.0), torch.where(finite1[..., None], kp1, 0.0))
+    d01 = torch.where(valid0[:, :, None] & finite1[:, None, :], d01, inf)
+    d10 = torch.cdist(torch.where(finite0[..., None], kp0, 0.0), torch.where(valid1[..., None], to0, 0.0))
+    d10 = torch.where(finite0[:, :, None] & valid1[:, None, :], d10, inf)
+    close = _either(d01, d10, "max") < match_threshold  # every estimate agrees: close
+    assignment = close & (close.sum(2, keepdim=True) == 1) & (close.sum(1, keepdim=True) == 1)
+    near = _either(d01, d10, "min")  # smallest estimate: far only if every estimate is far
+    far0 = valid0 & (near > unmatched_threshold).all(2)
+    far1 = valid1 & (near > unmatched_threshold).all(1)
+    matches0 = _indices(assignment, far0, dim=2)
+    matches1 = _indices(assignment, far1, dim=1)
+    return {
+        "matches0": matches0,
+        "matches1": matches1,
+        "assignment": assignment,
+        "keypoints0_to_1": to1,
+        "valid0": valid0,
+        "keypoints1_to_0": to0,
+        "valid1": valid1,
+    }
+
+
+def _indices(assignment: torch.Tensor, unmatched: torch.Tensor, dim: int) -> torch.Tensor:
+    """Match index along ``dim`` of each row (or column) of a one-to-one ``assignment``; -1 / -2 elsewhere."""
+    if assignment.shape[dim] == 0:  # nothing on the other side
+        index = torch.zeros(unmatched.shape, dtype=torch.long, device=unmatched.device)
+    else:
+        index = assignment.to(torch.uint8).argmax(dim=dim)
+    fill = torch.where(unmatched, torch.full_like(index, UNMATCHED), torch.full_like(index, IGNORE))
+    return torch.where(assignment.any(dim=dim), index, fill)
+
+
 # ------------------------------------------------------------------------------------- multi-frame tracks
 def _frames_to_gray(frames: object) -> tuple[np.ndarray, tuple[torch.device, torch.dtype]]:
     if isinstance(frames, torch.Tensor):
         check_floating(frames, "frames")
         if frames.dim() != 4:
             raise ShapeError(f"frames must have shape (T,C,H,W), got {tuple(frames.shape)}")
-        gray, _ = _to_gray_u8(frames, "frames")
-        return gray, (frames.device, frames.dtype)
+        return gray_u8(frames, "frames"), (frames.device, frames.dtype)
     if not isinstance(frames, (list, tuple)):
-        raise DTypeError(
-            f"frames must be a (T,C,H,W) tensor or a list of frames, got {type(frames).__name__}"
-        )
+        raise DTypeError(f"frames must be a (T,C,H,W) tensor or a list of frames, got {type(frames).__name__}")
     grays = []
     for t, frame in enumerate(frames):
         if isinstance(frame, torch.Tensor) and frame.dim() == 4 and frame.shape[0] == 1:
             frame = frame[0]
         if isinstance(frame, torch.Tensor) and frame.dim() != 3:
             raise ShapeError(f"frames[{t}] must have shape (C,H,W) or (1,C,H,W), got {tuple(frame.shape)}")
-        grays.append(_to_gray_u8(frame, f"frames[{t}]")[0][0])
+        grays.append(gray_u8(frame, f"frames[{t}]")[0])
     if len({g.shape for g in grays}) > 1:
         raise ShapeError(f"all frames must have one size, got {sorted({g.shape for g in grays})}")
-    ref = _reference(*frames)
+    ref = result_device_dtype(*frames)
     if not grays:
         return np.zeros((0, 1, 1), np.uint8), ref
     return np.stack(grays), ref
@@ -580,7 +496,7 @@ def track_sequence(
         >>> tracks["positions"].shape[0], bool(tracks["valid"].sum(0).min() >= 3)
         (4, True)
     """
-    _check_fast_args(max_points, min_distance, threshold)
+    fast = FastDetector(max_points, min_distance, threshold, nms=True)
     cfg = _LKConfig(win_size, levels, fb_threshold, min_ncc=min_ncc).check()
     check_positive(min_length, "min_length", integer=True)
     grays, (device, dtype) = _frames_to_gray(frames)
@@ -591,7 +507,7 @@ def track_sequence(
             "valid": torch.zeros((0, 0), dtype=torch.bool, device=device),
             "ids": torch.zeros((0,), dtype=torch.long, device=device),
         }
-    pts, _ = _detect_one(grays[0], max_points, min_distance, threshold, True, None)
+    pts = fast(grays[0])[0].numpy()
     columns: list[np.ndarray] = []  # per track: (T,2) positions, NaN where unseen
     live = np.arange(len(pts))
     for p in pts:
@@ -605,7 +521,13 @@ def track_sequence(
         for k, p in zip(live, live_pts):
             columns[k][t] = p
         if redetect and len(live) < max_points:
-            new, _ = _detect_one(grays[t], max_points - len(live), min_distance, threshold, True, live_pts)
+            new = detect_fast(
+                grays[t],
+                max_points=max_points - len(live),
+                min_distance=min_distance,
+                threshold=threshold,
+                existing=live_pts,
+            )[0].numpy()
             start = len(columns)
             for p in new:
                 col = np.full((t_count, 2), np.nan, np.float32)
@@ -719,9 +641,7 @@ def make_pair_samples(
         raise ShapeError(f"image_a {tuple(image_a.shape)} and image_b {tuple(image_b.shape)} must agree in C")
     points_a = _points(points_a, "points_a")
     points_b = _points(points_b, "points_b", points_a.shape[0])
-    check_same_device(
-        ("image_a", image_a), ("image_b", image_b), ("points_a", points_a), ("points_b", points_b)
-    )
+    check_same_device(("image_a", image_a), ("image_b", image_b), ("points_a", points_a), ("points_b", points_b))
     n, m = points_a.shape[0], int(num_offsets)
     with torch.no_grad():
         pa = points_a.to(image_a.dtype)

@@ -47,9 +47,7 @@ def _single_thread():
     torch.set_num_threads(threads)
 
 
-def _field(
-    d: int = 128, size: int = 80, seed: int = 0, smooth: float = 1.0, dtype=torch.float32
-) -> torch.Tensor:
+def _field(d: int = 128, size: int = 80, seed: int = 0, smooth: float = 1.0, dtype=torch.float32) -> torch.Tensor:
     """A random descriptor field ``(D,H,W)``, Gaussian-smoothed so similarity maps are smooth bumps."""
     f = torch.randn(1, d, size, size, generator=torch.Generator().manual_seed(seed), dtype=torch.float64)
     if smooth > 0:
@@ -65,9 +63,7 @@ def _crop(field: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
     return torch.stack(out)
 
 
-def _pair(
-    seed: int = 0, smooth: float = 1.0
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+def _pair(seed: int = 0, smooth: float = 1.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Dense maps of patch pairs cut from one field at different centres, and the true positions inside."""
     field = _field(seed=seed, smooth=smooth)
     q = torch.tensor([[30.0, 30.0], [40.0, 35.0], [50.0, 45.0], [35.0, 50.0], [45.0, 28.0], [28.0, 42.0]])
@@ -117,9 +113,7 @@ def test_minimum_is_at_the_true_position(name: str) -> None:
     fn = SUPERVISED[name]
     da, db, pa, pb = _pair(seed=1)
     shifts = [
-        (dx, dy)
-        for dy in (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0)
-        for dx in (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0)
+        (dx, dy) for dy in (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0) for dx in (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0)
     ]
     losses = torch.stack([fn(da, db, pa, pb + torch.tensor(s)) for s in shifts])
     assert shifts[int(losses.argmin())] == (0.0, 0.0)
@@ -167,10 +161,7 @@ def test_closed_forms_on_a_constant_map() -> None:
     for normalized in (False, True):
         for sigma in (1.0, 2.0):
             g = torch.exp(
-                -(
-                    (xs.view(1, 1, P) - pts[:, 0, None, None]) ** 2
-                    + (xs.view(1, P, 1) - pts[:, 1, None, None]) ** 2
-                )
+                -((xs.view(1, 1, P) - pts[:, 0, None, None]) ** 2 + (xs.view(1, P, 1) - pts[:, 1, None, None]) ** 2)
                 / (2 * sigma**2)
             )
             if normalized:
@@ -397,20 +388,12 @@ def test_multi_consistency_gradient_modules_and_errors() -> None:
     dense, pts = _chain_maps(drift=True)
     dense.requires_grad_()
     multi_consistency_loss(dense, pts).backward()
-    assert (
-        dense.grad is not None
-        and float(dense.grad[0].abs().sum()) > 0
-        and bool(torch.isfinite(dense.grad).all())
-    )
+    assert dense.grad is not None and float(dense.grad[0].abs().sum()) > 0 and bool(torch.isfinite(dense.grad).all())
     dense.grad = None
     multi_heatmap_consistency_loss(dense, pts).backward()
     assert dense.grad is not None and float(dense.grad[0].abs().sum()) > 0
-    torch.testing.assert_close(
-        MultiConsistencyLoss(dist_th=2.0)(dense, pts), multi_consistency_loss(dense, pts, 2.0)
-    )
-    torch.testing.assert_close(
-        MultiHeatmapConsistencyLoss()(dense, pts), multi_heatmap_consistency_loss(dense, pts)
-    )
+    torch.testing.assert_close(MultiConsistencyLoss(dist_th=2.0)(dense, pts), multi_consistency_loss(dense, pts, 2.0))
+    torch.testing.assert_close(MultiHeatmapConsistencyLoss()(dense, pts), multi_heatmap_consistency_loss(dense, pts))
     with pytest.raises(ShapeError):
         multi_consistency_loss(dense[:, :2], pts)  # two frames: nothing to compare
     with pytest.raises(ShapeError):
@@ -424,9 +407,7 @@ def test_multi_consistency_gradient_modules_and_errors() -> None:
     with pytest.raises(ValueRangeError):
         multi_heatmap_consistency_loss(dense, pts, mse_th=-1.0)
     with pytest.raises(ShapeError):
-        single_consistency_loss(
-            dense[:, :1], dense[:, :1], pts[:, None], pts[:, None], pts[:, None], pts[:, None]
-        )
+        single_consistency_loss(dense[:, :1], dense[:, :1], pts[:, None], pts[:, None], pts[:, None], pts[:, None])
     with pytest.raises(ShapeError):
         single_consistency_loss(dense, dense, pts, pts, pts, pts)
 
@@ -473,9 +454,7 @@ def test_self_supervised_combines_the_terms() -> None:
 @pytest.fixture(scope="module")
 def samples() -> tuple[dict, dict]:
     img = skimage.data.camera().astype(np.float32) / 255.0
-    frames = [
-        cv2.warpAffine(img, np.float32([[1, 0, 1.5 * t], [0, 1, -t]]), img.shape[::-1]) for t in range(3)
-    ]
+    frames = [cv2.warpAffine(img, np.float32([[1, 0, 1.5 * t], [0, 1, -t]]), img.shape[::-1]) for t in range(3)]
     kps, _ = detect_fast(img, 24, 20.0)
     p1, valid, _ = bidirectional_lk(frames[0], frames[1], kps)
     t = [torch.from_numpy(f)[None] for f in frames]
@@ -572,3 +551,48 @@ def test_selc_loss_errors(samples: tuple[dict, dict]) -> None:
         SELCLoss()(net, [pairs])  # type: ignore[arg-type]
     with pytest.raises(ValueRangeError):
         SELCLoss(peaky_window=4)
+    with pytest.raises(TypeError, match="peaky_widow"):
+        SELCLoss(peaky_widow=5)  # a misspelt setting is not silently ignored
+
+
+def test_non_finite_points_are_refused_by_name(samples: tuple[dict, dict]) -> None:
+    # was "index -9223372036854775760 is out of bounds" from the integer pixel of a NaN position
+    da, db, pa, pb = _pair()
+    nan_a = pa.clone()
+    nan_a[1, 0] = float("nan")
+    for fn in (dense_descriptor_loss, supervised_loss, reprojection_loss, local_peaky_loss, heatmap_loss):
+        with pytest.raises(ValueRangeError, match="points_a must be finite"):
+            fn(da, db, nan_a, pb)
+    with pytest.raises(ValueRangeError, match="points_b must be finite"):
+        SupervisedLoss()(da, db, pa, torch.full_like(pb, float("inf")))
+    pairs, clips = samples
+    net = FilterBankDescriptor()
+    for key in ("points_a", "centers_b"):
+        broken = {**pairs, key: pairs[key].clone()}
+        broken[key][0, 0] = float("nan")
+        with pytest.raises(ValueRangeError, match=rf"pairs\['{key}'\] must be finite"):
+            SELCLoss()(net, broken)
+    bad_clips = {**clips, "points": clips["points"].clone()}
+    bad_clips["points"][0, 0, 1] = float("nan")
+    with pytest.raises(ValueRangeError, match=r"sequences\['points'\] must be finite"):
+        SELCLoss(stage=2)(net, pairs, bad_clips)
+    stack = F.normalize(torch.randn(2, 3, 4, P, P), dim=2)
+    with pytest.raises(ValueRangeError, match="points must be finite"):
+        multi_consistency_loss(stack, torch.tensor([[4.0, 4.0], [float("nan"), 2.0]]))
+    p2 = torch.full((2, 3, 2), 4.0)
+    with pytest.raises(ValueRangeError, match="centers_b must be finite"):
+        single_consistency_loss(stack, stack, p2, p2, p2, torch.full_like(p2, float("nan")))
+
+
+def test_modules_keep_their_settings() -> None:
+    module = SupervisedLoss(gamma=2.0, reduction="sum")
+    assert module.settings["gamma"] == 2.0 and module.settings["alpha"] == 1.0
+    assert "gamma=2.0" in repr(module) and "reduction='sum'" in repr(module)
+    assert SELCLoss(stage=2, zeta=1.0).self_supervised["zeta"] == 1.0
+    assert "zeta=1.0" in repr(SELCLoss(stage=2, zeta=1.0))
+    with pytest.raises(TypeError, match="no setting"):
+        ReprojectionLoss(windw=3)
+    with pytest.raises(ValueRangeError):
+        MultiHeatmapConsistencyLoss(mse_th=-1.0)
+    with pytest.raises(ValueRangeError):
+        SelfSupervisedLoss(reduction="none")

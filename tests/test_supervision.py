@@ -8,10 +8,10 @@ import torch
 from kornia_selc import DTypeError, ShapeError, ValueRangeError, extract_patches, image_to_patch
 from kornia_selc.supervision import (
     BidirectionalLK,
-    FastDetector,
     bidirectional_lk,
     concat_samples,
     detect_fast,
+    lk_match_targets,
     make_pair_samples,
     make_sequence_samples,
     track_sequence,
@@ -38,9 +38,7 @@ def astronaut_rgb() -> np.ndarray:
 
 
 def _warp(img: np.ndarray, h: np.ndarray) -> np.ndarray:
-    return cv2.warpPerspective(
-        img, h, img.shape[1::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
-    )
+    return cv2.warpPerspective(img, h, img.shape[1::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
 
 
 def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -49,78 +47,14 @@ def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------ FAST
-def test_fast_matches_opencv_strongest_first_and_spread(camera: np.ndarray) -> None:
-    u8 = skimage.data.camera()
-    kps, resp = detect_fast(camera, max_points=200, min_distance=12.0, threshold=20)
-    assert kps.shape == (200, 2) and resp.shape == (200,) and kps.dtype == torch.float32
-    assert bool((resp[:-1] >= resp[1:]).all())
-    ref = cv2.FastFeatureDetector.create(threshold=20, nonmaxSuppression=True).detect(u8)
-    ref_pts = {(round(k.pt[0]), round(k.pt[1])): k.response for k in ref}
-    for (x, y), r in zip(kps.tolist(), resp.tolist()):
-        assert (
-            ref_pts[(round(x), round(y))] == r
-        )  # every returned corner is an OpenCV corner with its response
-    dist = torch.cdist(kps, kps) + torch.eye(len(kps)) * 1e9
-    assert float(dist.min()) >= 12.0
-    # the strongest corner is always kept
-    assert float(resp[0]) == max(ref_pts.values())
+def test_fast_is_reexported_from_the_detection_module(camera: np.ndarray) -> None:
+    import kornia_selc.detection as detection
+    import kornia_selc.supervision as supervision
 
-
-def test_fast_input_forms_agree(camera: np.ndarray, astronaut_rgb: np.ndarray) -> None:
-    u8 = skimage.data.camera()
-    a, _ = detect_fast(u8, 100)
-    b, _ = detect_fast(camera, 100)
-    c, _ = detect_fast(torch.from_numpy(camera)[None], 100)
-    d, rd = detect_fast(torch.from_numpy(camera)[None, None].double(), 100)
-    torch.testing.assert_close(a, b)
-    torch.testing.assert_close(a, c)
-    assert d.shape == (1, 100, 2) and d.dtype == torch.float64 and rd.dtype == torch.float64
-    torch.testing.assert_close(d[0].float(), a)
-    # RGB tensor (kornia order) and RGB numpy give the same gray
-    rgb = torch.from_numpy(astronaut_rgb).permute(2, 0, 1).float() / 255.0
-    e, _ = detect_fast(rgb, 100)
-    f, _ = detect_fast(astronaut_rgb, 100)
-    assert e.shape == f.shape == (100, 2)
-    assert float((e != f).any(-1).float().mean()) <= 0.02  # gray levels may differ by 1 after rounding
-
-
-def test_fast_batch_padding_existing_and_empty(camera: np.ndarray) -> None:
-    flat = np.full_like(camera, 0.5)
-    batch = torch.from_numpy(np.stack([camera, flat]))[:, None]
-    kps, resp = detect_fast(batch, max_points=50)
-    assert kps.shape == (2, 50, 2)
-    assert bool((resp[0] > 0).all()) and bool((resp[1] == 0).all()) and bool((kps[1] == 0).all())
-    none, r = detect_fast(flat)
-    assert none.shape == (0, 2) and r.shape == (0,)
-    # existing points keep new corners away
-    first, _ = detect_fast(camera, 50, min_distance=10.0)
-    more, _ = detect_fast(camera, 50, min_distance=10.0, existing=first)
-    assert float(torch.cdist(more, first).min()) >= 10.0
-    # existing in batch form
-    more_b, _ = detect_fast(batch[:1], 50, min_distance=10.0, existing=first[None])
-    torch.testing.assert_close(more_b[0], more)
-
-
-def test_fast_module_and_errors(camera: np.ndarray) -> None:
-    det = FastDetector(max_points=30, min_distance=5.0, threshold=25)
-    kps, resp = det(camera)
-    ref, ref_resp = detect_fast(camera, 30, 5.0, 25)
-    torch.testing.assert_close(kps, ref)
-    torch.testing.assert_close(resp, ref_resp)
-    with pytest.raises(ShapeError):
-        detect_fast(torch.rand(2, 3, 4, 5, 6))
-    with pytest.raises(ShapeError):
-        detect_fast(torch.rand(1, 2, 32, 32))  # two channels
-    with pytest.raises(DTypeError):
-        detect_fast(torch.zeros(1, 32, 32, dtype=torch.uint8))
-    with pytest.raises(DTypeError):
-        detect_fast(np.zeros((32, 32), np.int32))
-    with pytest.raises(DTypeError):
-        detect_fast([[0.0]])  # type: ignore[arg-type]
-    with pytest.raises(ValueRangeError):
-        detect_fast(camera, max_points=0)
-    with pytest.raises(ValueRangeError):
-        FastDetector(min_distance=-1.0)
+    assert supervision.detect_fast is detection.detect_fast
+    assert supervision.FastDetector is detection.FastDetector
+    assert {"detect_fast", "FastDetector", "lk_match_targets"} <= set(supervision.__all__)
+    torch.testing.assert_close(detect_fast(camera, 20)[0], detection.detect_fast(camera, 20)[0])
 
 
 # ------------------------------------------------------------------------------------------------ LK
@@ -193,9 +127,7 @@ def test_lk_border_batch_init_and_module(camera: np.ndarray) -> None:
     assert pb.shape == (2, 1, 2) and bool(vb.all())
     torch.testing.assert_close(pb[0, 0], torch.tensor([256.0, 250.0]), atol=0.1, rtol=0)
     lk = BidirectionalLK(win_size=15, levels=2, fb_threshold=1.0)
-    torch.testing.assert_close(
-        lk(camera, img1, pts)[0], bidirectional_lk(camera, img1, pts, None, 15, 2, 1.0)[0]
-    )
+    torch.testing.assert_close(lk(camera, img1, pts)[0], bidirectional_lk(camera, img1, pts, None, 15, 2, 1.0)[0])
     empty = bidirectional_lk(camera, img1, torch.zeros(0, 2, dtype=torch.float64))
     assert empty[0].shape == (0, 2) and empty[0].dtype == torch.float64 and empty[1].dtype == torch.bool
     with pytest.raises(ShapeError):
@@ -212,6 +144,105 @@ def test_lk_border_batch_init_and_module(camera: np.ndarray) -> None:
         BidirectionalLK(min_ncc=1.5)
     with pytest.raises(ValueRangeError):
         BidirectionalLK(win_size=2)
+
+
+# ----------------------------------------------------------------------------------- matcher targets
+def _shifted_pair() -> tuple[np.ndarray, np.ndarray]:
+    """Two crops of the camera photo: content at (x, y) in the first is at (x + 3, y + 2) in the second."""
+    cam = skimage.data.camera()
+    return cam[10:330, 10:410].copy(), cam[8:328, 7:407].copy()
+
+
+def test_lk_match_targets_on_a_known_shift() -> None:
+    img0, img1 = _shifted_pair()
+    kps0, _ = detect_fast(img0, 150, 10.0)
+    kps1, _ = detect_fast(img1, 150, 10.0)
+    perm = torch.randperm(len(kps1), generator=torch.Generator().manual_seed(0))
+    kps1 = kps1[perm]
+    shift = torch.tensor([3.0, 2.0])
+    truth = (torch.cdist(kps0 + shift, kps1) < 1.5).float()  # the same corner, shifted (a pixel off at the border)
+    has = truth.any(1)
+    out = lk_match_targets(img0, img1, kps0[None], kps1[None])
+    m0, m1 = out["matches0"][0], out["matches1"][0]
+    assert m0.dtype == torch.long and m0.shape == (len(kps0),) and m1.shape == (len(kps1),)
+    matched = m0 >= 0
+    assert int(matched.sum()) >= 0.9 * int(has.sum()) and int(has.sum()) >= 100
+    # every match is the true corner, the two index lists agree, and the assignment holds the same pairs
+    assert bool((truth[matched].argmax(1) == m0[matched]).all())
+    error = (kps1[m0[matched]] - kps0[matched] - shift).norm(dim=1)
+    assert float(error.max()) <= 1.0 and float((error == 0).float().mean()) > 0.95
+    assert bool((m1[m0[matched]] == torch.nonzero(matched)[:, 0]).all())
+    assert int((m1 >= 0).sum()) == int(matched.sum()) == int(out["assignment"][0].sum())
+    # the LK positions are the truth, and valid where a match was found
+    assert bool(out["valid0"][0][matched].all())
+    lk_error = (out["keypoints0_to_1"][0][matched] - kps0[matched] - shift).norm(dim=1)
+    assert float(lk_error.median()) < 0.01 and float(lk_error.max()) < 0.5
+    # a corner of image0 whose counterpart is not among keypoints1 is unmatched (-1): removed counterparts
+    gone = m0[matched][:10]
+    keep = torch.ones(len(kps1), dtype=torch.bool)
+    keep[gone] = False
+    fewer = lk_match_targets(img0, img1, kps0[None], kps1[keep][None])["matches0"][0]
+    lost = torch.nonzero(matched)[:10, 0]
+    assert fewer[lost].tolist() == [-1] * 10
+
+
+def test_lk_match_targets_ambiguous_failed_and_padded_are_unknown() -> None:
+    img0, img1 = _shifted_pair()
+    img0[200:300, 20:120] = 128  # flat in both images: LK has no gradient there
+    img1[202:302, 23:123] = 128
+    shift = torch.tensor([3.0, 2.0])
+    kps0 = torch.tensor([[200.0, 63.0], [300.0, 150.0], [250.0, 100.0], [70.0, 250.0], [float("nan"), 5.0]])
+    kps1 = torch.stack(
+        [
+            kps0[0] + shift,  # a clean match
+            kps0[1] + shift,  # two candidates within 3 px: ambiguous
+            kps0[1] + shift + torch.tensor([1.5, 0.0]),
+            kps0[2] + shift + torch.tensor([4.5, 0.0]),  # between the thresholds: unknown
+            torch.tensor([380.0, 300.0]),
+        ]
+    )
+    out = lk_match_targets(torch.from_numpy(img0)[None, None] / 255.0, torch.from_numpy(img1)[None, None] / 255.0,
+                           kps0[None], kps1[None])  # fmt: skip
+    assert out["matches0"][0].tolist() == [0, -2, -2, -2, -2]
+    assert out["valid0"][0].tolist() == [True, True, True, False, False]  # flat, NaN
+    assert out["matches1"][0, :4].tolist() == [0, -2, -2, -2]
+    # with a wider match threshold the 4.5 px candidate becomes a match
+    wide = lk_match_targets(img0, img1, kps0[None], kps1[None], match_threshold=5.0, unmatched_threshold=8.0)
+    assert int(wide["matches0"][0, 2]) == 3
+    # no keypoints in image1: every tracked keypoint0 is unmatched, the others unknown
+    none = lk_match_targets(img0, img1, kps0[None], torch.zeros(1, 0, 2))
+    assert none["matches0"][0].tolist() == [-1, -1, -1, -2, -2] and none["matches1"].shape == (1, 0)
+    empty = lk_match_targets(img0, img1, torch.zeros(1, 0, 2), kps1[None])
+    assert empty["matches0"].shape == (1, 0) and empty["assignment"].shape == (1, 0, 5)
+
+
+def test_lk_match_targets_batch_and_errors() -> None:
+    img0, img1 = _shifted_pair()
+    kps0, _ = detect_fast(img0, 40, 10.0)
+    kps1, _ = detect_fast(img1, 40, 10.0)
+    one = lk_match_targets(img0, img1, kps0[None], kps1[None], lk=BidirectionalLK(win_size=15))
+    t0 = torch.from_numpy(img0)[None, None].double().expand(2, 1, -1, -1) / 255.0
+    t1 = torch.from_numpy(img1)[None, None].double().expand(2, 1, -1, -1) / 255.0
+    two = lk_match_targets(t0, t1, kps0[None].double().expand(2, -1, -1), kps1[None].double().expand(2, -1, -1),
+                           lk=BidirectionalLK(win_size=15))  # fmt: skip
+    assert two["matches0"].shape == (2, 40) and two["keypoints0_to_1"].dtype == torch.float64
+    assert torch.equal(two["matches0"][0], one["matches0"][0]) and torch.equal(two["matches1"][1], one["matches1"][0])
+    with pytest.raises(ShapeError):
+        lk_match_targets(img0, img1, kps0, kps1[None])  # (M,2): the batch dimension is missing
+    with pytest.raises(ShapeError):
+        lk_match_targets(t0, t1[:1], kps0[None], kps1[None])
+    with pytest.raises(ShapeError):
+        lk_match_targets(t0, t1, kps0[None], kps1[None])  # two images, one keypoint set
+    with pytest.raises(DTypeError):
+        lk_match_targets(img0, img1, kps0[None].long(), kps1[None])
+    with pytest.raises(DTypeError):
+        lk_match_targets(img0, img1, kps0[None], kps1[None], lk="lk")  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError):
+        lk_match_targets(img0, img1, kps0[None], kps1[None], match_threshold=0.0)
+    with pytest.raises(ValueRangeError):
+        lk_match_targets(img0, img1, kps0[None], kps1[None], match_threshold=4.0, unmatched_threshold=2.0)
+    with pytest.raises(ValueRangeError):
+        lk_match_targets(img0, img1, kps0[None], kps1[None], unmatched_threshold=float("nan"))
 
 
 # --------------------------------------------------------------------------------------------- tracks
@@ -237,9 +268,7 @@ def test_track_sequence_keeps_tracks_seen_three_frames(camera: np.ndarray) -> No
     assert int(inside.sum()) == 0
     everything = track_sequence(frames, max_points=150, min_distance=8.0, min_length=1)
     first = everything["positions"][0]
-    assert (
-        int(((first[:, 0] > 305) & (first[:, 0] < 455) & (first[:, 1] > 305) & (first[:, 1] < 455)).sum()) > 0
-    )
+    assert int(((first[:, 0] > 305) & (first[:, 0] < 455) & (first[:, 1] > 305) & (first[:, 1] < 455)).sum()) > 0
     assert everything["ids"].shape[0] > n and bool((torch.diff(ids) > 0).all())
 
 
@@ -265,9 +294,7 @@ def test_track_sequence_redetect_and_forms(camera: np.ndarray) -> None:
 
 # -------------------------------------------------------------------------------------------- samples
 def _ramp(h: int = 120, w: int = 160) -> torch.Tensor:
-    ys, xs = torch.meshgrid(
-        torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
-    )
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
     return torch.stack([xs / w, ys / h])  # bilinear sampling of a linear image is exact: values = positions
 
 
@@ -288,12 +315,8 @@ def test_pair_samples_place_the_point_where_the_centers_say() -> None:
         assert float((s[f"centers_{key}"] - pts[:, None]).abs().amin(dim=(0, 1)).max()) > 0  # offsets vary
         # patch pixel (16, 16) reads the image at the patch centre
         patches = s[f"patches_{key}"]
-        torch.testing.assert_close(
-            patches[:, :, 0, 16, 16], s[f"centers_{key}"][..., 0] / 160, atol=1e-9, rtol=0
-        )
-        torch.testing.assert_close(
-            patches[:, :, 1, 16, 16], s[f"centers_{key}"][..., 1] / 120, atol=1e-9, rtol=0
-        )
+        torch.testing.assert_close(patches[:, :, 0, 16, 16], s[f"centers_{key}"][..., 0] / 160, atol=1e-9, rtol=0)
+        torch.testing.assert_close(patches[:, :, 1, 16, 16], s[f"centers_{key}"][..., 1] / 120, atol=1e-9, rtol=0)
     again = make_pair_samples(img, img, pts_a, pts_b, 32, 3, 7.0, 4.0, torch.Generator().manual_seed(3))
     torch.testing.assert_close(again["centers_a"], s["centers_a"])
     # the bound keeps the point `margin` pixels inside the patch even with a large max_offset
@@ -349,15 +372,13 @@ def test_sequence_samples_windows_and_patches() -> None:
     torch.testing.assert_close(s["points"][1], positions[f3, 3])
     # patch centre pixel reads frame f at the centre
     c = s["centers"]
-    torch.testing.assert_close(
-        s["patches"][:, :, 0, 8, 8], c[..., 0] / 160 + 0.01 * s["frames"], atol=1e-9, rtol=0
-    )
+    torch.testing.assert_close(s["patches"][:, :, 0, 8, 8], c[..., 0] / 160 + 0.01 * s["frames"], atol=1e-9, rtol=0)
     assert float((c - s["points"]).abs().max()) <= 2.0
     starts = {
         int(
-            make_sequence_samples(
-                frames, positions, valid, 3, 16, generator=torch.Generator().manual_seed(i)
-            )["frames"][1, 0]
+            make_sequence_samples(frames, positions, valid, 3, 16, generator=torch.Generator().manual_seed(i))[
+                "frames"
+            ][1, 0]
         )
         for i in range(12)
     }

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Optional, cast
+import inspect
+from typing import Any, Callable, ClassVar, Optional, cast
 
 import torch
+from torch import nn
 
 from .._checks import (
     check_descriptor_maps,
@@ -72,11 +74,19 @@ def locate(similarity: torch.Tensor, window: Optional[int], temperature: float) 
     return cast(torch.Tensor, soft_argmax_refine(similarity, window, temperature))
 
 
+def check_finite(x: torch.Tensor, name: str) -> None:
+    """Refuse NaN and infinite values (positions index the maps, so they must be real pixels)."""
+    if x.numel() and not bool(torch.isfinite(x.detach()).all()):
+        bad = int((~torch.isfinite(x.detach())).sum())
+        raise ValueRangeError(f"{name} must be finite, got {bad} NaN or infinite values; drop those points first")
+
+
 def check_points(points: object, name: str, num: int) -> torch.Tensor:
     points = check_tensor(points, name)
     if points.shape != (num, 2):
         raise ShapeError(f"{name} must have shape ({num},2) (x, y patch pixels), got {tuple(points.shape)}")
     check_floating(points, name)
+    check_finite(points, name)
     return points
 
 
@@ -87,15 +97,11 @@ def check_pair(
     dense_a = check_descriptor_maps(dense_a, "dense_a")
     dense_b = check_descriptor_maps(dense_b, "dense_b")
     if dense_a.shape[:2] != dense_b.shape[:2]:
-        raise ShapeError(
-            f"dense_a {tuple(dense_a.shape)} and dense_b {tuple(dense_b.shape)} must agree in N and D"
-        )
+        raise ShapeError(f"dense_a {tuple(dense_a.shape)} and dense_b {tuple(dense_b.shape)} must agree in N and D")
     n = dense_a.shape[0]
     points_a = check_points(points_a, "points_a", n)
     points_b = check_points(points_b, "points_b", n)
-    check_same_device(
-        ("dense_a", dense_a), ("dense_b", dense_b), ("points_a", points_a), ("points_b", points_b)
-    )
+    check_same_device(("dense_a", dense_a), ("dense_b", dense_b), ("points_a", points_a), ("points_b", points_b))
     return dense_a, dense_b, points_a.to(dense_a.dtype), points_b.to(dense_a.dtype)
 
 
@@ -130,9 +136,66 @@ def check_stack_points(points: object, name: str, lead: tuple[int, ...]) -> torc
     if tuple(points.shape) != (*lead, 2):
         raise ShapeError(f"{name} must have shape {(*lead, 2)}, got {tuple(points.shape)}")
     check_floating(points, name)
+    check_finite(points, name)
     return points
 
 
 def check_threshold(value: Optional[float], name: str) -> None:
     if value is not None:
         check_positive(value, name)
+
+
+def keep(error: torch.Tensor, threshold: Optional[float]) -> torch.Tensor:
+    """Mask of the entries whose (detached) ``error`` is at most ``threshold`` (all of them for ``None``)."""
+    if threshold is None:
+        return torch.ones_like(error, dtype=torch.bool)
+    return error.detach() <= threshold
+
+
+def thresholded(error: torch.Tensor, threshold: Optional[float], reduction: str, return_mask: bool) -> Any:
+    """Reduce ``error`` over the entries within ``threshold`` (the mis-track rule of Eq. 15-17)."""
+    mask = keep(error, threshold)
+    loss = reduce(error, reduction, mask)
+    return (loss, mask) if return_mask else loss
+
+
+def bind_settings(
+    function: Callable[..., Any], settings: dict[str, Any], exclude: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """Every keyword setting of ``function`` (its parameters with a default, less ``exclude``), updated by
+    ``settings``.
+
+    Raises:
+        TypeError: a name in ``settings`` that is not a setting of ``function``.
+    """
+    defaults = {
+        name: p.default
+        for name, p in inspect.signature(function).parameters.items()
+        if p.default is not inspect.Parameter.empty and name not in exclude
+    }
+    unknown = sorted(set(settings) - set(defaults))
+    if unknown:
+        raise TypeError(f"{function.__name__} has no setting {', '.join(unknown)}; its settings are {sorted(defaults)}")
+    return {**defaults, **settings}
+
+
+class LossModule(nn.Module):
+    """Module form of a functional loss: ``XLoss(**settings)`` holds the keyword arguments of ``x_loss``.
+
+    The settings are the function's defaults updated by the keyword arguments given here, checked once at
+    construction (a wrong value raises the function's typed error, a wrong name a ``TypeError``); each call
+    passes the tensors on to the function with them. Subclasses name the function and its settings check.
+    """
+
+    #: The functional loss.
+    function: ClassVar[Callable[..., Any]]
+    #: Checks every setting of :attr:`function` (keyword arguments), raising its typed errors.
+    check: ClassVar[Callable[..., None]]
+
+    def __init__(self, **settings: Any) -> None:
+        super().__init__()
+        self.settings = bind_settings(type(self).function, settings)
+        type(self).check(**self.settings)
+
+    def extra_repr(self) -> str:
+        return ", ".join(f"{k}={v!r}" for k, v in self.settings.items())

@@ -21,10 +21,9 @@ pulling it together would teach the network the wrong match. ``"mean"`` averages
 
 from __future__ import annotations
 
-from typing import Optional, Union
+from typing import Any, Optional, Union
 
 import torch
-from torch import nn
 
 from .._checks import check_positive, check_same_device
 from ..errors import ShapeError
@@ -33,6 +32,7 @@ from ..patches import patch_to_image
 from ._common import (
     TEMPERATURE,
     WINDOW,
+    LossModule,
     attach,
     check_reduction,
     check_stack,
@@ -40,8 +40,10 @@ from ._common import (
     check_threshold,
     check_window,
     distance,
+    keep,
     locate,
     reduce,
+    thresholded,
 )
 
 __all__ = [
@@ -59,11 +61,20 @@ MaskedOutput = Union[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]
 TermsOutput = Union[torch.Tensor, tuple[torch.Tensor, dict[str, torch.Tensor]]]
 
 
-def _common_args(window: Optional[int], temperature: float, scale: float, reduction: str) -> None:
+def _check_thresholded(
+    dist_th: Optional[float], window: Optional[int], temperature: float, scale: float, reduction: str, **_: Any
+) -> None:
+    """Check the settings shared by the losses of Eq. 15-17."""
+    check_threshold(dist_th, "dist_th")
     check_window(window)
     check_positive(temperature, "temperature")
     check_positive(scale, "scale")
     check_reduction(reduction)
+
+
+def _check_mhm(mse_th: Optional[float], **settings: Any) -> None:
+    check_threshold(mse_th, "mse_th")
+    _check_thresholded(**settings)
 
 
 # ------------------------------------------------------------------------------------- single (Eq. 15)
@@ -75,13 +86,10 @@ def _check_single(
     n, m = dense_a.shape[:2]
     m2 = dense_b.shape[1]
     if dense_b.shape[0] != n or dense_b.shape[2] != dense_a.shape[2]:
-        raise ShapeError(
-            f"dense_a {tuple(dense_a.shape)} and dense_b {tuple(dense_b.shape)} must agree in N and D"
-        )
+        raise ShapeError(f"dense_a {tuple(dense_a.shape)} and dense_b {tuple(dense_b.shape)} must agree in N and D")
     if m < 2 and m2 < 2:
         raise ShapeError(
-            "single consistency needs at least two shifted patches per point in one image, "
-            f"got M={m} and M'={m2}"
+            f"single consistency needs at least two shifted patches per point in one image, got M={m} and M'={m2}"
         )
     pa = check_stack_points(points_a, "points_a", (n, m))
     pb = check_stack_points(points_b, "points_b", (n, m2))
@@ -196,21 +204,10 @@ def single_consistency_loss(
         >>> kept.shape
         torch.Size([3, 4])
     """
-    dense_a, dense_b, pa, pb, ca, cb = _check_single(
-        dense_a, dense_b, points_a, points_b, centers_a, centers_b
-    )
-    check_threshold(dist_th, "dist_th")
-    _common_args(window, temperature, scale, reduction)
+    dense_a, dense_b, pa, pb, ca, cb = _check_single(dense_a, dense_b, points_a, points_b, centers_a, centers_b)
+    _check_thresholded(dist_th, window, temperature, scale, reduction)
     dist = _single_distances(dense_a, dense_b, pa, pb, ca, cb, window, temperature, scale)
-    mask = _keep(dist, dist_th)
-    loss = reduce(dist, reduction, mask)
-    return (loss, mask) if return_mask else loss
-
-
-def _keep(error: torch.Tensor, threshold: Optional[float]) -> torch.Tensor:
-    if threshold is None:
-        return torch.ones_like(error, dtype=torch.bool)
-    return error.detach() <= threshold
+    return thresholded(dist, dist_th, reduction, return_mask)
 
 
 # ---------------------------------------------------------------------------------- multiple (Eq. 16-17)
@@ -308,18 +305,15 @@ def multi_consistency_loss(
         True
     """
     dense, pts = _check_multi(dense, points)
-    check_threshold(dist_th, "dist_th")
-    _common_args(window, temperature, scale, reduction)
+    _check_thresholded(dist_th, window, temperature, scale, reduction)
     drift, _ = _multi_terms(dense, pts, window, temperature, scale)
-    mask = _keep(drift, dist_th)
-    loss = reduce(drift, reduction, mask)
-    return (loss, mask) if return_mask else loss
+    return thresholded(drift, dist_th, reduction, return_mask)
 
 
 def _mhm_mask(
     drift: torch.Tensor, mse: torch.Tensor, dist_th: Optional[float], mse_th: Optional[float]
 ) -> torch.Tensor:
-    return _keep(drift, dist_th) & _keep(mse, mse_th)
+    return keep(drift, dist_th) & keep(mse, mse_th)
 
 
 def multi_heatmap_consistency_loss(
@@ -368,9 +362,7 @@ def multi_heatmap_consistency_loss(
         torch.Size([2, 1])
     """
     dense, pts = _check_multi(dense, points)
-    check_threshold(dist_th, "dist_th")
-    check_threshold(mse_th, "mse_th")
-    _common_args(window, temperature, scale, reduction)
+    _check_mhm(mse_th, dist_th=dist_th, window=window, temperature=temperature, scale=scale, reduction=reduction)
     drift, mse = _multi_terms(dense, pts, window, temperature, scale)
     mask = _mhm_mask(drift, mse, dist_th, mse_th)
     loss = reduce(mse, reduction, mask)
@@ -387,13 +379,14 @@ def check_self_supervised_args(
     window: Optional[int],
     temperature: float,
     scale: float,
+    reduction: str = "mean",
+    **_: Any,
 ) -> None:
     """Check the settings of :func:`self_supervised_loss` (shared with the module and :class:`SELCLoss`)."""
     for value, name in ((epsilon, "epsilon"), (zeta, "zeta"), (eta, "eta")):
         check_positive(value, name, allow_zero=True)
-    check_threshold(dist_th, "dist_th")
-    check_threshold(mse_th, "mse_th")
-    _common_args(window, temperature, scale, "mean")
+    check_reduction(reduction, ("mean", "sum"))
+    _check_mhm(mse_th, dist_th=dist_th, window=window, temperature=temperature, scale=scale, reduction=reduction)
 
 
 def self_supervised_loss(
@@ -462,18 +455,15 @@ def self_supervised_loss(
         >>> loss.shape
         torch.Size([])
     """
-    dense_a, dense_b, pa, pb, ca, cb = _check_single(
-        dense_a, dense_b, points_a, points_b, centers_a, centers_b
-    )
+    dense_a, dense_b, pa, pb, ca, cb = _check_single(dense_a, dense_b, points_a, points_b, centers_a, centers_b)
     dense_seq, pts = _check_multi(dense_seq, points_seq)
     check_same_device(("dense_a", dense_a), ("dense_seq", dense_seq))
-    check_self_supervised_args(epsilon, zeta, eta, dist_th, mse_th, window, temperature, scale)
-    check_reduction(reduction, ("mean", "sum"))
+    check_self_supervised_args(epsilon, zeta, eta, dist_th, mse_th, window, temperature, scale, reduction)
     dist = _single_distances(dense_a, dense_b, pa, pb, ca, cb, window, temperature, scale)
     drift, mse = _multi_terms(dense_seq, pts, window, temperature, scale)
     masks = {
-        "srp": _keep(dist, dist_th),
-        "mrp": _keep(drift, dist_th),
+        "srp": keep(dist, dist_th),
+        "mrp": keep(drift, dist_th),
         "mhm": _mhm_mask(drift, mse, dist_th, mse_th),
     }
     terms = {
@@ -490,31 +480,12 @@ def self_supervised_loss(
 
 
 # ------------------------------------------------------------------------------------------- modules
-class _ThresholdedLoss(nn.Module):
-    """Settings shared by the modules of Eq. 15-17."""
+class SingleConsistencyLoss(LossModule):
+    r"""Module form of :func:`single_consistency_loss` (Eq. 15); the settings are the function's keywords.
 
-    def __init__(
-        self,
-        dist_th: Optional[float] = 4.0,
-        window: Optional[int] = WINDOW,
-        temperature: float = TEMPERATURE,
-        scale: float = 1.0,
-        reduction: str = "mean",
-        return_mask: bool = False,
-    ) -> None:
-        super().__init__()
-        check_threshold(dist_th, "dist_th")
-        _common_args(window, temperature, scale, reduction)
-        self.dist_th = dist_th
-        self.window = window
-        self.temperature = temperature
-        self.scale = scale
-        self.reduction = reduction
-        self.return_mask = return_mask
-
-
-class SingleConsistencyLoss(_ThresholdedLoss):
-    r"""Module form of :func:`single_consistency_loss` (Eq. 15); the arguments are those of the function.
+    Args:
+        **settings: ``dist_th`` (default 4 px), ``window``, ``temperature``, ``scale``, ``reduction``,
+            ``return_mask``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 2, 8, 16, 16), dim=2)
@@ -522,6 +493,9 @@ class SingleConsistencyLoss(_ThresholdedLoss):
         >>> SingleConsistencyLoss(dist_th=2.0)(dense, dense, pts, pts, centers, centers).shape
         torch.Size([])
     """
+
+    function = staticmethod(single_consistency_loss)
+    check = staticmethod(_check_thresholded)
 
     def forward(
         self,
@@ -532,14 +506,27 @@ class SingleConsistencyLoss(_ThresholdedLoss):
         centers_a: torch.Tensor,
         centers_b: torch.Tensor,
     ) -> MaskedOutput:
+        """The loss of the shifted copies: maps ``(N,m,D,P,P)`` / ``(N,n,D,P,P)``, positions and centres
+        ``(N,m,2)`` / ``(N,n,2)``, as for the function."""
         return single_consistency_loss(
-            dense_a, dense_b, points_a, points_b, centers_a, centers_b, self.dist_th, self.window,
-            self.temperature, self.scale, self.reduction, self.return_mask,
+            dense_a, dense_b, points_a, points_b, centers_a, centers_b, **self.settings
         )  # fmt: skip
 
 
-class MultiConsistencyLoss(_ThresholdedLoss):
-    r"""Module form of :func:`multi_consistency_loss` (Eq. 16); the arguments are those of the function.
+class _ClipLoss(LossModule):
+    """Module of a multi-frame loss on the maps of clips and the point in each clip's first patch."""
+
+    def forward(self, dense: torch.Tensor, points: torch.Tensor) -> MaskedOutput:
+        """The loss of a batch of clips: maps ``(N,M,D,P,P)`` and positions ``(N,2)``, as for the function."""
+        return type(self).function(dense, points, **self.settings)  # type: ignore[no-any-return]
+
+
+class MultiConsistencyLoss(_ClipLoss):
+    r"""Module form of :func:`multi_consistency_loss` (Eq. 16); the settings are the function's keywords.
+
+    Args:
+        **settings: ``dist_th`` (default 4 px), ``window``, ``temperature``, ``scale``, ``reduction``,
+            ``return_mask``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 3, 8, 16, 16), dim=2)
@@ -547,21 +534,16 @@ class MultiConsistencyLoss(_ThresholdedLoss):
         torch.Size([2, 1])
     """
 
-    def forward(self, dense: torch.Tensor, points: torch.Tensor) -> MaskedOutput:
-        return multi_consistency_loss(
-            dense,
-            points,
-            self.dist_th,
-            self.window,
-            self.temperature,
-            self.scale,
-            self.reduction,
-            self.return_mask,
-        )
+    function = staticmethod(multi_consistency_loss)
+    check = staticmethod(_check_thresholded)
 
 
-class MultiHeatmapConsistencyLoss(_ThresholdedLoss):
-    r"""Module form of :func:`multi_heatmap_consistency_loss` (Eq. 17), with the function's arguments.
+class MultiHeatmapConsistencyLoss(_ClipLoss):
+    r"""Module form of :func:`multi_heatmap_consistency_loss` (Eq. 17); the settings are the function's keywords.
+
+    Args:
+        **settings: ``dist_th`` (default 4 px), ``mse_th`` (default none), ``window``, ``temperature``,
+            ``scale``, ``reduction``, ``return_mask``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 3, 8, 16, 16), dim=2)
@@ -569,29 +551,16 @@ class MultiHeatmapConsistencyLoss(_ThresholdedLoss):
         torch.Size([])
     """
 
-    def __init__(
-        self,
-        dist_th: Optional[float] = 4.0,
-        mse_th: Optional[float] = None,
-        window: Optional[int] = WINDOW,
-        temperature: float = TEMPERATURE,
-        scale: float = 1.0,
-        reduction: str = "mean",
-        return_mask: bool = False,
-    ) -> None:
-        super().__init__(dist_th, window, temperature, scale, reduction, return_mask)
-        check_threshold(mse_th, "mse_th")
-        self.mse_th = mse_th
-
-    def forward(self, dense: torch.Tensor, points: torch.Tensor) -> MaskedOutput:
-        return multi_heatmap_consistency_loss(
-            dense, points, self.dist_th, self.mse_th, self.window, self.temperature, self.scale,
-            self.reduction, self.return_mask,
-        )  # fmt: skip
+    function = staticmethod(multi_heatmap_consistency_loss)
+    check = staticmethod(_check_mhm)
 
 
-class SelfSupervisedLoss(nn.Module):
-    r"""Module form of :func:`self_supervised_loss` (Eq. 18); the arguments are those of the function.
+class SelfSupervisedLoss(LossModule):
+    r"""Module form of :func:`self_supervised_loss` (Eq. 18); the settings are the function's keywords.
+
+    Args:
+        **settings: any keyword argument of :func:`self_supervised_loss` (the weights ``epsilon``, ``zeta``,
+            ``eta``, the thresholds, the soft-argmax settings, ``scale``, ``reduction``, ``return_terms``).
 
     Example:
         >>> criterion = SelfSupervisedLoss(zeta=1.0, eta=1.0)
@@ -602,30 +571,8 @@ class SelfSupervisedLoss(nn.Module):
         torch.Size([])
     """
 
-    def __init__(
-        self,
-        epsilon: float = 1.0,
-        zeta: float = 5.0,
-        eta: float = 5.0,
-        dist_th: Optional[float] = 4.0,
-        mse_th: Optional[float] = None,
-        window: Optional[int] = WINDOW,
-        temperature: float = TEMPERATURE,
-        scale: float = 1.0,
-        reduction: str = "mean",
-        return_terms: bool = False,
-    ) -> None:
-        super().__init__()
-        check_self_supervised_args(epsilon, zeta, eta, dist_th, mse_th, window, temperature, scale)
-        check_reduction(reduction, ("mean", "sum"))
-        self.epsilon, self.zeta, self.eta = epsilon, zeta, eta
-        self.dist_th = dist_th
-        self.mse_th = mse_th
-        self.window = window
-        self.temperature = temperature
-        self.scale = scale
-        self.reduction = reduction
-        self.return_terms = return_terms
+    function = staticmethod(self_supervised_loss)
+    check = staticmethod(check_self_supervised_args)
 
     def forward(
         self,
@@ -638,23 +585,7 @@ class SelfSupervisedLoss(nn.Module):
         dense_seq: torch.Tensor,
         points_seq: torch.Tensor,
     ) -> TermsOutput:
+        """The loss of one batch: the pair stacks and the clips, as for the function."""
         return self_supervised_loss(
-            dense_a,
-            dense_b,
-            points_a,
-            points_b,
-            centers_a,
-            centers_b,
-            dense_seq,
-            points_seq,
-            self.epsilon,
-            self.zeta,
-            self.eta,
-            self.dist_th,
-            self.mse_th,
-            self.window,
-            self.temperature,
-            self.scale,
-            self.reduction,
-            self.return_terms,
+            dense_a, dense_b, points_a, points_b, centers_a, centers_b, dense_seq, points_seq, **self.settings
         )

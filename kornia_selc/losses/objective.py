@@ -2,16 +2,16 @@ r"""The training objective of one batch: Eq. 14 (stage 1) or Eq. 14 + Eq. 18 (st
 
 from __future__ import annotations
 
-from typing import Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional
 
 import torch
 from torch import nn
 
 from .._checks import check_tensor
 from ..errors import ShapeError, ValueRangeError
-from ..matching import _to_channels
+from ..frames import to_channels
 from ..patches import image_to_patch
-from ._common import TEMPERATURE, WINDOW
+from ._common import bind_settings, check_finite
 from .consistency import check_self_supervised_args, self_supervised_loss
 from .supervised import check_supervised_args, supervised_loss
 
@@ -29,6 +29,8 @@ def _check_keys(samples: object, keys: tuple[str, ...], name: str) -> Mapping[st
         raise ShapeError(f"{name} is missing {missing}; expected the keys {keys}")
     for k in keys:
         check_tensor(samples[k], f"{name}[{k!r}]")
+        if k.startswith(("points", "centers")):
+            check_finite(samples[k], f"{name}[{k!r}]")
     return samples
 
 
@@ -55,6 +57,9 @@ class SELCLoss(nn.Module):
 
     All patches go through ``descriptor`` in one call when they share their size (one set of batch-norm
     statistics per batch). RGB patches are converted to gray for a one-channel descriptor.
+
+    The settings are keyword arguments, those of :func:`supervised_loss` and :func:`self_supervised_loss`
+    (``window`` and ``temperature`` serve both); each one's default is the function's.
 
     Args:
         stage: 1 (Eq. 14) or 2 (Eq. 14 + 18).
@@ -94,62 +99,30 @@ class SELCLoss(nn.Module):
         ['desc', 'hm', 'loss', 'lpk', 'mhm', 'mhm_kept']
     """
 
-    def __init__(
-        self,
-        stage: int = 1,
-        alpha: float = 1.0,
-        beta: float = 0.5,
-        gamma: float = 1.0,
-        delta: float = 0.5,
-        epsilon: float = 1.0,
-        zeta: float = 5.0,
-        eta: float = 5.0,
-        window: Optional[int] = WINDOW,
-        temperature: float = TEMPERATURE,
-        peaky_window: int = WINDOW,
-        peaky_temperature: float = TEMPERATURE,
-        sigma: float = 1.0,
-        normalized: bool = False,
-        desc_temperature: float = TEMPERATURE,
-        dist_th: Optional[float] = 4.0,
-        mse_th: Optional[float] = None,
-    ) -> None:
+    def __init__(self, stage: int = 1, **settings: Any) -> None:
         super().__init__()
         if stage not in (1, 2):
             raise ValueRangeError(f"stage must be 1 (Eq. 14) or 2 (Eq. 14 + 18), got {stage!r}")
-        check_supervised_args(
-            alpha,
-            beta,
-            gamma,
-            delta,
-            window,
-            temperature,
-            peaky_window,
-            peaky_temperature,
-            sigma,
-            desc_temperature,
-        )
-        check_self_supervised_args(epsilon, zeta, eta, dist_th, mse_th, window, temperature, 1.0)
+        outputs = ("reduction", "return_terms")
+        sup_names = set(bind_settings(supervised_loss, {}, outputs))
+        self_names = set(bind_settings(self_supervised_loss, {}, (*outputs, "scale")))
+        unknown = sorted(set(settings) - sup_names - self_names)
+        if unknown:
+            raise TypeError(f"SELCLoss has no setting {', '.join(unknown)}")
         self.stage = stage
-        self.alpha, self.beta, self.gamma, self.delta = alpha, beta, gamma, delta
-        self.epsilon, self.zeta, self.eta = epsilon, zeta, eta
-        self.window = window
-        self.temperature = temperature
-        self.peaky_window = peaky_window
-        self.peaky_temperature = peaky_temperature
-        self.sigma = sigma
-        self.normalized = normalized
-        self.desc_temperature = desc_temperature
-        self.dist_th = dist_th
-        self.mse_th = mse_th
+        # window and temperature (the soft-argmax read-out) are shared by both objectives
+        self.supervised = bind_settings(supervised_loss, {k: v for k, v in settings.items() if k in sup_names}, outputs)
+        self.self_supervised = bind_settings(
+            self_supervised_loss, {k: v for k, v in settings.items() if k in self_names}, (*outputs, "scale")
+        )
+        check_supervised_args(**self.supervised)
+        check_self_supervised_args(**self.self_supervised, scale=1.0)
 
     @staticmethod
-    def _describe(
-        descriptor: Callable[[torch.Tensor], torch.Tensor], stacks: list[torch.Tensor]
-    ) -> list[torch.Tensor]:
+    def _describe(descriptor: Callable[[torch.Tensor], torch.Tensor], stacks: list[torch.Tensor]) -> list[torch.Tensor]:
         """Dense maps of ``(N,M,C,P,P)`` stacks, in one descriptor call when they share ``(C,P,P)``."""
         channels = getattr(descriptor, "in_channels", None)
-        flat = [_to_channels(s.flatten(0, 1), channels, "patches") for s in stacks]
+        flat = [to_channels(s.flatten(0, 1), channels, "patches") for s in stacks]
         if len({f.shape[1:] for f in flat}) == 1:
             dense = descriptor(torch.cat(flat, dim=0)).split([f.shape[0] for f in flat], dim=0)
         else:
@@ -168,9 +141,7 @@ class SELCLoss(nn.Module):
         stacks = [patches_a, patches_b]
         if self.stage == 2:
             if sequences is None:
-                raise ValueRangeError(
-                    "stage 2 needs the clip samples: pass sequences=make_sequence_samples(...)"
-                )
+                raise ValueRangeError("stage 2 needs the clip samples: pass sequences=make_sequence_samples(...)")
             sequences = _check_keys(sequences, SEQUENCE_KEYS, "sequences")
             stacks.append(_patches(sequences["patches"], "sequences['patches']"))
         dense = self._describe(descriptor, stacks)
@@ -178,53 +149,25 @@ class SELCLoss(nn.Module):
         pa = image_to_patch(pairs["points_a"][:, None], pairs["centers_a"], patches_a.shape[-1])
         pb = image_to_patch(pairs["points_b"][:, None], pairs["centers_b"], patches_b.shape[-1])
         sup, terms = supervised_loss(
-            dense_a.flatten(0, 1),
-            dense_b.flatten(0, 1),
-            pa.flatten(0, 1),
-            pb.flatten(0, 1),
-            self.alpha,
-            self.beta,
-            self.gamma,
-            self.delta,
-            self.window,
-            self.temperature,
-            self.peaky_window,
-            self.peaky_temperature,
-            self.sigma,
-            self.normalized,
-            self.desc_temperature,
+            dense_a.flatten(0, 1), dense_b.flatten(0, 1), pa.flatten(0, 1), pb.flatten(0, 1), **self.supervised,
             return_terms=True,
-        )
+        )  # fmt: skip
         out = {"loss": sup, "sup": sup.detach(), **{k: v.detach() for k, v in terms.items()}}
         if self.stage == 2 and sequences is not None:
             p_seq = sequences["patches"].shape[-1]
             first = image_to_patch(sequences["points"][:, 0], sequences["centers"][:, 0], p_seq)
             self_loss, self_terms = self_supervised_loss(
-                dense_a,
-                dense_b,
-                pa,
-                pb,
-                pairs["centers_a"],
-                pairs["centers_b"],
-                dense[2],
-                first,
-                self.epsilon,
-                self.zeta,
-                self.eta,
-                self.dist_th,
-                self.mse_th,
-                self.window,
-                self.temperature,
-                return_terms=True,
-            )
+                dense_a, dense_b, pa, pb, pairs["centers_a"], pairs["centers_b"], dense[2], first,
+                **self.self_supervised, return_terms=True,
+            )  # fmt: skip
             out["loss"] = sup + self_loss
             out["self"] = self_loss.detach()
             out.update({k: v.detach() for k, v in self_terms.items()})
         return out
 
     def extra_repr(self) -> str:
-        return (
-            f"stage={self.stage}, alpha={self.alpha}, beta={self.beta}, gamma={self.gamma}, "
-            f"delta={self.delta}, "
-            f"epsilon={self.epsilon}, zeta={self.zeta}, eta={self.eta}"
-        )
+        weights = {k: v for k, v in {**self.supervised, **self.self_supervised}.items() if k in _WEIGHTS}
+        return f"stage={self.stage}, " + ", ".join(f"{k}={v}" for k, v in weights.items())
+
+
+_WEIGHTS = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta")

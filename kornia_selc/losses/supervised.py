@@ -17,15 +17,15 @@ as in kornia's losses.
 from __future__ import annotations
 
 import math
-from typing import Optional, Union
+from typing import Any, Optional, Union
 
 import torch
-from torch import nn
 
 from .._checks import check_odd_positive, check_positive
 from ._common import (
     TEMPERATURE,
     WINDOW,
+    LossModule,
     attach,
     check_pair,
     check_reduction,
@@ -53,9 +53,7 @@ LossOutput = Union[torch.Tensor, tuple[torch.Tensor, dict[str, torch.Tensor]]]
 
 
 # ------------------------------------------------------------------------------------- per-map terms
-def _reprojection(
-    sim: torch.Tensor, target: torch.Tensor, window: Optional[int], temperature: float
-) -> torch.Tensor:
+def _reprojection(sim: torch.Tensor, target: torch.Tensor, window: Optional[int], temperature: float) -> torch.Tensor:
     return distance(locate(sim, window, temperature), target)
 
 
@@ -66,9 +64,7 @@ def _peaky(sim: torch.Tensor, target: torch.Tensor, window: int, temperature: fl
     cx = t[:, 0].round().clamp(0, w - 1).long()  # the window is centred on the pixel of the true point
     cy = t[:, 1].round().clamp(0, h - 1).long()
     d = torch.arange(-r, r + 1, device=sim.device)
-    ix, iy = torch.broadcast_tensors(
-        cx[:, None, None] + d[None, None, :], cy[:, None, None] + d[None, :, None]
-    )
+    ix, iy = torch.broadcast_tensors(cx[:, None, None] + d[None, None, :], cy[:, None, None] + d[None, :, None])
     ix, iy = ix.reshape(n, window * window), iy.reshape(n, window * window)
     inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
     values = torch.gather(sim.reshape(n, h * w), 1, iy.clamp(0, h - 1) * w + ix.clamp(0, w - 1))
@@ -78,15 +74,11 @@ def _peaky(sim: torch.Tensor, target: torch.Tensor, window: int, temperature: fl
     return (weights * dist).sum(dim=1) / float(window * window)  # Eq. 6
 
 
-def _gaussian(
-    target: torch.Tensor, h: int, w: int, sigma: float, normalized: bool, like: torch.Tensor
-) -> torch.Tensor:
+def _gaussian(target: torch.Tensor, h: int, w: int, sigma: float, normalized: bool, like: torch.Tensor) -> torch.Tensor:
     t = target.detach()
     xs = torch.arange(w, device=like.device, dtype=like.dtype).view(1, 1, w)
     ys = torch.arange(h, device=like.device, dtype=like.dtype).view(1, h, 1)
-    g = torch.exp(
-        -((xs - t[:, 0, None, None]) ** 2 + (ys - t[:, 1, None, None]) ** 2) / (2.0 * sigma * sigma)
-    )
+    g = torch.exp(-((xs - t[:, 0, None, None]) ** 2 + (ys - t[:, 1, None, None]) ** 2) / (2.0 * sigma * sigma))
     return g / (2.0 * math.pi * sigma * sigma) if normalized else g
 
 
@@ -123,6 +115,8 @@ def check_supervised_args(
     peaky_temperature: float,
     sigma: float,
     desc_temperature: float,
+    reduction: str = "mean",
+    **_: Any,
 ) -> None:
     """Check the settings of :func:`supervised_loss` (shared with the module and :class:`SELCLoss`)."""
     for value, name in ((alpha, "alpha"), (beta, "beta"), (gamma, "gamma"), (delta, "delta")):
@@ -136,6 +130,28 @@ def check_supervised_args(
         (desc_temperature, "desc_temperature"),
     ):
         check_positive(value, name)
+    check_reduction(reduction)
+
+
+def _check_reprojection(window: Optional[int], temperature: float, reduction: str, **_: Any) -> None:
+    check_window(window)
+    check_positive(temperature, "temperature")
+    check_reduction(reduction)
+
+
+def _check_peaky(window: int, temperature: float, reduction: str, **_: Any) -> None:
+    check_odd_positive(window, "window")
+    _check_reprojection(window, temperature, reduction)
+
+
+def _check_heatmap(sigma: float, reduction: str, **_: Any) -> None:
+    check_positive(sigma, "sigma")
+    check_reduction(reduction)
+
+
+def _check_descriptor(temperature: float, reduction: str, **_: Any) -> None:
+    check_positive(temperature, "temperature")
+    check_reduction(reduction)
 
 
 # ------------------------------------------------------------------------------------- public losses
@@ -183,13 +199,9 @@ def reprojection_loss(
         2.0
     """
     dense_a, dense_b, points_a, points_b = check_pair(dense_a, dense_b, points_a, points_b)
-    check_window(window)
-    check_positive(temperature, "temperature")
-    check_reduction(reduction)
+    _check_reprojection(window, temperature, reduction)
     sim_b, sim_a = cross_similarity(dense_a, dense_b, points_a, points_b)
-    loss = _reprojection(sim_b, points_b, window, temperature) + _reprojection(
-        sim_a, points_a, window, temperature
-    )
+    loss = _reprojection(sim_b, points_b, window, temperature) + _reprojection(sim_a, points_a, window, temperature)
     return reduce(attach(loss, dense_a, dense_b), reduction)
 
 
@@ -238,9 +250,7 @@ def local_peaky_loss(
         True
     """
     dense_a, dense_b, points_a, points_b = check_pair(dense_a, dense_b, points_a, points_b)
-    check_odd_positive(window, "window")
-    check_positive(temperature, "temperature")
-    check_reduction(reduction)
+    _check_peaky(window, temperature, reduction)
     sim_b, sim_a = cross_similarity(dense_a, dense_b, points_a, points_b)
     loss = _peaky(sim_b, points_b, window, temperature) + _peaky(sim_a, points_a, window, temperature)
     return reduce(attach(loss, dense_a, dense_b), reduction)
@@ -290,8 +300,7 @@ def heatmap_loss(
         torch.Size([])
     """
     dense_a, dense_b, points_a, points_b = check_pair(dense_a, dense_b, points_a, points_b)
-    check_positive(sigma, "sigma")
-    check_reduction(reduction)
+    _check_heatmap(sigma, reduction)
     sim_b, sim_a = cross_similarity(dense_a, dense_b, points_a, points_b)
     loss = _heatmap(sim_b, points_b, sigma, normalized) + _heatmap(sim_a, points_a, sigma, normalized)
     return reduce(attach(loss, dense_a, dense_b), reduction)
@@ -339,8 +348,7 @@ def dense_descriptor_loss(
         True
     """
     dense_a, dense_b, points_a, points_b = check_pair(dense_a, dense_b, points_a, points_b)
-    check_positive(temperature, "temperature")
-    check_reduction(reduction)
+    _check_descriptor(temperature, reduction)
     sim_b, sim_a = cross_similarity(dense_a, dense_b, points_a, points_b)
     loss = 0.5 * (_nll(sim_b, points_b, temperature) + _nll(sim_a, points_a, temperature))
     return reduce(attach(loss, dense_a, dense_b), reduction)
@@ -420,13 +428,12 @@ def supervised_loss(
         peaky_temperature,
         sigma,
         desc_temperature,
+        reduction,
     )
-    check_reduction(reduction)
     sim_b, sim_a = cross_similarity(dense_a, dense_b, points_a, points_b)
     zero = sim_b.new_zeros(sim_b.shape[0])
     terms = {
-        "rp": _reprojection(sim_b, points_b, window, temperature)
-        + _reprojection(sim_a, points_a, window, temperature)
+        "rp": _reprojection(sim_b, points_b, window, temperature) + _reprojection(sim_a, points_a, window, temperature)
         if alpha
         else zero,
         "lpk": _peaky(sim_b, points_b, peaky_window, peaky_temperature)
@@ -449,13 +456,22 @@ def supervised_loss(
 
 
 # ------------------------------------------------------------------------------------------- modules
-class ReprojectionLoss(nn.Module):
-    r"""Module form of :func:`reprojection_loss` (Eq. 2-3).
+class _PairLoss(LossModule):
+    """Module of a loss on the dense maps of patch pairs and the true positions inside them."""
+
+    def forward(
+        self, dense_a: torch.Tensor, dense_b: torch.Tensor, points_a: torch.Tensor, points_b: torch.Tensor
+    ) -> Any:
+        """The loss of a batch of pairs: ``dense_a (N,D,P,P)``, ``dense_b (N,D,P',P')``, ``points_a`` and
+        ``points_b`` ``(N,2)`` (patch pixels), as for the function."""
+        return type(self).function(dense_a, dense_b, points_a, points_b, **self.settings)
+
+
+class ReprojectionLoss(_PairLoss):
+    r"""Module form of :func:`reprojection_loss` (Eq. 2-3); the settings are the function's keywords.
 
     Args:
-        window: soft-argmax window (default 5).
-        temperature: soft-argmax temperature (default 0.02).
-        reduction: ``"mean"``, ``"sum"`` or ``"none"``.
+        **settings: ``window`` (default 5), ``temperature`` (0.02), ``reduction`` (``"mean"``).
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 8, 16, 16), dim=1)
@@ -463,32 +479,15 @@ class ReprojectionLoss(nn.Module):
         tensor(True)
     """
 
-    def __init__(
-        self, window: Optional[int] = WINDOW, temperature: float = TEMPERATURE, reduction: str = "mean"
-    ):
-        super().__init__()
-        check_window(window)
-        check_positive(temperature, "temperature")
-        check_reduction(reduction)
-        self.window = window
-        self.temperature = temperature
-        self.reduction = reduction
-
-    def forward(
-        self, dense_a: torch.Tensor, dense_b: torch.Tensor, points_a: torch.Tensor, points_b: torch.Tensor
-    ) -> torch.Tensor:
-        return reprojection_loss(
-            dense_a, dense_b, points_a, points_b, self.window, self.temperature, self.reduction
-        )
+    function = staticmethod(reprojection_loss)
+    check = staticmethod(_check_reprojection)
 
 
-class LocalPeakyLoss(nn.Module):
-    r"""Module form of :func:`local_peaky_loss` (Eq. 4-7).
+class LocalPeakyLoss(_PairLoss):
+    r"""Module form of :func:`local_peaky_loss` (Eq. 4-7); the settings are the function's keywords.
 
     Args:
-        window: neighbourhood side (odd, default 5).
-        temperature: :math:`t_{det}` (default 0.02).
-        reduction: ``"mean"``, ``"sum"`` or ``"none"``.
+        **settings: ``window`` (odd, default 5), ``temperature`` (:math:`t_{det}`, 0.02), ``reduction``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 8, 16, 16), dim=1)
@@ -496,30 +495,16 @@ class LocalPeakyLoss(nn.Module):
         torch.Size([2])
     """
 
-    def __init__(self, window: int = WINDOW, temperature: float = TEMPERATURE, reduction: str = "mean"):
-        super().__init__()
-        check_odd_positive(window, "window")
-        check_positive(temperature, "temperature")
-        check_reduction(reduction)
-        self.window = window
-        self.temperature = temperature
-        self.reduction = reduction
-
-    def forward(
-        self, dense_a: torch.Tensor, dense_b: torch.Tensor, points_a: torch.Tensor, points_b: torch.Tensor
-    ) -> torch.Tensor:
-        return local_peaky_loss(
-            dense_a, dense_b, points_a, points_b, self.window, self.temperature, self.reduction
-        )
+    function = staticmethod(local_peaky_loss)
+    check = staticmethod(_check_peaky)
 
 
-class HeatmapLoss(nn.Module):
-    r"""Module form of :func:`heatmap_loss` (Eq. 8-10).
+class HeatmapLoss(_PairLoss):
+    r"""Module form of :func:`heatmap_loss` (Eq. 8-10); the settings are the function's keywords.
 
     Args:
-        sigma: Gaussian standard deviation in pixels (default 1).
-        normalized: keep the :math:`1/(2\pi\sigma^2)` factor (default off, target peak 1).
-        reduction: ``"mean"``, ``"sum"`` or ``"none"``.
+        **settings: ``sigma`` (pixels, default 1), ``normalized`` (keep the :math:`1/(2\pi\sigma^2)`
+            factor, default off), ``reduction``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 8, 16, 16), dim=1)
@@ -527,26 +512,15 @@ class HeatmapLoss(nn.Module):
         torch.Size([])
     """
 
-    def __init__(self, sigma: float = 1.0, normalized: bool = False, reduction: str = "mean"):
-        super().__init__()
-        check_positive(sigma, "sigma")
-        check_reduction(reduction)
-        self.sigma = sigma
-        self.normalized = normalized
-        self.reduction = reduction
-
-    def forward(
-        self, dense_a: torch.Tensor, dense_b: torch.Tensor, points_a: torch.Tensor, points_b: torch.Tensor
-    ) -> torch.Tensor:
-        return heatmap_loss(dense_a, dense_b, points_a, points_b, self.sigma, self.normalized, self.reduction)
+    function = staticmethod(heatmap_loss)
+    check = staticmethod(_check_heatmap)
 
 
-class DenseDescriptorLoss(nn.Module):
-    r"""Module form of :func:`dense_descriptor_loss` (Eq. 11-13).
+class DenseDescriptorLoss(_PairLoss):
+    r"""Module form of :func:`dense_descriptor_loss` (Eq. 11-13); the settings are the function's keywords.
 
     Args:
-        temperature: softmax temperature (default 0.02).
-        reduction: ``"mean"``, ``"sum"`` or ``"none"``.
+        **settings: ``temperature`` (default 0.02), ``reduction``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 8, 16, 16), dim=1)
@@ -555,21 +529,16 @@ class DenseDescriptorLoss(nn.Module):
         torch.Size([])
     """
 
-    def __init__(self, temperature: float = TEMPERATURE, reduction: str = "mean"):
-        super().__init__()
-        check_positive(temperature, "temperature")
-        check_reduction(reduction)
-        self.temperature = temperature
-        self.reduction = reduction
-
-    def forward(
-        self, dense_a: torch.Tensor, dense_b: torch.Tensor, points_a: torch.Tensor, points_b: torch.Tensor
-    ) -> torch.Tensor:
-        return dense_descriptor_loss(dense_a, dense_b, points_a, points_b, self.temperature, self.reduction)
+    function = staticmethod(dense_descriptor_loss)
+    check = staticmethod(_check_descriptor)
 
 
-class SupervisedLoss(nn.Module):
-    r"""Module form of :func:`supervised_loss` (Eq. 14); the arguments are those of the function.
+class SupervisedLoss(_PairLoss):
+    r"""Module form of :func:`supervised_loss` (Eq. 14); the settings are the function's keywords.
+
+    Args:
+        **settings: any keyword argument of :func:`supervised_loss` (the weights ``alpha`` ... ``delta``,
+            the settings of each term, ``reduction``, ``return_terms``).
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 8, 16, 16), dim=1)
@@ -578,66 +547,5 @@ class SupervisedLoss(nn.Module):
         torch.Size([])
     """
 
-    def __init__(
-        self,
-        alpha: float = 1.0,
-        beta: float = 0.5,
-        gamma: float = 1.0,
-        delta: float = 0.5,
-        window: Optional[int] = WINDOW,
-        temperature: float = TEMPERATURE,
-        peaky_window: int = WINDOW,
-        peaky_temperature: float = TEMPERATURE,
-        sigma: float = 1.0,
-        normalized: bool = False,
-        desc_temperature: float = TEMPERATURE,
-        reduction: str = "mean",
-        return_terms: bool = False,
-    ) -> None:
-        super().__init__()
-        check_supervised_args(
-            alpha,
-            beta,
-            gamma,
-            delta,
-            window,
-            temperature,
-            peaky_window,
-            peaky_temperature,
-            sigma,
-            desc_temperature,
-        )
-        check_reduction(reduction)
-        self.alpha, self.beta, self.gamma, self.delta = alpha, beta, gamma, delta
-        self.window = window
-        self.temperature = temperature
-        self.peaky_window = peaky_window
-        self.peaky_temperature = peaky_temperature
-        self.sigma = sigma
-        self.normalized = normalized
-        self.desc_temperature = desc_temperature
-        self.reduction = reduction
-        self.return_terms = return_terms
-
-    def forward(
-        self, dense_a: torch.Tensor, dense_b: torch.Tensor, points_a: torch.Tensor, points_b: torch.Tensor
-    ) -> LossOutput:
-        return supervised_loss(
-            dense_a,
-            dense_b,
-            points_a,
-            points_b,
-            self.alpha,
-            self.beta,
-            self.gamma,
-            self.delta,
-            self.window,
-            self.temperature,
-            self.peaky_window,
-            self.peaky_temperature,
-            self.sigma,
-            self.normalized,
-            self.desc_temperature,
-            self.reduction,
-            self.return_terms,
-        )
+    function = staticmethod(supervised_loss)
+    check = staticmethod(check_supervised_args)

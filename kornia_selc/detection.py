@@ -1,0 +1,302 @@
+"""FAST corners for front ends and training: OpenCV's segment test, strongest first, spread by a distance.
+
+Detection runs in OpenCV on an 8-bit gray copy of each image made by :func:`kornia_selc.frames.gray_u8`,
+the package's one conversion: uint8 gray numpy images are used as they are, everything else becomes
+ITU-R BT.601 luma (:math:`0.299 R + 0.587 G + 0.114 B`, :func:`kornia.color.rgb_to_grayscale`) scaled by
+255 and rounded. Colour numpy images are RGB unless ``color_order="bgr"`` says otherwise. The corners come
+back as tensors on the device and in the dtype of a tensor input (CPU ``float32`` for numpy input).
+
+The tracker re-detects with :func:`detect_fast` (``existing`` keeps new corners away from live tracks),
+and :mod:`kornia_selc.supervision` detects the corners its Lucas-Kanade pseudo ground truth follows.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Union
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from ._checks import check_floating, check_positive
+from .errors import DTypeError, ShapeError
+from .frames import gray_u8
+
+__all__ = [
+    "FastDetector",
+    "ImageLike",
+    "PointsLike",
+    "check_fast_args",
+    "detect_fast",
+    "gray_batch",
+    "points_to_numpy",
+    "result_device_dtype",
+]
+
+ImageLike = Union[torch.Tensor, np.ndarray]
+PointsLike = Union[torch.Tensor, np.ndarray]
+
+#: Largest stencil radius (pixels) of the keep-away test; larger distances use the pairwise test.
+_STENCIL_MAX_RADIUS = 64
+
+
+# --------------------------------------------------------------------------------------------- helpers
+def gray_batch(image: object, name: str = "image", color_order: str = "rgb") -> tuple[np.ndarray, bool]:
+    """8-bit gray copies ``(B,H,W)`` of an image (see :func:`kornia_selc.frames.gray_u8`) and whether it was a batch.
+
+    A ``(B,C,H,W)`` tensor is a batch; a ``(C,H,W)`` tensor or a numpy image is one image (``B = 1``).
+
+    Example:
+        >>> gray, batched = gray_batch(torch.rand(2, 3, 8, 8))
+        >>> gray.shape, gray.dtype, batched
+        ((2, 8, 8), dtype('uint8'), True)
+    """
+    batched = isinstance(image, torch.Tensor) and image.dim() == 4
+    return gray_u8(image, name, color_order), batched
+
+
+def points_to_numpy(points: object, name: str, batch: int, batched: bool) -> list[np.ndarray]:
+    """``(N,2)`` (``(B,N,2)`` for a batch) tensor or array -> list of ``B`` float32 ``(N,2)`` arrays.
+
+    Example:
+        >>> [p.shape for p in points_to_numpy(torch.zeros(2, 5, 2), "points", 2, batched=True)]
+        [(5, 2), (5, 2)]
+    """
+    if isinstance(points, torch.Tensor):
+        check_floating(points, name)
+        arr = points.detach().to("cpu", torch.float32).numpy()
+    elif isinstance(points, np.ndarray):
+        if not np.issubdtype(points.dtype, np.floating):
+            raise DTypeError(f"{name} must be a floating point array, got dtype {points.dtype}")
+        arr = points.astype(np.float32)
+    else:
+        raise DTypeError(f"{name} must be a torch.Tensor or numpy array, got {type(points).__name__}")
+    expected = "(B,N,2)" if batched else "(N,2)"
+    if arr.ndim != (3 if batched else 2) or arr.shape[-1] != 2:
+        raise ShapeError(f"{name} must have shape {expected} (x, y), got {tuple(arr.shape)}")
+    if batched and arr.shape[0] != batch:
+        raise ShapeError(f"{name} must have batch size {batch}, got shape {tuple(arr.shape)}")
+    return [np.ascontiguousarray(a) for a in (arr if batched else arr[None])]
+
+
+def result_device_dtype(*candidates: object) -> tuple[torch.device, torch.dtype]:
+    """Device and dtype of the first floating point tensor among ``candidates`` (CPU float32 otherwise).
+
+    Example:
+        >>> result_device_dtype(None, torch.zeros(1, dtype=torch.float64))
+        (device(type='cpu'), torch.float64)
+    """
+    for c in candidates:
+        if isinstance(c, torch.Tensor) and c.is_floating_point():
+            return c.device, c.dtype
+    return torch.device("cpu"), torch.float32
+
+
+def check_fast_args(max_points: object, min_distance: object, threshold: object) -> None:
+    """Check the settings of :func:`detect_fast` (typed errors naming the argument)."""
+    check_positive(max_points, "max_points", integer=True)
+    check_positive(min_distance, "min_distance", allow_zero=True)
+    check_positive(threshold, "threshold", integer=True)
+
+
+# ----------------------------------------------------------------------------------------- keep-away
+def _disk(min_distance: float) -> tuple[np.ndarray, int]:
+    """Boolean stencil of the integer offsets closer than ``min_distance`` to the centre, and its radius."""
+    r = max(int(math.ceil(min_distance)) - 1, 0)
+    d = np.arange(-r, r + 1)
+    return (d[None, :] ** 2 + d[:, None] ** 2) < min_distance**2, r
+
+
+def _stamp(mask: np.ndarray, x: int, y: int, disk: np.ndarray, r: int) -> None:
+    h, w = mask.shape
+    x0, x1, y0, y1 = max(x - r, 0), min(x + r + 1, w), max(y - r, 0), min(y + r + 1, h)
+    if x0 < x1 and y0 < y1:
+        mask[y0:y1, x0:x1] |= disk[y0 - (y - r) : y1 - (y - r), x0 - (x - r) : x1 - (x - r)]
+
+
+def _spread_stencil(
+    ixy: np.ndarray, shape: tuple[int, int], min_distance: float, max_points: int, blockers: np.ndarray
+) -> list[int]:
+    """Greedy keep-away with a stencil painted into an image-sized mask (small ``min_distance``)."""
+    taken = np.zeros(shape, dtype=bool)
+    disk, r = _disk(min_distance)
+    for x, y in blockers:
+        _stamp(taken, int(x), int(y), disk, r)
+    keep: list[int] = []
+    for i, (x, y) in enumerate(ixy):
+        if taken[y, x]:
+            continue
+        keep.append(i)
+        if len(keep) == max_points:
+            break
+        _stamp(taken, int(x), int(y), disk, r)
+    return keep
+
+
+def _spread_pairwise(ixy: np.ndarray, min_distance: float, max_points: int, blockers: np.ndarray) -> list[int]:
+    """The same greedy test by distances to the kept points: memory independent of ``min_distance``.
+
+    A large distance keeps few points, so the list each candidate is compared with stays short. Squared
+    distances of the rounded points are integers, exact in float64, so the test is exact.
+    """
+    limit = min_distance**2
+    ixy, blockers = ixy.astype(np.float64), blockers.astype(np.float64)  # exact for integer pixels
+    free = np.ones(len(ixy), dtype=bool)
+    for a in range(0, len(ixy), 1024):  # candidates too close to an existing point, in blocks
+        for b in range(0, len(blockers), 4096):
+            d2 = ((ixy[a : a + 1024, None, :] - blockers[None, b : b + 4096]) ** 2).sum(-1)
+            free[a : a + 1024] &= ~(d2 < limit).any(axis=1)
+    kept = np.zeros((min(max_points, len(ixy)), 2), np.float64)
+    keep: list[int] = []
+    for i in np.flatnonzero(free):
+        if keep and bool((((kept[: len(keep)] - ixy[i]) ** 2).sum(-1) < limit).any()):
+            continue
+        kept[len(keep)] = ixy[i]
+        keep.append(int(i))
+        if len(keep) == max_points:
+            break
+    return keep
+
+
+def _detect_one(
+    gray: np.ndarray,
+    max_points: int,
+    min_distance: float,
+    threshold: int,
+    nms: bool,
+    existing: Optional[np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    fast = cv2.FastFeatureDetector.create(threshold=int(threshold), nonmaxSuppression=bool(nms))
+    kps = fast.detect(gray, None)
+    if not kps:
+        return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
+    pts = np.array([k.pt for k in kps], dtype=np.float32)
+    resp = np.array([k.response for k in kps], dtype=np.float32)
+    order = np.argsort(-resp, kind="stable")
+    pts, resp = pts[order], resp[order]
+    if min_distance <= 0:
+        return pts[:max_points], resp[:max_points]
+    # Greedy, strongest first (as VINS front ends do): a point is kept when no kept or existing point lies
+    # closer than min_distance. FAST corners sit on integer pixels and existing points are rounded, so both
+    # tests below are exact and give the same corners.
+    blockers = np.zeros((0, 2), np.int64)
+    if existing is not None:
+        blockers = np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64)
+    ixy = np.rint(pts).astype(np.int64)
+    if math.ceil(min_distance) - 1 <= _STENCIL_MAX_RADIUS:
+        keep = _spread_stencil(ixy, gray.shape, min_distance, max_points, blockers)
+    else:
+        keep = _spread_pairwise(ixy, min_distance, max_points, blockers)
+    return pts[keep], resp[keep]
+
+
+# ------------------------------------------------------------------------------------------------ API
+def detect_fast(
+    image: ImageLike,
+    max_points: int = 500,
+    min_distance: float = 10.0,
+    threshold: int = 20,
+    nms: bool = True,
+    existing: Optional[PointsLike] = None,
+    color_order: str = "rgb",
+) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""FAST corners (OpenCV ``cv2.FastFeatureDetector``, 9-16 segment test) with NMS, strongest first.
+
+    Candidates are sorted by their FAST response and taken greedily: a corner is kept when no kept corner
+    (and no point of ``existing``) lies closer than ``min_distance`` pixels, until ``max_points`` are kept.
+    This is how VINS-style front ends spread the points over the image and refill lost tracks. Any
+    ``min_distance`` works: one larger than the image keeps just the strongest corner.
+
+    Args:
+        image: a ``(C,H,W)`` or ``(B,C,H,W)`` float tensor in [0, 1] (C = 1 or 3, RGB), or a numpy ``HxW`` /
+            ``HxWx3`` uint8 image or float image in [0, 1] (see the module docstring for the gray formula).
+        max_points: most corners returned per image.
+        min_distance: smallest distance in pixels between two returned corners (0 disables the test).
+        threshold: FAST intensity threshold on the 0..255 scale.
+        nms: non-maximum suppression of adjacent corners (OpenCV's ``nonmaxSuppression``).
+        existing: points that new corners must keep ``min_distance`` away from, e.g. live tracks:
+            ``(K,2)`` for one image or ``(B,K,2)`` for a batch, (x, y) pixels (rounded to the nearest pixel
+            for the test). Rows with NaN are ignored.
+        color_order: channel order of a colour numpy image, ``"rgb"`` or ``"bgr"``.
+
+    Returns:
+        ``(keypoints, responses)``: ``(N,2)`` (x, y) pixels and ``(N,)`` FAST responses for one image, or
+        ``(B,N,2)`` and ``(B,N)`` for a batch, where ``N`` is the largest count in the batch and the rows of
+        images with fewer corners are padded with zeros; FAST responses are at least ``threshold``, so
+        ``responses > 0`` marks the real corners. On the device and in the dtype of a tensor ``image``, CPU
+        ``float32`` for numpy input.
+
+    Example:
+        >>> import skimage.data
+        >>> kps, resp = detect_fast(skimage.data.camera(), max_points=100, min_distance=8.0)
+        >>> kps.shape, bool((resp[:-1] >= resp[1:]).all())
+        (torch.Size([100, 2]), True)
+        >>> detect_fast(skimage.data.camera(), min_distance=1e6)[0].shape  # only the strongest corner
+        torch.Size([1, 2])
+    """
+    check_fast_args(max_points, min_distance, threshold)
+    grays, batched = gray_batch(image, "image", color_order)
+    ex: list[Optional[np.ndarray]] = [None] * grays.shape[0]
+    if existing is not None:
+        ex = list(points_to_numpy(existing, "existing", grays.shape[0], batched))
+    results = [_detect_one(g, int(max_points), float(min_distance), int(threshold), nms, e) for g, e in zip(grays, ex)]
+    device, dtype = result_device_dtype(image)
+    if not batched:
+        pts, resp = results[0]
+        return torch.from_numpy(pts).to(device, dtype), torch.from_numpy(resp).to(device, dtype)
+    n = max(len(p) for p, _ in results)
+    kps = np.zeros((len(results), n, 2), np.float32)
+    resps = np.zeros((len(results), n), np.float32)
+    for b, (p, r) in enumerate(results):
+        kps[b, : len(p)] = p
+        resps[b, : len(r)] = r
+    return torch.from_numpy(kps).to(device, dtype), torch.from_numpy(resps).to(device, dtype)
+
+
+class FastDetector(nn.Module):
+    r"""Module form of :func:`detect_fast`: stores the settings, detects on each call.
+
+    Args:
+        max_points: most corners returned per image (default 500, the evaluation protocol's top 500).
+        min_distance: smallest distance between two corners in pixels (default 10).
+        threshold: FAST threshold on the 0..255 scale (default 20).
+        nms: non-maximum suppression (default on).
+
+    Shape:
+        - image: :math:`(C,H,W)` or :math:`(B,C,H,W)` tensor, or numpy ``HxW`` / ``HxWx3``
+        - output: ``(keypoints (N,2), responses (N,))``, or ``(B,N,2)`` and ``(B,N)`` for a batch
+
+    Example:
+        >>> import skimage.data
+        >>> image = torch.from_numpy(skimage.data.camera()).float()[None, None] / 255
+        >>> kps, resp = FastDetector(max_points=50)(image)
+        >>> kps.shape, resp.shape
+        (torch.Size([1, 50, 2]), torch.Size([1, 50]))
+    """
+
+    def __init__(self, max_points: int = 500, min_distance: float = 10.0, threshold: int = 20, nms: bool = True):
+        super().__init__()
+        check_fast_args(max_points, min_distance, threshold)
+        self.max_points = max_points
+        self.min_distance = min_distance
+        self.threshold = threshold
+        self.nms = nms
+
+    def forward(self, image: ImageLike, existing: Optional[PointsLike] = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Corners of ``image``, kept ``min_distance`` away from ``existing`` (see :func:`detect_fast`)."""
+        return detect_fast(
+            image,
+            max_points=self.max_points,
+            min_distance=self.min_distance,
+            threshold=self.threshold,
+            nms=self.nms,
+            existing=existing,
+        )
+
+    def extra_repr(self) -> str:
+        return (
+            f"max_points={self.max_points}, min_distance={self.min_distance}, threshold={self.threshold}, "
+            f"nms={self.nms}"
+        )
