@@ -8,6 +8,8 @@ back as tensors on the device and in the dtype of a tensor input (CPU ``float32`
 
 The tracker re-detects with :func:`detect_fast` (``existing`` keeps new corners away from live tracks),
 and :mod:`kornia_selc.supervision` detects the corners its Lucas-Kanade pseudo ground truth follows.
+:class:`FastFeatures` describes the corners with a kornia patch descriptor (SIFT by default), giving the
+input of kornia's LightGlue without any download.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import math
 from typing import Optional, Union
 
 import cv2
+import kornia.feature as KF
 import numpy as np
 import torch
 from torch import nn
@@ -26,6 +29,7 @@ from .frames import gray_u8
 
 __all__ = [
     "FastDetector",
+    "FastFeatures",
     "ImageLike",
     "PointsLike",
     "check_fast_args",
@@ -300,3 +304,77 @@ class FastDetector(nn.Module):
             f"max_points={self.max_points}, min_distance={self.min_distance}, threshold={self.threshold}, "
             f"nms={self.nms}"
         )
+
+
+class FastFeatures(nn.Module):
+    r"""FAST corners described by a kornia patch descriptor: the per-image input dict of kornia's LightGlue.
+
+    Each corner gets an upright local affine frame of radius ``scale`` pixels
+    (:func:`kornia.feature.laf_from_center_scale_ori`), its patch is resampled to ``patch_size`` pixels and
+    described (:func:`kornia.feature.get_laf_descriptors`). The default descriptor is kornia's hand-crafted
+    :class:`~kornia.feature.SIFTDescriptor` (128-d RootSIFT), which needs no weights; any patch descriptor
+    module ``(N,1,P,P) -> (N,D)`` fits (``HardNet``, ``TFeat``, ... with their weights). The corners are
+    the ones Lucas-Kanade tracks well, which makes them the keypoints to pair with
+    :func:`~kornia_selc.supervision.lk_match_targets`.
+
+    Args:
+        detector: the corner detector (default ``FastDetector(max_points=512, min_distance=8)``).
+        descriptor: patch descriptor (default ``SIFTDescriptor(patch_size)``).
+        patch_size: side of the resampled patches.
+        scale: radius of each corner's region in image pixels.
+
+    Shape:
+        - image: :math:`(1,C,H,W)` or :math:`(C,H,W)` float in [0, 1] (LightGlue takes no padded batches)
+        - output: dict with ``keypoints`` :math:`(1,N,2)`, ``descriptors`` :math:`(1,N,D)`, ``scales``
+          and ``oris`` :math:`(1,N)` (``scale`` and 0, for LightGlue configurations with ``add_scale_ori``),
+          ``lafs`` :math:`(1,N,2,3)` and ``image_size`` :math:`(1,2)` as ``(W, H)``.
+
+    Example:
+        >>> import skimage.data
+        >>> image = torch.from_numpy(skimage.data.camera()).float()[None, None] / 255
+        >>> feats = FastFeatures(FastDetector(max_points=64))(image)
+        >>> feats["keypoints"].shape, feats["descriptors"].shape, feats["image_size"].tolist()
+        (torch.Size([1, 64, 2]), torch.Size([1, 64, 128]), [[512.0, 512.0]])
+    """
+
+    def __init__(
+        self,
+        detector: Optional[FastDetector] = None,
+        descriptor: Optional[nn.Module] = None,
+        patch_size: int = 32,
+        scale: float = 8.0,
+    ) -> None:
+        super().__init__()
+        check_positive(patch_size, "patch_size", integer=True)
+        check_positive(scale, "scale")
+        self.detector = detector if detector is not None else FastDetector(max_points=512, min_distance=8.0)
+        self.descriptor = descriptor if descriptor is not None else KF.SIFTDescriptor(patch_size)
+        self.patch_size = int(patch_size)
+        self.scale = float(scale)
+
+    def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Corners and descriptors of one image (see the class docstring for the keys)."""
+        if isinstance(image, torch.Tensor) and image.dim() == 3:
+            image = image[None]
+        if not isinstance(image, torch.Tensor) or image.dim() != 4 or image.shape[0] != 1:
+            shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
+            raise ShapeError(f"image must be one (C,H,W) or (1,C,H,W) tensor, got {shape}")
+        keypoints, responses = self.detector(image)
+        keypoints = keypoints[:, responses[0] > 0]
+        n = keypoints.shape[1]
+        scales = keypoints.new_full((1, n), self.scale)
+        lafs = KF.laf_from_center_scale_ori(keypoints, scales[..., None, None], keypoints.new_zeros((1, n, 1)))
+        if n:
+            descriptors = KF.get_laf_descriptors(image, lafs, self.descriptor, patch_size=self.patch_size)
+        else:
+            dim = self.descriptor(image.new_zeros((1, 1, self.patch_size, self.patch_size))).shape[-1]
+            descriptors = image.new_zeros((1, 0, dim))
+        size = image.new_tensor([[image.shape[-1], image.shape[-2]]])
+        return {
+            "keypoints": keypoints,
+            "descriptors": descriptors,
+            "scales": scales,
+            "oris": keypoints.new_zeros((1, n)),
+            "lafs": lafs,
+            "image_size": size,
+        }

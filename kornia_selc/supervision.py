@@ -48,9 +48,12 @@ from .frames import gray_u8
 from .patches import extract_patches
 
 __all__ = [
+    "IGNORE",
+    "UNMATCHED",
     "BidirectionalLK",
     "FastDetector",
     "bidirectional_lk",
+    "chain_matches",
     "concat_samples",
     "detect_fast",
     "lk_match_targets",
@@ -424,6 +427,93 @@ def _indices(assignment: torch.Tensor, unmatched: torch.Tensor, dim: int) -> tor
         index = assignment.to(torch.uint8).argmax(dim=dim)
     fill = torch.where(unmatched, torch.full_like(index, UNMATCHED), torch.full_like(index, IGNORE))
     return torch.where(assignment.any(dim=dim), index, fill)
+
+
+def _check_match_list(matches: object, name: str) -> list[torch.Tensor]:
+    if not isinstance(matches, (list, tuple)) or not matches:
+        raise DTypeError(f"{name} must be a non-empty list of (B,N) index tensors, got {type(matches).__name__}")
+    out = []
+    for t, m in enumerate(matches):
+        m = check_tensor(m, f"{name}[{t}]")
+        if m.dim() != 2:
+            raise ShapeError(f"{name}[{t}] must have shape (B,N), got {tuple(m.shape)}")
+        if m.is_floating_point() or m.dtype == torch.bool:
+            raise DTypeError(f"{name}[{t}] must be an integer tensor of match indices, got dtype {m.dtype}")
+        out.append(m.long())
+    return out
+
+
+def _follow(index: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
+    """Where ``index`` points at a keypoint, the index ``step`` gives it; a broken chain becomes unknown."""
+    if step.shape[1] == 0:
+        return torch.full_like(index, IGNORE)
+    nxt = torch.gather(step, 1, index.clamp(min=0))
+    return torch.where(index >= 0, nxt, torch.full_like(index, IGNORE))
+
+
+def _agree(fwd: torch.Tensor, bwd: torch.Tensor) -> torch.Tensor:
+    """``fwd`` where its match points back to it through ``bwd``; -2 where they disagree."""
+    if bwd.shape[1] == 0:
+        return torch.where(fwd >= 0, torch.full_like(fwd, IGNORE), fwd)
+    back = torch.gather(bwd, 1, fwd.clamp(min=0))
+    own = torch.arange(fwd.shape[1], device=fwd.device).expand_as(fwd)
+    bad = (fwd >= 0) & (back != own)
+    # a keypoint called unmatched here that the other side's chain claims is disputed as well
+    claimed = torch.zeros_like(fwd, dtype=torch.bool)
+    if bwd.numel():
+        claimed.scatter_(1, bwd.clamp(min=0), bwd >= 0)
+    bad |= (fwd == UNMATCHED) & claimed
+    return torch.where(bad, torch.full_like(fwd, IGNORE), fwd)
+
+
+def chain_matches(
+    matches0: Sequence[torch.Tensor], matches1: Sequence[torch.Tensor]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""Compose the matches of consecutive frames ``0 -> 1 -> ... -> T`` into matches of the pair ``(0, T)``.
+
+    ``matches0[t]`` :math:`(B,N_t)` holds, for each keypoint of frame ``t``, the index of its match in frame
+    ``t+1`` (-1 unmatched, -2 unknown), and ``matches1[t]`` :math:`(B,N_{t+1})` the reverse, as kornia's
+    LightGlue or :func:`lk_match_targets` return them. A keypoint of frame 0 is followed link by link
+    forward, a keypoint of frame ``T`` backward, and a pair is kept only where both chains agree (the
+    discrete form of the multi-frame consistency of Eq. 16). A chain broken at an earlier link is unknown
+    (-2: the point may come back); one that reaches frame ``T-1`` and is unmatched there stays -1. A single
+    pair comes back with its disagreements set to -2.
+
+    Args:
+        matches0: per consecutive pair, :math:`(B,N_t)` integer indices into frame ``t+1``.
+        matches1: per consecutive pair, :math:`(B,N_{t+1})` integer indices into frame ``t``.
+
+    Returns:
+        ``(matches0, matches1)`` of the pair ``(0, T)``: :math:`(B,N_0)` and :math:`(B,N_T)` int64.
+
+    Example:
+        >>> m01, m10 = torch.tensor([[1, 0, -1]]), torch.tensor([[1, 0]])        # frame 0 <-> frame 1
+        >>> m12, m21 = torch.tensor([[0, -1]]), torch.tensor([[0, -1, -2]])      # frame 1 <-> frame 2
+        >>> chain_matches([m01, m12], [m10, m21])
+        (tensor([[-1,  0, -2]]), tensor([[ 1, -2, -2]]))
+    """
+    fwd_steps = _check_match_list(matches0, "matches0")
+    bwd_steps = _check_match_list(matches1, "matches1")
+    if len(fwd_steps) != len(bwd_steps):
+        raise ShapeError(f"matches0 and matches1 must list the same pairs, got {len(fwd_steps)} and {len(bwd_steps)}")
+    for t, (f, b) in enumerate(zip(fwd_steps, bwd_steps)):
+        nxt = fwd_steps[t + 1].shape[1] if t + 1 < len(fwd_steps) else b.shape[1]
+        if b.shape[0] != f.shape[0] or b.shape[1] != nxt or (t > 0 and f.shape[1] != bwd_steps[t - 1].shape[1]):
+            raise ShapeError(
+                f"pair {t}: matches0[{t}] {tuple(f.shape)} and matches1[{t}] {tuple(b.shape)} do not chain "
+                "(matches1[t] must have the keypoints of frame t+1, matches0[t+1] too)"
+            )
+        check_same_device(("matches0[0]", fwd_steps[0]), (f"matches0[{t}]", f), (f"matches1[{t}]", b))
+        for name, m, other in ((f"matches0[{t}]", f, b.shape[1]), (f"matches1[{t}]", b, f.shape[1])):
+            if m.numel() and (int(m.min()) < IGNORE or int(m.max()) >= other):
+                raise ValueRangeError(f"{name} must hold indices in [0, {other}), -1 or -2")
+    fwd = fwd_steps[0]
+    for step in fwd_steps[1:]:
+        fwd = _follow(fwd, step)
+    bwd = bwd_steps[-1]
+    for step in reversed(bwd_steps[:-1]):
+        bwd = _follow(bwd, step)
+    return _agree(fwd, bwd), _agree(bwd, fwd)
 
 
 # ------------------------------------------------------------------------------------- multi-frame tracks

@@ -177,3 +177,31 @@ def test_helpers() -> None:
     with pytest.raises(DTypeError):
         points_to_numpy(np.zeros((4, 2), np.int64), "points", 1, batched=False)
     assert result_device_dtype(np.zeros(2), torch.zeros(1, dtype=torch.long)) == (torch.device("cpu"), torch.float32)
+
+
+def test_fast_features_are_lightglue_input(camera: np.ndarray) -> None:
+    import kornia.feature as KF
+
+    from kornia_selc.detection import FastFeatures
+
+    image = torch.from_numpy(camera)[None, None]
+    feats = FastFeatures(FastDetector(max_points=40, min_distance=12.0), scale=6.0)(image)
+    kps, _ = detect_fast(camera, 40, 12.0)
+    torch.testing.assert_close(feats["keypoints"][0], kps)
+    assert feats["descriptors"].shape == (1, 40, 128) and feats["image_size"].tolist() == [[512.0, 512.0]]
+    torch.testing.assert_close(feats["scales"], torch.full((1, 40), 6.0))
+    # the descriptors are kornia's SIFT of the corner's 12 px region, resampled to 32 px
+    lafs = KF.laf_from_center_scale_ori(kps[None], torch.full((1, 40, 1, 1), 6.0), torch.zeros(1, 40, 1))
+    ref = KF.get_laf_descriptors(image, lafs, KF.SIFTDescriptor(32), patch_size=32)
+    torch.testing.assert_close(feats["descriptors"], ref)
+    # the same corner in a shifted copy gets nearly the same descriptor, other corners do not
+    shifted = FastFeatures(FastDetector(max_points=40, min_distance=12.0), scale=6.0)(image.roll((3, 5), (2, 3)))
+    dist = torch.cdist(feats["descriptors"][0], shifted["descriptors"][0])
+    same = torch.cdist(feats["keypoints"][0] + torch.tensor([5.0, 3.0]), shifted["keypoints"][0]) < 0.5
+    assert int(same.sum()) >= 30 and bool((dist.argmin(1)[same.any(1)] == same.float().argmax(1)[same.any(1)]).all())
+    flat = FastFeatures()(torch.full((1, 64, 64), 0.5))
+    assert flat["keypoints"].shape == (1, 0, 2) and flat["descriptors"].shape == (1, 0, 128)
+    with pytest.raises(ShapeError):
+        FastFeatures()(torch.rand(2, 1, 64, 64))
+    with pytest.raises(ValueRangeError):
+        FastFeatures(scale=0.0)

@@ -191,10 +191,12 @@ class LossModule(nn.Module):
     function: ClassVar[Callable[..., Any]]
     #: Checks every setting of :attr:`function` (keyword arguments), raising its typed errors.
     check: ClassVar[Callable[..., None]]
+    #: Optional tensor arguments of :attr:`function` (given per call, not settings).
+    inputs: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **settings: Any) -> None:
         super().__init__()
-        self.settings = bind_settings(type(self).function, settings)
+        self.settings = bind_settings(type(self).function, settings, type(self).inputs)
         type(self).check(**self.settings)
 
     def extra_repr(self) -> str:
