@@ -84,13 +84,9 @@ def test_write_and_read_hpatches(tmp_path: Path) -> None:
     for k in range(1, 6):
         H = item["homographies"][k - 1].numpy()
         warped = warp_image(images[0], H)
-        mask = (
-            cv2.erode(warp_image(np.ones_like(images[0]), H, interpolation="nearest"), np.ones((5, 5))) > 0.5
-        )
+        mask = cv2.erode(warp_image(np.ones_like(images[0]), H, interpolation="nearest"), np.ones((5, 5))) > 0.5
         good = ncc(warped[mask], images[k][mask])
-        bad = ncc(
-            warp_image(images[0], np.array([[1.0, 0, 3], [0, 1, 3], [0, 0, 1]]) @ H)[mask], images[k][mask]
-        )
+        bad = ncc(warp_image(images[0], np.array([[1.0, 0, 3], [0, 1, 3], [0, 0, 1]]) @ H)[mask], images[k][mask])
         assert good > 0.8 and good > bad + 0.1
     overlaps = [homography_overlap(h.numpy(), (96, 128)) for h in item["homographies"]]
     assert overlaps == sorted(overlaps, reverse=True)  # viewpoint change grows along the sequence
@@ -202,6 +198,18 @@ def test_euroc_corrupt_frame_and_bad_line_are_skipped(tmp_path: Path) -> None:
     assert data[2]["timestamp_ns"] == stamps[3]
 
 
+def test_euroc_malformed_csv_raises_a_typed_error_naming_file_and_line(tmp_path: Path) -> None:
+    stamps = _euroc(tmp_path, count=3)
+    csv = tmp_path / "mav0" / "cam0" / "data.csv"
+    csv.write_bytes(csv.read_bytes() + b"1403636580000000000,\xff\xfe.png\n")
+    with pytest.raises(DataFormatError, match=r"data\.csv, line 5: not UTF-8") as info:
+        EuRoCDataset(tmp_path)
+    assert isinstance(info.value, SELCError) and not isinstance(info.value, UnicodeDecodeError)
+    csv.write_text(f"#timestamp [ns],filename\n{stamps[0]},{stamps[0]}.png\n\u00b2\u00b3,x.png\n")  # digits, not ASCII
+    with pytest.warns(UserWarning, match="malformed line 3"):
+        assert len(EuRoCDataset(tmp_path)) == 1
+
+
 def test_euroc_missing(tmp_path: Path) -> None:
     with pytest.raises(DatasetNotFoundError, match="mav0/cam0/data.csv") as info:
         EuRoCDataset(tmp_path)
@@ -240,6 +248,27 @@ def test_kitti_reads_frames_times_poses(tmp_path: Path) -> None:
     with pytest.warns(UserWarning, match="000002.png"):  # the sequence folder itself, decoding every file
         same = KITTIOdometryDataset(tmp_path / "sequences" / "03", validate="decode")
     assert same.paths == data.paths
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("times", b"0.0\n0.1\nabc\n0.3\n0.4\n", r"times\.txt, line 3: a timestamp must be numbers"),
+        ("times", b"0.0\n0.1 0.2\n", r"times\.txt, line 2: a timestamp must be 1 number"),
+        ("times", b"0.0\n\xff\n", r"times\.txt, line 2: not UTF-8"),
+        ("times", b"0.0\nnan\n", r"times\.txt, line 2: a timestamp must be finite"),
+        ("poses", b"1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0\n", r"03\.txt, line 2: a pose .* must be 12 number"),
+        ("poses", b"1 0 0 0 0 1 0 0 0 0 1 x\n", r"03\.txt, line 1: a pose .* must be numbers"),
+    ],
+)
+def test_kitti_malformed_files_raise_a_typed_error_naming_file_and_line(
+    tmp_path: Path, name: str, content: bytes, message: str
+) -> None:
+    images = _kitti(tmp_path)
+    target = images.parent / "times.txt" if name == "times" else tmp_path / "poses" / "03.txt"
+    target.write_bytes(content)
+    with pytest.raises(DataFormatError, match=message):
+        KITTIOdometryDataset(tmp_path, "03")
 
 
 def test_kitti_missing(tmp_path: Path) -> None:
@@ -336,6 +365,25 @@ def test_video_reads_in_any_order(tmp_path: Path) -> None:
     assert torch.equal(copy[4]["image"], video[4]["image"])
     batch = next(iter(DataLoader(video, batch_size=3, num_workers=0)))
     assert batch["image"].shape == (3, 1, 24, 32)
+
+
+def test_truncated_video_reports_the_frames_it_can_read(tmp_path: Path) -> None:
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        writer.write((rng.random((48, 64, 3)) * 255).astype(np.uint8))  # noise: large, even JPEG frames
+    writer.release()
+    assert len(VideoDataset(path)) == 30
+    truncate(path, keep=0.5)
+    assert cv2.VideoCapture(str(path)).get(cv2.CAP_PROP_FRAME_COUNT) == 30  # the header still says 30
+    with pytest.warns(UserWarning, match="declares 30 frames but only 1[0-9] can be read"):
+        video = VideoDataset(path)
+    count = len(video)
+    assert 10 <= count < 30
+    assert len(list(iter(video))) == count and video[count - 1]["index"] == count - 1
+    with pytest.raises(IndexError):
+        video[count]
 
 
 def test_video_missing_and_unreadable(tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ from torch.utils.data import DataLoader
 from kornia_selc.data import (
     EVAL_PHOTOS,
     PHOTO_NAMES,
+    SEQUENCE_DEGRADATIONS,
     SPLITS,
     TRAIN_PHOTOS,
     DatasetNotFoundError,
@@ -62,9 +63,7 @@ def overlap_mad(image0: np.ndarray, image1: np.ndarray, homography: np.ndarray) 
 
 def blob_photo(size: int = 400, step: int = 20, sigma: float = 2.5) -> tuple[np.ndarray, np.ndarray]:
     """A photo of Gaussian blobs on a grid, and the blob centres (x, y)."""
-    centres = np.array(
-        [(x, y) for y in range(step, size - step + 1, step) for x in range(step, size - step + 1, step)]
-    )
+    centres = np.array([(x, y) for y in range(step, size - step + 1, step) for x in range(step, size - step + 1, step)])
     ys, xs = np.mgrid[0:size, 0:size].astype(np.float64)
     image = np.zeros((size, size))
     for x, y in centres:
@@ -246,9 +245,7 @@ def test_sequence_ground_truth_equals_chained_steps() -> None:
     for t in range(1, 80):
         chained.append(warp_points(chained[-1], seq.relative_homographies[t]))
     assert torch.allclose(positions, torch.stack(chained), atol=1e-6)
-    assert torch.allclose(
-        torch.from_numpy(chain_homographies(seq.relative_homographies.numpy())), H, atol=1e-9
-    )
+    assert torch.allclose(torch.from_numpy(chain_homographies(seq.relative_homographies.numpy())), H, atol=1e-9)
     steps = (positions[1:] - positions[:-1]).norm(dim=-1)
     assert float(steps.max()) < 15.0  # small frame-to-frame motion
     accel = (positions[2:] - 2 * positions[1:-1] + positions[:-2]).norm(dim=-1)
@@ -285,10 +282,7 @@ def test_sequence_clean_frames_follow_homographies() -> None:
         H = seq.homographies[t].numpy()
         mad = overlap_mad(frame0, seq.render_numpy(t), H)
         assert mad < 0.02
-        assert (
-            overlap_mad(frame0, seq.render_numpy(t), np.array([[1.0, 0, 1.5], [0, 1, 0], [0, 0, 1]]) @ H)
-            > mad
-        )
+        assert overlap_mad(frame0, seq.render_numpy(t), np.array([[1.0, 0, 1.5], [0, 1, 0], [0, 0, 1]]) @ H) > mad
 
 
 def test_sequence_motion_blur_is_centred_on_ground_truth() -> None:
@@ -313,13 +307,74 @@ def test_sequence_degradations_vary_over_time_and_are_deterministic() -> None:
     assert torch.equal(seq.render(10, 14), frames[10:14])
     again = SyntheticSequence("rocket", num_frames=40, image_size=SIZE, seed=5, degrade="low_quality")
     assert torch.equal(again.frame(33), frames[33])
-    gains = seq._gains
+    gains = seq.camera.gains
     assert gains[0] == 1.0 and np.ptp(gains) > 0.01  # exposure drifts
     noise_a = frames[3] - torch.from_numpy(seq.render_numpy(3, clean=True))[None]
     noise_b = frames[4] - torch.from_numpy(seq.render_numpy(4, clean=True))[None]
     assert float((noise_a - noise_b).abs().mean()) > 0.005  # fresh noise per frame
     rgb = SyntheticSequence("astronaut", num_frames=3, image_size=(32, 48), color=True, degrade=False)
     assert rgb.frames.shape == (3, 3, 32, 48)
+
+
+def _degraded_and_clean(
+    degradation: SequenceDegradation, t: int = 7
+) -> tuple[SyntheticSequence, np.ndarray, np.ndarray]:
+    seq = SyntheticSequence("coins", num_frames=12, image_size=SIZE, seed=2, degrade=degradation)
+    return seq, seq.render_numpy(t), seq.render_numpy(t, clean=True)
+
+
+@pytest.mark.parametrize(
+    ("field", "expected"),
+    [
+        ("vignetting", lambda clean: vignetting(clean, 0.4)),
+        ("defocus", lambda clean: defocus_blur(clean, 1.5)),
+        ("jpeg_quality", lambda clean: jpeg_compress(clean, 30.0)),
+    ],
+)
+def test_sequence_degradation_is_applied_with_its_parameters(field: str, expected) -> None:  # type: ignore[no-untyped-def]
+    value = {"vignetting": 0.4, "defocus": 1.5, "jpeg_quality": 30.0}[field]
+    seq, frame, clean = _degraded_and_clean(SequenceDegradation(**{field: (value, value)}))
+    assert getattr(seq.camera, field) == value
+    assert np.array_equal(frame, expected(clean))
+    assert np.abs(frame - clean).mean() > 1e-3  # not the identity
+
+
+def test_sequence_noise_exposure_and_shutter_follow_their_parameters() -> None:
+    _, frame, clean = _degraded_and_clean(SequenceDegradation(noise_sigma=(0.02, 0.02)))
+    assert np.std(frame - clean) == pytest.approx(0.02, rel=0.1)
+    _, frame, clean = _degraded_and_clean(SequenceDegradation(photons=(200.0, 200.0)))
+    mid = (clean > 0.2) & (clean < 0.8)
+    assert np.mean((frame - clean)[mid] ** 2) == pytest.approx(np.mean(clean[mid]) / 200.0, rel=0.15)
+    seq, frame, clean = _degraded_and_clean(SequenceDegradation(exposure_stops=(0.8, 0.8)))
+    gains = seq.camera.gains
+    assert gains.min() >= 2**-0.8 - 1e-9 and gains.max() <= 2**0.8 + 1e-9 and np.ptp(gains) > 0.1
+    unsaturated = (clean > 0.05) & (clean * gains[7] < 0.95)
+    assert np.allclose(frame[unsaturated] / clean[unsaturated], gains[7], rtol=1e-4)
+    _, frame, clean = _degraded_and_clean(SequenceDegradation(low_light=(0.2, 0.2), restore=(0.0, 0.0)))
+    assert np.allclose(frame, clean * 0.2, atol=1e-6)
+    _, sharp, clean = _degraded_and_clean(SequenceDegradation())
+    assert np.array_equal(sharp, clean)
+    seq = SyntheticSequence("coins", num_frames=12, image_size=SIZE, seed=2, motion="fast")
+    blurred = SyntheticSequence(
+        "coins", num_frames=12, image_size=SIZE, seed=2, motion="fast", degrade=SequenceDegradation(shutter=(1.0, 1.0))
+    )
+    assert blurred.camera.shutter == 1.0
+    assert np.abs(blurred.render_numpy(7) - seq.render_numpy(7, clean=True)).mean() > 0.005
+
+
+@pytest.mark.parametrize("preset", ["mild", "low_quality"])
+def test_sequence_presets_draw_within_their_ranges(preset: str) -> None:
+    ranges = SEQUENCE_DEGRADATIONS[preset]
+    for seed in range(4):
+        camera = SyntheticSequence("coins", num_frames=4, image_size=(32, 48), seed=seed, degrade=preset).camera
+        for field in ("shutter", "vignetting", "defocus", "noise_sigma"):
+            lo, hi = getattr(ranges, field)
+            assert lo <= getattr(camera, field) <= hi
+        assert ranges.jpeg_quality[0] <= camera.jpeg_quality <= ranges.jpeg_quality[1]
+        if ranges.photons is None:
+            assert camera.photons is None
+        else:
+            assert ranges.photons[0] <= camera.photons <= ranges.photons[1]
 
 
 def test_sequences_dataset_clips() -> None:
@@ -375,9 +430,7 @@ def test_blur_kernels_are_centred_and_normalised() -> None:
         k = motion_blur_kernel(length, angle)
         assert k.sum() == pytest.approx(1.0, abs=1e-6)
         ys, xs = np.mgrid[0 : k.shape[0], 0 : k.shape[1]] - k.shape[0] // 2
-        assert (k * xs).sum() == pytest.approx(0.0, abs=1e-6) and (k * ys).sum() == pytest.approx(
-            0.0, abs=1e-6
-        )
+        assert (k * xs).sum() == pytest.approx(0.0, abs=1e-6) and (k * ys).sum() == pytest.approx(0.0, abs=1e-6)
         extent = np.sqrt(((k * (xs**2 + ys**2)).sum()) * 12)  # a uniform segment: var = L^2 / 12
         assert extent == pytest.approx(length, abs=0.6)
     d = defocus_kernel(3.0)
@@ -395,9 +448,7 @@ def test_noise_and_jpeg() -> None:
     assert poisson_noise(flat, np.random.default_rng(0), 50.0).std() == pytest.approx(0.1, rel=0.05)
     # below 30 expected photons: the exact Poisson branch
     small = poisson_noise(np.full((200, 200), 0.1, np.float32), np.random.default_rng(0), 50.0)
-    assert small.std() == pytest.approx(np.sqrt(5) / 50, rel=0.05) and small.mean() == pytest.approx(
-        0.1, rel=0.05
-    )
+    assert small.std() == pytest.approx(np.sqrt(5) / 50, rel=0.05) and small.mean() == pytest.approx(0.1, rel=0.05)
     both = sensor_noise(flat, np.random.default_rng(0), 100.0, 0.05)
     assert both.std() == pytest.approx(np.sqrt(0.5 / 100 + 0.05**2), rel=0.05)
     a = gaussian_noise(flat, np.random.default_rng(3), 0.1)
@@ -415,8 +466,7 @@ def test_presets_and_errors() -> None:
     out = degradation_preset("low_quality")(photo, np.random.default_rng(5))
     assert out.dtype == np.float32 and out.shape == photo.shape
     changes = [
-        np.abs(degradation_preset("low_quality")(photo, np.random.default_rng(k)) - photo).mean()
-        for k in range(6)
+        np.abs(degradation_preset("low_quality")(photo, np.random.default_rng(k)) - photo).mean() for k in range(6)
     ]
     assert np.mean(changes) > 0.03
     again = degradation_preset("low_quality")(photo, np.random.default_rng(5))
@@ -463,9 +513,7 @@ def test_compose_homography_parts() -> None:
 
 
 def test_warp_points_matches_warp_image() -> None:
-    H = compose_homography(
-        (60, 80), rotation=12.0, scale=1.1, translation=(3.0, -2.0), perspective=(0.05, 0.0)
-    )
+    H = compose_homography((60, 80), rotation=12.0, scale=1.1, translation=(3.0, -2.0), perspective=(0.05, 0.0))
     image = np.zeros((60, 80), np.float32)
     image[20, 30] = 1.0
     warped = warp_image(image, H, interpolation="linear")

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from ..errors import DTypeError, ShapeError, ValueRangeError
+from .common import SmoothCurve
 
 __all__ = [
     "DEGRADATION_PRESETS",
@@ -41,6 +42,7 @@ __all__ = [
     "motion_blur_kernel",
     "poisson_noise",
     "sensor_noise",
+    "shading_field",
     "uneven_shading",
     "vignetting",
 ]
@@ -58,9 +60,7 @@ def _check_image(image: object, name: str = "image") -> np.ndarray:
 
 def _check_rng(rng: object) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
-        raise DTypeError(
-            f"rng must be a numpy.random.Generator (numpy.random.default_rng(seed)), got {type(rng)}"
-        )
+        raise DTypeError(f"rng must be a numpy.random.Generator (numpy.random.default_rng(seed)), got {type(rng)}")
     return rng
 
 
@@ -99,26 +99,6 @@ def _shot_noise(expected: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     if small.any():
         counts[small] = rng.poisson(lam[small].astype(np.float64))
     return counts
-
-
-class _SmoothCurve:
-    """Smooth random curves bounded by 1: a random mix of sinusoids with random periods and phases.
-
-    ``curve(times)`` returns ``(len(times), dims)`` values in [-1, 1]; the curve is infinitely
-    differentiable, so its value and its velocity are continuous, and it can be evaluated at any real time.
-    """
-
-    def __init__(self, rng: np.random.Generator, dims: int, period: tuple[float, float], components: int = 3):
-        lo, hi = float(period[0]), float(period[1])
-        if not 0 < lo <= hi:
-            raise ValueRangeError(f"period must be (low, high) with 0 < low <= high, got {period}")
-        self.periods = np.exp(rng.uniform(math.log(lo), math.log(hi), size=(components, dims)))
-        self.phases = rng.uniform(0.0, 2.0 * math.pi, size=(components, dims))
-        self.weights = rng.dirichlet(np.ones(components), size=dims).T  # (components, dims), columns sum to 1
-
-    def __call__(self, times: Union[float, np.ndarray]) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(times, dtype=np.float64))[:, None, None]
-        return np.sum(self.weights * np.sin(2.0 * math.pi * t / self.periods + self.phases), axis=1)
 
 
 # ----------------------------------------------------------------------------------------------- photometric
@@ -172,9 +152,7 @@ def color_cast(image: np.ndarray, red: float = 1.0, blue: float = 1.0) -> np.nda
     return _finish(image * gains)
 
 
-def vignetting(
-    image: np.ndarray, strength: float, center: Optional[tuple[float, float]] = None
-) -> np.ndarray:
+def vignetting(image: np.ndarray, strength: float, center: Optional[tuple[float, float]] = None) -> np.ndarray:
     """Radial light fall-off of a lens (the cos^4 law): the farthest corner keeps ``1 - strength``.
 
     Args:
@@ -202,13 +180,48 @@ def vignetting(
     return _finish(image * (gain if image.ndim == 2 else gain[..., None]))
 
 
-def uneven_shading(
-    image: np.ndarray, rng: np.random.Generator, strength: float = 1.0, cells: int = 3
-) -> np.ndarray:
+def shading_field(rng: np.random.Generator, image_size: tuple[int, int], cells: int = 3) -> np.ndarray:
+    """A smooth random illumination surface in [-1, 1] (the shape of :func:`uneven_shading`'s light).
+
+    A random gradient (light from one side) plus a ``cells x cells`` grid of random values interpolated
+    bicubically (soft shadows and highlights), scaled so that its largest magnitude is 1. Multiplying an
+    image by ``2 ** (stops * field)`` lights it unevenly by up to ``stops`` stops.
+
+    Args:
+        rng: random generator.
+        image_size: ``(H, W)``.
+        cells: grid cells per side (more: finer shadows).
+
+    Returns:
+        ``(H,W)`` float32 in [-1, 1].
+
+    Example:
+        >>> import numpy as np
+        >>> from kornia_selc.data import shading_field
+        >>> field = shading_field(np.random.default_rng(0), (20, 30))
+        >>> field.shape, float(np.abs(field).max())
+        ((20, 30), 1.0)
+    """
+    rng = _check_rng(rng)
+    _check_int(cells, "cells")
+    h, w = int(image_size[0]), int(image_size[1])
+    grid = rng.uniform(-1.0, 1.0, size=(cells + 1, cells + 1)).astype(np.float32)
+    field = cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC)
+    angle = rng.uniform(0.0, 2.0 * math.pi)
+    ys, xs = np.ogrid[0:h, 0:w]
+    ramp_x = (xs.astype(np.float32) / max(w - 1, 1) - 0.5) * np.float32(2.0 * math.cos(angle))
+    ramp_y = (ys.astype(np.float32) / max(h - 1, 1) - 0.5) * np.float32(2.0 * math.sin(angle))
+    field = field + (ramp_x + ramp_y)
+    field /= max(float(np.abs(field).max()), 1e-6)
+    return field
+
+
+def uneven_shading(image: np.ndarray, rng: np.random.Generator, strength: float = 1.0, cells: int = 3) -> np.ndarray:
     """Multiply by a smooth random illumination field: light from one side, soft shadows and highlights.
 
-    The field is ``2 ** (strength * f)`` with ``f`` in [-1, 1] a smooth random surface (a random gradient plus
-    a ``cells x cells`` grid of random values interpolated bicubically), so ``strength`` is in stops.
+    The field is ``2 ** (strength * f)`` with ``f`` in [-1, 1] a smooth random surface
+    (:func:`shading_field`: a random gradient plus a ``cells x cells`` grid of random values interpolated
+    bicubically), so ``strength`` is in stops.
 
     Example:
         >>> import numpy as np
@@ -220,17 +233,7 @@ def uneven_shading(
     image = _check_image(image)
     rng = _check_rng(rng)
     _check_number(strength, "strength", 0.0, 8.0)
-    _check_int(cells, "cells")
-    h, w = image.shape[:2]
-    grid = rng.uniform(-1.0, 1.0, size=(cells + 1, cells + 1)).astype(np.float32)
-    field = cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC)
-    angle = rng.uniform(0.0, 2.0 * math.pi)
-    ys, xs = np.ogrid[0:h, 0:w]
-    ramp_x = (xs.astype(np.float32) / max(w - 1, 1) - 0.5) * np.float32(2.0 * math.cos(angle))
-    ramp_y = (ys.astype(np.float32) / max(h - 1, 1) - 0.5) * np.float32(2.0 * math.sin(angle))
-    ramp = ramp_x + ramp_y
-    field = field + ramp
-    field /= max(float(np.abs(field).max()), 1e-6)
+    field = shading_field(rng, image.shape[:2], cells)
     gain = np.exp2(np.float32(strength) * field)
     return _finish(image * (gain if image.ndim == 2 else gain[..., None]))
 
@@ -294,7 +297,7 @@ def exposure_drift(
     rng = _check_rng(rng)
     _check_int(num_frames, "num_frames")
     _check_number(stops, "stops", 0.0, 8.0)
-    curve = _SmoothCurve(rng, 1, period)(np.arange(num_frames))[:, 0]
+    curve = SmoothCurve(rng, 1, period)(np.arange(num_frames))[:, 0]
     curve = 0.5 * (curve - curve[0])  # in [-1, 1] and 0 at frame 0
     return np.exp2(stops * curve)
 
@@ -604,9 +607,7 @@ class OneOf(Degradation):
         (8, 8)
     """
 
-    def __init__(
-        self, steps: Sequence[Degradation], weights: Optional[Sequence[float]] = None, p: float = 1.0
-    ):
+    def __init__(self, steps: Sequence[Degradation], weights: Optional[Sequence[float]] = None, p: float = 1.0):
         if not steps:
             raise ValueRangeError("steps must hold at least one degradation")
         _check_number(p, "p", 0.0, 1.0)
@@ -625,6 +626,20 @@ class OneOf(Degradation):
 
     def __repr__(self) -> str:
         return "OneOf([" + ", ".join(repr(s) for s in self.steps) + f"], p={self.p})"
+
+
+def _low_light_step(
+    brightness: tuple[float, float], read_noise: tuple[float, float], restore: tuple[float, float]
+) -> RandomStep:
+    """:func:`low_light` with 300 to 3000 photons for white, brightness and photons drawn log-uniformly."""
+    return RandomStep(
+        low_light,
+        brightness=brightness,
+        photons=(300, 3000),
+        read_noise=read_noise,
+        restore=restore,
+        log=("brightness", "photons"),
+    )
 
 
 def _preset_none() -> Degradation:
@@ -651,14 +666,7 @@ def _preset_illumination() -> Degradation:
             RandomStep(adjust_gamma, p=0.8, gamma=(0.4, 2.5), log=("gamma",)),
             OneOf(
                 [
-                    RandomStep(
-                        low_light,
-                        brightness=(0.05, 0.3),
-                        photons=(300, 3000),
-                        read_noise=(1, 4),
-                        restore=(0.5, 1.0),
-                        log=("brightness", "photons"),
-                    ),
+                    _low_light_step(brightness=(0.05, 0.3), read_noise=(1, 4), restore=(0.5, 1.0)),
                     RandomStep(gaussian_noise, sigma=(0.003, 0.015)),
                 ],
                 weights=(1, 2),
@@ -688,14 +696,7 @@ def _preset_low_quality() -> Degradation:
             ),
             OneOf(
                 [
-                    RandomStep(
-                        low_light,
-                        brightness=(0.03, 0.25),
-                        photons=(300, 3000),
-                        read_noise=(1, 5),
-                        restore=(0.6, 1.0),
-                        log=("brightness", "photons"),
-                    ),
+                    _low_light_step(brightness=(0.03, 0.25), read_noise=(1, 5), restore=(0.6, 1.0)),
                     RandomStep(gaussian_noise, sigma=(0.01, 0.04)),
                     RandomStep(poisson_noise, photons=(30, 300), log=("photons",)),
                 ],

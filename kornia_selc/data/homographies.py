@@ -24,7 +24,7 @@ import torch
 
 from .._checks import check_floating, check_same_device, check_tensor
 from ..errors import DTypeError, ShapeError, ValueRangeError
-from .degradations import _SmoothCurve
+from .common import SmoothCurve, check_size
 
 __all__ = [
     "HOMOGRAPHY_PRESETS",
@@ -43,19 +43,6 @@ __all__ = [
 ]
 
 Size = tuple[int, int]
-
-
-def _check_size(image_size: object, name: str = "image_size") -> Size:
-    if (
-        not isinstance(image_size, (tuple, list))
-        or len(image_size) != 2
-        or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in image_size)
-    ):
-        raise DTypeError(f"{name} must be (height, width) as two ints, got {image_size!r}")
-    h, w = int(image_size[0]), int(image_size[1])
-    if h < 2 or w < 2:
-        raise ValueRangeError(f"{name} must be at least (2, 2), got {image_size!r}")
-    return h, w
 
 
 def _check_homography(homography: object, name: str = "homography") -> np.ndarray:
@@ -109,7 +96,7 @@ def compose_homography(
         >>> np.round(H @ [149.5, 49.5, 1.0], 6)  # 50 px right of the centre goes 50 px down
         array([99.5, 99.5,  1. ])
     """
-    size = _check_size(image_size)
+    size = check_size(image_size)
     rot = np.radians(np.asarray(rotation, np.float64))
     s = np.asarray(scale, np.float64)
     a = np.sqrt(np.asarray(aspect, np.float64))
@@ -208,9 +195,7 @@ def _project_rect(homography: np.ndarray, size: Size) -> np.ndarray:
     return mapped[:, :2] / mapped[:, 2:]
 
 
-def homography_overlap(
-    homography: np.ndarray, image_size: Size, image_size1: Union[Size, None] = None
-) -> float:
+def homography_overlap(homography: np.ndarray, image_size: Size, image_size1: Union[Size, None] = None) -> float:
     """How much two images related by ``homography`` see of each other.
 
     Returns the smaller of: the share of image 0 that lands inside image 1, and the share of image 1 covered
@@ -224,8 +209,8 @@ def homography_overlap(
         0.75
     """
     homography = _check_homography(homography)
-    size0 = _check_size(image_size)
-    size1 = size0 if image_size1 is None else _check_size(image_size1, "image_size1")
+    size0 = check_size(image_size)
+    size1 = size0 if image_size1 is None else check_size(image_size1, "image_size1")
     quad1 = _project_rect(homography, size0)
     quad0 = _project_rect(np.linalg.inv(homography), size1)
     if np.isnan(quad1).any() or np.isnan(quad0).any():
@@ -279,7 +264,7 @@ def random_homography(
     """
     if not isinstance(rng, np.random.Generator):
         raise DTypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    size = _check_size(image_size)
+    size = check_size(image_size)
     base = _strength(strength)
     if not 0.0 <= float(min_overlap) <= 1.0:
         raise ValueRangeError(f"min_overlap must be in [0, 1], got {min_overlap}")
@@ -359,15 +344,13 @@ class Trajectory:
             raise DTypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         if isinstance(strength, str):
             if strength not in TRAJECTORY_PRESETS:
-                raise ValueRangeError(
-                    f"strength must be one of {tuple(TRAJECTORY_PRESETS)}, got {strength!r}"
-                )
+                raise ValueRangeError(f"strength must be one of {tuple(TRAJECTORY_PRESETS)}, got {strength!r}")
             strength = TRAJECTORY_PRESETS[strength]
         if not isinstance(strength, TrajectoryStrength):
             raise DTypeError(f"strength must be a TrajectoryStrength or a preset name, got {type(strength)}")
-        self.image_size = _check_size(image_size)
+        self.image_size = check_size(image_size)
         self.strength = strength
-        self._curve = _SmoothCurve(rng, 8, strength.period)
+        self._curve = SmoothCurve(rng, 8, strength.period)
 
     def params(self, times: Union[float, np.ndarray]) -> np.ndarray:
         """Motion parameters at ``times``: ``(T, 8)`` as tx, ty (px), rotation (deg), log scale, log aspect,
@@ -525,15 +508,13 @@ def warp_image(
         [[2, 3]]
     """
     if not isinstance(image, np.ndarray) or image.ndim not in (2, 3):
-        raise ShapeError(
-            f"image must be an (H,W) or (H,W,C) numpy array, got {getattr(image, 'shape', image)}"
-        )
+        raise ShapeError(f"image must be an (H,W) or (H,W,C) numpy array, got {getattr(image, 'shape', image)}")
     H = _check_homography(homography)
     if interpolation not in _INTERPOLATION:
         raise ValueRangeError(f"interpolation must be one of {tuple(_INTERPOLATION)}, got {interpolation!r}")
     if border not in _BORDER:
         raise ValueRangeError(f"border must be one of {tuple(_BORDER)}, got {border!r}")
-    h, w = image.shape[:2] if image_size is None else _check_size(image_size)
+    h, w = image.shape[:2] if image_size is None else check_size(image_size)
     flags = _INTERPOLATION[interpolation] | (cv2.WARP_INVERSE_MAP if inverse else 0)
     out = cv2.warpPerspective(image, H, (w, h), flags=flags, borderMode=_BORDER[border])
     return out.reshape((h, w) + image.shape[2:])

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
@@ -22,10 +21,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .._io import atomic_write_bytes
 from ..errors import DTypeError, ValueRangeError
-from .homographies import _check_size
+from .common import check_size, item_rngs
 from .photos import DataFormatError, DatasetNotFoundError, image_file_problem, read_image, to_tensor
-from .synthetic import SPLITS, Photos, _PhotoBank, _render_group, _rngs, _split_degradations
+from .synthetic import SPLITS, render_group, split_degradations
+from .views import PhotoBank, Photos
 
 __all__ = ["HPATCHES_PREFIXES", "OVERSIZE_SEQUENCES", "HPatchesDataset", "read_homography", "write_hpatches"]
 
@@ -49,18 +50,6 @@ _LAYOUT = (
     "(prefix i_ illumination, v_ viewpoint, l_ low quality)"
 )
 _NAME = re.compile(r"^([ivl])_.+")
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
 
 
 def _ppm_bytes(image: np.ndarray) -> bytes:
@@ -124,7 +113,7 @@ def write_hpatches(
         >>> item["name"], len(item["images"]), item["homographies"].shape
         ('v_coins', 6, torch.Size([5, 3, 3]))
     """
-    size = _check_size(image_size)
+    size = check_size(image_size)
     for split in splits:
         if split not in HPATCHES_PREFIXES:
             raise ValueRangeError(f"splits must be taken from {SPLITS}, got {split!r}")
@@ -134,14 +123,14 @@ def write_hpatches(
         raise ValueRangeError(f"sequences_per_photo must be an int >= 1, got {sequences_per_photo!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueRangeError(f"seed must be a non-negative int, got {seed!r}")
-    bank = _PhotoBank(photos, color, size, margin=0.5, cache=2)
+    bank = PhotoBank(photos, color, size, margin=0.5, cache=2)
     out_root = Path(root)
     out_root.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     factors = np.linspace(0.4, 1.0, num_images - 1).tolist() if num_images > 2 else [1.0]
     for split in sorted(set(splits), key=lambda s: HPATCHES_PREFIXES[s]):
         prefix = HPATCHES_PREFIXES[split]
-        degradations = _split_degradations(split, True)
+        degradations = split_degradations(split)
         for p in range(len(bank)):
             for k in range(sequences_per_photo):
                 suffix = "" if sequences_per_photo == 1 else f"-{k}"
@@ -149,14 +138,14 @@ def write_hpatches(
                 if folder.exists() and not overwrite:
                     raise FileExistsError(f"{folder} exists; pass overwrite=True to replace it")
                 folder.mkdir(exist_ok=True)
-                rng_geo, rng_photo = _rngs(seed, 100 + SPLITS.index(split), p, k)
-                _, images, homographies = _render_group(
+                rng_geo, rng_photo = item_rngs(seed, 100 + SPLITS.index(split), p, k)
+                _, images, homographies = render_group(
                     bank.base(p), split, factors, rng_geo, rng_photo, size, None, degradations
                 )
                 for n, image in enumerate(images, start=1):
-                    _atomic_write(folder / f"{n}.ppm", _ppm_bytes(image))
+                    atomic_write_bytes(folder / f"{n}.ppm", _ppm_bytes(image))
                 for n, homography in enumerate(homographies, start=2):
-                    _atomic_write(folder / f"H_1_{n}", _homography_text(homography))
+                    atomic_write_bytes(folder / f"H_1_{n}", _homography_text(homography))
                 written.append(folder)
     return written
 
@@ -277,9 +266,7 @@ class HPatchesDataset(Dataset):
                 continue
             self.sequences.append((path.name, path, count))
         if not self.sequences:
-            raise DatasetNotFoundError(
-                f"no valid HPatches sequence of split {split!r} in {folder} ({_LAYOUT})"
-            )
+            raise DatasetNotFoundError(f"no valid HPatches sequence of split {split!r} in {folder} ({_LAYOUT})")
 
     @property
     def names(self) -> list[str]:

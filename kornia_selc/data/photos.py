@@ -34,6 +34,7 @@ __all__ = [
     "DatasetNotFoundError",
     "PhotoRef",
     "PhotoSource",
+    "convert_image",
     "image_file_problem",
     "list_images",
     "load_photo",
@@ -178,8 +179,19 @@ def _to_float(image: np.ndarray) -> np.ndarray:
     raise DTypeError(f"image must be uint8, uint16, bool or floating point, got dtype {image.dtype}")
 
 
-def _convert(image: np.ndarray, color: bool) -> np.ndarray:
-    """uint8/uint16/float image in any layout -> float32 [0,1], ``(H,W)`` or ``(H,W,3)`` RGB."""
+def convert_image(image: np.ndarray, color: bool = False) -> np.ndarray:
+    """A uint8 / uint16 / bool / float numpy image as float32 in [0, 1], ``(H,W)`` or ``(H,W,3)`` RGB.
+
+    Integer images are scaled by their range, float images are clipped to [0, 1]; ``color=True`` repeats a
+    grayscale image over three channels and drops an alpha channel, ``color=False`` converts RGB to luma
+    (:func:`to_gray`).
+
+    Example:
+        >>> import numpy as np
+        >>> from kornia_selc.data import convert_image
+        >>> convert_image(np.full((2, 2), 255, np.uint8), color=True).shape
+        (2, 2, 3)
+    """
     image = _to_float(image)
     if color:
         if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
@@ -210,7 +222,7 @@ def load_photo(name: str, color: bool = False) -> np.ndarray:
     """
     if not isinstance(name, str) or name not in _LOADERS:
         raise ValueRangeError(f"name must be one of {PHOTO_NAMES}, got {name!r}")
-    return _convert(_load_uint8(name), color)
+    return convert_image(_load_uint8(name), color)
 
 
 def natural_sort_key(text: str) -> tuple:
@@ -376,7 +388,7 @@ def read_image(path: PathLike, color: bool = False) -> np.ndarray:
         raise DataFormatError(f"cannot decode image file {file}")
     if color:
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-    return _convert(image, color)
+    return convert_image(image, color)
 
 
 def load_photo_folder(
@@ -437,7 +449,7 @@ class PhotoRef:
     def load(self, color: bool = False) -> np.ndarray:
         """The photo as float32 in [0, 1], ``(H,W)`` or ``(H,W,3)``."""
         if isinstance(self.source, np.ndarray):
-            return _convert(self.source, color)
+            return convert_image(self.source, color)
         if isinstance(self.source, str) and self.source in _LOADERS:
             return load_photo(self.source, color)
         return read_image(self.source, color)
@@ -481,9 +493,7 @@ def photo_refs(photos: Union[str, os.PathLike[str], Sequence[PhotoSource]]) -> l
                 else:
                     warnings.warn(f"skipping photo {file}: {problem}", stacklevel=2)
             if not refs:
-                raise DatasetNotFoundError(
-                    f"no valid photo in {path} (expected image files {IMAGE_EXTENSIONS})"
-                )
+                raise DatasetNotFoundError(f"no valid photo in {path} (expected image files {IMAGE_EXTENSIONS})")
             return refs
         if path.is_file():
             return [PhotoRef(path.stem, path)]
@@ -502,9 +512,7 @@ def photo_refs(photos: Union[str, os.PathLike[str], Sequence[PhotoSource]]) -> l
         elif isinstance(item, (str, os.PathLike)):
             file = Path(item)
             if not file.is_file():
-                raise DatasetNotFoundError(
-                    f"photos[{k}]: {str(item)!r} is neither a photo name nor an image file"
-                )
+                raise DatasetNotFoundError(f"photos[{k}]: {str(item)!r} is neither a photo name nor an image file")
             refs.append(PhotoRef(file.stem, file))
         else:
             raise DTypeError(f"photos[{k}] must be a photo name, a path or a numpy image, got {type(item)}")

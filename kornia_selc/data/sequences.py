@@ -35,11 +35,12 @@ import torch
 from torch.utils.data import Dataset
 
 from ..errors import DTypeError, ShapeError, ValueRangeError
+from .common import check_index
 from .photos import (
     IMAGE_EXTENSIONS,
     DataFormatError,
     DatasetNotFoundError,
-    _convert,
+    convert_image,
     image_file_problem,
     list_images,
     read_image,
@@ -58,15 +59,6 @@ __all__ = [
 
 PathLike = Union[str, "os.PathLike[str]"]
 _VALIDATE = ("header", "decode", "none")
-
-
-def _index(index: object, length: int) -> int:
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
-        raise DTypeError(f"index must be an int, got {type(index).__name__}")
-    i = int(index) + (length if int(index) < 0 else 0)
-    if not 0 <= i < length:
-        raise IndexError(f"index {index} out of range for a dataset of {length} frames")
-    return i
 
 
 class FrameFolderDataset(Dataset):
@@ -130,7 +122,7 @@ class FrameFolderDataset(Dataset):
         return len(self.records)
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        record = self.records[_index(index, len(self.records))]
+        record = self.records[check_index(index, len(self.records), "frames")]
         try:
             image = read_image(record["path"], self.color)
         except DataFormatError:
@@ -139,6 +131,43 @@ class FrameFolderDataset(Dataset):
                 "validate='decode' to skip such files)"
             ) from None
         return {"image": to_tensor(image), **record}
+
+
+def _read_lines(path: Path) -> list[str]:
+    """Lines of a UTF-8 text file; undecodable bytes raise :class:`DataFormatError` naming the file and line."""
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise DataFormatError(f"{path}, line {line}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    return text.splitlines()
+
+
+def _read_table(path: Path, columns: int, what: str) -> np.ndarray:
+    """``(R, columns)`` float64: the whitespace-separated numbers of each non-empty line of a text file.
+
+    Raises:
+        DataFormatError: a line that does not hold ``columns`` finite numbers (naming the file and line).
+    """
+    rows = []
+    for number, line in enumerate(_read_lines(path), start=1):
+        parts = line.split()
+        if not parts:
+            continue
+        shown = line.strip()[:80]
+        if len(parts) != columns:
+            raise DataFormatError(
+                f"{path}, line {number}: {what} must be {columns} number(s), got {len(parts)}: {shown!r}"
+            )
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            raise DataFormatError(f"{path}, line {number}: {what} must be numbers, got {shown!r}") from None
+        if not all(np.isfinite(values)):
+            raise DataFormatError(f"{path}, line {number}: {what} must be finite, got {shown!r}")
+        rows.append(values)
+    return np.array(rows, np.float64).reshape(-1, columns)
 
 
 def _find_euroc(root: Path, camera: str) -> Path:
@@ -169,6 +198,7 @@ class EuRoCDataset(FrameFolderDataset):
 
     Raises:
         DatasetNotFoundError: ``data.csv`` is missing, or no listed image is readable.
+        DataFormatError: ``data.csv`` is not UTF-8 text (the message names the file and line).
 
     Example:
         >>> import tempfile, os, cv2, numpy as np
@@ -183,19 +213,17 @@ class EuRoCDataset(FrameFolderDataset):
         (1403636579763555584, torch.Size([1, 4, 6]))
     """
 
-    def __init__(
-        self, root: PathLike, camera: str = "cam0", color: bool = False, validate: str = "header"
-    ) -> None:
+    def __init__(self, root: PathLike, camera: str = "cam0", color: bool = False, validate: str = "header") -> None:
         folder = _find_euroc(Path(root), camera)
         csv = folder / "data.csv"
         records: list[dict[str, Any]] = []
         row = 0
-        for number, line in enumerate(csv.read_text().splitlines(), start=1):
+        for number, line in enumerate(_read_lines(csv), start=1):
             text = line.strip()
             if not text or text.startswith("#"):
                 continue
             parts = [p.strip() for p in text.split(",")]
-            if len(parts) < 2 or not parts[0].isdigit() or not parts[1]:
+            if len(parts) < 2 or not (parts[0].isascii() and parts[0].isdigit()) or not parts[1]:
                 warnings.warn(f"skipping malformed line {number} of {csv}: {text!r}", stacklevel=2)
                 continue
             stamp = int(parts[0])
@@ -209,9 +237,7 @@ class EuRoCDataset(FrameFolderDataset):
             )
             row += 1
         self.root = folder
-        super().__init__(
-            records, color, validate, description=f"{csv} (ASL layout, images in {folder / 'data'})"
-        )
+        super().__init__(records, color, validate, description=f"{csv} (ASL layout, images in {folder / 'data'})")
 
 
 class KITTIOdometryDataset(FrameFolderDataset):
@@ -232,6 +258,8 @@ class KITTIOdometryDataset(FrameFolderDataset):
 
     Raises:
         DatasetNotFoundError: the image folder or ``times.txt`` is missing, or no image is readable.
+        DataFormatError: a line of ``times.txt`` is not one finite number, or a line of the poses file not
+            12 (the message names the file and line).
 
     Example:
         >>> import tempfile, os, cv2, numpy as np
@@ -268,17 +296,11 @@ class KITTIOdometryDataset(FrameFolderDataset):
             raise DatasetNotFoundError(f"KITTI image folder not found: {images} ({layout})")
         if not times_file.is_file():
             raise DatasetNotFoundError(f"KITTI timestamps not found: {times_file} ({layout})")
-        try:
-            times = np.loadtxt(times_file, dtype=np.float64, ndmin=1)
-        except ValueError as exc:
-            raise DataFormatError(f"{times_file} must hold one number per line: {exc}") from None
+        times = _read_table(times_file, 1, "a timestamp")[:, 0]
         poses_file = folder.parent.parent / "poses" / f"{name}.txt"
         poses = None
         if poses_file.is_file():
-            table = np.loadtxt(poses_file, dtype=np.float64, ndmin=2)
-            if table.shape[1] != 12:
-                raise DataFormatError(f"{poses_file} must hold 12 numbers per line, got {table.shape[1]}")
-            poses = table.reshape(-1, 3, 4)
+            poses = _read_table(poses_file, 12, "a pose (a 3x4 matrix, row by row)").reshape(-1, 3, 4)
         files = list_images(images, (".png",))
         records: list[dict[str, Any]] = []
         short = False
@@ -353,14 +375,19 @@ class VideoDataset(Dataset):
 
     Items carry ``image``, ``index`` (frame number), ``timestamp`` (``index / fps`` in seconds, or the
     container's time stamp when the frame rate is unknown) and ``path``. Reading consecutive indices decodes
-    sequentially (fast); other indices seek. An undecodable frame is skipped with a warning and the next
-    one returned. Each DataLoader worker opens its own capture.
+    sequentially (fast); other indices seek. An undecodable frame in the middle is skipped with a warning and
+    the next one returned. Each DataLoader worker opens its own capture.
+
+    Length: ``len(video)`` is the number of frames that can be read. The container's frame count is trusted
+    only once its last frame has been read back; when that fails (a truncated or damaged file: the header
+    still announces every frame), the frames are counted by reading them, with a warning naming the file and
+    both counts, so that no index past the real end exists (it raises :class:`IndexError`, as any index
+    out of range).
 
     Args:
         path: the video file.
         color: RGB instead of grayscale.
-        exact_length: count the frames by decoding the whole video once, instead of trusting the container's
-            frame count (some containers report an estimate).
+        exact_length: always count the frames by reading the whole video once.
 
     Raises:
         DatasetNotFoundError: the file does not exist.
@@ -382,18 +409,28 @@ class VideoDataset(Dataset):
     def __init__(self, path: PathLike, color: bool = False, exact_length: bool = False) -> None:
         file = Path(path)
         if not file.is_file():
-            raise DatasetNotFoundError(
-                f"video file not found: {file} (expected a video file OpenCV can read)"
-            )
+            raise DatasetNotFoundError(f"video file not found: {file} (expected a video file OpenCV can read)")
         self.path = file
         self.color = bool(color)
         capture = self._open()
         self.fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
-        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-        if exact_length or count <= 0:
+        declared = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        count = declared
+        if not exact_length and declared > 0:
+            capture.set(cv2.CAP_PROP_POS_FRAMES, declared - 1)
+            exact_length = not capture.grab()
+        if exact_length or declared <= 0:
+            capture.release()
+            capture = self._open()
             count = 0
             while capture.grab():
                 count += 1
+            if 0 < declared != count:
+                warnings.warn(
+                    f"video {file} declares {declared} frames but only {count} can be read (truncated or damaged); "
+                    f"its length is {count}",
+                    stacklevel=2,
+                )
         capture.release()
         if count <= 0:
             raise DataFormatError(f"video {file} has no frame OpenCV can read")
@@ -424,14 +461,14 @@ class VideoDataset(Dataset):
         rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB) if frame.ndim == 3 else frame
         timestamp = index / self.fps if self.fps > 0 else stamp_ms * 1e-3
         return {
-            "image": to_tensor(_convert(rgb, self.color)),
+            "image": to_tensor(convert_image(rgb, self.color)),
             "index": index,
             "timestamp": timestamp,
             "path": str(self.path),
         }
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        i = _index(index, self.num_frames)
+        i = check_index(index, self.num_frames, "frames")
         if self._capture is None:
             self._capture, self._next = self._open(), 0
         capture = self._capture
@@ -525,13 +562,11 @@ class ClipDataset(Dataset):
         return self.num_clips
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        start = _index(index, self.num_clips) * self.stride
+        start = check_index(index, self.num_clips, "clips") * self.stride
         return _stack_clip([self.frames[start + k] for k in range(self.clip_length)], start)
 
 
-def iter_clips(
-    frames: Iterable[dict[str, Any]], clip_length: int, stride: int = 1
-) -> Iterator[dict[str, Any]]:
+def iter_clips(frames: Iterable[dict[str, Any]], clip_length: int, stride: int = 1) -> Iterator[dict[str, Any]]:
     """Clips of consecutive frames from any iterable of frame dicts, reading each frame once.
 
     Suits streams (a :class:`VideoDataset` iterated in order, a camera). Items are as for

@@ -20,221 +20,51 @@ Every item is a pure function of ``(seed, index)``: the same on every call, in e
 
 from __future__ import annotations
 
-import math
-import os
-from collections import OrderedDict
-from dataclasses import dataclass
 from typing import Any, Optional, Sequence, Union
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
 from .._checks import check_floating, check_tensor
 from ..errors import DTypeError, ShapeError, ValueRangeError
-from .degradations import (
-    Degradation,
-    adjust_brightness,
-    defocus_blur,
-    degradation_preset,
-    exposure_drift,
-    jpeg_compress,
-    sensor_noise,
-    vignetting,
+from .camera import (
+    SequenceCamera,
+    SequenceDegradation,
+    exposure_times,
+    resolve_sequence_degradation,
 )
+from .common import ClipLayout, check_count, check_index, check_seed, check_size, item_rngs, sequence_seed
+from .degradations import Degradation, degradation_preset
 from .homographies import (
     HOMOGRAPHY_PRESETS,
     TRAJECTORY_PRESETS,
     HomographyStrength,
     Trajectory,
     TrajectoryStrength,
-    _check_size,
     homography_overlap,
     random_homography,
     relative_homographies,
     warp_points,
 )
-from .photos import PhotoRef, PhotoSource, photo_refs, to_tensor
+from .photos import PhotoSource, photo_refs, to_tensor
+from .views import PhotoBank, Photos, make_base, random_placement, render_view
 
 __all__ = [
-    "SEQUENCE_DEGRADATIONS",
     "SPLITS",
-    "SequenceDegradation",
     "SyntheticPairs",
     "SyntheticSequence",
     "SyntheticSequences",
-    "make_base",
-    "render_view",
+    "render_group",
+    "resolve_split_degradations",
     "split_degradations",
+    "trajectory_strength",
 ]
 
 #: The splits of :class:`SyntheticPairs`.
 SPLITS: tuple[str, ...] = ("illumination", "viewpoint", "low_quality")
 
-Photos = Union[str, "os.PathLike[str]", Sequence[PhotoSource]]
 Size = tuple[int, int]
-
-
-# ----------------------------------------------------------------------------------------------- rendering
-
-
-def make_base(photo: np.ndarray, image_size: Size, margin: float = 0.5) -> np.ndarray:
-    """Resize a photo so that an ``image_size`` view fits inside it with ``margin`` to spare on each axis.
-
-    The photo is scaled by ``max((1 + margin) * H / h, (1 + margin) * W / w)``: area averaging when it
-    shrinks, bicubic when it grows. A photo already at that size (within 1 %) is returned unchanged.
-
-    Args:
-        photo: ``(h,w)`` or ``(h,w,3)`` float32 image in [0, 1].
-        image_size: ``(H, W)`` of the views.
-        margin: spare room, as a fraction of the view size.
-
-    Example:
-        >>> import numpy as np
-        >>> from kornia_selc.data import make_base
-        >>> make_base(np.zeros((512, 512), np.float32), (240, 320)).shape
-        (480, 480)
-    """
-    size = _check_size(image_size)
-    if not isinstance(photo, np.ndarray) or photo.ndim not in (2, 3) or min(photo.shape[:2]) < 2:
-        raise ShapeError(
-            f"photo must be an (h,w) or (h,w,3) numpy image, got {getattr(photo, 'shape', photo)}"
-        )
-    if not 0.0 <= float(margin) <= 4.0:
-        raise ValueRangeError(f"margin must be in [0, 4], got {margin}")
-    h, w = photo.shape[:2]
-    factor = max((1 + margin) * size[0] / h, (1 + margin) * size[1] / w)
-    if abs(factor - 1.0) < 0.01:
-        return photo
-    new = (max(2, int(round(w * factor))), max(2, int(round(h * factor))))
-    interpolation = cv2.INTER_AREA if factor < 1.0 else cv2.INTER_CUBIC
-    out = cv2.resize(photo, new, interpolation=interpolation)
-    return np.clip(out, 0.0, 1.0).reshape((new[1], new[0]) + photo.shape[2:])
-
-
-def _local_scale(view: np.ndarray, size: Size) -> float:
-    """Base pixels per view pixel around the view's centre (square root of the Jacobian determinant)."""
-    h, w = size
-    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0, 1.0])
-    p = view @ c
-    jac = (view[:2, :2] * p[2] - np.outer(p[:2], view[2, :2])) / p[2] ** 2
-    return math.sqrt(abs(float(np.linalg.det(jac))))
-
-
-def render_view(base: np.ndarray, view: np.ndarray, image_size: Size) -> np.ndarray:
-    """Render the view ``image(x) = base(view @ x)`` of a photo plane (mirror-extended outside the photo).
-
-    When the view shrinks the photo by more than 1.25 (zoom-out), it is rendered from an area-downsampled
-    copy of ``base`` so that it does not alias.
-
-    Args:
-        base: ``(h,w)`` or ``(h,w,C)`` float32 photo.
-        view: ``(3,3)`` homography from view pixels to base pixels.
-        image_size: ``(H, W)`` of the view.
-
-    Returns:
-        ``(H,W)`` or ``(H,W,C)`` float32.
-
-    Example:
-        >>> import numpy as np
-        >>> from kornia_selc.data import render_view
-        >>> base = np.arange(20, dtype=np.float32).reshape(4, 5) / 20
-        >>> shift = np.array([[1.0, 0, 1], [0, 1, 1], [0, 0, 1]])  # view pixel (0,0) is base pixel (1,1)
-        >>> bool(render_view(base, shift, (2, 3))[0, 0] == base[1, 1])
-        True
-    """
-    size = _check_size(image_size)
-    view = np.asarray(view, np.float64)
-    scale = _local_scale(view, size)
-    if scale > 1.25:
-        bh, bw = base.shape[:2]
-        lw, lh = max(2, int(round(bw / scale))), max(2, int(round(bh / scale)))
-        level = cv2.resize(base, (lw, lh), interpolation=cv2.INTER_AREA).reshape((lh, lw) + base.shape[2:])
-        sx, sy = lw / bw, lh / bh
-        to_level = np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1]])
-        base, view = level, to_level @ view
-    out = cv2.warpPerspective(
-        base,
-        view,
-        (size[1], size[0]),
-        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_REFLECT_101,
-    )
-    return np.clip(out, 0.0, 1.0).reshape(size + base.shape[2:]).astype(np.float32, copy=False)
-
-
-def _placement(
-    rng: np.random.Generator, base_shape: tuple[int, ...], size: Size, spread: float = 0.8
-) -> np.ndarray:
-    """A view-to-base translation that puts the view at a random place inside the base."""
-    bh, bw = base_shape[:2]
-    h, w = size
-    cx = (bw - 1) / 2.0 + rng.uniform(-1, 1) * spread * max(0.0, (bw - w) / 2.0)
-    cy = (bh - 1) / 2.0 + rng.uniform(-1, 1) * spread * max(0.0, (bh - h) / 2.0)
-    return np.array([[1.0, 0, cx - (w - 1) / 2.0], [0, 1.0, cy - (h - 1) / 2.0], [0, 0, 1]])
-
-
-class _PhotoBank:
-    """Photo references with a small cache of their resized bases (one cache per process)."""
-
-    def __init__(self, photos: Photos, color: bool, image_size: Size, margin: float, cache: int = 16) -> None:
-        self.refs: list[PhotoRef] = photo_refs(photos)
-        self.color = bool(color)
-        self.image_size = image_size
-        self.margin = float(margin)
-        self.cache = cache
-        self._bases: OrderedDict[int, np.ndarray] = OrderedDict()
-
-    def __len__(self) -> int:
-        return len(self.refs)
-
-    def name(self, index: int) -> str:
-        return self.refs[index].name
-
-    def base(self, index: int) -> np.ndarray:
-        if index in self._bases:
-            self._bases.move_to_end(index)
-            return self._bases[index]
-        base = make_base(self.refs[index].load(self.color), self.image_size, self.margin)
-        base.setflags(write=False)
-        self._bases[index] = base
-        while len(self._bases) > self.cache:
-            self._bases.popitem(last=False)
-        return base
-
-    def __getstate__(self) -> dict[str, Any]:  # workers rebuild their own cache
-        state = dict(self.__dict__)
-        state["_bases"] = OrderedDict()
-        return state
-
-
-def _rngs(*key: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """Independent geometry and photometry generators for one item, fixed by ``key``."""
-    return np.random.default_rng([*key, 0]), np.random.default_rng([*key, 1])
-
-
-def _check_seed(seed: object) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
-        raise ValueRangeError(f"seed must be a non-negative int, got {seed!r}")
-    return int(seed)
-
-
-def _check_count(value: object, name: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise DTypeError(f"{name} must be an int, got {type(value).__name__}")
-    if int(value) < minimum:
-        raise ValueRangeError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _index(index: int, length: int) -> int:
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
-        raise DTypeError(f"index must be an int, got {type(index).__name__}")
-    i = int(index) + (length if index < 0 else 0)
-    if not 0 <= i < length:
-        raise IndexError(f"index {index} out of range for a dataset of {length} items")
-    return i
 
 
 # ----------------------------------------------------------------------------------------------- pairs
@@ -253,7 +83,7 @@ def _check_split(split: object) -> str:
     return str(split)
 
 
-def _render_group(
+def render_group(
     base: np.ndarray,
     split: str,
     factors: Sequence[float],
@@ -263,8 +93,38 @@ def _render_group(
     strength: Optional[HomographyStrength],
     degradations: Optional[tuple[Degradation, Degradation]],
 ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-    """A reference view and ``len(factors)`` targets; returns clean images, degraded images, homographies."""
-    view0 = _placement(rng_geo, base.shape, image_size)
+    """A reference view of a photo and ``len(factors)`` target views in the way of a split.
+
+    The targets' homographies are drawn within ``factor`` times the split's strength (identity for
+    ``"illumination"``) and, for several targets, ordered by decreasing overlap (growing difficulty, like
+    HPatches sequences). :class:`SyntheticPairs` renders one target, :func:`~kornia_selc.data.write_hpatches`
+    five.
+
+    Args:
+        base: the photo (see :func:`make_base`).
+        split: one of :data:`SPLITS`.
+        factors: strength factor of each target.
+        rng_geo: generator of the geometry.
+        rng_photo: generator of the degradations.
+        image_size: ``(H, W)`` of the views.
+        strength: the homography strength instead of the split's (``None``: the split's).
+        degradations: ``(of the reference, of the targets)``, or ``None`` for clean images.
+
+    Returns:
+        ``(clean, degraded, homographies)``: ``1 + len(factors)`` clean and degraded images (the same list
+        without degradations) and ``len(factors)`` homographies from the reference to each target.
+
+    Example:
+        >>> import numpy as np
+        >>> from kornia_selc.data import load_photo, make_base, render_group
+        >>> base = make_base(load_photo("coins"), (60, 80))
+        >>> geo, photo = np.random.default_rng(0), np.random.default_rng(1)
+        >>> clean, images, hs = render_group(base, "viewpoint", [0.5, 1.0], geo, photo, (60, 80), None, None)
+        >>> len(images), images[0].shape, len(hs)
+        (3, (60, 80), 2)
+    """
+    split = _check_split(split)
+    view0 = random_placement(rng_geo, base.shape, image_size)
     homographies: list[np.ndarray] = []
     for factor in factors:
         if split == "illumination":
@@ -300,9 +160,18 @@ def split_degradations(split: str) -> tuple[Degradation, Degradation]:
     return degradation_preset(first), degradation_preset(second)
 
 
-def _split_degradations(
+def resolve_split_degradations(
     split: str, degrade: Union[bool, tuple[Degradation, Degradation]]
 ) -> Optional[tuple[Degradation, Degradation]]:
+    """The ``degrade`` argument of :class:`SyntheticPairs`: ``True`` gives the split's
+    (:func:`split_degradations`), ``False`` gives ``None`` (clean), a ``(Degradation, Degradation)`` pair is
+    kept.
+
+    Example:
+        >>> from kornia_selc.data import resolve_split_degradations
+        >>> resolve_split_degradations("viewpoint", False) is None
+        True
+    """
     if degrade is True:
         return split_degradations(split)
     if degrade is False:
@@ -366,23 +235,19 @@ class SyntheticPairs(Dataset):
         margin: float = 0.5,
     ) -> None:
         self.split = _check_split(split)
-        self.num_pairs = _check_count(num_pairs, "num_pairs")
-        self.image_size = _check_size(image_size)
+        self.num_pairs = check_count(num_pairs, "num_pairs")
+        self.image_size = check_size(image_size)
         self.color = bool(color)
-        self.seed = _check_seed(seed)
-        self.degradations = _split_degradations(self.split, degrade)
+        self.seed = check_seed(seed)
+        self.degradations = resolve_split_degradations(self.split, degrade)
         if isinstance(strength, str):
             if strength not in HOMOGRAPHY_PRESETS:
-                raise ValueRangeError(
-                    f"strength must be one of {tuple(HOMOGRAPHY_PRESETS)}, got {strength!r}"
-                )
+                raise ValueRangeError(f"strength must be one of {tuple(HOMOGRAPHY_PRESETS)}, got {strength!r}")
             strength = HOMOGRAPHY_PRESETS[strength]
         if strength is not None and not isinstance(strength, HomographyStrength):
-            raise DTypeError(
-                f"strength must be None, a preset name or a HomographyStrength, got {strength!r}"
-            )
+            raise DTypeError(f"strength must be None, a preset name or a HomographyStrength, got {strength!r}")
         self.strength = strength
-        self._photos = _PhotoBank(photos, self.color, self.image_size, margin)
+        self._photos = PhotoBank(photos, self.color, self.image_size, margin)
 
     @property
     def photo_names(self) -> list[str]:
@@ -395,10 +260,10 @@ class SyntheticPairs(Dataset):
     def sample(self, index: int) -> dict[str, Any]:
         """Item ``index`` as numpy arrays: ``image0``, ``image1`` (``(H,W)`` or ``(H,W,3)``), their clean
         renders ``clean0``, ``clean1`` (before degradation), ``homography`` ``(3,3)``, ``split``, ``name``."""
-        i = _index(index, self.num_pairs)
+        i = check_index(index, self.num_pairs)
         p = i % len(self._photos)
-        rng_geo, rng_photo = _rngs(self.seed, SPLITS.index(self.split), i)
-        clean, images, homographies = _render_group(
+        rng_geo, rng_photo = item_rngs(self.seed, SPLITS.index(self.split), i)
+        clean, images, homographies = render_group(
             self._photos.base(p),
             self.split,
             (1.0,),
@@ -432,82 +297,17 @@ class SyntheticPairs(Dataset):
 # ----------------------------------------------------------------------------------------------- sequences
 
 
-@dataclass(frozen=True)
-class SequenceDegradation:
-    """Ranges of the time-varying degradations of a :class:`SyntheticSequence` (drawn once per sequence).
+def trajectory_strength(motion: Union[str, TrajectoryStrength], rng: np.random.Generator) -> TrajectoryStrength:
+    """The ``motion`` argument of the sequences: a :class:`TrajectoryStrength`, a name in
+    :data:`TRAJECTORY_PRESETS`, or ``"mixed"`` (one of ``"slow"``, ``"moderate"``, ``"fast"`` drawn from
+    ``rng``).
 
-    Attributes:
-        shutter: fraction of the frame interval the shutter stays open; each frame averages views along the
-            trajectory over that interval, so motion blur follows the actual (spatially varying) motion.
-        exposure_stops: amplitude of the auto-exposure drift, stops (see :func:`exposure_drift`).
-        exposure_period: periods of that drift, frames.
-        vignetting: lens fall-off at the corners (fixed to the camera, so it does not move with the scene).
-        defocus: radius of a constant defocus blur, pixels.
-        noise_sigma: Gaussian read noise, drawn afresh in every frame.
-        photons: photons of a white pixel (shot noise); ``None`` for none.
-        jpeg_quality: JPEG quality of every frame; ``None`` for no compression.
+    Example:
+        >>> import numpy as np
+        >>> from kornia_selc.data import trajectory_strength
+        >>> trajectory_strength("slow", np.random.default_rng(0)).period
+        (60.0, 240.0)
     """
-
-    shutter: tuple[float, float] = (0.0, 0.0)
-    exposure_stops: tuple[float, float] = (0.0, 0.0)
-    exposure_period: tuple[float, float] = (30.0, 120.0)
-    vignetting: tuple[float, float] = (0.0, 0.0)
-    defocus: tuple[float, float] = (0.0, 0.0)
-    noise_sigma: tuple[float, float] = (0.0, 0.0)
-    photons: Optional[tuple[float, float]] = None
-    jpeg_quality: Optional[tuple[float, float]] = None
-
-
-#: Ready-made sequence degradations: ``"none"`` (clean renders), ``"mild"``, ``"low_quality"``.
-SEQUENCE_DEGRADATIONS: dict[str, SequenceDegradation] = {
-    "none": SequenceDegradation(),
-    "mild": SequenceDegradation(
-        shutter=(0.1, 0.4),
-        exposure_stops=(0.1, 0.3),
-        vignetting=(0.0, 0.2),
-        noise_sigma=(0.002, 0.008),
-        jpeg_quality=(70.0, 95.0),
-    ),
-    "low_quality": SequenceDegradation(
-        shutter=(0.5, 1.0),
-        exposure_stops=(0.3, 1.0),
-        vignetting=(0.1, 0.5),
-        defocus=(0.0, 1.5),
-        noise_sigma=(0.01, 0.03),
-        photons=(100.0, 1000.0),
-        jpeg_quality=(25.0, 70.0),
-    ),
-}
-
-
-def _sequence_degradation(degrade: Union[bool, str, SequenceDegradation]) -> SequenceDegradation:
-    if degrade is True:
-        return SEQUENCE_DEGRADATIONS["low_quality"]
-    if degrade is False:
-        return SEQUENCE_DEGRADATIONS["none"]
-    if isinstance(degrade, str):
-        if degrade not in SEQUENCE_DEGRADATIONS:
-            raise ValueRangeError(f"degrade must be one of {tuple(SEQUENCE_DEGRADATIONS)}, got {degrade!r}")
-        return SEQUENCE_DEGRADATIONS[degrade]
-    if isinstance(degrade, SequenceDegradation):
-        return degrade
-    raise DTypeError(f"degrade must be a bool, a preset name or a SequenceDegradation, got {degrade!r}")
-
-
-def _draw(
-    rng: np.random.Generator, bounds: Optional[tuple[float, float]], log: bool = False
-) -> Optional[float]:
-    if bounds is None:
-        return None
-    lo, hi = float(bounds[0]), float(bounds[1])
-    if log and lo > 0:
-        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
-    return float(rng.uniform(lo, hi))
-
-
-def _trajectory_strength(
-    motion: Union[str, TrajectoryStrength], rng: np.random.Generator
-) -> TrajectoryStrength:
     if isinstance(motion, TrajectoryStrength):
         return motion
     if motion == "mixed":
@@ -543,6 +343,7 @@ class SyntheticSequence:
         name: the sequence's name; the photo's by default.
 
     Attributes:
+        camera: the :class:`SequenceCamera` drawn from ``degrade`` (its drawn shutter, gains, noise, JPEG).
         homographies: ``(T,3,3)`` float64 tensor, frame 0 to frame ``t`` (``homographies[0]`` is the
             identity).
         relative_homographies: ``(T,3,3)`` float64 tensor, frame ``t-1`` to frame ``t``; chaining them gives
@@ -570,51 +371,48 @@ class SyntheticSequence:
         margin: float = 0.5,
         name: Optional[str] = None,
     ) -> None:
-        self.num_frames = _check_count(num_frames, "num_frames")
-        self.image_size = _check_size(image_size)
+        self.num_frames = check_count(num_frames, "num_frames")
+        self.image_size = check_size(image_size)
         self.color = bool(color)
-        self.seed = _check_seed(seed)
+        self.seed = check_seed(seed)
         ref = photo_refs([photo])[0]
         self.name = ref.name if name is None else str(name)
         self._base = make_base(ref.load(self.color), self.image_size, margin)
-        rng_geo, rng_photo = _rngs(self.seed, 7)
-        self.motion = _trajectory_strength(motion, rng_geo)
+        rng_geo, rng_photo = item_rngs(self.seed, 7)
+        self.motion = trajectory_strength(motion, rng_geo)
         self.trajectory = Trajectory(rng_geo, self.image_size, self.motion)
-        self._placement = _placement(rng_geo, self._base.shape, self.image_size, spread=0.5)
+        self._placement = random_placement(rng_geo, self._base.shape, self.image_size, spread=0.5)
         h0t = self.trajectory.homographies(self.num_frames)
         self.homographies = torch.from_numpy(h0t)
         self.relative_homographies = torch.from_numpy(relative_homographies(h0t))
-        d = _sequence_degradation(degrade)
-        self.degradation = d
-        self._shutter = _draw(rng_photo, d.shutter) or 0.0
-        stops = _draw(rng_photo, d.exposure_stops) or 0.0
-        self._gains = exposure_drift(rng_photo, self.num_frames, stops, d.exposure_period)
-        self._vignetting = _draw(rng_photo, d.vignetting) or 0.0
-        self._defocus = _draw(rng_photo, d.defocus) or 0.0
-        self._sigma = _draw(rng_photo, d.noise_sigma) or 0.0
-        self._photons = _draw(rng_photo, d.photons, log=True)
-        self._jpeg = _draw(rng_photo, d.jpeg_quality)
+        #: the camera drawn from ``degrade`` (:class:`SequenceCamera`): shutter, exposure, noise, JPEG.
+        self.camera = SequenceCamera(
+            resolve_sequence_degradation(degrade), rng_photo, self.num_frames, self.image_size, (self.seed, 7, 2)
+        )
         self._frames: Optional[torch.Tensor] = None
 
     def __len__(self) -> int:
         return self.num_frames
 
-    def _subframe_times(self, t: int) -> np.ndarray:
-        if self._shutter <= 0.0:
-            return np.array([float(t)])
-        half = 0.5 * self._shutter
-        ends = self.trajectory.motion(np.array([t - half, t + half], np.float64))
+    def _travel(self, t0: float, t1: float) -> float:
+        """Largest motion of an image corner from time ``t0`` to ``t1``, pixels."""
+        ends = self.trajectory.motion(np.array([t0, t1], np.float64))
         h, w = self.image_size
         corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1]], np.float64)
         a, b = corners @ ends[0].T, corners @ ends[1].T
-        travel = float(np.abs(a[:, :2] / a[:, 2:] - b[:, :2] / b[:, 2:]).max())
-        count = int(min(16, max(1, math.ceil(travel / 0.75) + 1)))
-        return t + np.linspace(-half, half, count) if count > 1 else np.array([float(t)])
+        return float(np.abs(a[:, :2] / a[:, 2:] - b[:, :2] / b[:, 2:]).max())
 
-    def render_numpy(self, t: int, clean: bool = False) -> np.ndarray:
-        """Frame ``t`` as a numpy ``(H,W)`` / ``(H,W,3)`` float32 image (``clean``: no degradation at all)."""
-        t = _index(t, self.num_frames)
-        times = np.array([float(t)]) if clean else self._subframe_times(t)
+    def render_numpy(self, t: int, clean: bool = False, visit: int = 0) -> np.ndarray:
+        """Frame ``t`` as a numpy ``(H,W)`` / ``(H,W,3)`` float32 image.
+
+        Args:
+            t: frame index.
+            clean: the sharp view at time ``t`` with no degradation at all.
+            visit: which visit of the frame (a clip played forward and back visits frames twice); each
+                visit gets its own noise, everything else is the same.
+        """
+        t = check_index(t, self.num_frames)
+        times = np.array([float(t)]) if clean else exposure_times(t, self.camera.shutter, self._travel)
         views = self._placement @ self.trajectory.motion(times)
         frame = render_view(self._base, views[0], self.image_size)
         if len(views) > 1:
@@ -623,32 +421,19 @@ class SyntheticSequence:
             frame = frame / np.float32(len(views))
         if clean:
             return frame
-        rng = np.random.default_rng([self.seed, 7, 2, t])
-        if self._defocus > 0.5:
-            frame = defocus_blur(frame, self._defocus)
-        if self._vignetting > 0.0:
-            frame = vignetting(frame, self._vignetting)
-        if self._gains[t] != 1.0:
-            frame = adjust_brightness(frame, gain=float(self._gains[t]))
-        if self._photons is not None or self._sigma > 0.0:
-            frame = sensor_noise(frame, rng, self._photons, self._sigma)
-        if self._jpeg is not None:
-            frame = jpeg_compress(frame, self._jpeg)
-        return frame
+        return self.camera.apply(frame, t, visit)
 
-    def frame(self, t: int) -> torch.Tensor:
-        """Frame ``t`` as a ``(C,H,W)`` float32 tensor."""
-        if self._frames is not None:
-            return self._frames[_index(t, self.num_frames)]
-        return to_tensor(self.render_numpy(t))
+    def frame(self, t: int, visit: int = 0) -> torch.Tensor:
+        """Frame ``t`` as a ``(C,H,W)`` float32 tensor (``visit``: see :meth:`render_numpy`)."""
+        if self._frames is not None and visit == 0:
+            return self._frames[check_index(t, self.num_frames)]
+        return to_tensor(self.render_numpy(t, visit=visit))
 
     def render(self, start: int = 0, stop: Optional[int] = None) -> torch.Tensor:
         """Frames ``start .. stop - 1`` as a ``(T,C,H,W)`` tensor (not cached)."""
         stop = self.num_frames if stop is None else stop
         if not 0 <= start < stop <= self.num_frames:
-            raise ValueRangeError(
-                f"need 0 <= start < stop <= {self.num_frames}, got start={start}, stop={stop}"
-            )
+            raise ValueRangeError(f"need 0 <= start < stop <= {self.num_frames}, got start={start}, stop={stop}")
         return torch.stack([to_tensor(self.render_numpy(t)) for t in range(start, stop)])
 
     @property
@@ -735,44 +520,37 @@ class SyntheticSequences(Dataset):
         degrade: Union[bool, str, SequenceDegradation] = True,
         margin: float = 0.5,
     ) -> None:
-        self.num_sequences = _check_count(num_sequences, "num_sequences")
-        self.num_frames = _check_count(num_frames, "num_frames")
-        self.clip_length = None if clip_length is None else _check_count(clip_length, "clip_length")
-        if self.clip_length is not None and self.clip_length > self.num_frames:
-            raise ValueRangeError(f"clip_length must be <= num_frames={num_frames}, got {clip_length}")
-        stride = self.clip_length if clip_stride is None else _check_count(clip_stride, "clip_stride")
-        self.clip_stride = stride
-        self.image_size = _check_size(image_size)
+        self.layout = ClipLayout.checked(num_sequences, num_frames, clip_length, clip_stride)
+        self.num_sequences, self.num_frames = self.layout.num_sequences, self.layout.num_frames
+        self.clip_length, self.clip_stride = self.layout.clip_length, self.layout.clip_stride
+        self.image_size = check_size(image_size)
         self.color = bool(color)
-        self.seed = _check_seed(seed)
+        self.seed = check_seed(seed)
         if not isinstance(motion, TrajectoryStrength):
-            _trajectory_strength(motion, np.random.default_rng(0))
+            trajectory_strength(motion, np.random.default_rng(0))
         self.motion = motion
-        self.degrade = _sequence_degradation(degrade)
+        self.degrade = resolve_sequence_degradation(degrade)
         self.margin = float(margin)
-        self._photos = _PhotoBank(photos, self.color, self.image_size, self.margin)
+        self._photos = PhotoBank(photos, self.color, self.image_size, self.margin)
 
     @property
     def clips_per_sequence(self) -> int:
         """Clips per sequence (1 without ``clip_length``)."""
-        if self.clip_length is None or self.clip_stride is None:
-            return 1
-        return (self.num_frames - self.clip_length) // self.clip_stride + 1
+        return self.layout.clips_per_sequence
 
     def __len__(self) -> int:
-        return self.num_sequences * self.clips_per_sequence
+        return len(self.layout)
 
     def sequence(self, index: int) -> SyntheticSequence:
         """Sequence ``index`` (``0 <= index < num_sequences``) as a :class:`SyntheticSequence`."""
-        k = _index(index, self.num_sequences)
+        k = check_index(index, self.num_sequences)
         p = k % len(self._photos)
-        seed = int(np.random.SeedSequence([self.seed, k]).generate_state(1)[0])
         return SyntheticSequence(
             self._photos.base(p),
             num_frames=self.num_frames,
             image_size=self.image_size,
             color=self.color,
-            seed=seed,
+            seed=sequence_seed(self.seed, k),
             motion=self.motion,
             degrade=self.degrade,
             margin=self.margin,
@@ -780,14 +558,8 @@ class SyntheticSequences(Dataset):
         )
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        i = _index(index, len(self))
-        k, c = divmod(i, self.clips_per_sequence)
+        k, start, stop = self.layout.locate(index)
         seq = self.sequence(k)
-        if self.clip_length is None:
-            start, stop = 0, self.num_frames
-        else:
-            start = c * (self.clip_stride or self.clip_length)
-            stop = start + self.clip_length
         frames = seq.render(start, stop)
         h = seq.homographies[start:stop]
         h = h @ torch.linalg.inv(h[0])
