@@ -89,15 +89,13 @@ from .photos import (
 )
 from .realistic import (
     REALISTIC_PRESETS,
-    ROUND_TRIP_CAMERAS,
     ForegroundObjects,
     HandheldMotion,
     PointTruth,
     RealisticSequence,
     RealisticSequences,
-    RoundTrip,
-    round_trip_clip,
 )
+from .round_trip import ROUND_TRIP_CAMERAS, RoundTrip, round_trip_clip, round_trip_order
 from .sequences import (
     ClipDataset,
     EuRoCDataset,
@@ -190,6 +188,7 @@ __all__ = [
     "resolve_split_degradations",
     "ROUND_TRIP_CAMERAS",
     "round_trip_clip",
+    "round_trip_order",
     "RoundTrip",
     "sensor_noise",
     "SEQUENCE_DEGRADATIONS",

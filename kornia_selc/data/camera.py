@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import DTypeError, ValueRangeError
 from .common import SmoothCurve, check_count, check_size, draw_uniform
-from .degradations import (
+from .effects import (
     adjust_brightness,
     defocus_blur,
     exposure_drift,

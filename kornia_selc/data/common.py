@@ -12,18 +12,22 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Optional, Union
 
 import numpy as np
 
-from ..errors import DTypeError, ValueRangeError
+from ..errors import DTypeError, ShapeError, ValueRangeError
 
 __all__ = [
     "ClipLayout",
     "SmoothCurve",
     "check_count",
+    "check_float_image",
     "check_index",
+    "check_rng",
+    "check_scalar",
     "check_seed",
     "check_size",
     "draw_uniform",
@@ -100,6 +104,50 @@ def check_index(index: object, length: int, what: str = "items") -> int:
     if not 0 <= i < length:
         raise IndexError(f"index {index} out of range for a dataset of {length} {what}")
     return i
+
+
+def check_float_image(image: object, name: str = "image") -> np.ndarray:
+    """Check a non-empty ``(H,W)`` / ``(H,W,C)`` float32 / float64 numpy image; returns it as float32.
+
+    Example:
+        >>> import numpy as np
+        >>> from kornia_selc.data.common import check_float_image
+        >>> check_float_image(np.zeros((2, 3))).dtype
+        dtype('float32')
+    """
+    if not isinstance(image, np.ndarray):
+        raise DTypeError(f"{name} must be a numpy array, got {type(image).__name__}")
+    if image.dtype not in (np.float32, np.float64):
+        raise DTypeError(f"{name} must be float32 or float64 in [0, 1], got dtype {image.dtype}")
+    if image.ndim not in (2, 3) or image.size == 0:
+        raise ShapeError(f"{name} must have shape (H,W) or (H,W,C) and be non-empty, got {image.shape}")
+    return image.astype(np.float32, copy=False)
+
+
+def check_rng(rng: object) -> np.random.Generator:
+    """Check a :class:`numpy.random.Generator`."""
+    if not isinstance(rng, np.random.Generator):
+        raise DTypeError(f"rng must be a numpy.random.Generator (numpy.random.default_rng(seed)), got {type(rng)}")
+    return rng
+
+
+def check_scalar(
+    value: object, name: str, low: float = -math.inf, high: float = math.inf, open_low: bool = False
+) -> float:
+    """Check a real scalar in ``[low, high]`` (``(low, high]`` with ``open_low``); NaN is refused.
+
+    Example:
+        >>> from kornia_selc.data.common import check_scalar
+        >>> check_scalar(0.5, "gamma", 0.0, open_low=True)
+        0.5
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise DTypeError(f"{name} must be a number, got {type(value).__name__}")
+    v = float(value)
+    if not (low < v if open_low else low <= v) or not v <= high or math.isnan(v):
+        bounds = f"{'(' if open_low else '['}{low}, {high}]"
+        raise ValueRangeError(f"{name} must be in {bounds}, got {value}")
+    return v
 
 
 def item_rngs(*key: int) -> tuple[np.random.Generator, np.random.Generator]:

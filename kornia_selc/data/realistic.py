@@ -31,15 +31,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Optional, Union
 
 import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._checks import check_floating, check_tensor
-from ..errors import DTypeError, ShapeError, ValueRangeError
+from ..errors import DTypeError, ValueRangeError
 from .camera import SequenceCamera, SequenceDegradation, exposure_times, resolve_sequence_degradation
 from .common import (
     ClipLayout,
@@ -52,19 +51,17 @@ from .common import (
     sequence_seed,
 )
 from .homographies import Trajectory, TrajectoryStrength
-from .photos import EVAL_PHOTOS, TRAIN_PHOTOS, PhotoRef, PhotoSource, convert_image, photo_refs, to_tensor
-from .views import PhotoBank, Photos, make_base, random_placement, render_view
+from .photos import EVAL_PHOTOS, TRAIN_PHOTOS, PhotoRef, PhotoSource, photo_refs, to_tensor
+from .round_trip import RoundTrip, round_trip_order
+from .views import PhotoBank, Photos, RenderedSequence, make_base, random_placement, render_view
 
 __all__ = [
     "REALISTIC_PRESETS",
-    "ROUND_TRIP_CAMERAS",
     "ForegroundObjects",
     "HandheldMotion",
     "PointTruth",
     "RealisticSequence",
     "RealisticSequences",
-    "RoundTrip",
-    "round_trip_clip",
 ]
 
 Size = tuple[int, int]
@@ -84,13 +81,6 @@ REALISTIC_PRESETS: dict[str, SequenceDegradation] = {
                                        low_light=(0.1, 0.25), restore=(0.4, 0.7)),
 }
 
-#: Cameras :func:`round_trip_clip` applies to real frames (no motion blur: the footage has its own).
-#: ``"clean"``: faint fresh noise only; ``"low_quality"``: darkened, defocused, noisy, JPEG 40.
-ROUND_TRIP_CAMERAS: dict[str, SequenceDegradation] = {
-    "clean": SequenceDegradation(noise_sigma=(0.004, 0.004)),
-    "low_quality": SequenceDegradation(defocus=(1.2, 1.2), noise_sigma=(0.012, 0.012), photons=(600.0, 600.0),
-                                       jpeg_quality=(40.0, 40.0), low_light=(0.15, 0.15), restore=(0.5, 0.5)),
-}
 # fmt: on
 
 
@@ -158,35 +148,6 @@ class PointTruth:
     inside: torch.Tensor
     occluded: torch.Tensor
     layer: torch.Tensor
-
-
-@dataclass
-class RoundTrip:
-    """A clip played forward and back: clip frame ``i`` shows source frame ``times[i]``.
-
-    Attributes:
-        frames: ``(2K+1,C,H,W)`` float32 in [0, 1]; frames ``0 .. K`` then ``K-1 .. 0`` of the source, each
-            visit with its own noise (``frames[-1]`` shows the same moment as ``frames[0]`` but is not a copy).
-        times: ``(2K+1,)`` int64 source frame of each clip frame.
-        visits: ``(2K+1,)`` int64: 0 on the way out, 1 on the way back.
-        name: the source's name.
-    """
-
-    frames: torch.Tensor
-    times: torch.Tensor
-    visits: torch.Tensor
-    name: str = ""
-
-    @property
-    def length(self) -> int:
-        """``K``: frames of the way out after the first."""
-        return (int(self.times.numel()) - 1) // 2
-
-
-def _round_trip_order(length: int) -> tuple[np.ndarray, np.ndarray]:
-    times = np.concatenate([np.arange(length + 1), np.arange(length - 1, -1, -1)])
-    visits = np.concatenate([np.zeros(length + 1, np.int64), np.ones(length, np.int64)])
-    return times, visits
 
 
 def _bilinear(image: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -354,7 +315,7 @@ def _object_photos(photo: PhotoSource, objects: Optional[Photos]) -> list[PhotoR
     return photo_refs([n for n in pool if n != name] or list(pool))
 
 
-class RealisticSequence:
+class RealisticSequence(RenderedSequence):
     """A hand-held video of a photo with objects moving on their own over it, and its exact truth.
 
     See the module notes for what is simulated. Frames are rendered on demand and depend only on
@@ -443,9 +404,6 @@ class RealisticSequence:
         self.camera = SequenceCamera(degradation, rng_photo, self.num_frames, self.image_size, (self.seed, 11, 2))
         self._frames: Optional[torch.Tensor] = None
 
-    def __len__(self) -> int:
-        return self.num_frames
-
     # ------------------------------------------------------------------------------------------- geometry
     def views(self, times: Union[float, np.ndarray]) -> np.ndarray:
         """``(S,3,3)`` homographies from frame pixels to background-photo pixels at ``times``."""
@@ -505,26 +463,6 @@ class RealisticSequence:
         scene = self.scene_numpy(t, sharp=clean)
         return scene if clean else self.camera.apply(scene, check_index(t, self.num_frames, "frames"), visit)
 
-    def frame(self, t: int, visit: int = 0) -> torch.Tensor:
-        """Frame ``t`` as a ``(C,H,W)`` float32 tensor."""
-        if self._frames is not None and visit == 0:
-            return self._frames[check_index(t, self.num_frames, "frames")]
-        return to_tensor(self.render_numpy(t, visit=visit))
-
-    def render(self, start: int = 0, stop: Optional[int] = None) -> torch.Tensor:
-        """Frames ``start .. stop - 1`` as a ``(T,C,H,W)`` tensor (not cached)."""
-        stop = self.num_frames if stop is None else stop
-        if not 0 <= start < stop <= self.num_frames:
-            raise ValueRangeError(f"need 0 <= start < stop <= {self.num_frames}, got start={start}, stop={stop}")
-        return torch.stack([to_tensor(self.render_numpy(t)) for t in range(start, stop)])
-
-    @property
-    def frames(self) -> torch.Tensor:
-        """All frames, ``(T,C,H,W)`` float32 in [0, 1] (rendered on first access, then cached)."""
-        if self._frames is None:
-            self._frames = self.render()
-        return self._frames
-
     def round_trip(self, length: Optional[int] = None) -> RoundTrip:
         """Frames ``0 .. K`` then ``K-1 .. 0``, the way back with fresh noise (``K = T - 1`` by default).
 
@@ -534,7 +472,7 @@ class RealisticSequence:
         k = self.num_frames - 1 if length is None else check_count(length, "length")
         if k > self.num_frames - 1:
             raise ValueRangeError(f"length must be <= num_frames - 1 = {self.num_frames - 1}, got {length}")
-        times, visits = _round_trip_order(k)
+        times, visits = round_trip_order(k)
         scenes = [self.scene_numpy(t) for t in range(k + 1)]
         frames = [to_tensor(self.camera.apply(scenes[t], int(t), int(v))) for t, v in zip(times, visits)]
         return RoundTrip(torch.stack(frames), torch.from_numpy(times), torch.from_numpy(visits), self.name)
@@ -563,10 +501,7 @@ class RealisticSequence:
         Returns:
             :class:`PointTruth` (positions with the points' dtype and device).
         """
-        points = check_tensor(points, "points")
-        check_floating(points, "points")
-        if points.dim() != 2 or points.shape[-1] != 2:
-            raise ShapeError(f"points must have shape (N,2) (x, y), got {tuple(points.shape)}")
+        points = self.check_points(points, "points")
         f = check_index(frame, self.num_frames, "frames")
         p = points.detach().cpu().to(torch.float64).numpy()
         n = p.shape[0]
@@ -611,73 +546,6 @@ class RealisticSequence:
         return truth.positions, truth.visible
 
 
-def round_trip_clip(
-    frames: Union[torch.Tensor, Sequence[Any]],
-    length: Optional[int] = None,
-    camera: Union[str, SequenceDegradation] = "clean",
-    seed: int = 0,
-    name: str = "",
-) -> RoundTrip:
-    """Play any frames forward and back (``0 .. K .. 0``), giving each visit of a frame its own fresh noise.
-
-    For footage without truth (a folder of frames, a video): a track that survives must come back where it
-    started. ``camera`` adds a camera on top of the footage, the same on both visits except for the noise:
-    ``"clean"`` only faint noise (so the last frame is never a copy of the first), ``"low_quality"``
-    darkened, defocused, noisy and JPEG-compressed (:data:`ROUND_TRIP_CAMERAS`), or any
-    :class:`~kornia_selc.data.SequenceDegradation` (its ``shutter`` is ignored).
-
-    Args:
-        frames: ``(T,C,H,W)`` float tensor in [0, 1], or a sequence of frames (``(C,H,W)`` tensors, numpy
-            images, or dicts with ``"image"`` as the loaders of :mod:`kornia_selc.data` yield).
-        length: ``K`` (``T - 1`` by default, at most that).
-        camera: see above.
-        seed: fixes the camera and its noise.
-        name: the clip's name.
-
-    Example:
-        >>> import torch
-        >>> from kornia_selc.data import round_trip_clip
-        >>> clip = round_trip_clip(torch.full((4, 1, 8, 8), 0.5), length=3)
-        >>> clip.times.tolist(), bool((clip.frames[0] != clip.frames[-1]).any())
-        ([0, 1, 2, 3, 2, 1, 0], True)
-    """
-    items = list(frames) if not isinstance(frames, torch.Tensor) else list(frames.unbind(0))
-    if not items:
-        raise ValueRangeError("frames must hold at least one frame")
-    images = [_as_numpy_frame(item, k) for k, item in enumerate(items)]
-    k = len(images) - 1 if length is None else check_count(length, "length")
-    if k > len(images) - 1 or k < 1:
-        raise ValueRangeError(f"length must be in [1, {len(images) - 1}] for {len(images)} frames, got {length}")
-    size = images[0].shape[:2]
-    if any(image.shape != images[0].shape for image in images[: k + 1]):
-        raise ShapeError("frames of a round trip must share one size and channel count")
-    degradation = resolve_sequence_degradation(camera, ROUND_TRIP_CAMERAS)
-    rng_photo = item_rngs(check_seed(seed), 13)[1]
-    sensor = SequenceCamera(degradation, rng_photo, k + 1, (int(size[0]), int(size[1])), (int(seed), 13, 2))
-    times, visits = _round_trip_order(k)
-    out = [to_tensor(sensor.apply(images[t], int(t), int(v))) for t, v in zip(times, visits)]
-    return RoundTrip(torch.stack(out), torch.from_numpy(times), torch.from_numpy(visits), name)
-
-
-def _as_numpy_frame(item: Any, k: int) -> np.ndarray:
-    if isinstance(item, dict):
-        if "image" not in item:
-            raise ShapeError(f"frames[{k}] is a dict without 'image'")
-        item = item["image"]
-    if isinstance(item, torch.Tensor):
-        if item.dim() == 4 and item.shape[0] == 1:
-            item = item[0]
-        if item.dim() != 3 or item.shape[0] not in (1, 3):
-            raise ShapeError(f"frames[{k}] must be a (C,H,W) tensor with C = 1 or 3, got {tuple(item.shape)}")
-        if not item.is_floating_point():
-            raise DTypeError(f"frames[{k}] must be a float tensor in [0, 1], got {item.dtype}")
-        array = item.detach().cpu().float().numpy()
-        return np.ascontiguousarray(array[0] if array.shape[0] == 1 else np.moveaxis(array, 0, -1))
-    if isinstance(item, np.ndarray):
-        return convert_image(item, color=item.ndim == 3 and item.shape[2] >= 3)
-    raise DTypeError(f"frames[{k}] must be a tensor, a numpy image or a dict with 'image', got {type(item).__name__}")
-
-
 class RealisticSequences(Dataset):
     """A dataset of :class:`RealisticSequence` videos, or of clips of ``clip_length`` consecutive frames.
 
@@ -688,11 +556,11 @@ class RealisticSequences(Dataset):
     Args:
         num_sequences: how many sequences.
         num_frames: frames per sequence.
+        preset: as for :class:`RealisticSequence`.
+        photos: ``"train"`` (default) or ``"eval"``, or any photo specification (objects are cut from the
+            other photos of the same set).
         clip_length: ``None`` for whole sequences, else frames per clip.
         clip_stride: first-frame step between clips (``clip_length`` by default).
-        photos: ``"train"`` (default) or ``"eval"``, or any photo specification (then objects are cut from the
-            same photos).
-        preset: as for :class:`RealisticSequence`.
         seed: any non-negative int.
         image_size: ``(H, W)``.
         color: RGB frames.
@@ -708,10 +576,11 @@ class RealisticSequences(Dataset):
         self,
         num_sequences: int = 100,
         num_frames: int = 40,
+        *,
+        preset: Union[str, SequenceDegradation] = "clean",
+        photos: Photos = "train",
         clip_length: Optional[int] = None,
         clip_stride: Optional[int] = None,
-        photos: Photos = "train",
-        preset: Union[str, SequenceDegradation] = "clean",
         seed: int = 0,
         image_size: Size = (480, 640),
         color: bool = False,

@@ -26,8 +26,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._checks import check_floating, check_tensor
-from ..errors import DTypeError, ShapeError, ValueRangeError
+from ..errors import DTypeError, ValueRangeError
 from .camera import (
     SequenceCamera,
     SequenceDegradation,
@@ -48,7 +47,7 @@ from .homographies import (
     warp_points,
 )
 from .photos import PhotoSource, photo_refs, to_tensor
-from .views import PhotoBank, Photos, make_base, random_placement, render_view
+from .views import PhotoBank, Photos, RenderedSequence, make_base, random_placement, render_view
 
 __all__ = [
     "SPLITS",
@@ -319,7 +318,7 @@ def trajectory_strength(motion: Union[str, TrajectoryStrength], rng: np.random.G
     )
 
 
-class SyntheticSequence:
+class SyntheticSequence(RenderedSequence):
     """A video of a camera moving smoothly over a photo, with exact ground truth for every point.
 
     The camera follows a random :class:`Trajectory` (bounded, velocity-continuous). Frames degrade over
@@ -391,9 +390,6 @@ class SyntheticSequence:
         )
         self._frames: Optional[torch.Tensor] = None
 
-    def __len__(self) -> int:
-        return self.num_frames
-
     def _travel(self, t0: float, t1: float) -> float:
         """Largest motion of an image corner from time ``t0`` to ``t1``, pixels."""
         ends = self.trajectory.motion(np.array([t0, t1], np.float64))
@@ -423,26 +419,6 @@ class SyntheticSequence:
             return frame
         return self.camera.apply(frame, t, visit)
 
-    def frame(self, t: int, visit: int = 0) -> torch.Tensor:
-        """Frame ``t`` as a ``(C,H,W)`` float32 tensor (``visit``: see :meth:`render_numpy`)."""
-        if self._frames is not None and visit == 0:
-            return self._frames[check_index(t, self.num_frames)]
-        return to_tensor(self.render_numpy(t, visit=visit))
-
-    def render(self, start: int = 0, stop: Optional[int] = None) -> torch.Tensor:
-        """Frames ``start .. stop - 1`` as a ``(T,C,H,W)`` tensor (not cached)."""
-        stop = self.num_frames if stop is None else stop
-        if not 0 <= start < stop <= self.num_frames:
-            raise ValueRangeError(f"need 0 <= start < stop <= {self.num_frames}, got start={start}, stop={stop}")
-        return torch.stack([to_tensor(self.render_numpy(t)) for t in range(start, stop)])
-
-    @property
-    def frames(self) -> torch.Tensor:
-        """All frames, ``(T,C,H,W)`` float32 in [0, 1] (rendered on first access, then cached)."""
-        if self._frames is None:
-            self._frames = self.render()
-        return self._frames
-
     def ground_truth(self, points0: torch.Tensor, border: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
         """Where points of frame 0 are in every frame, and whether each frame sees them.
 
@@ -454,10 +430,7 @@ class SyntheticSequence:
         Returns:
             ``positions`` ``(T,N,2)`` with the points' dtype and device, and ``visible`` ``(T,N)`` bool.
         """
-        points0 = check_tensor(points0, "points0")
-        check_floating(points0, "points0")
-        if points0.dim() != 2 or points0.shape[-1] != 2:
-            raise ShapeError(f"points0 must have shape (N,2) (x, y), got {tuple(points0.shape)}")
+        points0 = self.check_points(points0, "points0")
         H = self.homographies.to(points0.device)
         positions = warp_points(points0, H)
         p = points0.to(H.dtype)

@@ -12,16 +12,18 @@ from __future__ import annotations
 import math
 import os
 from collections import OrderedDict
-from typing import Any, Sequence, Union
+from typing import Any, Optional, Sequence, Union
 
 import cv2
 import numpy as np
+import torch
 
+from .._checks import check_floating, check_tensor
 from ..errors import ShapeError, ValueRangeError
-from .common import check_size
-from .photos import PhotoRef, PhotoSource, photo_refs
+from .common import check_index, check_size
+from .photos import PhotoRef, PhotoSource, photo_refs, to_tensor
 
-__all__ = ["PhotoBank", "Photos", "make_base", "random_placement", "render_view"]
+__all__ = ["PhotoBank", "Photos", "RenderedSequence", "make_base", "random_placement", "render_view"]
 
 #: A photo specification: ``"train"``, ``"eval"``, a photo name, a folder, or a list (see ``photo_refs``).
 Photos = Union[str, "os.PathLike[str]", Sequence[PhotoSource]]
@@ -189,3 +191,50 @@ class PhotoBank:
         state = dict(self.__dict__)
         state["_bases"] = OrderedDict()
         return state
+
+
+class RenderedSequence:
+    """Base of the synthetic videos: frames rendered on demand by :meth:`render_numpy`, as tensors.
+
+    A subclass sets ``num_frames`` and implements ``render_numpy(t, clean=False, visit=0)``; frames depend
+    only on ``(t, visit)``, so :meth:`render` of a clip gives the same frames as :attr:`frames`.
+    """
+
+    num_frames: int
+    _frames: Optional[torch.Tensor] = None
+
+    def render_numpy(self, t: int, clean: bool = False, visit: int = 0) -> np.ndarray:
+        """Frame ``t`` as a numpy ``(H,W)`` / ``(H,W,3)`` float32 image (the subclass renders it)."""
+        raise NotImplementedError
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def frame(self, t: int, visit: int = 0) -> torch.Tensor:
+        """Frame ``t`` as a ``(C,H,W)`` float32 tensor (``visit``: see :meth:`render_numpy`)."""
+        if self._frames is not None and visit == 0:
+            return self._frames[check_index(t, self.num_frames, "frames")]
+        return to_tensor(self.render_numpy(t, visit=visit))
+
+    def render(self, start: int = 0, stop: Optional[int] = None) -> torch.Tensor:
+        """Frames ``start .. stop - 1`` as a ``(T,C,H,W)`` tensor (not cached)."""
+        stop = self.num_frames if stop is None else stop
+        if not 0 <= start < stop <= self.num_frames:
+            raise ValueRangeError(f"need 0 <= start < stop <= {self.num_frames}, got start={start}, stop={stop}")
+        return torch.stack([to_tensor(self.render_numpy(t)) for t in range(start, stop)])
+
+    @property
+    def frames(self) -> torch.Tensor:
+        """All frames, ``(T,C,H,W)`` float32 in [0, 1] (rendered on first access, then cached)."""
+        if self._frames is None:
+            self._frames = self.render()
+        return self._frames
+
+    @staticmethod
+    def check_points(points: object, name: str) -> torch.Tensor:
+        """Check ``(N,2)`` floating point (x, y) points of a frame (N may be 0)."""
+        points = check_tensor(points, name)
+        check_floating(points, name)
+        if points.dim() != 2 or points.shape[-1] != 2:
+            raise ShapeError(f"{name} must have shape (N,2) (x, y), got {tuple(points.shape)}")
+        return points
