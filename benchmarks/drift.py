@@ -27,9 +27,7 @@ from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--descriptor", default="auto", choices=["auto", "pretrained", "handmade", "random"])
-    parser.add_argument(
-        "--weights", type=Path, default=None, help="SELC weights file (overrides --descriptor)"
-    )
+    parser.add_argument("--weights", type=Path, default=None, help="SELC weights file (overrides --descriptor)")
     parser.add_argument("--methods", default="selc,selc-check,selc-noanchor,lk")
     parser.add_argument("--photos", nargs="+", default=["eval"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])

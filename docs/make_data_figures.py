@@ -61,9 +61,7 @@ def pairs_figure(path: Path) -> int:
     """One pair per split with ground-truth correspondences (same colour = same scene point)."""
     splits = ("illumination", "viewpoint", "low_quality")
     fig, axes = plt.subplots(len(splits), 2, figsize=(4.8, 5.6), dpi=100)
-    grid = torch.stack(
-        torch.meshgrid(torch.linspace(40, 280, 4), torch.linspace(40, 200, 3), indexing="xy"), -1
-    )
+    grid = torch.stack(torch.meshgrid(torch.linspace(40, 280, 4), torch.linspace(40, 200, 3), indexing="xy"), -1)
     points0 = grid.reshape(-1, 2)
     photos = ("chelsea", "motorcycle_left", "gravel")
     seeds = (5, 3, 3)

@@ -20,7 +20,6 @@ keep). Tracks are pooled over the sequences.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
@@ -29,8 +28,8 @@ from torch import nn
 
 from .._checks import check_positive
 from ..errors import ValueRangeError
-from ..supervision import bidirectional_lk
 from .hpatches import describe_descriptor
+from .tracking import LKTracker, TrackRun, run_tracker
 
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
 
@@ -44,6 +43,10 @@ _LABELS = {
     "selc-noanchor": "SELC tracker (no anchor)",
     "lk": "OpenCV LK (bidirectional, frame to frame)",
 }
+
+
+def _as_dict(run: TrackRun) -> dict[str, torch.Tensor]:
+    return {"points0": run.points0, "positions": run.positions, "alive": run.alive, "seconds": run.seconds}
 
 
 def track_selc(
@@ -64,35 +67,12 @@ def track_selc(
 
     Returns:
         dict with ``points0 (N,2)`` (frame 0), ``positions (T,N,2)`` (NaN once a track is lost),
-        ``alive (T,N)`` bool, and ``seconds (T,)`` per update.
+        ``alive (T,N)`` bool, and ``seconds (T,)`` per update (see :func:`~kornia_selc.eval.tracking.run_tracker`).
     """
     from ..tracker import SELCTracker
 
     tracker = SELCTracker(descriptor, max_points=max_points, anchor=anchor, redetect=False, **tracker_kwargs)
-    t_total = frames.shape[0]
-    seconds = torch.zeros(t_total, dtype=torch.float64)
-    start = time.perf_counter()
-    first = tracker.update(frames[0])
-    seconds[0] = time.perf_counter() - start
-    ids0 = first.ids[first.alive].cpu()
-    points0 = first.positions[first.alive].cpu().to(torch.float64)
-    n = int(ids0.numel())
-    index = {int(i): k for k, i in enumerate(ids0.tolist())}
-    positions = torch.full((t_total, n, 2), math.nan, dtype=torch.float64)
-    alive = torch.zeros((t_total, n), dtype=torch.bool)
-    positions[0] = points0
-    alive[0] = True
-    for t in range(1, t_total):
-        start = time.perf_counter()
-        out = tracker.update(frames[t])
-        seconds[t] = time.perf_counter() - start
-        rows = out.tracked.cpu()
-        ids = out.ids.cpu()[rows].tolist()
-        cols = torch.tensor([index[int(i)] for i in ids], dtype=torch.long)
-        if cols.numel():
-            positions[t, cols] = out.positions.cpu()[rows].to(torch.float64)
-            alive[t, cols] = True
-    return {"points0": points0, "positions": positions, "alive": alive, "seconds": seconds}
+    return _as_dict(run_tracker(tracker, frames))
 
 
 def track_lk(
@@ -103,6 +83,9 @@ def track_lk(
     levels: int = 3,
 ) -> dict[str, torch.Tensor]:
     """Frame-to-frame bidirectional LK from ``points0``; a track is dropped when its check fails once.
+
+    The :class:`~kornia_selc.eval.tracking.LKTracker` front end without re-detection and without a border
+    margin (a track is kept up to the image edge).
 
     Args:
         frames: :math:`(T,C,H,W)` float in [0, 1].
@@ -121,32 +104,17 @@ def track_lk(
         >>> out["alive"].tolist()
         [[True], [True], [True]]
     """
-    t_total = frames.shape[0]
-    n = int(points0.shape[0])
-    points0 = points0.to(torch.float64).cpu()
-    positions = torch.full((t_total, n, 2), math.nan, dtype=torch.float64)
-    alive = torch.zeros((t_total, n), dtype=torch.bool)
-    seconds = torch.zeros(t_total, dtype=torch.float64)
-    positions[0] = points0
-    alive[0] = True
-    for t in range(1, t_total):
-        live = alive[t - 1].nonzero().flatten()
-        if live.numel() == 0:
-            continue
-        start = time.perf_counter()
-        p1, valid, _ = bidirectional_lk(
-            frames[t - 1],
-            frames[t],
-            positions[t - 1, live].float(),
-            win_size=win_size,
-            levels=levels,
-            fb_threshold=fb_threshold,
-        )
-        seconds[t] = time.perf_counter() - start
-        keep = live[valid.cpu()]
-        positions[t, keep] = p1.cpu()[valid.cpu()].to(torch.float64)
-        alive[t, keep] = True
-    return {"points0": points0, "positions": positions, "alive": alive, "seconds": seconds}
+    n = max(1, int(points0.shape[0]))
+    tracker = LKTracker(
+        max_points=n,
+        points=points0,
+        win_size=win_size,
+        levels=levels,
+        fb_threshold=fb_threshold,
+        border=0,
+        redetect=False,
+    )
+    return _as_dict(run_tracker(tracker, frames))
 
 
 def evaluate_drift(

@@ -1,0 +1,319 @@
+"""Tracking benchmarks: the LK front end, the runner, truth-based and round-trip figures, the benchmark script."""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import skimage.data
+import torch
+
+from kornia_selc import SELCDescriptor, SELCTracker, TrackerOutput, TrackStatus
+from kornia_selc.data import ForegroundObjects, RealisticSequence, round_trip_clip
+from kornia_selc.errors import ShapeError, ValueRangeError
+from kornia_selc.eval.tracking import (
+    LKLossReason,
+    LKTracker,
+    TrackRun,
+    evaluate_round_trip,
+    evaluate_tracking,
+    round_trip_metrics,
+    run_tracker,
+    track_rows,
+    truth_metrics,
+)
+from kornia_selc.eval.tracking_report import plot_survival, reasons_table, round_trip_table, truth_table
+
+ROOT = Path(__file__).resolve().parents[1]
+CAMERA = skimage.data.camera()
+IMAGE = CAMERA[100:340, 100:420]  # (240, 320) uint8
+
+
+def moved(dx: int, dy: int) -> np.ndarray:
+    """IMAGE with its content moved by (dx, dy) pixels (a shifted crop, no wrap-around)."""
+    return CAMERA[100 - dy : 340 - dy, 100 - dx : 420 - dx]
+
+
+class FakeReason(enum.IntEnum):
+    """Loss reasons of the scripted tracker (found by name, as the benchmarks find a tracker's)."""
+
+    NONE = 0
+    WANDERED = 7
+
+
+class ScriptedTracker:
+    """Reports a fixed script: 3 tracks; id 1 is lost in frame 2 (reason WANDERED), id 2 in frame 3."""
+
+    def __init__(self) -> None:
+        self.t = -1
+
+    def update(self, frame: object) -> TrackerOutput:
+        self.t += 1
+        t = self.t
+        ids = [0, 1, 2] if t < 2 else ([0, 2, 1] if t == 2 else [0, 2])
+        status = {0: [1, 1, 1], 1: [0, 0, 0], 2: [0, 0, 2], 3: [0, 2]}[min(t, 3)]
+        if t > 3:
+            ids, status = [0], [0]
+        positions = torch.tensor([[10.0 + t, 20.0], [30.0, 40.0 + t], [50.0, 60.0]])[ids]
+        out = TrackerOutput(
+            ids=torch.tensor(ids),
+            positions=positions,
+            status=torch.tensor(status, dtype=torch.uint8),
+            confidence=torch.full((len(ids),), 0.9),
+            age=torch.full((len(ids),), t),
+            frame_index=t,
+        )
+        reason = [int(FakeReason.WANDERED) if s == 2 else 0 for s in status]
+        out.reason = torch.tensor(reason)  # type: ignore[attr-defined]
+        out.score = torch.full((len(ids),), 0.5)  # type: ignore[attr-defined]
+        return out
+
+
+# ----------------------------------------------------------------------------------------------- LK front end
+
+
+def test_lk_tracker_follows_a_shift_and_keeps_ids() -> None:
+    lk = LKTracker(max_points=40, redetect=False)
+    first = lk.update(IMAGE)
+    assert int(first.new.sum()) == 40 and first.ids.tolist() == list(range(40))
+    out = lk.update(moved(3, 2))
+    tracked = out.tracked
+    assert int(tracked.sum()) >= 36 and out.frame_index == 1
+    shift = out.positions[tracked] - first.positions[out.ids[tracked]]
+    error = (shift - torch.tensor([3.0, 2.0])).norm(dim=1)
+    assert float(error.median()) < 0.02 and float((error < 0.1).float().mean()) > 0.9
+    assert bool((out.reason[tracked] == int(LKLossReason.NONE)).all()) and bool((out.confidence <= 1).all())
+
+
+def test_lk_tracker_loss_reasons_and_refill() -> None:
+    lk = LKTracker(max_points=40, redetect=True)
+    lk.update(IMAGE)
+    noise = (np.random.default_rng(0).random(IMAGE.shape) * 255).astype(np.uint8)
+    out = lk.update(noise)
+    assert int(out.lost.sum()) >= 30
+    reasons = set(out.reason[out.lost].tolist())
+    assert reasons <= {int(LKLossReason.FORWARD_BACKWARD), int(LKLossReason.LK_FAILED)} and reasons
+    assert int(out.alive.sum()) == 40  # refilled with new corners
+    start = torch.tensor([[150.0, 120.0], [290.0, 120.0]])  # the second ends 15 px from the right edge
+    border = LKTracker(points=start, border=20, redetect=False)
+    border.update(IMAGE)
+    out = border.update(moved(14, 0))
+    assert out.ids[out.tracked].tolist() == [0] and out.ids[out.lost].tolist() == [1]
+    assert out.reason[out.lost].tolist() == [int(LKLossReason.BORDER)]
+
+
+def test_lk_tracker_start_points_and_errors() -> None:
+    points = torch.tensor([[100.0, 100.0], [150.5, 80.25], [-5.0, 10.0]])
+    lk = LKTracker(points=points)
+    assert torch.equal(lk.update(IMAGE).positions, points[:2])  # the point outside is not started
+    with pytest.raises(ShapeError):
+        lk.update(IMAGE[:100])
+    with pytest.raises(ShapeError):
+        LKTracker(points=torch.zeros(3))
+    with pytest.raises(ValueRangeError):
+        LKTracker(fb_threshold=float("nan"))
+    with pytest.raises(ValueRangeError):
+        LKTracker(max_points=0)
+
+
+# ----------------------------------------------------------------------------------------------- runner, metrics
+
+
+def test_run_tracker_records_tracks_rows_and_reasons() -> None:
+    run = run_tracker(ScriptedTracker(), [None] * 5)
+    assert run.ids0.tolist() == [0, 1, 2] and run.num_tracks == 3
+    assert run.alive.tolist() == [
+        [True] * 3,
+        [True] * 3,
+        [True, False, True],
+        [True, False, False],
+        [True, False, False],
+    ]
+    assert run.end_frame.tolist() == [-1, 2, 3] and run.end_reason.tolist() == [-1, 7, 7]
+    assert run.reason_names[7] == "WANDERED"
+    assert math.isnan(float(run.positions[2, 1, 0])) and float(run.positions[4, 0, 0]) == 14.0
+    assert set(run.rows) >= {"frame", "id", "status", "x", "y", "confidence", "age", "reason", "score"}
+    assert run.rows["frame"].shape == (3 + 3 + 3 + 2 + 1,)
+    with pytest.raises(ValueRangeError):
+        run_tracker(ScriptedTracker(), [])
+
+
+def _run(positions: torch.Tensor, alive: torch.Tensor, end_frame: list[int], reasons: list[int]) -> TrackRun:
+    t, n = alive.shape
+    return TrackRun(
+        ids0=torch.arange(n),
+        points0=positions[0].clone(),
+        positions=torch.where(alive[..., None], positions, torch.full_like(positions, math.nan)),
+        alive=alive,
+        confidence=torch.ones(t, n, dtype=torch.float64),
+        end_frame=torch.tensor(end_frame),
+        end_reason=torch.tensor(reasons),
+        reason_names={1: "ANCHOR", 2: "BORDER"},
+        rows={},
+        seconds=torch.ones(t, dtype=torch.float64),
+    )
+
+
+def test_truth_metrics_by_hand() -> None:
+    truth = torch.zeros(3, 4, 2, dtype=torch.float64)
+    est = truth.clone()
+    est[2, :, 0] = torch.tensor([0.5, 2.0, 5.0, 0.0])  # errors at the last frame: 0.5, 2, 5, (lost)
+    alive = torch.tensor([[True] * 4, [True] * 4, [True, True, True, False]])
+    visible = torch.tensor([[True] * 4, [True] * 4, [True, True, False, True]])  # track 2's point is hidden
+    run = _run(est, alive, [-1, -1, -1, 2], [-1, -1, -1, 1])
+    m = truth_metrics(run, truth, visible, layer=torch.tensor([0, 1, 0, 1]))
+    end = m["end"]
+    assert end["alive"] == 0.75 and end["visible"] == 0.75
+    assert end["recall@1"] == 0.25 and end["recall@3"] == 0.5
+    assert end["precision@3"] == pytest.approx(2 / 3) and end["alive_hidden"] == pytest.approx(1 / 3)
+    assert end["median_error"] == pytest.approx(1.25) and end["mean_error"] == pytest.approx(1.25)
+    assert m["per_frame"]["recall@1"] == [1.0, 1.0, 0.25]
+    assert m["lost_visible"] == 1 and m["lost_hidden"] == 0 and m["reasons"] == {"ANCHOR": 1}
+    assert m["foreground"] == {"num_tracks": 2, "alive": 0.5, "recall@1": 0.0, "recall@3": 0.5}
+    with pytest.raises(ShapeError):
+        truth_metrics(run, truth[:2], visible)
+
+
+def test_round_trip_metrics_by_hand() -> None:
+    pos = torch.zeros(3, 3, 2, dtype=torch.float64)
+    pos[2, :, 1] = torch.tensor([0.5, 2.5, 9.0])
+    run = _run(pos, torch.tensor([[True] * 3, [True] * 3, [True, True, False]]), [-1, -1, 2], [-1, -1, 2])
+    m = round_trip_metrics(run)
+    assert m["alive"] == pytest.approx(2 / 3) and m["recall@1"] == pytest.approx(1 / 3)
+    assert m["recall@3"] == pytest.approx(2 / 3) and m["median_error"] == pytest.approx(1.5)
+    assert m["survival"] == [1.0, 1.0, pytest.approx(2 / 3)]
+
+
+def test_track_rows_errors_from_each_tracks_start() -> None:
+    run = run_tracker(ScriptedTracker(), [None] * 4)
+
+    def truth(points: torch.Tensor, frame: int) -> tuple[torch.Tensor, torch.Tensor]:
+        steps = torch.arange(4, dtype=torch.float64)[:, None, None] - frame  # the truth moves +1 px in x per frame
+        positions = points[None] + torch.cat([steps, torch.zeros_like(steps)], dim=-1)
+        return positions, torch.ones(4, points.shape[0], dtype=torch.bool)
+
+    rows = track_rows(run, truth)
+    zero = rows["id"] == 0
+    assert np.allclose(rows["error"][zero], 0.0)  # id 0 moves exactly as the truth does
+    one = (rows["id"] == 1) & (rows["frame"] == 1)
+    assert np.allclose(rows["error"][one], math.hypot(1.0, 1.0))
+    assert rows["visible"].all() and rows["score"].shape == rows["error"].shape
+
+
+class OracleTracker:
+    """Reports the exact truth of its start points while they are visible (the best any tracker can do)."""
+
+    def __init__(self, sequence: RealisticSequence, points: torch.Tensor) -> None:
+        self.truth = sequence.truth(points)
+        self.t = -1
+
+    def update(self, frame: object) -> TrackerOutput:
+        self.t += 1
+        n = self.truth.layer.shape[0]
+        seen = self.truth.visible[: self.t + 1].all(dim=0)
+        ended = ~seen & self.truth.visible[: self.t].all(dim=0) if self.t else torch.zeros(n, dtype=torch.bool)
+        rows = seen | ended
+        status = torch.where(seen, int(TrackStatus.TRACKED if self.t else TrackStatus.NEW), int(TrackStatus.LOST))
+        return TrackerOutput(
+            ids=torch.arange(n)[rows],
+            positions=self.truth.positions[self.t][rows].float(),
+            status=status[rows].to(torch.uint8),
+            confidence=torch.ones(int(rows.sum())),
+            age=torch.full((int(rows.sum()),), self.t),
+            frame_index=self.t,
+        )
+
+
+def test_evaluate_tracking_oracle_and_lk_share_start_points() -> None:
+    seq = RealisticSequence("coins", num_frames=6, image_size=(96, 128), seed=1)
+    grid = torch.stack(torch.meshgrid(torch.arange(8.0, 120, 8), torch.arange(8.0, 90, 8), indexing="xy"), -1)
+    points = grid.reshape(-1, 2).double()
+    points = points[seq.truth(points).visible[0]]
+    trackers = {
+        "oracle": lambda start: OracleTracker(seq, points),
+        "lk": lambda start: LKTracker(points=start, redetect=False),
+    }
+    res = evaluate_tracking(trackers, [seq], rows=True)
+    oracle, lk = res["methods"]["oracle"]["metrics"], res["methods"]["lk"]["metrics"]
+    assert oracle["num_tracks"] == lk["num_tracks"] == points.shape[0]
+    for t in range(6):
+        assert oracle["per_frame"]["recall@1"][t] == pytest.approx(oracle["per_frame"]["alive"][t])
+    assert oracle["end"]["precision@1"] == 1.0 and oracle["lost_visible"] == 0
+    assert "foreground" in oracle and oracle["foreground"]["num_tracks"] > 0
+    assert 0 < lk["end"]["alive"] <= 1 and lk["reasons"]
+    rows = res["methods"]["oracle"]["rows"]
+    assert np.allclose(rows["error"][rows["status"] != int(TrackStatus.LOST)], 0.0, atol=1e-3)
+    assert res["clips"] == ["coins"]
+
+
+def test_evaluate_round_trip_of_a_still_clip_and_selc_defaults() -> None:
+    frames = torch.from_numpy(IMAGE[:96, :128].copy()).float()[None].div(255).expand(3, 1, -1, -1)
+    clip = round_trip_clip(frames, camera="clean", name="still")
+    trackers = {
+        "selc": lambda start: SELCTracker(SELCDescriptor(), max_points=15),
+        "lk": lambda start: LKTracker(max_points=15, points=start),
+    }
+    res = evaluate_round_trip(trackers, [clip])
+    lk, selc = res["methods"]["lk"]["metrics"], res["methods"]["selc"]["metrics"]
+    assert lk["num_tracks"] == selc["num_tracks"] == 15
+    assert lk["alive"] > 0.9 and lk["recall@1"] > 0.9 and lk["median_error"] < 0.1
+    assert len(lk["survival"]) == 5 and res["methods"]["lk"]["clips"][0]["name"] == "still"
+
+
+def test_reports_tables_and_plot(tmp_path: Path) -> None:
+    seq = RealisticSequence(
+        "coins", num_frames=4, image_size=(96, 128), seed=1, objects=ForegroundObjects(count=(0, 0))
+    )
+    trackers = {"lk": lambda start: LKTracker(max_points=20)}
+    report = {
+        "labels": {"lk": "LK"},
+        "conditions": {
+            "clean": {
+                "truth": evaluate_tracking(trackers, [seq]),
+                "round_trip": evaluate_round_trip(trackers, [seq.round_trip(2)]),
+            }
+        },
+    }
+    assert truth_table(report).splitlines()[2].startswith("| clean | LK | 20 |")
+    assert round_trip_table(report).splitlines()[2].startswith("| clean | LK | 20 |")
+    assert "FORWARD_BACKWARD" in reasons_table(report) or "alive at end" in reasons_table(report)
+    path = plot_survival(report, tmp_path / "survival.png")
+    assert Path(path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_benchmark_script_end_to_end(tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import tracking as bench  # noqa: E402
+
+    code = bench.main(
+        [
+            "--descriptor",
+            "random",
+            "--sequences",
+            "1",
+            "--frames",
+            "3",
+            "--round-trip",
+            "1",
+            "--image-size",
+            "64",
+            "96",
+            "--max-points",
+            "10",
+            "--out",
+            str(tmp_path),
+            "--rows",
+        ]
+    )
+    assert code == 0
+    report = json.loads((tmp_path / "tracking.json").read_text())
+    assert set(report["conditions"]) == {"clean", "low_quality"}
+    assert set(report["conditions"]["clean"]["truth"]["methods"]) == {"selc", "lk"}
+    for name in ("tracking.md", "tracking.png", "tracking_truth_table.rst", "tracking_rows.npz"):
+        assert (tmp_path / name).is_file()
+    assert "## Round trip" in (tmp_path / "tracking.md").read_text()
