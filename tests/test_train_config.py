@@ -87,3 +87,13 @@ def test_csv_logger_resume_drops_later_rows_and_plot(tmp_path) -> None:
     assert [line.split(",")[0] for line in lines] == ["step", "1", "2", "3", "4"]
     png = plot_loss_curve(tmp_path / "log.csv", tmp_path / "curve.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_csv_logger_resume_adds_new_columns(tmp_path) -> None:
+    log = CSVLogger(tmp_path / "log.csv")  # a log written before the lr column existed
+    for step in range(1, 4):
+        log.log({"step": step, "loss": 1.0})
+    resumed = CSVLogger(tmp_path / "log.csv", resume_step=2, fields=["step", "lr", "loss"])
+    resumed.log({"step": 3, "lr": 0.001, "loss": 0.5})
+    lines = (tmp_path / "log.csv").read_text().strip().splitlines()
+    assert lines == ["step,loss,lr", "1,1.0,", "2,1.0,", "3,0.5,0.001"]

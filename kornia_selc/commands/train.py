@@ -3,33 +3,45 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any
+
+from ._common import add_command, resolve_device
 
 __all__ = ["register", "run"]
 
+#: The command's line in ``kornia-selc --help`` and its own help text.
+SUMMARY = "train a descriptor from LK pseudo ground truth and consistency losses"
+DETAILS = (
+    "Train SELC without labels. Every configuration field can be set in a TOML recipe (--config: a file "
+    "or a shipped recipe's name such as tiny) and overridden here. --resume continues the last "
+    "checkpoint of --out-dir: it honours a changed lr, weight_decay, grad_clip, step counts and "
+    "bookkeeping, and refuses any other change. Distributed: "
+    "torchrun --nproc_per_node N -m kornia_selc train ..."
+)
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+
+def register(subparsers: Any) -> None:
+    """Add the ``train`` sub-command."""
     from ..train.config import add_config_arguments
 
-    parser = subparsers.add_parser(
-        "train",
-        help="train a descriptor from LK pseudo ground truth and consistency losses",
-        description=(
-            "Train SELC without labels. Every configuration field can be set in a TOML recipe (--config, see "
-            "configs/) and overridden here. Distributed: torchrun --nproc_per_node N -m kornia_selc train ..."
-        ),
-    )
+    parser = add_command(subparsers, "train", run, SUMMARY, DETAILS)
     parser.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out-dir")
     add_config_arguments(parser)
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Train; prints one summary line (what a resume changed and removed goes to stderr)."""
     from ..train.config import config_from_args
     from ..train.trainer import train
 
     config = config_from_args(args)
+    resolve_device(config.device)
     result = train(config, resume=args.resume)
+    for note in result.notes:
+        print(f"kornia-selc train: {note}", file=sys.stderr)
     if result.weights is not None:
         terms = " ".join(f"{k}={v:.4f}" for k, v in result.last_losses.items())
-        print(f"step={result.step} seconds={result.seconds:.1f} weights={result.weights} {terms}")
+        state = " already_finished=true" if result.already_finished else ""
+        print(f"step={result.step} seconds={result.seconds:.1f} weights={result.weights}{state} {terms}".rstrip())
     return 0

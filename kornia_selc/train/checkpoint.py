@@ -5,14 +5,34 @@ from __future__ import annotations
 import os
 import random
 import re
+import shutil
 from pathlib import Path
 from typing import Any, Optional, Union
 
 import torch
 
-from ..errors import WeightsError
+from .._io import atomic_write, remove_stale_temps
+from ..errors import SELCError, WeightsError
 
-__all__ = ["capture_rng_state", "latest_checkpoint", "load_checkpoint", "restore_rng_state", "save_checkpoint"]
+__all__ = [
+    "CheckpointWriteError",
+    "capture_rng_state",
+    "latest_checkpoint",
+    "load_checkpoint",
+    "remove_run_temps",
+    "restore_rng_state",
+    "save_checkpoint",
+]
+
+#: The files a run writes into its folder (``checkpoint_*.pt`` stands for every numbered checkpoint).
+RUN_FILES = ("checkpoint_*.pt", "config.toml", "log.csv", "weights.pt", "loss_curve.png")
+#: Temporary files that earlier versions of the writers left behind when a run was killed.
+_LEGACY_TEMPS = (".checkpoint_*.pt.*.tmp", "config.toml.tmp", "log.csv.tmp", "loss_curve.tmp.png", "weights.pt.tmp")
+
+
+class CheckpointWriteError(SELCError, OSError):
+    """A checkpoint could not be written (a full disk, no permission); the previous checkpoint is intact."""
+
 
 _PATTERN = re.compile(r"^checkpoint_(\d+)\.pt$")
 
@@ -33,13 +53,41 @@ def restore_rng_state(state: dict[str, Any]) -> None:
 
 
 def save_checkpoint(path: Union[str, os.PathLike], payload: dict[str, Any]) -> Path:
-    """Write ``payload`` to ``path`` through a temporary file and an atomic rename."""
+    """Write ``payload`` to ``path`` atomically (:func:`kornia_selc._io.atomic_write`).
+
+    Raises:
+        CheckpointWriteError: the write failed (e.g. the disk is full); no partial file is left and an older
+            file at ``path`` is unchanged. The message names the file and the free space.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: torch.save(payload, tmp))
+    except (OSError, RuntimeError) as exc:  # torch reports a short write as RuntimeError("unexpected pos ...")
+        try:
+            free = f"{shutil.disk_usage(path.parent).free / 2**20:.1f} MiB free"
+        except OSError:
+            free = "free space unknown"
+        raise CheckpointWriteError(
+            f"cannot write the checkpoint {path} ({free} on its disk): {exc}; the previous checkpoint is "
+            "intact, free some space and continue with --resume"
+        ) from exc
+
+
+def remove_run_temps(directory: Union[str, os.PathLike]) -> list[Path]:
+    """Remove the temporary files that killed runs left in a run folder (call it before a run writes there).
+
+    Returns:
+        the removed files.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    removed = [p for name in RUN_FILES for p in remove_stale_temps(directory / name)]
+    for pattern in _LEGACY_TEMPS:
+        for stale in directory.glob(pattern):
+            stale.unlink(missing_ok=True)
+            removed.append(stale)
+    return sorted(removed)
 
 
 def load_checkpoint(path: Union[str, os.PathLike], map_location: Union[str, torch.device] = "cpu") -> dict[str, Any]:

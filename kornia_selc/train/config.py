@@ -1,24 +1,52 @@
-"""Training configuration: a flat dataclass, loaded from TOML recipes and overridable from the command line."""
+"""Training configuration: a flat dataclass, loaded from TOML recipes and overridable from the command line.
+
+Recipes ship inside the package (``kornia_selc/configs/*.toml``, see :data:`RECIPES`); :func:`load_config`
+takes a file path or a recipe's name (:func:`recipe_path` states the rule).
+"""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+import math
 import os
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
-from ..errors import ValueRangeError
+import torch
+
+from .._checks import check_choice, check_number, check_odd_positive
+from .._io import atomic_write_text
+from ..errors import DTypeError, ValueRangeError
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.9 / 3.10
     import tomli as tomllib
 
-__all__ = ["TrainConfig", "add_config_arguments", "config_from_args", "load_config", "save_config"]
+__all__ = [
+    "RECIPES",
+    "RECIPE_DIR",
+    "ConfigError",
+    "TrainConfig",
+    "add_config_arguments",
+    "config_from_args",
+    "load_config",
+    "recipe_path",
+    "save_config",
+]
+
+#: Folder of the training recipes shipped in the package.
+RECIPE_DIR = Path(__file__).resolve().parent.parent / "configs"
+#: Names of the shipped recipes (``--config NAME``).
+RECIPES = tuple(sorted(p.stem for p in RECIPE_DIR.glob("*.toml")))
+
+
+class ConfigError(ValueRangeError):
+    """A training configuration is malformed or has a value out of range; the message names the setting."""
 
 
 @dataclass
@@ -86,17 +114,31 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("image_height", "image_width", "patch_size", "batch_size", "clip_length", "max_points"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueRangeError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.stage1_steps < 0 or self.stage2_steps < 0:
-            raise ValueRangeError("stage1_steps and stage2_steps must be >= 0")
-        if self.lr <= 0:
-            raise ValueRangeError(f"lr must be > 0, got {self.lr}")
+        for f in fields(self):
+            setattr(self, f.name, _coerce(f.name, getattr(self, f.name)))
+        for name, low in _AT_LEAST.items():
+            value = getattr(self, name)
+            check_number(value, name)
+            if value < low:
+                raise ConfigError(f"{name} must be >= {low}, got {value}")
+        for name in _POSITIVE:
+            check_number(getattr(self, name), name)
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        check_choice(self.in_channels, "in_channels", (1, 3))
+        check_odd_positive(self.refine_window, "refine_window")
+        if self.fast_threshold > 255:
+            raise ConfigError(f"fast_threshold must be in [0, 255], got {self.fast_threshold}")
+        if len(self.channels) != 4 or min(self.channels) < 1:
+            raise ConfigError(f"channels must be four whole numbers >= 1, got {self.channels}")
         if self.clip_length < self.min_track_length:
-            raise ValueRangeError(
-                f"clip_length ({self.clip_length}) must be >= min_track_length ({self.min_track_length})"
-            )
+            raise ConfigError(f"clip_length ({self.clip_length}) must be >= min_track_length ({self.min_track_length})")
+        if self.data == "synthetic" and self.sequence_length < self.clip_length:
+            raise ConfigError(f"sequence_length ({self.sequence_length}) must be >= clip_length ({self.clip_length})")
+        try:
+            torch.device(self.device)
+        except (RuntimeError, ValueError):
+            raise ConfigError(f"device {self.device!r} is not a torch device (cpu, cuda, cuda:N, mps)") from None
 
     @property
     def total_steps(self) -> int:
@@ -107,43 +149,135 @@ class TrainConfig:
 
 
 _FIELDS = {f.name: f for f in fields(TrainConfig)}
+_DEFAULTS = {
+    f.name: f.default if f.default_factory is dataclasses.MISSING else f.default_factory() for f in fields(TrainConfig)
+}  # type: ignore[misc]
+
+#: Lower bounds (inclusive) of the numeric settings; the ones in ``_POSITIVE`` must be > 0.
+_AT_LEAST: dict[str, float] = {
+    "seed": 0, "threads": 0, "image_height": 32, "image_width": 32, "num_sequences": 1, "sequence_length": 2,
+    "clip_length": 2, "pair_gap_max": 1, "num_workers": 0, "max_points": 1, "min_distance": 0,
+    "fast_threshold": 0, "min_track_length": 2, "patch_size": 8, "num_offsets": 1, "max_offset": 0,
+    "num_frames": 2, "descriptor_dim": 1, "weight_decay": 0, "batch_size": 1, "stage1_steps": 0,
+    "stage2_steps": 0, "grad_clip": 0, "alpha": 0, "beta": 0, "gamma": 0, "delta": 0, "epsilon": 0, "zeta": 0,
+    "eta": 0, "log_every": 1, "checkpoint_every": 1, "keep_checkpoints": 1,
+}  # fmt: skip
+_POSITIVE = ("fb_threshold", "lr", "temperature", "consistency_threshold")
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+_KINDS = {
+    bool: "true or false",
+    int: "a whole number",
+    float: "a number",
+    str: "a string",
+    list: "a list of whole numbers",
+}
 
 
 def _coerce(name: str, value: Any) -> Any:
-    default = getattr(TrainConfig(), name)
+    """``value`` (from TOML, a flag or Python) as the type of setting ``name``; strings are parsed.
+
+    Raises:
+        DTypeError: a value of the wrong type (e.g. a TOML string for a number).
+        ConfigError: a string that does not parse.
+    """
+    default = _DEFAULTS[name]
+    kind = _KINDS[type(default)]
+    wrong = DTypeError(f"{name} must be {kind}, got {type(value).__name__} {value!r}")
     if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.strip().lower() in _TRUE + _FALSE:
+            return value.strip().lower() in _TRUE
         if isinstance(value, str):
-            if value.lower() in ("1", "true", "yes", "on"):
-                return True
-            if value.lower() in ("0", "false", "no", "off"):
-                return False
-            raise ValueRangeError(f"{name} must be true or false, got {value!r}")
-        return bool(value)
-    if isinstance(default, int):
-        return int(value)
-    if isinstance(default, float):
-        return float(value)
+            raise ConfigError(f"{name} must be true or false, got {value!r}")
+        raise wrong
+    if isinstance(default, (int, float)):
+        if isinstance(value, str):
+            try:
+                value = type(default)(value.strip())
+            except ValueError:
+                raise ConfigError(f"{name} must be {kind}, got {value!r}") from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise wrong
+        if isinstance(default, int) and isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(f"{name} must be a whole number, got {value!r}")
+            return int(value)
+        if isinstance(default, float) and not math.isfinite(value):
+            raise ConfigError(f"{name} must be a finite number, got {value!r}")
+        return type(default)(value)
     if isinstance(default, list):
         if isinstance(value, str):
             value = [v for v in value.replace(",", " ").split() if v]
-        return [int(v) for v in value]
-    return str(value)
+        if not isinstance(value, (list, tuple)):
+            raise wrong
+        return [_coerce_item(name, v) for v in value]
+    if not isinstance(value, str):
+        raise wrong
+    return value
+
+
+def _coerce_item(name: str, value: Any) -> int:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        try:
+            return int(value)
+        except ValueError:
+            pass
+    raise ConfigError(f"{name} must be a list of whole numbers such as 4,8,16,16, got item {value!r}")
+
+
+def recipe_path(config: Union[str, os.PathLike]) -> Path:
+    """The recipe file that ``--config`` names.
+
+    The rule: an existing file is read as it is. Otherwise a bare name (``tiny``, ``tiny.toml``) or a path
+    inside a folder called ``configs`` (``configs/tiny.toml``, as the docs write it) names the recipe of that
+    name shipped in ``kornia_selc/configs/``, so the same command works in a clone and from an installed wheel.
+
+    Raises:
+        FileNotFoundError: no such file and no shipped recipe of that name (the message lists them).
+
+    Example:
+        >>> recipe_path("tiny").name, recipe_path("configs/tiny.toml") == recipe_path("tiny")
+        ('tiny.toml', True)
+    """
+    path = Path(config)
+    if path.is_file():
+        return path
+    name = path.name[: -len(".toml")] if path.name.endswith(".toml") else path.name
+    if path.parent.name in ("", "configs") and name in RECIPES:
+        return RECIPE_DIR / f"{name}.toml"
+    raise FileNotFoundError(
+        f"config file not found: {path}; give a TOML file or the name of a shipped recipe: {', '.join(RECIPES)}"
+    )
 
 
 def load_config(path: Optional[Union[str, os.PathLike]] = None, **overrides: Any) -> TrainConfig:
     """Read a TOML recipe (flat keys, or grouped in tables whose keys are merged) and apply overrides.
 
+    Args:
+        path: a TOML file or the name of a shipped recipe (see :func:`recipe_path`); ``None``: the defaults.
+        overrides: settings that replace the recipe's (``None`` values are ignored).
+
     Raises:
         FileNotFoundError: the recipe does not exist.
-        ValueRangeError: an unknown key or a bad value.
+        ConfigError: the file is not valid TOML, an unknown key, or a value out of range.
+        DTypeError: a value of the wrong type.
+
+    Example:
+        >>> cfg = load_config("tiny", lr="5e-4")
+        >>> cfg.stage1_steps, cfg.lr
+        (10, 0.0005)
     """
     values: dict[str, Any] = {}
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"config file not found: {path}")
-        with path.open("rb") as fh:
-            raw = tomllib.load(fh)
+        path = recipe_path(path)
+        try:
+            with path.open("rb") as fh:
+                raw = tomllib.load(fh)
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
         for key, value in raw.items():
             if isinstance(value, dict):  # [tables] only group keys
                 values.update(value)
@@ -152,8 +286,8 @@ def load_config(path: Optional[Union[str, os.PathLike]] = None, **overrides: Any
     values.update({k: v for k, v in overrides.items() if v is not None})
     unknown = sorted(set(values) - set(_FIELDS))
     if unknown:
-        raise ValueRangeError(f"unknown config keys {unknown}; known keys: {sorted(_FIELDS)}")
-    return TrainConfig(**{k: _coerce(k, v) for k, v in values.items()})
+        raise ConfigError(f"unknown config keys {unknown}; known keys: {sorted(_FIELDS)}")
+    return TrainConfig(**values)
 
 
 def _toml_value(value: Any) -> str:
@@ -166,24 +300,28 @@ def _toml_value(value: Any) -> str:
     return json.dumps(str(value))
 
 
-def save_config(config: TrainConfig, path: Union[str, os.PathLike]) -> Path:
-    """Write the resolved configuration as TOML (atomically); :func:`load_config` reads it back."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    lines = ["# resolved kornia-selc training configuration"]
+def save_config(config: TrainConfig, path: Union[str, os.PathLike], notes: Sequence[str] = ()) -> Path:
+    """Write the resolved configuration as TOML (atomically); :func:`load_config` reads it back.
+
+    Args:
+        config: the configuration.
+        path: the file to write.
+        notes: lines written as comments under the header (e.g. what a resume changed).
+    """
+    lines = ["# resolved kornia-selc training configuration", *(f"# {note}" for note in notes)]
     lines += [f"{k} = {_toml_value(v)}" for k, v in config.to_dict().items()]
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--config`` and one ``--<field>`` option per configuration field (dashes or underscores)."""
-    parser.add_argument("--config", default=None, help="TOML recipe (see configs/)")
+    parser.add_argument(
+        "--config",
+        default=None,
+        help=f"TOML recipe: a file, or the name of a shipped recipe ({', '.join(RECIPES)})",
+    )
     group = parser.add_argument_group("configuration overrides (default: the recipe's value)")
-    for name in _FIELDS:
-        default = getattr(TrainConfig(), name)
+    for name, default in _DEFAULTS.items():
         flag = "--" + name.replace("_", "-")
         kind = "true/false" if isinstance(default, bool) else type(default).__name__
         group.add_argument(flag, dest=name, default=None, metavar=kind.upper(), help=f"(default {default!r})")
@@ -193,14 +331,3 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """Build the configuration from ``--config`` plus the per-field overrides in ``args``."""
     overrides = {name: getattr(args, name, None) for name in _FIELDS}
     return load_config(getattr(args, "config", None), **overrides)
-
-
-def parse_overrides(pairs: Sequence[str]) -> dict[str, str]:
-    """Turn ``["lr=1e-3", "seed=2"]`` into a dict (for scripts)."""
-    out = {}
-    for pair in pairs:
-        if "=" not in pair:
-            raise ValueRangeError(f"override must look like key=value, got {pair!r}")
-        key, value = pair.split("=", 1)
-        out[key.strip()] = value.strip()
-    return out

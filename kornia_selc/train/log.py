@@ -7,6 +7,8 @@ import os
 from pathlib import Path
 from typing import Optional, Sequence, Union
 
+from .._io import atomic_write
+
 __all__ = ["CSVLogger", "plot_loss_curve"]
 
 
@@ -27,8 +29,8 @@ class CSVLogger:
             with self.path.open(newline="") as fh:
                 rows = list(csv.DictReader(fh))
             kept = [r for r in rows if int(float(r.get("step", 0))) <= resume_step]
-            if rows:
-                self.fields = list(rows[0].keys())
+            if rows:  # the file's columns first, then any new ones (empty in the old rows)
+                self.fields = list(rows[0].keys()) + [f for f in self.fields if f not in rows[0]]
                 self._rewrite(kept)
             else:
                 self.path.unlink()
@@ -36,19 +38,20 @@ class CSVLogger:
             self.path.unlink()
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with tmp.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.fields)
-            writer.writeheader()
-            writer.writerows(rows)
-        os.replace(tmp, self.path)
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=self.fields, extrasaction="ignore")
+                writer.writeheader()
+                writer.writerows(rows)
+
+        atomic_write(self.path, write)
 
     def log(self, row: dict[str, float]) -> None:
+        """Append one row (keys beyond the header's are dropped)."""
         if not self.fields:
             self.fields = list(row.keys())
         if not self.path.exists():
-            with self.path.open("w", newline="") as fh:
-                csv.DictWriter(fh, fieldnames=self.fields).writeheader()
+            self._rewrite([])
         with self.path.open("a", newline="") as fh:
             csv.DictWriter(fh, fieldnames=self.fields, extrasaction="ignore").writerow(row)
 
@@ -78,8 +81,7 @@ def plot_loss_curve(csv_path: Union[str, os.PathLike], png_path: Union[str, os.P
     ax.set_title("kornia-selc training")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    tmp = png_path.with_name(png_path.stem + ".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, png_path)
-    return png_path
+    try:
+        return atomic_write(png_path, fig.savefig)
+    finally:
+        plt.close(fig)

@@ -88,21 +88,39 @@ class TrainingSamples(Dataset):
             clean = dict(zip((a, b), self.source.clip(index, [a, b])))
         else:
             clean = dict(enumerate(self.source.clip(index)))
-        pts, _ = detect_fast(clean[a], max_points=cfg.max_points, min_distance=cfg.min_distance,
-                             threshold=cfg.fast_threshold)
+        pts, _ = detect_fast(
+            clean[a], max_points=cfg.max_points, min_distance=cfg.min_distance, threshold=cfg.fast_threshold
+        )
         pts_b, ok, _ = bidirectional_lk(clean[a], clean[b], pts, fb_threshold=cfg.fb_threshold)
         frames = {i: self._to_tensor([self._augment(f, rng)])[0] for i, f in clean.items()}
-        pairs = make_pair_samples(frames[a], frames[b], pts[ok], pts_b[ok], patch_size=cfg.patch_size,
-                                  num_offsets=cfg.num_offsets, max_offset=cfg.max_offset, generator=gen)
+        pairs = make_pair_samples(
+            frames[a],
+            frames[b],
+            pts[ok],
+            pts_b[ok],
+            patch_size=cfg.patch_size,
+            num_offsets=cfg.num_offsets,
+            max_offset=cfg.max_offset,
+            generator=gen,
+        )
         out: dict[str, Any] = {"pairs": pairs}
         if self.stage == 2:
             ordered = [clean[i] for i in range(t)]
-            tracks = track_sequence(ordered, max_points=cfg.max_points, min_distance=cfg.min_distance,
-                                    threshold=cfg.fast_threshold, fb_threshold=cfg.fb_threshold,
-                                    min_length=cfg.min_track_length)
+            tracks = track_sequence(
+                ordered,
+                max_points=cfg.max_points,
+                min_distance=cfg.min_distance,
+                threshold=cfg.fast_threshold,
+                fb_threshold=cfg.fb_threshold,
+                min_length=cfg.min_track_length,
+            )
             out["sequences"] = make_sequence_samples(
-                torch.stack([frames[i] for i in range(t)]), tracks["positions"], tracks["valid"],
-                num_frames=min(cfg.num_frames, t), patch_size=cfg.patch_size, max_offset=cfg.max_offset,
+                torch.stack([frames[i] for i in range(t)]),
+                tracks["positions"],
+                tracks["valid"],
+                num_frames=min(cfg.num_frames, t),
+                patch_size=cfg.patch_size,
+                max_offset=cfg.max_offset,
                 generator=gen,
             )
         return out

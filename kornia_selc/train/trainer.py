@@ -7,10 +7,11 @@ rank 0 writes checkpoints, logs and plots.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
@@ -20,24 +21,30 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from ..descriptor import SELCDescriptor
+from ..errors import WeightsError
 from ..losses import SELCLoss
 from .checkpoint import (
     capture_rng_state,
     latest_checkpoint,
     load_checkpoint,
     prune_checkpoints,
+    remove_run_temps,
     restore_rng_state,
     save_checkpoint,
 )
-from .config import TrainConfig, save_config
+from .config import ConfigError, TrainConfig, save_config
 from .log import CSVLogger, plot_loss_curve
+from .resume import resume_changes
 from .samples import TrainingSamples, collate_samples
 
 __all__ = ["LOG_FIELDS", "TrainResult", "train"]
 
-#: Columns of ``log.csv``: the total, Eq. 14's terms, Eq. 18's terms and the shares the thresholds kept.
+logger = logging.getLogger(__name__)
+
+#: Columns of ``log.csv``: the learning rate, the total, Eq. 14's terms, Eq. 18's terms and the shares the
+#: thresholds kept.
 LOG_FIELDS = (
-    "step", "stage", "time_s", "steps_per_s", "loss",
+    "step", "stage", "time_s", "steps_per_s", "lr", "loss",
     "loss_sup", "loss_rp", "loss_lpk", "loss_hm", "loss_desc",
     "loss_self", "loss_srp", "loss_mrp", "loss_mhm", "srp_kept", "mrp_kept", "mhm_kept",
 )  # fmt: skip
@@ -45,7 +52,20 @@ LOG_FIELDS = (
 
 @dataclass
 class TrainResult:
-    """What a finished run leaves behind."""
+    """What a finished run leaves behind.
+
+    Attributes:
+        step: the last step.
+        out_dir: the run folder.
+        weights: ``weights.pt`` (``None`` on ranks other than 0).
+        checkpoint: the last checkpoint written by this call (or, for a finished run, the one found).
+        last_losses: the loss terms of the last step of this call.
+        seconds: wall time of this call.
+        resumed_from: the checkpoint a resume continued from.
+        changes: ``setting -> (old, new)`` that a resume honoured (see :mod:`kornia_selc.train.resume`).
+        already_finished: the resumed run had already reached its last step; nothing was rewritten.
+        notes: what happened besides training, one sentence each (resumes, removed temporary files).
+    """
 
     step: int
     out_dir: Path
@@ -53,6 +73,10 @@ class TrainResult:
     checkpoint: Optional[Path]
     last_losses: dict[str, float]
     seconds: float
+    resumed_from: Optional[Path] = None
+    changes: dict[str, tuple[Any, Any]] = field(default_factory=dict)
+    already_finished: bool = False
+    notes: list[str] = field(default_factory=list)
 
 
 class _Keyed(Dataset):
@@ -117,18 +141,32 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     Args:
         config: the resolved configuration; it is saved as ``<out_dir>/config.toml``.
         resume: continue from the latest ``<out_dir>/checkpoint_<step>.pt`` with its optimiser state, step and
-            random states; without one, start from scratch.
+            random states; without one, start from scratch. Changed settings are honoured or refused as
+            :mod:`kornia_selc.train.resume` says; a run that already reached its last step is left as it is.
 
     Returns:
         a :class:`TrainResult`; rank 0 has written ``weights.pt`` (loadable by
         :meth:`SELCDescriptor.from_file`), ``log.csv``, ``loss_curve.png`` and the last checkpoint.
+
+    Raises:
+        ConfigError: ``out_dir`` is a file.
+        ResumeError: the resume changes a setting it cannot honour (the message names it, old and new).
+        WeightsError: the checkpoint is corrupt or holds another model shape (the message names the file).
+        CheckpointWriteError: a checkpoint could not be written (e.g. a full disk).
     """
     t0 = time.perf_counter()
+    out_dir = Path(config.out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"out_dir {out_dir} is a file; give a folder (it is created when missing)")
     rank, world, device = _setup_distributed(config)
     main = rank == 0
+    notes: list[str] = []
+    if main:
+        removed = remove_run_temps(out_dir)
+        if removed:
+            notes.append(f"removed {len(removed)} temporary file(s) of an interrupted run: {removed[0].name}, ...")
     if config.threads > 0:
         torch.set_num_threads(config.threads)
-    out_dir = Path(config.out_dir)
     torch.manual_seed(config.seed)
     if config.init_from:
         model = SELCDescriptor.from_file(config.init_from).train().to(device)
@@ -136,22 +174,33 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         model = SELCDescriptor(config.in_channels, config.descriptor_dim, config.channels).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     step = 0
-    if resume:
-        path = latest_checkpoint(out_dir)
-        if path is not None:
-            ckpt = load_checkpoint(path, map_location=device)
-            model.load_state_dict(ckpt["model"]["state_dict"])
-            optimizer.load_state_dict(ckpt["optimizer"])
-            step = int(ckpt["step"])
-            restore_rng_state(ckpt["rng"])
+    history: list[str] = []
+    resumed_from: Optional[Path] = None
+    changes: dict[str, tuple[Any, Any]] = {}
+    if resume and (resumed_from := latest_checkpoint(out_dir)) is not None:
+        ckpt = load_checkpoint(resumed_from, map_location=device)
+        step = int(ckpt["step"])
+        changes = resume_changes(ckpt.get("train_config"), config, step, resumed_from)
+        _restore(model, optimizer, ckpt, resumed_from)
+        for group in optimizer.param_groups:  # honour lr / weight_decay (the state holds the old values)
+            group["lr"], group["weight_decay"] = config.lr, config.weight_decay
+        restore_rng_state(ckpt["rng"])
+        history = [str(n) for n in ckpt.get("history", [])]
+        changed = ", ".join(f"{k} {old!r} -> {new!r}" for k, (old, new) in changes.items())
+        history.append(f"resumed at step {step} from {resumed_from.name}" + (f": {changed}" if changed else ""))
+        if step >= config.total_steps:
+            return _finished(model, step, config, out_dir, main, resumed_from, changes, notes, t0)
+        notes.append(history[-1])
+    for note in notes:
+        logger.info(note)
     if main:
-        save_config(config, out_dir / "config.toml")
+        save_config(config, out_dir / "config.toml", notes=history)
     net: torch.nn.Module = model
     if world > 1:
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     samples = {1: TrainingSamples(config, stage=1), 2: TrainingSamples(config, stage=2)}
     objectives = {stage: _objective(config, stage) for stage in (1, 2)}
-    logger = CSVLogger(out_dir / "log.csv", resume_step=step, fields=LOG_FIELDS) if main else None
+    log = CSVLogger(out_dir / "log.csv", resume_step=step, fields=LOG_FIELDS) if main else None
     progress = None
     if main and config.progress:
         from tqdm.auto import tqdm
@@ -178,49 +227,94 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
             last = {"loss": float(loss.detach()), **terms}
             if not math.isfinite(last["loss"]):
                 raise FloatingPointError(f"loss became {last['loss']} at step {step}; lower lr or check the data")
-            if logger is not None and (step % config.log_every == 0 or step == stage_end):
+            if log is not None and (step % config.log_every == 0 or step == stage_end):
                 elapsed = time.perf_counter() - t0
                 rate = (step - first_step) / max(elapsed, 1e-9)
-                logger.log(
-                    {"step": step, "stage": stage, "time_s": round(elapsed, 3), "steps_per_s": round(rate, 4), **last}
-                )
+                row = {"step": step, "stage": stage, "time_s": round(elapsed, 3), "steps_per_s": round(rate, 4)}
+                log.log({**row, "lr": optimizer.param_groups[0]["lr"], **last})
             if progress is not None:
                 progress.update(1)
                 progress.set_postfix(stage=stage, loss=f"{last['loss']:.4f}")
             if step % config.checkpoint_every == 0 or step == config.total_steps:
-                ckpt_path = _checkpoint(model, optimizer, step, config, out_dir, main)
+                ckpt_path = _checkpoint(model, optimizer, step, config, out_dir, main, history)
             if step >= stage_end:
                 break
     if progress is not None:
         progress.close()
     weights = None
     if main:
-        if ckpt_path is None and config.total_steps > 0:
-            ckpt_path = _checkpoint(model, optimizer, step, config, out_dir, main)
-        weights = out_dir / "weights.pt"
-        model.eval()
-        model.cpu().save(weights, steps=step, seed=config.seed, data=config.data)
-        model.to(device)
+        weights = _save_weights(model, step, config, out_dir, device)
         if (out_dir / "log.csv").exists():
             plot_loss_curve(out_dir / "log.csv", out_dir / "loss_curve.png")
     if dist.is_initialized():
         dist.barrier()
-    return TrainResult(step, out_dir, weights, ckpt_path, last, time.perf_counter() - t0)
+    return TrainResult(
+        step, out_dir, weights, ckpt_path, last, time.perf_counter() - t0, resumed_from, changes, notes=notes
+    )
+
+
+def _restore(model: SELCDescriptor, optimizer: torch.optim.Optimizer, ckpt: dict[str, Any], path: Path) -> None:
+    """Load the checkpoint's model and optimiser states; another model shape is a :class:`WeightsError`."""
+    saved = ckpt["model"].get("config") if isinstance(ckpt["model"], dict) else None
+    if saved is not None and dict(saved) != model.config:
+        raise WeightsError(
+            f"cannot resume from {path}: it holds SELCDescriptor({_kwargs(saved)}) but this run builds "
+            f"SELCDescriptor({_kwargs(model.config)}); use the checkpoint's model settings or another --out-dir"
+        )
+    try:
+        model.load_state_dict(ckpt["model"]["state_dict"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+    except (KeyError, RuntimeError, ValueError) as exc:
+        raise WeightsError(f"cannot resume from {path}: its model or optimiser state does not fit: {exc}") from exc
+
+
+def _kwargs(config: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in config.items())
+
+
+def _save_weights(model: SELCDescriptor, step: int, config: TrainConfig, out_dir: Path, device: torch.device) -> Path:
+    weights = out_dir / "weights.pt"
+    model.eval()
+    model.cpu().save(weights, steps=step, seed=config.seed, data=config.data)
+    model.to(device)
+    return weights
+
+
+def _finished(
+    model: SELCDescriptor,
+    step: int,
+    config: TrainConfig,
+    out_dir: Path,
+    main: bool,
+    checkpoint: Path,
+    changes: dict[str, tuple[Any, Any]],
+    notes: list[str],
+    t0: float,
+) -> TrainResult:
+    """A resume of a run that already reached its last step: nothing is rewritten (``weights.pt`` is written
+    only when it is missing, from the checkpoint)."""
+    weights = None
+    if main:
+        weights = out_dir / "weights.pt"
+        if not weights.is_file():
+            _save_weights(model, step, config, out_dir, torch.device("cpu"))
+            notes.append(f"wrote the missing {weights.name} from {checkpoint.name}")
+    notes.append(f"already finished at step {step} of {config.total_steps}: {checkpoint.name} is the last checkpoint")
+    for note in notes:
+        logger.info(note)
+    return TrainResult(
+        step, out_dir, weights, checkpoint, {}, time.perf_counter() - t0, checkpoint, changes, True, notes
+    )
 
 
 def _objective(config: TrainConfig, stage: int) -> SELCLoss:
+    weights = {name: getattr(config, name) for name in ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta")}
     return SELCLoss(
         stage=stage,
-        alpha=config.alpha,
-        beta=config.beta,
-        gamma=config.gamma,
-        delta=config.delta,
-        epsilon=config.epsilon,
-        zeta=config.zeta,
-        eta=config.eta,
         window=config.refine_window,
         temperature=config.temperature,
         dist_th=config.consistency_threshold,
+        **weights,
     )
 
 
@@ -243,7 +337,13 @@ def _step_loss(
 
 
 def _checkpoint(
-    model: SELCDescriptor, optimizer: torch.optim.Optimizer, step: int, config: TrainConfig, out_dir: Path, main: bool
+    model: SELCDescriptor,
+    optimizer: torch.optim.Optimizer,
+    step: int,
+    config: TrainConfig,
+    out_dir: Path,
+    main: bool,
+    history: list[str],
 ) -> Optional[Path]:
     if not main:
         return None
@@ -253,6 +353,7 @@ def _checkpoint(
         "step": step,
         "rng": capture_rng_state(),
         "train_config": config.to_dict(),
+        "history": list(history),
     }
     path = save_checkpoint(out_dir / f"checkpoint_{step:07d}.pt", payload)
     prune_checkpoints(out_dir, config.keep_checkpoints)
