@@ -6,19 +6,24 @@ from __future__ import annotations
 import csv
 import os
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any, Optional, Sequence, Union
 
 import cv2
 import numpy as np
 import torch
 
+from ._checks import check_positive
+from ._io import atomic_write
 from .errors import DTypeError, ShapeError
 from .tracker import TrackerOutput, TrackStatus
 
-__all__ = ["TRACK_COLUMNS", "TrackHistory", "draw_tracks", "track_color"]
+__all__ = ["TRACK_COLUMNS", "TrackHistory", "add_caption", "draw_tracks", "track_color"]
 
 #: Columns of :meth:`TrackHistory.arrays` and of the files it writes.
 TRACK_COLUMNS = ("frame", "id", "x", "y", "status", "confidence", "age")
+#: BGR colours of the ring of a new track and the cross of a lost one.
+NEW_BGR = (0, 255, 0)
+LOST_BGR = (0, 0, 255)
 
 
 def track_color(track_id: int) -> tuple[int, int, int]:
@@ -90,38 +95,37 @@ class TrackHistory:
 
     def save_npz(self, path: Union[str, os.PathLike]) -> Path:
         """Write the rows to a compressed ``.npz`` (one array per column), atomically."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
         arrays: dict[str, Any] = dict(self.arrays())
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
-        return path
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as handle:  # a file object: numpy adds no ".npz" to the name
+                np.savez_compressed(handle, **arrays)
+
+        return atomic_write(path, write)
 
     def save_csv(self, path: Union[str, os.PathLike]) -> Path:
         """Write the rows to a ``.csv`` with a header line, atomically (status as its name)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
         a = self.arrays()
         names = {int(s): s.name.lower() for s in TrackStatus}
-        with open(tmp, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(TRACK_COLUMNS)
-            for k in range(int(a["id"].shape[0])):
-                writer.writerow(
-                    [
-                        int(a["frame"][k]),
-                        int(a["id"][k]),
-                        f"{a['x'][k]:.3f}",
-                        f"{a['y'][k]:.3f}",
-                        names[int(a["status"][k])],
-                        f"{a['confidence'][k]:.4f}",
-                        int(a["age"][k]),
-                    ]
-                )
-        os.replace(tmp, path)
-        return path
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "w", newline="") as f:
+                writer = csv.writer(f)
+                writer.writerow(TRACK_COLUMNS)
+                for k in range(int(a["id"].shape[0])):
+                    writer.writerow(
+                        [
+                            int(a["frame"][k]),
+                            int(a["id"][k]),
+                            f"{a['x'][k]:.3f}",
+                            f"{a['y'][k]:.3f}",
+                            names[int(a["status"][k])],
+                            f"{a['confidence'][k]:.4f}",
+                            int(a["age"][k]),
+                        ]
+                    )
+
+        return atomic_write(path, write)
 
 
 def _to_bgr_u8(image: Union[np.ndarray, torch.Tensor]) -> np.ndarray:
@@ -152,22 +156,41 @@ def _to_bgr_u8(image: Union[np.ndarray, torch.Tensor]) -> np.ndarray:
     return cv2.cvtColor(arr, cv2.COLOR_GRAY2BGR) if arr.ndim == 2 else arr.copy()
 
 
+def _draw_trails(canvas: np.ndarray, trails: list[tuple[np.ndarray, tuple[int, int, int]]], tail: int) -> None:
+    """Draw each ``(L,2)`` trail in place, older segments more transparent (four opacity steps)."""
+    steps = 4
+    for step in range(steps):  # oldest segments first, so newer ones lie on top
+        layer = None
+        for path, color in trails:
+            n = len(path) - 1  # segments, newest last
+            age = (n - 1 - np.arange(n)) * steps // max(tail - 1, 1)  # 0 (newest) .. steps - 1 (oldest)
+            for i in np.nonzero(steps - 1 - np.minimum(age, steps - 1) == step)[0]:
+                if layer is None:
+                    layer = canvas.copy()
+                cv2.line(layer, tuple(path[i]), tuple(path[i + 1]), color, 1, cv2.LINE_AA)
+        if layer is not None:
+            alpha = 0.25 + 0.65 * step / (steps - 1)
+            cv2.addWeighted(layer, alpha, canvas, 1.0 - alpha, 0.0, dst=canvas)
+
+
 def draw_tracks(
     image: Union[np.ndarray, torch.Tensor],
     output: TrackerOutput,
     history: Optional[TrackHistory] = None,
-    tail: int = 20,
+    tail: int = 10,
     radius: int = 2,
 ) -> np.ndarray:
-    """Draw one frame's tracks: the last ``tail`` positions of each live track as a polyline (from
+    """Draw one frame's tracks: a fading trail of the last ``tail`` positions of each live track (from
     ``history``), a dot at its position (colour per id), new tracks as green rings, lost ones as red crosses.
+
+    Colour frames stay in colour; gray frames are drawn on in colour.
 
     Args:
         image: the frame, numpy (``HxW`` gray or ``HxWx3`` BGR, uint8 or float in [0, 1]) or a tensor
             (``(C,H,W)`` / ``(1,C,H,W)`` RGB or gray, float in [0, 1]).
         output: the tracker's output for this frame.
-        history: a :class:`TrackHistory` that already holds ``output`` (for the polylines).
-        tail: polyline length in frames.
+        history: a :class:`TrackHistory` that already holds ``output`` (for the trails).
+        tail: trail length in frames (older segments fade out), ``>= 1``; 1 draws no trail.
         radius: dot radius in pixels.
 
     Returns:
@@ -182,23 +205,80 @@ def draw_tracks(
         >>> draw_tracks(image, out).shape
         (128, 128, 3)
     """
+    check_positive(tail, "tail", integer=True)
+    check_positive(radius, "radius", integer=True)
     canvas = _to_bgr_u8(image)
     arr = output.numpy()
-    paths = history.paths(tail) if history is not None else {}
+    paths = history.paths(int(tail)) if history is not None else {}
+    live = arr["status"] != TrackStatus.LOST
+    trails = []
+    for i in arr["ids"][live]:
+        path = paths.get(int(i))
+        if path is not None and len(path) > 1:
+            trails.append((np.rint(path).astype(np.int32), track_color(int(i))))
+    _draw_trails(canvas, trails, int(tail))
     for i, (x, y), s in zip(arr["ids"], arr["positions"], arr["status"]):
         centre = (int(round(float(x))), int(round(float(y))))
         if s == TrackStatus.LOST:
-            cv2.drawMarker(
-                canvas, centre, (0, 0, 255), cv2.MARKER_TILTED_CROSS, 2 * radius + 4, 1, cv2.LINE_AA
-            )
-            continue
-        color = track_color(int(i))
-        path = paths.get(int(i))
-        if path is not None and len(path) > 1:
-            pts = np.rint(path).astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(canvas, [pts], False, color, 1, cv2.LINE_AA)
-        if s == TrackStatus.NEW:
-            cv2.circle(canvas, centre, radius + 2, (0, 255, 0), 1, cv2.LINE_AA)
+            cv2.drawMarker(canvas, centre, LOST_BGR, cv2.MARKER_TILTED_CROSS, 2 * radius + 4, 1, cv2.LINE_AA)
+        elif s == TrackStatus.NEW:
+            cv2.circle(canvas, centre, radius + 2, NEW_BGR, 1, cv2.LINE_AA)
         else:
-            cv2.circle(canvas, centre, radius, color, -1, cv2.LINE_AA)
+            cv2.circle(canvas, centre, radius, track_color(int(i)), -1, cv2.LINE_AA)
     return canvas
+
+
+def add_caption(image: np.ndarray, title: str, lines: Sequence[str] = (), legend: bool = True) -> np.ndarray:
+    """A copy of a BGR picture with a dark band above it: the title, the ``lines`` and a legend of the
+    symbols :func:`draw_tracks` draws.
+
+    The text is scaled to fit the picture's width.
+
+    Args:
+        image: a BGR uint8 ``HxWx3`` picture (e.g. from :func:`draw_tracks`).
+        title: first line, in bold.
+        lines: further lines (metrics, settings).
+        legend: add the legend line.
+
+    Returns:
+        a BGR uint8 ``(H+band)xWx3`` picture; the band's height depends on the number of lines.
+
+    Example:
+        >>> import numpy as np
+        >>> add_caption(np.zeros((120, 320, 3), np.uint8), "SELC", ["1 track"]).shape[1:]
+        (320, 3)
+    """
+    if not (isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3):
+        raise ShapeError(f"image must be a BGR uint8 HxWx3 array, got {getattr(image, 'shape', type(image))}")
+    width = image.shape[1]
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    texts = [title, *lines]
+    legend_items = (("tracked", "dot"), ("new", "ring"), ("lost", "cross"), ("recent path", "trail"))
+    legend_text = "    ".join(f"   {name}" for name, _ in legend_items)
+    widest = max(cv2.getTextSize(t, font, 1.0, 2)[0][0] for t in [*texts, legend_text] if t)
+    scale = float(np.clip((width - 12) / max(widest, 1), 0.3, 0.6))
+    line_h = int(np.ceil(32 * scale)) + 4
+    rows = len(texts) + (1 if legend else 0)
+    band = np.full((rows * line_h + 6, width, 3), 32, np.uint8)
+    for k, text in enumerate(texts):
+        y = (k + 1) * line_h - 4
+        cv2.putText(band, text, (6, y), font, scale, (255, 255, 255), 2 if k == 0 else 1, cv2.LINE_AA)
+    if legend:
+        y = rows * line_h - 4
+        x = 6
+        r = max(2, int(round(5 * scale)))
+        white = (235, 235, 235)
+        for name, glyph in legend_items:
+            cx, cy = x + r, y - r
+            if glyph == "dot":
+                cv2.circle(band, (cx, cy), r, track_color(1), -1, cv2.LINE_AA)
+            elif glyph == "ring":
+                cv2.circle(band, (cx, cy), r + 1, NEW_BGR, 1, cv2.LINE_AA)
+            elif glyph == "cross":
+                cv2.drawMarker(band, (cx, cy), LOST_BGR, cv2.MARKER_TILTED_CROSS, 2 * r + 2, 1, cv2.LINE_AA)
+            else:
+                cv2.line(band, (x, cy + r), (x + 3 * r, cy - r), track_color(2), 1, cv2.LINE_AA)
+            x += 4 * r
+            cv2.putText(band, name, (x, y), font, scale, white, 1, cv2.LINE_AA)
+            x += cv2.getTextSize(name, font, scale, 1)[0][0] + 5 * r
+    return np.concatenate([band, image], axis=0)

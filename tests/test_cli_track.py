@@ -94,6 +94,23 @@ def test_track_video_writes_npz_csv_and_video(video: Path, weights: Path, tmp_pa
     assert count == 6
 
 
+def test_track_video_out_keeps_colour(weights: Path, tmp_path: Path) -> None:
+    astronaut = skimage.data.astronaut()[100:196, 150:278]  # RGB
+    path = tmp_path / "colour.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), 10.0, (128, 96))
+    for k in range(3):
+        writer.write(cv2.cvtColor(np.ascontiguousarray(np.roll(astronaut, k, axis=1)), cv2.COLOR_RGB2BGR))
+    writer.release()
+    annotated = tmp_path / "annotated.avi"
+    argv = ["track", str(path), "--weights", str(weights), "--out", str(tmp_path / "t"), "--quiet"]
+    assert main([*argv, "--max-points", "5", "--video-out", str(annotated)]) == 0
+    ok, frame = cv2.VideoCapture(str(annotated)).read()
+    assert ok and frame.shape == (96, 128, 3)
+    expected = cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR).astype(int)
+    assert np.abs(frame[..., 0].astype(int) - frame[..., 2]).mean() > 20  # not gray
+    assert np.median(np.abs(frame.astype(int) - expected)) < 12  # the frame's own colours (MJPG twice)
+
+
 def test_track_folder_with_options(folder: Path, weights: Path, tmp_path: Path, capsys) -> None:
     prefix = tmp_path / "tracks"
     rc = main(
@@ -125,9 +142,9 @@ def test_track_folder_with_options(folder: Path, weights: Path, tmp_path: Path, 
 def test_track_default_output_name(folder: Path, weights: Path, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     assert main(["track", str(folder), "--weights", str(weights), "--max-frames", "2", "--quiet"]) == 0
-    assert (tmp_path / f"{folder.name}_tracks.npz").is_file() and (
-        tmp_path / f"{folder.name}_tracks.csv"
-    ).is_file()
+    out = tmp_path / "selc_outputs"
+    assert sorted(p.name for p in out.iterdir()) == [f"{folder.name}_tracks.csv", f"{folder.name}_tracks.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["selc_outputs"]  # nothing beside it
 
 
 def test_track_errors(tmp_path: Path, weights: Path, video: Path, capsys) -> None:
@@ -155,7 +172,7 @@ def test_demo_without_weights_names_the_file_and_how_to_train(tmp_path: Path, mo
     assert main(["demo"]) == 1
     err = capsys.readouterr().err
     assert str(missing) in err and "kornia-selc train" in err
-    assert not (tmp_path / "selc_demo.png").exists()
+    assert not list(tmp_path.iterdir())
 
 
 def test_demo_runs_once_weights_exist(tmp_path: Path, weights: Path, monkeypatch, capsys) -> None:
@@ -163,14 +180,21 @@ def test_demo_runs_once_weights_exist(tmp_path: Path, weights: Path, monkeypatch
     monkeypatch.chdir(tmp_path)
     rc = main(["demo", "--frames", "4", "--size", "96x128", "--max-points", "20", "--threads", "1"])
     assert rc == 0
-    lines = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
+    assert "demo: 100%" in captured.err and "4/4" in captured.err  # the progress bar, on stderr
+    lines = captured.out.strip().splitlines()
     assert len(lines) == 1
     fields = dict(item.split("=", 1) for item in lines[0].split())
     assert fields["frames"] == "4" and int(fields["tracks"]) >= 20
     assert float(fields["mean_error_px"]) >= 0 and 0 <= float(fields["within_1px"]) <= 1
     assert float(fields["ms_per_frame"]) > 0
-    image = cv2.imread(str(tmp_path / "selc_demo.png"))
-    assert image is not None and image.shape == (96, 128, 3)
+    assert fields["out"] == str(Path("selc_outputs") / "selc_demo.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["selc_outputs"]
+    image = cv2.imread(str(tmp_path / "selc_outputs" / "selc_demo.png"))
+    # the tracks drawn on the last frame, under a caption band (title, settings, metrics, legend)
+    assert image is not None and image.shape[1:] == (128, 3) and image.shape[0] > 96 + 40
+    band = image[: image.shape[0] - 96]
+    assert band.std() > 10  # text was drawn on the band
     out = tmp_path / "sub" / "demo.png"
     assert main(["demo", "--frames", "3", "--size", "64x80", "--max-points", "5", "--out", str(out)]) == 0
-    assert cv2.imread(str(out)).shape == (64, 80, 3)
+    assert cv2.imread(str(out)).shape[1:] == (80, 3)

@@ -2,10 +2,11 @@
 
 The sequence is :class:`kornia_selc.data.SyntheticSequence` (a camera moving smoothly over a scikit-image
 photo, with mild blur, exposure drift, noise and JPEG), so the true position of every tracked point is
-known. The demo tracks with :class:`~kornia_selc.SELCTracker`, draws the tracks on the last frame into a
-PNG, and prints one line::
+known. The demo tracks with :class:`~kornia_selc.SELCTracker` (a progress bar on stderr), draws the tracks on
+the last frame into a PNG with a title, the metrics and a legend (``selc_outputs/selc_demo.png`` by
+default), and prints one line::
 
-    frames=60 tracks=612 mean_error_px=0.41 within_1px=0.93 ms_per_frame=180.2 out=selc_demo.png
+    frames=60 tracks=612 mean_error_px=0.41 within_1px=0.93 ms_per_frame=180.2 out=selc_outputs/selc_demo.png
 
 ``tracks`` counts the distinct tracks, ``mean_error_px`` and ``within_1px`` are over every (frame, track)
 with status tracked (distance to the true position of the track's first detection, carried by the exact
@@ -16,16 +17,35 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
-import torch
 
-from ..errors import ValueRangeError
+from .._io import atomic_write
+from ..errors import SELCError
+from ._common import (
+    OUTPUT_ROOT,
+    add_command,
+    add_descriptor_arguments,
+    apply_threads,
+    int_at_least,
+    load_descriptor,
+    parse_device,
+    positive_int,
+)
 
 __all__ = ["register", "run"]
+
+#: The command's line in ``kornia-selc --help`` and its own help text.
+SUMMARY = "track through a synthetic video of a real photo, print the error against the truth"
+DETAILS = (
+    "Make a synthetic video from a scikit-image photo (exact ground truth), track it with "
+    "SELCTracker, write a PNG with the tracks and print one metrics line."
+)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -38,31 +58,23 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "demo",
-        help="track through a synthetic video of a real photo, print the error against the truth",
-        description=(
-            "Make a synthetic video from a scikit-image photo (exact ground truth), track it with "
-            "SELCTracker, write a PNG with the tracks and print one metrics line."
-        ),
-    )
-    parser.add_argument("--out", default="selc_demo.png", help="PNG to write (default selc_demo.png)")
-    parser.add_argument("--weights", default=None, help="descriptor weights (default: the shipped selc.pt)")
-    parser.add_argument("--frames", type=int, default=60, help="sequence length (default 60)")
+def register(subparsers: Any) -> None:
+    """Add the ``demo`` sub-command."""
+    parser = add_command(subparsers, "demo", run, SUMMARY, DETAILS)
+    default_out = OUTPUT_ROOT / "selc_demo.png"
+    parser.add_argument("--out", type=Path, default=default_out, help=f"PNG to write (default {default_out})")
+    parser.add_argument("--frames", type=int_at_least(2), default=60, help="sequence length (default 60)")
     parser.add_argument("--size", type=_size, default=(480, 640), help="HEIGHTxWIDTH (default 480x640)")
     parser.add_argument(
         "--photo", default="chelsea", help="scikit-image photo name (default chelsea, an evaluation photo)"
     )
-    parser.add_argument(
-        "--motion", default="moderate", help="slow, moderate, fast or mixed (default moderate)"
-    )
+    parser.add_argument("--motion", default="moderate", help="slow, moderate, fast or mixed (default moderate)")
     parser.add_argument("--degrade", default="mild", help="none, mild or low_quality (default mild)")
     parser.add_argument("--seed", type=int, default=0, help="sequence seed (default 0)")
-    parser.add_argument("--max-points", type=int, default=500, help="tracks kept (default 500)")
-    parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    parser.set_defaults(func=run)
+    parser.add_argument("--max-points", type=positive_int, default=500, help="tracks kept (default 500)")
+    parser.add_argument("--device", type=parse_device, default="cpu", help="torch device (default cpu)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_descriptor_arguments(parser, random_init=False)
 
 
 def _errors(
@@ -84,17 +96,15 @@ def _errors(
 
 
 def run(args: argparse.Namespace) -> int:
+    """Track the synthetic video, write the picture and print the metrics line."""
+    from tqdm import tqdm
+
     from ..data import SyntheticSequence
     from ..tracker import SELCTracker, TrackStatus
-    from ..visualization import TrackHistory, draw_tracks
-    from .track import load_descriptor
+    from ..visualization import TrackHistory, add_caption, draw_tracks
 
-    if args.frames < 2:
-        raise ValueRangeError(f"--frames must be at least 2, got {args.frames}")
-    if args.threads is not None:
-        torch.set_num_threads(max(1, int(args.threads)))
-    device = torch.device(args.device)
-    descriptor = load_descriptor(args.weights, "demo").to(device)
+    apply_threads(args.threads)
+    descriptor, _ = load_descriptor(args.weights, "demo")
     seq = SyntheticSequence(
         args.photo,
         num_frames=args.frames,
@@ -103,41 +113,48 @@ def run(args: argparse.Namespace) -> int:
         motion=args.motion,
         degrade=args.degrade,
     )
-    frames = seq.frames.to(device)
+    frames = seq.frames.to(args.device)
     homographies = seq.homographies.numpy()
-    tracker = SELCTracker(descriptor, max_points=args.max_points)
+    tracker = SELCTracker(descriptor.to(args.device), max_points=args.max_points)
     history = TrackHistory()
     births: dict[int, tuple[int, np.ndarray]] = {}
     errors = []
     seconds = 0.0
-    out = None
-    for t in range(frames.shape[0]):
-        t0 = time.perf_counter()
-        out = tracker.update(frames[t])
-        if t > 0:
-            seconds += time.perf_counter() - t0
-        history.add(out)
-        arr = out.numpy()
-        for i, p, s in zip(arr["ids"], arr["positions"], arr["status"]):
-            if s == TrackStatus.NEW:
-                births[int(i)] = (t, p.astype(np.float64))
-        errors.append(_errors(arr["ids"], arr["positions"], arr["status"], t, births, homographies))
-    if out is None:
-        raise ValueRangeError("the sequence has no frame")
-    canvas = draw_tracks(frames[-1], out, history, tail=20)
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(".tmp_" + path.stem + ".png")
-    if not cv2.imwrite(str(tmp), canvas):
-        raise ValueRangeError(f"cannot write the PNG {path}")
-    os.replace(tmp, path)
-    err = np.concatenate(errors) if errors else np.zeros(0)
+    with tqdm(total=frames.shape[0], unit="frame", desc="demo", disable=args.quiet, file=sys.stderr) as bar:
+        for t in range(frames.shape[0]):
+            t0 = time.perf_counter()
+            out = tracker.update(frames[t])
+            if t > 0:
+                seconds += time.perf_counter() - t0
+            history.add(out)
+            arr = out.numpy()
+            for i, p, s in zip(arr["ids"], arr["positions"], arr["status"]):
+                if s == TrackStatus.NEW:
+                    births[int(i)] = (t, p.astype(np.float64))
+            errors.append(_errors(arr["ids"], arr["positions"], arr["status"], t, births, homographies))
+            bar.set_postfix(tracks=tracker.num_tracks)
+            bar.update(1)
+    err = np.concatenate(errors)
     mean_err = float(err.mean()) if err.size else float("nan")
     within = float((err <= 1.0).mean()) if err.size else float("nan")
     ms = 1000.0 * seconds / (frames.shape[0] - 1)
-    tracks = len(births)
+    picture = add_caption(
+        draw_tracks(frames[-1], out, history, tail=10),
+        f"SELC tracker, frame {frames.shape[0]} of a synthetic video of '{args.photo}'",
+        [
+            f"{args.motion} motion, {args.degrade} degradation, exact ground truth",
+            f"{len(births)} tracks: mean error {mean_err:.2f} px, {100 * within:.1f}% within 1 px, {ms:.0f} ms/frame",
+        ],
+    )
+    path = Path(args.out)
+
+    def write(tmp: Path) -> None:
+        if not cv2.imwrite(str(tmp), picture):
+            raise SELCError(f"cannot write the PNG {path} (OpenCV chooses the format from the name: use .png)")
+
+    atomic_write(path, write)
     print(
-        f"frames={frames.shape[0]} tracks={tracks} mean_error_px={mean_err:.3f} within_1px={within:.3f} "
+        f"frames={frames.shape[0]} tracks={len(births)} mean_error_px={mean_err:.3f} within_1px={within:.3f} "
         f"ms_per_frame={ms:.1f} out={os.fspath(path)}"
     )
     return 0

@@ -1,7 +1,7 @@
 """Reports of the evaluation results: markdown tables in the paper's form, JSON files and plots (PNG).
 
-Every writer is atomic (temporary file, then :func:`os.replace`). Plots use matplotlib's ``Agg`` backend, so
-they work without a display.
+Every writer is atomic (:mod:`kornia_selc._io`). Plots use matplotlib's ``Agg`` backend, so they work without
+a display.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ import math
 import os
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
+
+from .._io import atomic_write, atomic_write_text
 
 __all__ = [
     "drift_table",
@@ -43,12 +45,7 @@ def _clean(obj: Any) -> Any:
 
 def save_text(text: str, path: PathLike) -> Path:
     """Write ``text`` to ``path`` atomically (parent folders are created); returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, text)
 
 
 def save_json(obj: Any, path: PathLike) -> Path:
@@ -82,9 +79,7 @@ def _index(thresholds: Sequence[float], t: float) -> Optional[int]:
     return None
 
 
-def _table(
-    header: Sequence[str], rows: Sequence[Sequence[str]], align: Optional[Sequence[str]] = None
-) -> str:
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]], align: Optional[Sequence[str]] = None) -> str:
     align = align or ["---"] + ["---:"] * (len(header) - 1)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -122,9 +117,7 @@ def hpatches_table(
         title = _SPLIT_TITLES.get(s, s)
         cols = [f"MMA@{int(t) if float(t).is_integer() else t}" for t in mma_thresholds]
         cols[0] = f"{title} {cols[0]}"
-        header += cols + [
-            f"R@{int(recall_threshold) if float(recall_threshold).is_integer() else recall_threshold}"
-        ]
+        header += cols + [f"R@{int(recall_threshold) if float(recall_threshold).is_integer() else recall_threshold}"]
     header += ["returned", "ms/pair"]
     rows = []
     for res in results["methods"].values():
@@ -153,13 +146,15 @@ def hpatches_table(
 def rst_table(markdown: str, title: Optional[str] = None) -> str:
     """Turn a markdown pipe table (as written by the ``*_table`` functions) into an RST ``list-table``.
 
+    ``*`` and ``@`` are escaped: docutils would read ``MMA@3`` as an e-mail address and link it.
+
     Example:
-        >>> print(rst_table("| a | b |\\n|---|---:|\\n| x | 1 |"))
+        >>> print(rst_table("| a | MMA@3 |\\n|---|---:|\\n| x | 1 |"))
         .. list-table::
            :header-rows: 1
         <BLANKLINE>
            * - a
-             - b
+             - MMA\\@3
            * - x
              - 1
         <BLANKLINE>
@@ -172,7 +167,7 @@ def rst_table(markdown: str, title: Optional[str] = None) -> str:
         cells = [c.strip() for c in line.strip("|").split("|")]
         if all(set(c) <= set("-: ") and c for c in cells):
             continue  # the alignment row
-        rows.append([c.replace("*", "\\*") if c != "-" else "\\-" for c in cells])
+        rows.append([c.replace("*", "\\*").replace("@", "\\@") if c != "-" else "\\-" for c in cells])
     head = ".. list-table::" + (f" {title}" if title else "")
     out = [head, "   :header-rows: 1", ""]
     for row in rows:
@@ -196,13 +191,25 @@ def _ticker() -> Any:
     return matplotlib.ticker
 
 
-def _save_figure(fig: Any, path: PathLike) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
-    return path
+def _finish_figure(fig: Any, handles_from: Any, path: PathLike, title: Optional[str], ncol: int, plt: Any) -> Path:
+    """Put the legend of ``handles_from``'s lines under the panels and the title above them, write the PNG
+    atomically and close the figure."""
+    try:
+        handles, labels = handles_from.get_legend_handles_labels()
+        fig.legend(
+            handles,
+            labels,
+            fontsize=8,
+            loc="upper center",
+            ncol=min(ncol, max(1, len(labels))),
+            bbox_to_anchor=(0.5, 0.0),
+            frameon=False,
+        )
+        if title:
+            fig.suptitle(title, fontsize=9, y=1.03)
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"))
+    finally:
+        plt.close(fig)
 
 
 def plot_hpatches(results: dict[str, Any], path: PathLike, title: Optional[str] = None) -> Path:
@@ -227,22 +234,7 @@ def plot_hpatches(results: dict[str, Any], path: PathLike, title: Optional[str] 
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("MMA % (solid), recall % (dashed)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(
-        handles,
-        labels,
-        fontsize=8,
-        loc="upper center",
-        ncol=min(3, max(1, len(labels))),
-        bbox_to_anchor=(0.5, 0.0),
-        frameon=False,
-    )
-    if title:
-        fig.suptitle(title, fontsize=9, y=1.03)
-    try:
-        return _save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    return _finish_figure(fig, axes[0][0], path, title, 3, plt)
 
 
 def drift_table(results: dict[str, Any], frames: Optional[Sequence[int]] = None) -> str:
@@ -303,9 +295,7 @@ def plot_drift(results: dict[str, Any], path: PathLike, title: Optional[str] = N
         or [1.0]
     )
     ax0.set_yscale("symlog", linthresh=1.0)
-    ax0.set_yticks(
-        [t for t in (0.0, 0.25, 0.5, 0.75, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0) if t <= 1.5 * top]
-    )
+    ax0.set_yticks([t for t in (0.0, 0.25, 0.5, 0.75, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0) if t <= 1.5 * top])
     ax0.yaxis.set_major_formatter(_ticker().FormatStrFormatter("%g"))
     ax0.set_ylim(0.0, 1.2 * max(top, 1.0))
     ax0.grid(alpha=0.3)
@@ -313,16 +303,7 @@ def plot_drift(results: dict[str, Any], path: PathLike, title: Optional[str] = N
     ax1.set_ylabel("surviving tracks (%)")
     ax1.set_ylim(0, 100)
     ax1.grid(alpha=0.3)
-    handles, labels = ax0.get_legend_handles_labels()
-    fig.legend(
-        handles, labels, fontsize=8, loc="upper center", ncol=2, bbox_to_anchor=(0.5, 0.0), frameon=False
-    )
-    if title:
-        fig.suptitle(title, fontsize=9, y=1.03)
-    try:
-        return _save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    return _finish_figure(fig, ax0, path, title, 2, plt)
 
 
 def efficiency_table(results: dict[str, Any]) -> str:

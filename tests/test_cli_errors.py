@@ -1,0 +1,204 @@
+"""Bad command lines get one line on stderr and exit code 1 or 2, never a traceback; Ctrl-C during ``track``
+keeps what was tracked."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+import torch
+
+import kornia_selc.commands.track as track_module
+from kornia_selc import SELCDescriptor
+from kornia_selc.cli import main
+from kornia_selc.commands._common import resolve_device
+from kornia_selc.errors import DeviceError
+
+NO_CUDA = not torch.cuda.is_available()
+
+
+def _run(argv: list[str], capsys) -> tuple[int, str]:
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        rc = int(exc.code)
+    return rc, capsys.readouterr().err
+
+
+def _one_line(err: str) -> str:
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("weights") / "selc.pt"
+    SELCDescriptor().eval().save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("frames")
+    camera = skimage.data.camera()
+    for k in range(6):
+        cv2.imwrite(str(path / f"frame{k}.png"), np.ascontiguousarray(camera[150:246, 150 + 2 * k : 278 + 2 * k]))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--device", "bogus"], "argument --device: --device 'bogus' is not a torch device"),
+        (["--max-frames", "-3"], "argument --max-frames: must be >= 1, got -3"),
+        (["--max-points", "0"], "argument --max-points: must be >= 1, got 0"),
+        (["--threads", "0"], "argument --threads: must be >= 1, got 0"),
+        (["--threads", "-2"], "argument --threads: must be >= 1, got -2"),
+        (["--patch-size", "x"], "argument --patch-size: expected a whole number >= 1, got 'x'"),
+    ],
+)
+def test_track_usage_errors(folder: Path, argv: list[str], says: str, capsys) -> None:
+    rc, err = _run(["track", str(folder), *argv], capsys)
+    assert rc == 2 and says in _one_line(err) and err.startswith("kornia-selc track: error:")
+
+
+@pytest.mark.skipif(not NO_CUDA, reason="this machine has a CUDA device")
+@pytest.mark.parametrize("command", [["track", "in"], ["demo"]])
+def test_cuda_on_a_cpu_only_machine(command: list[str], capsys) -> None:
+    rc, err = _run([*command, "--device", "cuda"], capsys)
+    line = _one_line(err)
+    assert rc == 2 and "argument --device" in line and "use --device cpu" in line
+
+
+def test_resolve_device() -> None:
+    assert resolve_device("cpu") == torch.device("cpu")
+    with pytest.raises(DeviceError, match="'gpu0' is not a torch device"):
+        resolve_device("gpu0")
+    with pytest.raises(DeviceError, match="run on cpu, cuda or mps, not meta"):
+        resolve_device("meta")
+    if NO_CUDA:
+        with pytest.raises(DeviceError, match="--device cuda:1: this machine has"):
+            resolve_device("cuda:1")
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--keypoints", "0"], "argument --keypoints: must be >= 1, got 0"),
+        (["--repetitions", "0"], "argument --repetitions: must be >= 1, got 0"),
+        (["--threads", "0"], "argument --threads: must be >= 1, got 0"),
+        (["--threads", "-2"], "argument --threads: must be >= 1, got -2"),
+        (["--time-budget", "nan"], "argument --time-budget: must be a finite number > 0, got nan"),
+    ],
+)
+def test_bench_usage_errors(argv: list[str], says: str, capsys) -> None:
+    rc, err = _run(["bench", "--quick", "--random-init", *argv], capsys)
+    assert rc == 2 and says in _one_line(err)
+
+
+def test_demo_and_eval_usage_errors(capsys) -> None:
+    rc, err = _run(["demo", "--frames", "1"], capsys)
+    assert rc == 2 and "argument --frames: must be >= 2, got 1" in _one_line(err)
+    rc, err = _run(["eval", "drift", "--max-points", "0"], capsys)
+    assert rc == 2 and "argument --max-points: must be >= 1" in _one_line(err)
+
+
+TRAIN_FAST = ["--stage1-steps", "1", "--progress", "false"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--checkpoint-every", "0"], "checkpoint_every must be >= 1, got 0"),
+        (["--log-every", "0"], "log_every must be >= 1, got 0"),
+        (["--clip-length", "1"], "clip_length must be >= 2, got 1"),
+        (["--pair-gap-max", "0"], "pair_gap_max must be >= 1, got 0"),
+        (["--channels", "a,b"], "channels must be a list of whole numbers such as 4,8,16,16, got item 'a'"),
+        (["--channels", "4,8"], "channels must be four whole numbers >= 1, got [4, 8]"),
+        (["--lr", "nan"], "lr must be a finite number, got nan"),
+        (["--lr", "fast"], "lr must be a number, got 'fast'"),
+        (["--seed", "1.5"], "seed must be a whole number, got '1.5'"),
+        (["--device", "bogus"], "device 'bogus' is not a torch device"),
+        (["--config", "no_such_recipe"], "config file not found: no_such_recipe; give a TOML file or the name"),
+    ],
+)
+def test_train_setting_errors(argv: list[str], says: str, tmp_path: Path, capsys) -> None:
+    rc, err = _run(["train", "--out-dir", str(tmp_path / "run"), *TRAIN_FAST, *argv], capsys)
+    assert rc == 1 and says in _one_line(err), err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.skipif(not NO_CUDA, reason="this machine has a CUDA device")
+def test_train_on_cuda_without_cuda(tmp_path: Path, capsys) -> None:
+    rc, err = _run(["train", "--out-dir", str(tmp_path / "run"), "--device", "cuda", *TRAIN_FAST], capsys)
+    assert rc == 1 and "--device cuda: this machine has a CPU-only torch build" in _one_line(err)
+
+
+def test_train_recipe_errors(tmp_path: Path, capsys) -> None:
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[optim\nlr = 1e-3\n")
+    rc, err = _run(["train", "--config", str(broken), *TRAIN_FAST], capsys)
+    assert rc == 1 and f"config file {broken} is not valid TOML" in _one_line(err)
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text('[optim]\nbatch_size = "two"\n')
+    rc, err = _run(["train", "--config", str(wrong), *TRAIN_FAST], capsys)
+    assert rc == 1 and "batch_size must be a whole number, got 'two'" in _one_line(err)
+    wrong.write_text("[optim]\nbatch_size = [2]\nprogress = false\n")
+    rc, err = _run(["train", "--config", str(wrong), *TRAIN_FAST], capsys)
+    assert rc == 1 and "batch_size must be a whole number, got list [2]" in _one_line(err)
+    wrong.write_text("data = 3\n")
+    rc, err = _run(["train", "--config", str(wrong), *TRAIN_FAST], capsys)
+    assert rc == 1 and "data must be a string, got int 3" in _one_line(err)
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    rc, err = _run(["train", "--out-dir", str(afile), *TRAIN_FAST], capsys)
+    assert rc == 1 and f"out_dir {afile} is a file" in _one_line(err)
+    assert afile.read_text() == "not a folder"
+
+
+def test_errors_are_one_line_in_a_real_process(folder: Path) -> None:
+    for argv, code in ((["track", str(folder), "--device", "bogus"], 2), (["train", "--lr", "nan"], 1)):
+        proc = subprocess.run([sys.executable, "-m", "kornia_selc", *argv], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == code and proc.stdout == ""
+        _one_line(proc.stderr)
+
+
+class _Interrupting:
+    """A frame dataset whose frame ``at`` raises KeyboardInterrupt, as Ctrl-C does."""
+
+    def __init__(self, frames, at: int) -> None:
+        self.frames, self.at, self.fps = frames, at, 10.0
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, k: int):
+        if k == self.at:
+            raise KeyboardInterrupt
+        return self.frames[k]
+
+
+def test_ctrl_c_during_track_writes_what_was_tracked(folder: Path, weights: Path, tmp_path: Path, monkeypatch, capsys):
+    real_open = track_module.open_frames
+    monkeypatch.setattr(track_module, "open_frames", lambda source: _Interrupting(real_open(source), at=4))
+    prefix, video = tmp_path / "t", tmp_path / "t.avi"
+    argv = ["track", str(folder), "--weights", str(weights), "--out", str(prefix), "--video-out", str(video)]
+    rc, err = _run([*argv, "--max-points", "10", "--quiet"], capsys)
+    assert rc == 130
+    assert "interrupted after 4 of 6 frames" in _one_line(err) and str(prefix) + ".npz" in err
+    data = np.load(prefix.with_suffix(".npz"))
+    assert set(data["frame"].tolist()) == {0, 1, 2, 3}
+    assert len(prefix.with_suffix(".csv").read_text().splitlines()) == 1 + len(data["id"])
+    capture = cv2.VideoCapture(str(video))
+    count = 0
+    while capture.read()[0]:
+        count += 1
+    assert count == 4  # the video was closed properly: every written frame decodes
+    assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]
