@@ -1,9 +1,20 @@
-"""Sphinx configuration for kornia-selc."""
+"""Sphinx configuration for kornia-selc.
+
+The build works offline: MathJax is bundled under ``_static/mathjax`` (``tex-chtml.js`` and its fonts from
+the ``mathjax@3`` npm package, Apache-2.0), the model card is rendered from Markdown with MyST, and there is no
+intersphinx.
+"""
 
 from __future__ import annotations
 
+import inspect
 import os
+import re
 import sys
+from typing import Any
+
+from docutils import nodes
+from sphinx.transforms import SphinxTransform
 
 sys.path.insert(0, os.path.abspath(".."))
 
@@ -20,7 +31,9 @@ extensions = [
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
+    "myst_parser",
 ]
+source_suffix = {".rst": "restructuredtext"}  # Markdown only where a page includes it with MyST
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_default_options = {"members": True, "show-inheritance": False}
@@ -28,7 +41,49 @@ napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 # Builds must work offline, so no intersphinx: references to torch and kornia render as plain text.
 nitpicky = False
+mathjax_path = "mathjax/tex-chtml.js"  # relative to html_static_path: no CDN
+myst_enable_extensions: list[str] = []  # plain CommonMark + tables; no linkify
 html_theme = "furo"
 html_title = "kornia-selc"
 html_static_path = ["_static"]
+html_css_files = ["custom.css"]
 exclude_patterns = ["_build"]
+
+
+def _torch_boilerplate(name: str, obj: Any) -> bool:
+    """Whether member ``name`` would be documented with ``torch.nn.Module``'s own docstring (e.g. ``forward``'s
+    "Define the computation performed at every call", ``extra_repr``'s "Return the extra representation")."""
+    import torch
+
+    base = getattr(torch.nn.Module, name, None)
+    if base is None or not callable(obj):
+        return False
+    own = inspect.getdoc(obj) if getattr(obj, "__doc__", None) else None
+    return own is None or own == inspect.getdoc(base)
+
+
+def skip_torch_boilerplate(app: Any, what: str, name: str, obj: Any, skip: bool, options: Any) -> Any:
+    """``autodoc-skip-member``: leave out members that only inherit ``torch.nn.Module``'s docstring."""
+    if what == "class" and _torch_boilerplate(name, obj):
+        return True
+    return None
+
+
+_NOT_A_DOMAIN = re.compile(r"^mailto:[^@]+@[^.]*$")
+
+
+class UnlinkFalseEmails(SphinxTransform):
+    """docutils turns ``word@word`` into a mailto link (standalone e-mail recognition), so ``MMA@3`` and
+    ``err@10`` became links. Addresses whose domain has no dot are not e-mail addresses: keep them as text."""
+
+    default_priority = 500
+
+    def apply(self, **kwargs: Any) -> None:
+        for ref in list(self.document.findall(nodes.reference)):
+            if _NOT_A_DOMAIN.match(ref.get("refuri", "")):
+                ref.replace_self(nodes.Text(ref.astext()))
+
+
+def setup(app: Any) -> None:
+    app.connect("autodoc-skip-member", skip_torch_boilerplate)
+    app.add_transform(UnlinkFalseEmails)
