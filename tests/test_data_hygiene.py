@@ -9,7 +9,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "kornia_selc"
 MODULES = sorted((PACKAGE / "data").glob("*.py")) + [
-    PACKAGE / "eval" / n for n in ("drift.py", "tracking.py", "tracking_report.py")
+    PACKAGE / "eval" / n for n in ("drift.py", "lk_frontend.py", "tracking.py", "tracking_report.py")
 ]
 
 

@@ -168,7 +168,7 @@ def test_truth_metrics_by_hand() -> None:
     run = _run(est, alive, [-1, -1, -1, 2], [-1, -1, -1, 1])
     m = truth_metrics(run, truth, visible, layer=torch.tensor([0, 1, 0, 1]))
     end = m["end"]
-    assert end["alive"] == 0.75 and end["visible"] == 0.75
+    assert end["alive"] == 0.75 and end["visible"] == 0.75 and end["trackable"] == 0.75
     assert end["recall@1"] == 0.25 and end["recall@3"] == 0.5
     assert end["precision@3"] == pytest.approx(2 / 3) and end["alive_hidden"] == pytest.approx(1 / 3)
     assert end["median_error"] == pytest.approx(1.25) and end["mean_error"] == pytest.approx(1.25)
@@ -243,6 +243,7 @@ def test_evaluate_tracking_oracle_and_lk_share_start_points() -> None:
     assert oracle["num_tracks"] == lk["num_tracks"] == points.shape[0]
     for t in range(6):
         assert oracle["per_frame"]["recall@1"][t] == pytest.approx(oracle["per_frame"]["alive"][t])
+        assert oracle["per_frame"]["alive"][t] == pytest.approx(oracle["per_frame"]["trackable"][t])
     assert oracle["end"]["precision@1"] == 1.0 and oracle["lost_visible"] == 0
     assert "foreground" in oracle and oracle["foreground"]["num_tracks"] > 0
     assert 0 < lk["end"]["alive"] <= 1 and lk["reasons"]

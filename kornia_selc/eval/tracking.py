@@ -278,7 +278,8 @@ def truth_metrics(
         thresholds: pixel thresholds of recall and precision.
 
     Returns:
-        dict with ``num_tracks``, ``per_frame`` (lists over frames: ``alive``, ``visible``,
+        dict with ``num_tracks``, ``per_frame`` (lists over frames: ``alive``, ``visible``, ``trackable``
+        (visible in every frame so far: the most a tracker can keep, as a lost track never comes back),
         ``recall@t``, ``precision@t``, ``median_error``, ``mean_error``, ``alive_hidden`` (share of the
         alive tracks whose point is hidden or out of view)), ``end`` (the same at the last frame),
         ``lost_visible`` / ``lost_hidden`` (started tracks that ended while their point was visible / not),
@@ -308,6 +309,7 @@ def truth_metrics(
     per_frame: dict[str, list[float]] = {
         "alive": _ratio(alive_sum, float(n)),
         "visible": _ratio(visible.sum(dim=1).numpy(), float(n)),
+        "trackable": _ratio(torch.cummin(visible.to(torch.uint8), dim=0).values.sum(dim=1).numpy(), float(n)),
     }
     for t in thresholds:
         hits = (scored & (err <= t)).sum(dim=1).numpy()

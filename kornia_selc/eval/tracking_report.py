@@ -49,7 +49,7 @@ def _results(report: dict[str, Any], protocol: str) -> Iterator[tuple[str, str, 
 
 
 _TRUTH_COLUMNS = (
-    "footage|method|tracks|visible at end|alive at end|recall@1|recall@3|precision@3|median error (px)|"
+    "footage|method|tracks|trackable at end|alive at end|recall@1|recall@3|precision@3|median error (px)|"
     "moving objects: tracks, alive, recall@3|lost while visible / hidden|ms/frame"
 )
 _ROUND_TRIP_COLUMNS = (
@@ -61,7 +61,7 @@ _ROUND_TRIP_COLUMNS = (
 def _truth_cells(m: dict[str, Any]) -> list[str]:
     end, fg = m["end"], m.get("foreground")
     moving = "-" if not fg else f"{fg['num_tracks']}, {_pct(fg['alive'])}, {_pct(fg.get('recall@3'))}"
-    shares = [_pct(end.get(k)) for k in ("visible", "alive", "recall@1", "recall@3", "precision@3")]
+    shares = [_pct(end.get(k)) for k in ("trackable", "alive", "recall@1", "recall@3", "precision@3")]
     return [*shares, _px(end["median_error"]), moving, f"{m['lost_visible']} / {m['lost_hidden']}"]
 
 
@@ -78,7 +78,7 @@ def truth_table(report: dict[str, Any]) -> str:
     """Truth-based figures at the last frame, per footage and method.
 
     Example:
-        >>> m = {"num_tracks": 10, "lost_visible": 1, "lost_hidden": 2, "end": {"alive": 0.5, "visible": 0.8,
+        >>> m = {"num_tracks": 10, "lost_visible": 1, "lost_hidden": 2, "end": {"alive": 0.5, "trackable": 0.8,
         ...      "recall@1": 0.4, "recall@3": 0.5, "precision@3": 1.0, "median_error": 0.2}}
         >>> report = {"conditions": {"clean": {"truth": {"methods": {"lk": {"metrics": m, "ms_per_frame": 3.0}}}}}}
         >>> print(truth_table(report).splitlines()[2])
@@ -124,9 +124,9 @@ def reasons_table(report: dict[str, Any]) -> str:
 
 
 def plot_survival(report: dict[str, Any], path: PathLike, title: Optional[str] = None) -> str:
-    """Survival curves: share alive (solid) and recall@3 (dashed) against the frame, per footage; the
-    visible share (dotted grey) is the most a tracker can keep. The round trip's survival is drawn below.
-    Written atomically as PNG; returns the path."""
+    """Survival curves: share alive (solid) and recall@3 (dashed) against the frame, per footage; the share
+    visible in every frame so far (dotted grey) is the most a tracker can keep. The round trip's survival is
+    drawn below. Written atomically as PNG; returns the path."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -146,8 +146,8 @@ def plot_survival(report: dict[str, Any], path: PathLike, title: Optional[str] =
                 if protocol == "truth":
                     per_frame = res["metrics"]["per_frame"]
                     if k == 0:
-                        visible = [100 * v for v in per_frame["visible"]]
-                        ax.plot(visible, ":", color="0.5", lw=1.2, label="visible (upper bound)")
+                        trackable = [100 * v for v in per_frame["trackable"]]
+                        ax.plot(trackable, ":", color="0.5", lw=1.2, label="visible so far (upper bound)")
                     ax.plot(
                         [100 * v for v in per_frame["alive"]],
                         "-",
