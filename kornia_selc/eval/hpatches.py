@@ -41,8 +41,9 @@ def describe_descriptor(descriptor: Optional[nn.Module], source: Optional[str] =
     """A one-line description of a descriptor for reports: where its weights came from and its size.
 
     Example:
-        >>> describe_descriptor(SELCDescriptor(), "random init")
-        'SELCDescriptor (random init), 5,308 parameters'
+        >>> from torch import nn
+        >>> describe_descriptor(nn.Conv2d(1, 8, 3), "random init")
+        'Conv2d (random init), 80 parameters'
     """
     if descriptor is None:
         return "none"
