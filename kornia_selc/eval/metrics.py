@@ -115,9 +115,7 @@ def matching_accuracy(
     num_returned = returned.sum(dim=1).to(torch.float64)
     num_in_view = in_view.sum(dim=1).to(torch.float64)
     hits = correct.sum(dim=1).to(torch.float64)  # (B,T)
-    mma = torch.where(
-        num_returned[:, None] > 0, hits / num_returned.clamp(min=1)[:, None], torch.zeros_like(hits)
-    )
+    mma = torch.where(num_returned[:, None] > 0, hits / num_returned.clamp(min=1)[:, None], torch.zeros_like(hits))
     hits_in_view = (correct & in_view[:, :, None]).sum(dim=1).to(torch.float64)
     recall = torch.where(
         num_in_view[:, None] > 0,
