@@ -7,34 +7,50 @@ The public names follow kornia's conventions: images ``(B,C,H,W)`` in [0, 1], ke
 from __future__ import annotations
 
 from . import losses, supervision
+from .backends import BackendUnavailableError, DenseDescriptor, make_backend
+from .config import MatchConfig
 from .descriptor import SELCDescriptor, default_weights_path
 from .errors import DeviceError, DTypeError, SELCError, ShapeError, ValueRangeError, WeightsError
 from .interop import SELCMatcher
+from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
 from .matching import LocalMatcher, find_peaks, local_match, match_dense, sample_descriptors, similarity_map
 from .optical_flow import calc_optical_flow
 from .patches import PatchExtractor, antialias_downsample, extract_patches, image_to_patch, patch_to_image
-from .refine import SoftArgmaxRefine, quadratic_refine, soft_argmax_refine
-from .tracker import SELCTracker, TrackerOutput, TrackStatus
+from .pyramid import PyramidConfig, SearchLevel, SearchPyramid, build_pyramid
+from .refine import SoftArgmaxRefine, quadratic_refine, refine_peaks, soft_argmax_refine
+from .tracker import LossReason, SELCTracker, TrackerConfig, TrackerOutput, TrackStatus
 
 __version__ = "0.1.0.dev0"
 
 __all__ = [
+    "BackendUnavailableError",
     "DTypeError",
+    "DenseDescriptor",
+    "DenseMaps",
+    "DescriptorMaps",
     "DeviceError",
     "LocalMatcher",
+    "LossReason",
+    "MatchConfig",
+    "MultiScaleMaps",
     "PatchExtractor",
+    "PyramidConfig",
     "SELCDescriptor",
     "SELCError",
     "SELCMatcher",
     "SELCTracker",
+    "SearchLevel",
+    "SearchPyramid",
     "ShapeError",
     "SoftArgmaxRefine",
     "TrackStatus",
+    "TrackerConfig",
     "TrackerOutput",
     "ValueRangeError",
     "WeightsError",
     "__version__",
     "antialias_downsample",
+    "build_pyramid",
     "calc_optical_flow",
     "default_weights_path",
     "extract_patches",
@@ -42,9 +58,11 @@ __all__ = [
     "image_to_patch",
     "local_match",
     "losses",
+    "make_backend",
     "match_dense",
     "patch_to_image",
     "quadratic_refine",
+    "refine_peaks",
     "sample_descriptors",
     "similarity_map",
     "soft_argmax_refine",

@@ -1,8 +1,9 @@
-"""SELCDescriptor: the ~5K-parameter patch CNN that turns a patch into a dense L2-normalised descriptor map."""
+"""SELCDescriptor: the ~4K-parameter patch CNN that turns a patch into dense multi-scale descriptor maps."""
 
 from __future__ import annotations
 
 import os
+import zipfile
 from importlib import resources
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
@@ -12,7 +13,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import check_floating, check_positive, check_tensor
-from .errors import ShapeError, ValueRangeError, WeightsError
+from ._io import atomic_write
+from .errors import DeviceError, ShapeError, ValueRangeError, WeightsError
+from .maps import MultiScaleMaps
 
 __all__ = ["SELCDescriptor", "default_weights_path"]
 
@@ -22,6 +25,19 @@ _DEFAULT_WEIGHTS = "selc.pt"
 def default_weights_path(name: str = _DEFAULT_WEIGHTS) -> Path:
     """Path of a weights file shipped in ``kornia_selc/weights/`` (the file may not exist)."""
     return Path(str(resources.files("kornia_selc") / "weights" / name))
+
+
+def _check_archive(path: Path) -> None:
+    """Refuse a torch zip archive whose members fail their CRC check (torch's reader does not check it)."""
+    if not zipfile.is_zipfile(path):
+        return  # not an archive: torch.load reports what it is
+    try:
+        with zipfile.ZipFile(path) as archive:
+            broken = archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise WeightsError(f"weights file {path} is corrupt: {exc}") from exc
+    if broken is not None:
+        raise WeightsError(f"weights file {path} is corrupt: {broken} fails its CRC check")
 
 
 class _ConvBlock(nn.Module):
@@ -39,36 +55,46 @@ class SELCDescriptor(nn.Module):
     r"""Dense descriptors of image patches (paper Sec. III-B).
 
     Four 3x3 convolution blocks (convolution, batch normalisation, leaky ReLU), the first at the patch's
-    full resolution and each later one after a 2x2 average pooling. Every scale's map is projected by a
-    1x1 convolution to ``descriptor_dim`` channels and the projections are merged coarse to fine (the sum
-    so far is upsampled bilinearly to the next finer scale and added to its projection). Like the paper's
-    "upsample, concatenate, project", every scale reaches the full-resolution output through a linear
-    projection, but the projections run at each scale's own resolution, which costs a fraction of the FLOPs
-    and of the memory traffic. The result is L2-normalised per pixel. Each input patch is first standardised
-    (zero mean, unit variance) so that gain and offset changes of the lighting do not reach the network.
-    :meth:`from_pretrained` loads the shipped weights (see the model card, ``kornia_selc/weights/MODEL_CARD.md``).
+    full resolution and each later one after a 2x2 average pooling, give feature maps at four scales
+    (``P``, ``P/2``, ``P/4``, ``P/8``). Each scale is projected by a 1x1 convolution to
+    ``descriptor_dim / 4`` channels and L2-normalised per pixel; the dense descriptor is the concatenation of
+    the four scales upsampled bilinearly to ``P x P`` (the paper's "upsampled and concatenated"), each scale
+    weighted by :math:`\sqrt{w_s}` with learned weights :math:`w = \operatorname{softmax}(\ell)` that sum to 1.
+    So the similarity of two descriptors (Eq. 1) is the weighted mean of the four scales' cosine
+    similarities and lies in [-1, 1]: coarse scales make the similarity map smooth and unambiguous, the full
+    resolution scale makes its peak sharp. Each input patch is first standardised (zero mean, unit variance)
+    so that gain and offset changes of the lighting do not reach the network.
 
-    With the default configuration: 5,308 parameters and 0.91 MFLOP (multiply-adds counted twice by
+    :meth:`describe` returns the maps per scale (:class:`~kornia_selc.maps.MultiScaleMaps`), which matching
+    uses without ever building the ``D``-channel full-resolution map; :meth:`forward` returns that map
+    :math:`(M,D,P,P)` (for the losses and any code that wants the tensor). :meth:`from_pretrained` loads the
+    shipped weights (see the model card, ``kornia_selc/weights/MODEL_CARD.md``).
+
+    With the default configuration: 4,256 parameters and 0.56 MFLOP (multiply-adds counted twice by
     :class:`torch.utils.flop_counter.FlopCounterMode`) for one 32x32 grayscale patch.
 
     Args:
         in_channels: 1 (grayscale) or 3 (RGB).
-        descriptor_dim: channels ``D`` of the output map (default 32).
+        descriptor_dim: channels ``D`` of the dense map, a multiple of 4, at least 8 (default 32: 8 per scale).
         channels: output channels of the four convolution blocks.
         standardize: standardise each input patch.
 
     Shape:
         - patches: :math:`(M,C,P,P)` with ``P >= 8`` (or :math:`(B,N,C,P,P)`, flattened and restored)
-        - output: :math:`(M,D,P,P)`, unit L2 norm along ``D``
+        - output: :math:`(M,D,P,P)`
 
     Example:
         >>> net = SELCDescriptor()
-        >>> desc = net(torch.rand(10, 1, 32, 32))
-        >>> desc.shape
+        >>> dense = net(torch.rand(10, 1, 32, 32))
+        >>> dense.shape
         torch.Size([10, 32, 32, 32])
-        >>> torch.allclose(desc.norm(dim=1), torch.ones(10, 32, 32), atol=1e-5)
-        True
+        >>> maps = net.describe(torch.rand(10, 1, 32, 32))
+        >>> [tuple(level.shape[1:]) for level in maps.levels]
+        [(8, 32, 32), (8, 16, 16), (8, 8, 8), (8, 4, 4)]
     """
+
+    #: number of scales of the network.
+    num_scales = 4
 
     def __init__(
         self,
@@ -81,18 +107,23 @@ class SELCDescriptor(nn.Module):
         if in_channels not in (1, 3):
             raise ValueRangeError(f"in_channels must be 1 or 3, got {in_channels}")
         check_positive(descriptor_dim, "descriptor_dim", integer=True)
+        if descriptor_dim % self.num_scales != 0 or descriptor_dim < 2 * self.num_scales:
+            raise ValueRangeError(
+                f"descriptor_dim must be a multiple of {self.num_scales} and at least {2 * self.num_scales} "
+                f"(two channels per scale, normalised per pixel), got {descriptor_dim}"
+            )
         channels = tuple(int(c) for c in channels)
-        if len(channels) != 4 or min(channels) < 1:
-            raise ValueRangeError(f"channels must be four positive ints, got {channels}")
+        if len(channels) != self.num_scales or min(channels) < 1:
+            raise ValueRangeError(f"channels must be {self.num_scales} positive ints, got {channels}")
         self.in_channels = in_channels
         self.descriptor_dim = int(descriptor_dim)
         self.channels = channels
-        self.standardize = standardize
+        self.standardize = bool(standardize)
         cins = (in_channels,) + channels[:-1]
         self.blocks = nn.ModuleList(_ConvBlock(ci, co) for ci, co in zip(cins, channels))
-        self.heads = nn.ModuleList(
-            nn.Conv2d(c, self.descriptor_dim, 1, bias=(i == 0)) for i, c in enumerate(channels)
-        )
+        per_scale = self.descriptor_dim // self.num_scales
+        self.heads = nn.ModuleList(nn.Conv2d(c, per_scale, 1) for c in channels)
+        self.scale_logits = nn.Parameter(torch.zeros(self.num_scales))
 
     @property
     def config(self) -> dict[str, Any]:
@@ -104,7 +135,22 @@ class SELCDescriptor(nn.Module):
             "standardize": self.standardize,
         }
 
-    def forward(self, patches: torch.Tensor) -> torch.Tensor:
+    @property
+    def device(self) -> torch.device:
+        """Device of the parameters."""
+        return self.scale_logits.device
+
+    @property
+    def dtype(self) -> torch.dtype:
+        """Floating dtype of the parameters (patches are cast to it)."""
+        return self.scale_logits.dtype
+
+    @property
+    def scale_weights(self) -> torch.Tensor:
+        r"""The weights :math:`w_s` of the scales in the similarity :math:`(4,)`, summing to 1."""
+        return torch.softmax(self.scale_logits, dim=0)
+
+    def _check_patches(self, patches: object) -> tuple[torch.Tensor, Optional[torch.Size]]:
         patches = check_tensor(patches, "patches")
         lead: Optional[torch.Size] = None
         if patches.dim() == 5:
@@ -120,42 +166,59 @@ class SELCDescriptor(nn.Module):
         h, w = patches.shape[-2:]
         if h < 8 or w < 8:
             raise ShapeError(f"patches must be at least 8x8, got {h}x{w}")
+        if patches.device != self.device:
+            raise DeviceError(f"patches are on {patches.device} but the descriptor is on {self.device}")
+        return patches.to(self.dtype), lead
+
+    def scale_maps(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        r"""The weighted, per-pixel L2-normalised maps of the four scales, finest first.
+
+        Scale ``s`` is :math:`\sqrt{w_s}\,\hat{h}_s` with :math:`\hat{h}_s` the normalised projection
+        :math:`(M,D/4,P/2^s,P/2^s)`. No input check: :meth:`describe` and :meth:`forward` check.
+        """
         x = patches
         if self.standardize:
             mean = x.mean(dim=(1, 2, 3), keepdim=True)
             var = x.var(dim=(1, 2, 3), keepdim=True, unbiased=False)
-            x = (x - mean) / torch.sqrt(var + 1e-4)
+            x = (x - mean) * torch.rsqrt(var + 1e-4)
         feats = [self.blocks[0](x)]
         for block in self.blocks[1:]:
             feats.append(block(F.avg_pool2d(feats[-1], 2)))
-        # coarse-to-fine: project each scale and add the (bilinearly) upsampled sum of the coarser ones.
-        # channels-last makes CPU bilinear upsampling about 10x faster than the default layout.
-        out = self.heads[-1](feats[-1])
-        for feat, head in zip(feats[-2::-1], self.heads[-2::-1]):
-            up = F.interpolate(
-                out.contiguous(memory_format=torch.channels_last), size=feat.shape[-2:], mode="bilinear",
-                align_corners=False,
-            )
-            out = head(feat) + up
-        desc = F.normalize(out, p=2.0, dim=1, eps=1e-8)
+        weights = self.scale_weights.sqrt()
+        out = []
+        for i, (feat, head) in enumerate(zip(feats, self.heads)):
+            h = head(feat)
+            out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
+        return tuple(out)
+
+    def describe(self, patches: torch.Tensor) -> MultiScaleMaps:
+        """Descriptor maps of ``patches`` :math:`(M,C,P,P)`, per scale (the fast representation).
+
+        Example:
+            >>> net = SELCDescriptor()
+            >>> maps = net.describe(torch.rand(4, 1, 16, 16))
+            >>> maps.similarity(maps.sample(torch.full((4, 2), 8.0))).shape
+            torch.Size([4, 16, 16])
+        """
+        patches, lead = self._check_patches(patches)
         if lead is not None:
-            desc = desc.reshape(*lead, *desc.shape[1:])
-        return desc
+            raise ShapeError(f"describe takes patches of shape (M,C,P,P), got {tuple(lead)} leading dimensions")
+        return MultiScaleMaps(self.scale_maps(patches))
+
+    def forward(self, patches: torch.Tensor) -> torch.Tensor:
+        """Dense descriptor maps :math:`(M,D,P,P)` of ``patches`` :math:`(M,C,P,P)` (or ``(B,N,C,P,P)``)."""
+        patches, lead = self._check_patches(patches)
+        dense = MultiScaleMaps(self.scale_maps(patches)).dense()
+        return dense if lead is None else dense.reshape(*lead, *dense.shape[1:])
 
     # ----------------------------------------------------------------------------------------- weights
     def save(self, path: Union[str, os.PathLike], **metadata: Any) -> None:
         """Write the weights and configuration to ``path`` atomically (temporary file, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         payload = {"config": self.config, "state_dict": self.state_dict(), "metadata": dict(metadata)}
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: torch.save(payload, tmp))
 
     @classmethod
-    def from_file(
-        cls, path: Union[str, os.PathLike], map_location: Union[str, torch.device] = "cpu"
-    ) -> SELCDescriptor:
+    def from_file(cls, path: Union[str, os.PathLike], map_location: Union[str, torch.device] = "cpu") -> SELCDescriptor:
         """Load a descriptor written by :meth:`save` (or a training checkpoint) with ``weights_only=True``.
 
         Raises:
@@ -164,6 +227,7 @@ class SELCDescriptor(nn.Module):
         path = Path(path)
         if not path.is_file():
             raise WeightsError(f"weights file not found: {path}")
+        _check_archive(path)
         try:
             payload = torch.load(path, map_location=map_location, weights_only=True)
         except Exception as exc:  # torch raises several types for truncated / foreign files
@@ -179,6 +243,9 @@ class SELCDescriptor(nn.Module):
             model.load_state_dict(payload["state_dict"])
         except (TypeError, RuntimeError, ValueError) as exc:
             raise WeightsError(f"weights file {path} does not match SELCDescriptor: {exc}") from exc
+        bad = [name for name, t in model.state_dict().items() if t.is_floating_point() and not bool(t.isfinite().all())]
+        if bad:
+            raise WeightsError(f"weights file {path} holds NaN or infinite values in {', '.join(bad)}")
         return model.eval()
 
     @classmethod

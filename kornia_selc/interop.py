@@ -14,16 +14,21 @@ motion (consecutive video frames, small baselines), not wide-baseline pairs.
 
 from __future__ import annotations
 
-from typing import Any, Optional, cast
+from typing import Any, Optional, Union
 
 import torch
 from kornia.feature import laf_from_center_scale_ori
 from torch import nn
 
 from ._checks import check_image, check_keypoints, check_positive, check_same_device
-from .errors import ShapeError, ValueRangeError
-from .matching import local_match
-from .tracker import default_min_distance, default_window_size
+from .backends import DenseDescriptor, as_descriptor, make_backend
+from .config import MatchConfig, merge_config
+from .detection import detect_fast
+from .errors import ShapeError
+from .frames import check_unit_range, to_channels
+from .matching import match_pyramid
+from .pyramid import build_pyramid
+from .tracker.redetect import default_min_distance
 
 __all__ = ["SELCMatcher"]
 
@@ -32,27 +37,26 @@ class SELCMatcher(nn.Module):
     r"""LoFTR-style matcher: FAST keypoints in ``image0`` (or given ones) found in ``image1`` by SELC.
 
     For each image pair of the batch, FAST corners (OpenCV, NMS, strongest first, at least ``min_distance``
-    apart: :func:`kornia_selc.supervision.detect_fast`) are detected in ``image0`` unless
-    ``data["keypoints0"]`` is given; each is matched into ``image1`` with
-    :func:`~kornia_selc.local_match` (coarse-to-fine, mutual check); the matches that pass every check are
+    apart: :func:`kornia_selc.detection.detect_fast`) are detected in ``image0`` unless
+    ``data["keypoints0"]`` is given; each is matched into ``image1`` with the search levels of the config
+    (:func:`~kornia_selc.local_match`: coarse to fine, mutual check); the matches that pass every check are
     returned, flattened over the batch.
 
     Args:
         descriptor: dense patch descriptor (default: :meth:`SELCDescriptor.from_pretrained()
             <kornia_selc.SELCDescriptor.from_pretrained>`, or random weights with ``pretrained=False``).
+        config: a :class:`~kornia_selc.config.MatchConfig` or a preset name (default ``"default"``: the
+            coarse window from ``image1``'s size; ``levels=1`` for the fine level only).
         max_keypoints: FAST corners per image (ignored when ``keypoints0`` is given).
-        patch_size: patch side ``P``.
-        window_size: coarse search window in pixels; ``None``:
-            :func:`~kornia_selc.tracker.default_window_size` of ``image1``'s size; ``0``: fine level only.
         min_distance: smallest distance between FAST corners; ``None``:
             :func:`~kornia_selc.tracker.default_min_distance`.
         fast_threshold: FAST threshold on the 0..255 scale.
-        min_confidence: smallest peak similarity of a returned match.
-        mutual_threshold: largest back-match error in pixels.
-        subpixel: ``"soft"`` or ``"quadratic"`` peak refinement.
-        laf_scale: scale of the returned LAFs in pixels (default ``patch_size / 2``, the region the
+        laf_scale: scale of the returned LAFs in pixels (default half the fine patch side, the region the
             descriptor sees around the point).
         pretrained: load the shipped weights when ``descriptor`` is not given.
+        backend: ``None`` runs the descriptor module itself (differentiable); a backend name of
+            :mod:`kornia_selc.backends` runs it for inference only.
+        overrides: config fields, e.g. ``window_size=128``, ``min_confidence=0.6``.
 
     Shape:
         - ``data["image0"]``, ``data["image1"]``: :math:`(B,C,H,W)` float in [0, 1], C = 1 or 3 (the two may
@@ -75,28 +79,21 @@ class SELCMatcher(nn.Module):
     def __init__(
         self,
         descriptor: Optional[nn.Module] = None,
+        config: Union[MatchConfig, str, None] = None,
         max_keypoints: int = 500,
-        patch_size: int = 32,
-        window_size: Optional[int] = None,
         min_distance: Optional[float] = None,
         fast_threshold: int = 20,
-        min_confidence: float = 0.8,
-        mutual_threshold: float = 1.0,
-        subpixel: str = "soft",
         laf_scale: Optional[float] = None,
         pretrained: bool = True,
+        backend: Optional[str] = None,
+        **overrides: Any,
     ) -> None:
         super().__init__()
+        self.config = merge_config(MatchConfig, config, **overrides)
         check_positive(max_keypoints, "max_keypoints", integer=True)
-        check_positive(patch_size, "patch_size", integer=True)
-        if window_size is not None:
-            check_positive(window_size, "window_size", integer=True, allow_zero=True)
         if min_distance is not None:
             check_positive(min_distance, "min_distance", allow_zero=True)
         check_positive(fast_threshold, "fast_threshold", integer=True)
-        check_positive(mutual_threshold, "mutual_threshold")
-        if subpixel not in ("soft", "quadratic"):
-            raise ValueRangeError(f"subpixel must be 'soft' or 'quadratic', got {subpixel!r}")
         if laf_scale is not None:
             check_positive(laf_scale, "laf_scale")
         if descriptor is None:
@@ -104,25 +101,19 @@ class SELCMatcher(nn.Module):
 
             descriptor = SELCDescriptor.from_pretrained() if pretrained else SELCDescriptor()
         self.descriptor = descriptor
+        self.backend = backend
+        self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
         self.max_keypoints = int(max_keypoints)
-        self.patch_size = int(patch_size)
-        self.window_size = window_size
         self.min_distance = min_distance
         self.fast_threshold = int(fast_threshold)
-        self.min_confidence = float(min_confidence)
-        self.mutual_threshold = float(mutual_threshold)
-        self.subpixel = subpixel
-        self.laf_scale = float(laf_scale) if laf_scale is not None else self.patch_size / 2.0
+        fine = self.config.pyramid.fine_patch_size
+        self.laf_scale = float(laf_scale) if laf_scale is not None else fine / 2.0
 
     def _keypoints(self, image0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """FAST corners of each image ``(B,N,2)`` and the mask of the real (not padding) rows ``(B,N)``."""
-        from .supervision import detect_fast
-
         h, w = int(image0.shape[-2]), int(image0.shape[-1])
         min_distance = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
-        kps, resp = detect_fast(
-            image0.detach(), self.max_keypoints, min_distance, self.fast_threshold, nms=True
-        )
+        kps, resp = detect_fast(image0.detach(), self.max_keypoints, min_distance, self.fast_threshold, nms=True)
         return kps.to(image0.dtype), resp > 0
 
     def forward(self, data: dict[str, Any]) -> dict[str, torch.Tensor]:
@@ -132,9 +123,7 @@ class SELCMatcher(nn.Module):
         image0 = check_image(data["image0"], "image0", channels=(1, 3))
         image1 = check_image(data["image1"], "image1", channels=(1, 3))
         if image0.shape[:2] != image1.shape[:2]:
-            raise ShapeError(
-                f"image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} must agree in B and C"
-            )
+            raise ShapeError(f"image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} must agree in B and C")
         check_same_device(("image0", image0), ("image1", image1))
         b = int(image0.shape[0])
         if data.get("keypoints0") is not None:
@@ -146,24 +135,16 @@ class SELCMatcher(nn.Module):
             real = torch.ones(kps.shape[:2], dtype=torch.bool, device=kps.device)
         else:
             kps, real = self._keypoints(image0)
-        h1, w1 = int(image1.shape[-2]), int(image1.shape[-1])
-        size = self.window_size
-        if size is None:
-            size = default_window_size(h1, w1, self.patch_size)
-        window = size if size > self.patch_size else None
-        out = local_match(
-            image0,
-            image1,
-            kps,
-            cast(nn.Module, self.descriptor),
-            None,
-            self.patch_size,
-            window,
-            mutual_check=True,
-            mutual_threshold=self.mutual_threshold,
-            min_confidence=self.min_confidence,
-            subpixel=self.subpixel,
-        )
+        check_unit_range(image0, "image0")
+        check_unit_range(image1, "image1")
+        channels = self._run.in_channels
+        gray0, gray1 = to_channels(image0, channels, "image0"), to_channels(image1, channels, "image1")
+        pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), self.config.pyramid)
+        if self.backend is None:
+            out = match_pyramid(pyramid, self._run, gray0, gray1, kps, None, self.config)
+        else:
+            with torch.inference_mode():
+                out = match_pyramid(pyramid, self._run, gray0, gray1, kps, None, self.config)
         valid = out["valid"] & real
         batch_idx, point_idx = valid.nonzero(as_tuple=True)
         keypoints0 = kps[batch_idx, point_idx]
@@ -179,8 +160,4 @@ class SELCMatcher(nn.Module):
         }
 
     def extra_repr(self) -> str:
-        return (
-            f"max_keypoints={self.max_keypoints}, patch_size={self.patch_size}, "
-            f"window_size={self.window_size}, "
-            f"min_confidence={self.min_confidence}, mutual_threshold={self.mutual_threshold}"
-        )
+        return f"max_keypoints={self.max_keypoints}, config={self.config}, backend={self.backend!r}"

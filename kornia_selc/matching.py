@@ -1,102 +1,45 @@
 """LocalMatcher: find each keypoint of image 0 inside a patch of image 1 (paper Sec. III-C, Eq. 1).
 
-The building blocks are public and shared with the losses and the tracker:
-:func:`sample_descriptors` (bilinear keypoint descriptor from a dense map), :func:`similarity_map` (Eq. 1),
-:func:`find_peaks` (arg-max, NMS and the second peak) and :func:`match_dense` (the whole step on dense maps).
+The building blocks are public and shared with the losses and the tracker: :func:`sample_descriptors` and
+:func:`similarity_map` (Eq. 1, in :mod:`kornia_selc.maps`), :func:`find_peaks` (arg-max, NMS and the second
+peak), :func:`match_maps` (the whole step on :class:`~kornia_selc.maps.DescriptorMaps`; :func:`match_dense` on
+tensors) and :func:`match_level` (one search level of :mod:`kornia_selc.pyramid` between two images).
+:func:`local_match` runs the levels coarse to fine; :class:`LocalMatcher` is its module.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Optional, cast
+from dataclasses import dataclass
+from typing import Any, Optional, Union
 
-import kornia.color
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from ._checks import (
-    check_descriptor_maps,
-    check_image,
-    check_keypoints,
-    check_odd_positive,
-    check_positive,
-    check_same_device,
-    check_tensor,
-)
-from .errors import ShapeError, ValueRangeError
-from .patches import extract_patches, image_to_patch, patch_to_image
-from .refine import quadratic_refine, soft_argmax_refine
+from ._checks import check_image, check_keypoints, check_positive, check_same_device, check_tensor
+from .backends import DenseDescriptor, as_descriptor, make_backend
+from .config import MatchConfig, merge_config
+from .errors import ShapeError
+from .frames import to_channels
+from .maps import DenseMaps, DescriptorMaps, sample_descriptors, similarity_map
+from .pyramid import SearchLevel, SearchPyramid, build_pyramid
+from .refine import refine_peaks
 
 __all__ = [
+    "LevelMatch",
     "LocalMatcher",
     "find_peaks",
+    "inside_image",
     "local_match",
     "match_dense",
+    "match_level",
+    "match_maps",
+    "match_pyramid",
     "sample_descriptors",
     "similarity_map",
 ]
 
-Descriptor = Callable[[torch.Tensor], torch.Tensor]
 
-
-def sample_descriptors(dense: torch.Tensor, points: torch.Tensor, normalize: bool = True) -> torch.Tensor:
-    """Bilinearly sample one descriptor per map at a sub-pixel position (differentiable in both inputs).
-
-    Args:
-        dense: descriptor maps :math:`(M,D,H,W)`.
-        points: one (x, y) position per map, in map pixels, :math:`(M,2)`.
-        normalize: L2-normalise the sampled descriptors.
-
-    Returns:
-        descriptors :math:`(M,D)`.
-
-    Example:
-        >>> dense = torch.nn.functional.normalize(torch.rand(3, 8, 16, 16), dim=1)
-        >>> sample_descriptors(dense, torch.full((3, 2), 7.5)).shape
-        torch.Size([3, 8])
-    """
-    dense = check_descriptor_maps(dense)
-    points = check_tensor(points, "points")
-    if points.shape != (dense.shape[0], 2):
-        raise ShapeError(f"points must have shape ({dense.shape[0]},2), got {tuple(points.shape)}")
-    m, d, h, w = dense.shape
-    if m == 0:
-        return dense.new_zeros((0, d))
-    gx = (2.0 * points[:, 0] + 1.0) / w - 1.0
-    gy = (2.0 * points[:, 1] + 1.0) / h - 1.0
-    grid = torch.stack([gx, gy], dim=-1).to(dense.dtype).view(m, 1, 1, 2)
-    desc = F.grid_sample(dense, grid, mode="bilinear", padding_mode="border", align_corners=False).view(m, d)
-    return F.normalize(desc, dim=1, eps=1e-8) if normalize else desc
-
-
-def similarity_map(dense: torch.Tensor, descriptors: torch.Tensor) -> torch.Tensor:
-    r"""Similarity of a keypoint descriptor with every pixel of a dense map, :math:`C = D\,d` (Eq. 1).
-
-    Args:
-        dense: descriptor maps :math:`(M,D,H,W)`.
-        descriptors: one descriptor per map :math:`(M,D)`.
-
-    Returns:
-        similarity maps :math:`(M,H,W)`; cosine similarities when both inputs are L2-normalised.
-
-    Example:
-        >>> dense = torch.nn.functional.normalize(torch.rand(2, 4, 5, 5), dim=1)
-        >>> sim = similarity_map(dense, dense[:, :, 2, 3])
-        >>> bool((sim[:, 2, 3] - 1.0).abs().max() < 1e-6)
-        True
-    """
-    dense = check_descriptor_maps(dense)
-    descriptors = check_tensor(descriptors, "descriptors")
-    if descriptors.shape != dense.shape[:2]:
-        raise ShapeError(
-            f"descriptors must have shape {tuple(dense.shape[:2])} to match dense, got {tuple(descriptors.shape)}"
-        )
-    return torch.einsum("mdhw,md->mhw", dense, descriptors)
-
-
-def find_peaks(
-    similarity: torch.Tensor, nms_radius: int = 2
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def find_peaks(similarity: torch.Tensor, nms_radius: int = 2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Highest peak of each map and the highest value outside its NMS neighbourhood.
 
     Args:
@@ -130,47 +73,59 @@ def find_peaks(
     return torch.stack([px, py], dim=-1), peak, second
 
 
-SUBPIXEL_MODES = ("soft", "quadratic")
+def match_maps(
+    maps0: DescriptorMaps,
+    points0: torch.Tensor,
+    maps1: DescriptorMaps,
+    config: Optional[MatchConfig] = None,
+    mutual: Optional[bool] = None,
+) -> dict[str, torch.Tensor]:
+    """Match one point per map pair: sample, correlate (Eq. 1), peak, refine, and check back.
 
+    Args:
+        maps0: maps of the source patches (``M`` of them).
+        points0: source positions in ``maps0`` pixels :math:`(M,2)`.
+        maps1: maps of the target patches.
+        config: peak and refinement settings (``subpixel``, ``temperature``, ``refine_window``,
+            ``nms_radius``); default :class:`~kornia_selc.config.MatchConfig`.
+        mutual: also match back from ``maps1`` into ``maps0`` (default ``config.mutual_check``).
 
-def _check_subpixel(subpixel: str) -> None:
-    if subpixel not in SUBPIXEL_MODES:
-        raise ValueRangeError(f"subpixel must be one of {SUBPIXEL_MODES}, got {subpixel!r}")
-
-
-def _refine(sim: torch.Tensor, subpixel: str, window: Optional[int], temperature: float) -> torch.Tensor:
-    if subpixel == "quadratic":
-        return quadratic_refine(sim)
-    return cast(torch.Tensor, soft_argmax_refine(sim, window, temperature))
+    Returns:
+        dict with ``points1 (M,2)`` (``maps1`` pixels), ``similarity (M,H,W)``, ``confidence (M,)`` (peak
+        similarity), ``margin (M,)`` (peak minus the second peak outside the NMS radius) and, with ``mutual``,
+        ``points0_back (M,2)`` (``maps0`` pixels).
+    """
+    cfg = config if config is not None else MatchConfig()
+    if len(maps0) != len(maps1) or maps0.dim != maps1.dim:
+        raise ShapeError(
+            f"maps0 ({len(maps0)} maps, D={maps0.dim}) and maps1 ({len(maps1)} maps, D={maps1.dim}) must agree"
+        )
+    sim = maps1.similarity(maps0.sample(points0))
+    _, peak, second = find_peaks(sim.detach(), cfg.nms_radius)
+    points1 = refine_peaks(sim, cfg.subpixel, cfg.refine_window, cfg.temperature)
+    margin = torch.where(torch.isfinite(second), peak - second, peak + 1.0)
+    out = {"points1": points1, "similarity": sim, "confidence": peak, "margin": margin}
+    if cfg.mutual_check if mutual is None else mutual:
+        back = maps0.similarity(maps1.sample(points1))
+        out["points0_back"] = refine_peaks(back, cfg.subpixel, cfg.refine_window, cfg.temperature)
+    return out
 
 
 def match_dense(
     dense0: torch.Tensor,
     dense1: torch.Tensor,
     points0: torch.Tensor,
-    temperature: float = 0.02,
-    refine_window: Optional[int] = 5,
-    nms_radius: int = 2,
-    mutual: bool = True,
-    subpixel: str = "soft",
+    config: Union[MatchConfig, str, None] = None,
+    **overrides: Any,
 ) -> dict[str, torch.Tensor]:
-    """Match one point per dense map pair: sample, correlate (Eq. 1), peak, refine, and check back.
+    """:func:`match_maps` on ``(M,D,H,W)`` tensors (any dense descriptor's output).
 
     Args:
         dense0: maps of the source patches :math:`(M,D,H,W)`.
         dense1: maps of the target patches :math:`(M,D,H,W)`.
         points0: source positions in ``dense0`` pixels :math:`(M,2)`.
-        temperature: soft-argmax temperature.
-        refine_window: soft-argmax window (odd) or ``None`` for the whole map.
-        nms_radius: radius suppressed before taking the second peak.
-        mutual: also match back from ``dense1`` to ``dense0``.
-        subpixel: ``"soft"`` (:func:`~kornia_selc.soft_argmax_refine`, what training uses) or ``"quadratic"``
-            (:func:`~kornia_selc.quadratic_refine`, a parabola through the peak).
-
-    Returns:
-        dict with ``points1 (M,2)`` (``dense1`` pixels), ``similarity (M,H,W)``, ``confidence (M,)`` (peak
-        similarity), ``margin (M,)`` (peak minus the second peak) and, with ``mutual``, ``points0_back (M,2)``
-        (``dense0`` pixels).
+        config: a :class:`~kornia_selc.config.MatchConfig`, a preset name or ``None``.
+        overrides: config fields, e.g. ``temperature=0.01``, ``mutual_check=False``.
 
     Example:
         >>> dense = torch.nn.functional.normalize(torch.randn(2, 16, 12, 12), dim=1)
@@ -178,207 +133,208 @@ def match_dense(
         >>> torch.allclose(out["points1"], torch.tensor([[3.0, 4.0], [7.0, 8.0]]), atol=1e-3)
         True
     """
-    dense0 = check_descriptor_maps(dense0, "dense0")
-    dense1 = check_descriptor_maps(dense1, "dense1")
-    _check_subpixel(subpixel)
-    if dense0.shape[:2] != dense1.shape[:2]:
-        raise ShapeError(
-            f"dense0 {tuple(dense0.shape)} and dense1 {tuple(dense1.shape)} must agree in M and D"
-        )
-    desc0 = sample_descriptors(dense0, points0)
-    sim = similarity_map(dense1, desc0)
-    _, peak, second = find_peaks(sim.detach(), nms_radius)
-    points1 = _refine(sim, subpixel, refine_window, temperature)
-    margin = torch.where(torch.isfinite(second), peak - second, peak - peak.new_tensor(-1.0))
-    out = {"points1": points1, "similarity": sim, "confidence": peak, "margin": margin}
-    if mutual:
-        desc1 = sample_descriptors(dense1, points1)
-        out["points0_back"] = _refine(similarity_map(dense0, desc1), subpixel, refine_window, temperature)
-    return out
+    cfg = merge_config(MatchConfig, config, **overrides)
+    return match_maps(DenseMaps(dense0), points0, DenseMaps(dense1), cfg)
 
 
-def _inside(points: torch.Tensor, height: int, width: int) -> torch.Tensor:
+def inside_image(points: torch.Tensor, height: int, width: int, border: float = 0.0) -> torch.Tensor:
+    """Which points ``(...,2)`` are finite and at least ``border`` pixels inside a ``height x width`` image.
+
+    Example:
+        >>> inside_image(torch.tensor([[0.0, 0.0], [9.5, 2.0], [float("nan"), 1.0]]), 10, 10)
+        tensor([ True, False, False])
+    """
     x, y = points[..., 0], points[..., 1]
-    return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1) & torch.isfinite(points).all(dim=-1)
+    lo_x, hi_x, lo_y, hi_y = border, width - 1 - border, border, height - 1 - border
+    return torch.isfinite(points).all(dim=-1) & (x >= lo_x) & (x <= hi_x) & (y >= lo_y) & (y <= hi_y)
 
 
-def _descriptor_channels(descriptor: Descriptor) -> Optional[int]:
-    return getattr(descriptor, "in_channels", None)
+@dataclass
+class LevelMatch:
+    """What :func:`match_level` finds on one search level.
+
+    Attributes:
+        keypoints1: matches in image pixels :math:`(B,N,2)`.
+        confidence: peak similarity :math:`(B,N)`.
+        margin: peak minus the second peak outside the NMS radius :math:`(B,N)`.
+        trusted: the peak lies at least ``level.margin`` pixels inside its patch :math:`(B,N)`.
+        keypoints0_back: the back-match in ``image0`` pixels :math:`(B,N,2)`, with the mutual check.
+        maps0: the source maps (reusable by a later call on the same level and keypoints).
+        maps1: the target maps.
+    """
+
+    keypoints1: torch.Tensor
+    confidence: torch.Tensor
+    margin: torch.Tensor
+    trusted: torch.Tensor
+    keypoints0_back: Optional[torch.Tensor]
+    maps0: DescriptorMaps
+    maps1: DescriptorMaps
 
 
-def _to_channels(image: torch.Tensor, channels: Optional[int], name: str) -> torch.Tensor:
-    if channels is None or image.shape[1] == channels:
-        return image
-    if channels == 1 and image.shape[1] == 3:
-        return kornia.color.rgb_to_grayscale(image)
-    if channels == 3 and image.shape[1] == 1:
-        return image.expand(-1, 3, -1, -1)
-    raise ShapeError(f"{name} has {image.shape[1]} channels but the descriptor takes {channels}")
-
-
-def _match_level(
+def match_level(
+    level: SearchLevel,
+    descriptor: DenseDescriptor,
     image0: torch.Tensor,
     image1: torch.Tensor,
     keypoints0: torch.Tensor,
-    centers1: torch.Tensor,
-    descriptor: Descriptor,
-    patch_size: int,
-    scale: float,
-    temperature: float,
-    refine_window: Optional[int],
-    nms_radius: int,
-    subpixel: str,
+    centres1: torch.Tensor,
+    config: MatchConfig,
     mutual: bool,
-) -> dict[str, torch.Tensor]:
+    caches: tuple[Optional[dict], Optional[dict]] = (None, None),
+    maps0: Optional[DescriptorMaps] = None,
+) -> LevelMatch:
+    """Match ``keypoints0 (B,N,2)`` of ``image0`` into patches of ``image1`` centred at ``centres1`` on one level.
+
+    The source patches are centred on the keypoints, so each keypoint sits at the patch centre; ``maps0``
+    (from an earlier call on this level with the same keypoints) skips describing them again. ``caches``
+    keep each image's box-filtered copies between levels (:meth:`~kornia_selc.pyramid.SearchLevel.extract`).
+    """
     b, n = keypoints0.shape[:2]
-    patches0 = extract_patches(image0, keypoints0, patch_size, scale=scale)
-    patches1 = extract_patches(image1, centers1, patch_size, scale=scale)
-    dense0 = descriptor(patches0.flatten(0, 1))
-    dense1 = descriptor(patches1.flatten(0, 1))
-    points0 = image_to_patch(keypoints0, keypoints0, patch_size, scale).reshape(b * n, 2)
-    res = match_dense(dense0, dense1, points0, temperature, refine_window, nms_radius, mutual, subpixel)
-    out = {
-        "keypoints1": patch_to_image(res["points1"].view(b, n, 2), centers1, patch_size, scale),
-        "confidence": res["confidence"].view(b, n),
-        "margin": res["margin"].view(b, n),
-    }
+    patches1 = level.extract(image1, centres1, caches[1]).flatten(0, 1)
+    if maps0 is None:
+        patches0 = level.extract(image0, keypoints0, caches[0]).flatten(0, 1)
+        both = descriptor.describe(torch.cat([patches0, patches1]))
+        maps0, maps1 = both.select(slice(0, b * n)), both.select(slice(b * n, 2 * b * n))
+    else:
+        maps1 = descriptor.describe(patches1)
+    points0 = keypoints0.new_full((b * n, 2), level.centre)
+    res = match_maps(maps0, points0, maps1, config, mutual)
+    points1 = res["points1"].view(b, n, 2)
+    back = None
     if mutual:
-        out["keypoints0_back"] = patch_to_image(
-            res["points0_back"].view(b, n, 2), keypoints0, patch_size, scale
-        )
-    return out
+        back = level.to_image(res["points0_back"].view(b, n, 2), keypoints0)
+    return LevelMatch(
+        keypoints1=level.to_image(points1, centres1),
+        confidence=res["confidence"].view(b, n),
+        margin=res["margin"].view(b, n),
+        trusted=level.trusted(points1),
+        keypoints0_back=back,
+        maps0=maps0,
+        maps1=maps1,
+    )
+
+
+def _check_pair(
+    image0: object, image1: object, keypoints0: object, keypoints1_init: object
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Optional[torch.Tensor]]:
+    image0 = check_image(image0, "image0")
+    image1 = check_image(image1, "image1")
+    if image0.shape[:2] != image1.shape[:2]:
+        raise ShapeError(f"image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} must agree in B and C")
+    keypoints0 = check_keypoints(keypoints0, "keypoints0", batch=image0.shape[0])
+    check_same_device(("image0", image0), ("image1", image1), ("keypoints0", keypoints0))
+    init = None
+    if keypoints1_init is not None:
+        init = check_keypoints(keypoints1_init, "keypoints1_init", batch=keypoints0.shape[0], num=keypoints0.shape[1])
+        check_same_device(("keypoints0", keypoints0), ("keypoints1_init", init))
+    return image0, image1, keypoints0, init
 
 
 def local_match(
     image0: torch.Tensor,
     image1: torch.Tensor,
     keypoints0: torch.Tensor,
-    descriptor: Descriptor,
+    descriptor: object,
     keypoints1_init: Optional[torch.Tensor] = None,
-    patch_size: int = 32,
-    window_size: Optional[int] = None,
-    temperature: float = 0.02,
-    refine_window: Optional[int] = 5,
-    nms_radius: int = 2,
-    mutual_check: bool = True,
-    mutual_threshold: float = 1.0,
-    min_confidence: float = 0.0,
-    subpixel: str = "soft",
-    iterations: int = 1,
+    config: Union[MatchConfig, str, None] = None,
+    **overrides: Any,
 ) -> dict[str, torch.Tensor]:
     r"""Find each keypoint of ``image0`` in ``image1`` by matching patches (paper Sec. III, Eq. 1).
 
     For each keypoint a patch is cut around it in ``image0`` and around its initial guess (default: the same
     position) in ``image1``; both go through ``descriptor``; the keypoint's descriptor is sampled from the
-    first map at its sub-pixel position and correlated with the second map; the peak is refined to
-    sub-pixel precision by :func:`~kornia_selc.soft_argmax_refine`. With ``window_size`` a coarse level
-    covering ``window_size`` pixels (anti-aliased, resampled to ``patch_size``) runs first and the fine level
-    at full resolution is centred on its estimate. The mutual check matches the found point back into the
-    source patch and requires it to land within ``mutual_threshold`` image pixels of the keypoint.
+    first map and correlated with the second map; the peak is refined to sub-pixel precision
+    (:func:`~kornia_selc.refine_peaks`). The search levels of the config (:mod:`kornia_selc.pyramid`) run
+    coarse to fine, each centred on the previous level's estimate; ``iterations > 1`` repeats the fine level
+    re-centred on its own estimate. The mutual check matches the found point back into the source patch and
+    requires it to land within ``mutual_threshold`` image pixels of the keypoint. Differentiable in the images,
+    the keypoints and the descriptor's parameters.
 
     Args:
         image0: source images :math:`(B,C,H,W)` in [0, 1].
         image1: target images :math:`(B,C,H',W')` in [0, 1].
         keypoints0: keypoints in ``image0`` :math:`(B,N,2)`, (x, y) pixels.
-        descriptor: a module mapping patches :math:`(M,C,P,P)` to dense maps :math:`(M,D,P,P)`, such as
-            :class:`~kornia_selc.SELCDescriptor`. RGB images are converted to gray for a 1-channel one.
+        descriptor: a dense descriptor: a module mapping patches :math:`(M,C,P,P)` to dense maps
+            :math:`(M,D,P,P)` such as :class:`~kornia_selc.SELCDescriptor`, or an object with the
+            :class:`~kornia_selc.backends.DenseDescriptor` protocol. RGB images are converted to gray for a
+            1-channel one.
         keypoints1_init: initial guesses in ``image1`` :math:`(B,N,2)` (e.g. a motion prior).
-        patch_size: side ``P`` of the patches.
-        window_size: side of the coarse search window in pixels (``None``: single level).
-        temperature: soft-argmax temperature.
-        refine_window: soft-argmax window.
-        nms_radius: neighbourhood excluded when taking the second peak.
-        mutual_check: run the back-match check.
-        mutual_threshold: maximum back-match error in pixels.
-        min_confidence: a valid match needs a peak similarity above this (a flat patch has none).
-        subpixel: ``"soft"`` (soft-argmax, default) or ``"quadratic"`` (parabola fit) peak refinement.
-        iterations: fine-level passes; each later pass re-centres the target patch on the previous estimate
-            (like Lucas-Kanade iterations), which removes most of the sub-pixel bias of the peak estimate.
+        config: a :class:`~kornia_selc.config.MatchConfig`, a preset name (``"default"``, ``"fast"``,
+            ``"wide"``, ``"single"``) or ``None`` for the defaults.
+        overrides: config fields, e.g. ``patch_size=(16, 32)``, ``window_size=128``, ``levels=1``.
 
     Returns:
-        dict with ``keypoints1 (B,N,2)``, ``confidence (B,N)`` (peak similarity), ``margin (B,N)`` (peak minus
-        second peak), ``valid (B,N)`` bool and, with ``mutual_check``, ``mutual_error (B,N)`` in pixels.
-        Keypoints outside ``image0``, or matched outside ``image1``, are marked invalid.
+        dict with ``keypoints1 (B,N,2)``, ``confidence (B,N)`` (fine-level peak similarity), ``margin (B,N)``
+        (peak minus second peak), ``valid (B,N)`` bool and, with the mutual check, ``mutual_error (B,N)`` in
+        pixels. A match is valid when the keypoint lies inside ``image0``, the match inside ``image1``, the
+        fine peak at least ``margin`` pixels inside its patch, the confidence is at least
+        ``min_confidence`` and the mutual error at most ``mutual_threshold``.
 
     Example:
         >>> img = torch.rand(1, 1, 64, 64)
-        >>> net = SELCDescriptor().eval()
-        >>> out = local_match(img, img, torch.tensor([[[20.0, 30.0]]]), net)
+        >>> out = local_match(img, img, torch.tensor([[[20.0, 30.0]]]), SELCDescriptor())
         >>> sorted(out)
         ['confidence', 'keypoints1', 'margin', 'mutual_error', 'valid']
     """
-    image0 = check_image(image0, "image0")
-    image1 = check_image(image1, "image1")
-    if image0.shape[:2] != image1.shape[:2]:
-        raise ShapeError(
-            f"image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} must agree in B and C"
-        )
-    keypoints0 = check_keypoints(keypoints0, "keypoints0", batch=image0.shape[0])
-    check_same_device(("image0", image0), ("image1", image1), ("keypoints0", keypoints0))
-    check_positive(patch_size, "patch_size", integer=True)
-    if patch_size < 8:
-        raise ValueRangeError(f"patch_size must be >= 8, got {patch_size}")
-    if window_size is not None:
-        check_positive(window_size, "window_size", integer=True)
-        if window_size < patch_size:
-            raise ValueRangeError(f"window_size must be >= patch_size ({patch_size}), got {window_size}")
-    if refine_window is not None:
-        check_odd_positive(refine_window, "refine_window")
-    check_positive(mutual_threshold, "mutual_threshold")
-    _check_subpixel(subpixel)
-    check_positive(iterations, "iterations", integer=True)
-    channels = _descriptor_channels(descriptor)
-    image0 = _to_channels(image0, channels, "image0")
-    image1 = _to_channels(image1, channels, "image1")
-    keypoints0 = keypoints0.to(image0.dtype)
-    if keypoints1_init is None:
-        centers = keypoints0.detach()
-    else:
-        centers = check_keypoints(
-            keypoints1_init, "keypoints1_init", batch=keypoints0.shape[0], num=keypoints0.shape[1]
-        ).to(image0.dtype)
-        check_same_device(("keypoints0", keypoints0), ("keypoints1_init", centers))
+    image0, image1, keypoints0, init = _check_pair(image0, image1, keypoints0, keypoints1_init)
+    cfg = merge_config(MatchConfig, config, **overrides)
+    desc = as_descriptor(descriptor)
+    image0 = to_channels(image0, desc.in_channels, "image0")
+    image1 = to_channels(image1, desc.in_channels, "image1")
+    pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), cfg.pyramid)
+    return match_pyramid(pyramid, desc, image0, image1, keypoints0.to(image0.dtype), init, cfg)
+
+
+def match_pyramid(
+    pyramid: SearchPyramid,
+    descriptor: DenseDescriptor,
+    image0: torch.Tensor,
+    image1: torch.Tensor,
+    keypoints0: torch.Tensor,
+    init: Optional[torch.Tensor],
+    cfg: MatchConfig,
+) -> dict[str, torch.Tensor]:
+    """:func:`local_match` on checked inputs: the levels of ``pyramid`` coarse to fine, then acceptance.
+
+    ``image0`` / ``image1`` are already in the descriptor's channels; ``init`` are the initial guesses (or
+    ``None``). Returns the dict :func:`local_match` documents.
+    """
     b, n = keypoints0.shape[:2]
     if n == 0:
         empty = image0.new_zeros((b, 0))
-        out = {
-            "keypoints1": image0.new_zeros((b, 0, 2)),
-            "confidence": empty,
-            "margin": empty.clone(),
-            "valid": torch.zeros((b, 0), dtype=torch.bool, device=image0.device),
-        }
-        if mutual_check:
+        out = {"keypoints1": image0.new_zeros((b, 0, 2)), "confidence": empty, "margin": empty.clone()}
+        if cfg.mutual_check:
             out["mutual_error"] = empty.clone()
+        out["valid"] = torch.zeros((b, 0), dtype=torch.bool, device=image0.device)
         return out
-    args = (temperature, refine_window, nms_radius, subpixel)
-    if window_size is not None and window_size > patch_size:
-        coarse = _match_level(
-            image0,
-            image1,
-            keypoints0,
-            centers,
-            descriptor,
-            patch_size,
-            window_size / patch_size,
-            *args,
-            False,
-        )
-        centers = coarse["keypoints1"].detach()
-    for it in range(iterations):
-        last = it == iterations - 1
-        res = _match_level(
-            image0, image1, keypoints0, centers, descriptor, patch_size, 1.0, *args, mutual_check and last
-        )
-        centers = res["keypoints1"].detach()
+    caches: tuple[dict, dict] = ({}, {})
+    centres = keypoints0.detach() if init is None else init.to(image0.dtype)
+    steps = list(pyramid.coarse) + [pyramid.fine] * cfg.iterations
+    fine_maps0: Optional[DescriptorMaps] = None
+    for i, level in enumerate(steps):
+        mutual = cfg.mutual_check and i == len(steps) - 1
+        if level is pyramid.fine and fine_maps0 is None and i > 0:
+            centres = centres.round()  # the first fine pass after a coarse level reads whole pixels
+        reuse = fine_maps0 if level is pyramid.fine else None
+        res = match_level(level, descriptor, image0, image1, keypoints0, centres, cfg, mutual, caches, reuse)
+        if level is pyramid.fine:
+            fine_maps0 = res.maps0
+        centres = res.keypoints1.detach()
     h0, w0 = image0.shape[-2:]
     h1, w1 = image1.shape[-2:]
-    valid = _inside(keypoints0, h0, w0) & _inside(res["keypoints1"], h1, w1)
-    valid = valid & (res["confidence"] > min_confidence)
-    out = {"keypoints1": res["keypoints1"], "confidence": res["confidence"], "margin": res["margin"]}
-    if mutual_check:
-        err = (res.pop("keypoints0_back") - keypoints0).norm(dim=-1)
-        valid = valid & (err <= mutual_threshold)
-        out["mutual_error"] = err
+    keypoints1 = res.keypoints1
+    valid = inside_image(keypoints0, h0, w0) & inside_image(keypoints1, h1, w1) & res.trusted
+    valid = valid & (res.confidence >= cfg.min_confidence)
+    out = {
+        "keypoints1": keypoints1,
+        "confidence": res.confidence.to(image0.dtype),
+        "margin": res.margin.to(image0.dtype),
+    }
+    if res.keypoints0_back is not None:
+        err = (res.keypoints0_back - keypoints0).norm(dim=-1)
+        valid = valid & (err <= cfg.mutual_threshold)
+        out["mutual_error"] = err.to(image0.dtype)
     out["valid"] = valid
     return out
 
@@ -387,19 +343,14 @@ class LocalMatcher(nn.Module):
     r"""Patch-based keypoint matcher; module form of :func:`local_match`.
 
     Args:
-        descriptor: dense descriptor module (default: :class:`~kornia_selc.SELCDescriptor` with its shipped
-            weights via ``from_pretrained()``, or random weights with ``pretrained=False``).
-        patch_size: patch side ``P`` (default 32).
-        window_size: coarse search window for the 2-level pyramid (``None``: single level).
-        temperature: soft-argmax temperature.
-        refine_window: soft-argmax window.
-        nms_radius: neighbourhood excluded when taking the second peak.
-        mutual_check: run the back-match check.
-        mutual_threshold: maximum back-match error in pixels.
-        min_confidence: minimum peak similarity.
-        subpixel: ``"soft"`` or ``"quadratic"`` peak refinement.
-        iterations: fine-level passes (re-centred on the previous estimate).
+        descriptor: dense descriptor (default: :class:`~kornia_selc.SELCDescriptor` with its shipped weights
+            via ``from_pretrained()``, or random weights with ``pretrained=False``).
+        config: a :class:`~kornia_selc.config.MatchConfig` or a preset name (default ``"default"``).
         pretrained: load the shipped weights when ``descriptor`` is not given.
+        backend: ``None`` (default) runs the descriptor module itself, differentiably; an inference backend
+            name (``"auto"``, ``"eager"``, ``"compile"``, ``"onnxruntime"``, :mod:`kornia_selc.backends`) runs
+            a snapshot of it for inference only (no gradients).
+        overrides: config fields, e.g. ``window_size=128`` or ``patch_size=(16, 32)``.
 
     Shape:
         - image0, image1: :math:`(B,C,H,W)`
@@ -417,36 +368,20 @@ class LocalMatcher(nn.Module):
     def __init__(
         self,
         descriptor: Optional[nn.Module] = None,
-        patch_size: int = 32,
-        window_size: Optional[int] = None,
-        temperature: float = 0.02,
-        refine_window: Optional[int] = 5,
-        nms_radius: int = 2,
-        mutual_check: bool = True,
-        mutual_threshold: float = 1.0,
-        min_confidence: float = 0.0,
-        subpixel: str = "soft",
-        iterations: int = 1,
+        config: Union[MatchConfig, str, None] = None,
         pretrained: bool = True,
+        backend: Optional[str] = None,
+        **overrides: Any,
     ) -> None:
         super().__init__()
+        self.config = merge_config(MatchConfig, config, **overrides)
         if descriptor is None:
             from .descriptor import SELCDescriptor
 
             descriptor = SELCDescriptor.from_pretrained() if pretrained else SELCDescriptor()
         self.descriptor = descriptor
-        self.patch_size = patch_size
-        self.window_size = window_size
-        self.temperature = temperature
-        self.refine_window = refine_window
-        self.nms_radius = nms_radius
-        self.mutual_check = mutual_check
-        self.mutual_threshold = mutual_threshold
-        self.min_confidence = min_confidence
-        _check_subpixel(subpixel)
-        self.subpixel = subpixel
-        check_positive(iterations, "iterations", integer=True)
-        self.iterations = iterations
+        self.backend = backend
+        self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
 
     def forward(
         self,
@@ -455,20 +390,11 @@ class LocalMatcher(nn.Module):
         keypoints0: torch.Tensor,
         keypoints1_init: Optional[torch.Tensor] = None,
     ) -> dict[str, torch.Tensor]:
-        return local_match(
-            image0,
-            image1,
-            keypoints0,
-            self.descriptor,
-            keypoints1_init,
-            self.patch_size,
-            self.window_size,
-            self.temperature,
-            self.refine_window,
-            self.nms_radius,
-            self.mutual_check,
-            self.mutual_threshold,
-            self.min_confidence,
-            self.subpixel,
-            self.iterations,
-        )
+        """Match ``keypoints0`` of ``image0`` into ``image1`` (see :func:`local_match`)."""
+        if self.backend is None:
+            return local_match(image0, image1, keypoints0, self._run, keypoints1_init, self.config)
+        with torch.inference_mode():
+            return local_match(image0, image1, keypoints0, self._run, keypoints1_init, self.config)
+
+    def extra_repr(self) -> str:
+        return f"config={self.config}, backend={self.backend!r}"

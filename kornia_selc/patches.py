@@ -16,21 +16,24 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_image, check_keypoints, check_positive, check_same_device
-from .errors import ShapeError, ValueRangeError
+from ._checks import check_choice, check_image, check_keypoints, check_positive, check_same_device
+from .errors import ShapeError
 
 __all__ = [
+    "PADDING_MODES",
     "PatchExtractor",
     "antialias_downsample",
     "extract_patches",
     "image_to_patch",
+    "level_coordinates",
     "patch_to_image",
 ]
 
+#: How pixels outside the image read: the nearest border pixel, or zero.
+PADDING_MODES = ("border", "zeros")
 
-def patch_to_image(
-    points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0
-) -> torch.Tensor:
+
+def patch_to_image(points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0) -> torch.Tensor:
     """Map patch pixel coordinates to image pixel coordinates.
 
     Args:
@@ -50,9 +53,7 @@ def patch_to_image(
     return centers + (points - half) * scale
 
 
-def image_to_patch(
-    points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0
-) -> torch.Tensor:
+def image_to_patch(points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0) -> torch.Tensor:
     """Map image pixel coordinates to patch pixel coordinates (inverse of :func:`patch_to_image`).
 
     Example:
@@ -78,18 +79,31 @@ def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tenso
     return F.avg_pool2d(image, kernel_size=k, stride=k), k
 
 
-def _to_level(points: torch.Tensor, k: int) -> torch.Tensor:
+def level_coordinates(points: torch.Tensor, k: int) -> torch.Tensor:
+    """Image pixels -> pixels of the image box-filtered by ``k`` (:func:`antialias_downsample`).
+
+    Example:
+        >>> level_coordinates(torch.tensor([[1.5, 3.5]]), 2)
+        tensor([[0.5000, 1.5000]])
+    """
     return (points - (k - 1) / 2.0) / k
 
 
 def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.Tensor:
-    """Bilinearly sample ``image (B,C,H,W)`` at pixel positions ``xy (B,R,S,2)`` -> ``(B,C,R,S)``."""
+    """Bilinearly sample ``image (B,C,H,W)`` at pixel positions ``xy (B,R,S,2)`` -> ``(B,C,R,S)``.
+
+    Half-precision images are sampled in float32: the normalised grid of a wide image loses whole pixels in
+    float16 (its spacing is 2 / width).
+    """
     h, w = image.shape[-2:]
+    compute = torch.float32 if image.dtype in (torch.float16, torch.bfloat16) else image.dtype
+    xy = xy.to(compute)
     # align_corners=False convention: pixel centre i sits at (2i + 1) / size - 1; valid for size 1 too.
     gx = (2.0 * xy[..., 0] + 1.0) / w - 1.0
     gy = (2.0 * xy[..., 1] + 1.0) / h - 1.0
     grid = torch.stack([gx, gy], dim=-1)
-    return F.grid_sample(image, grid, mode="bilinear", padding_mode=padding_mode, align_corners=False)
+    out = F.grid_sample(image.to(compute), grid, mode="bilinear", padding_mode=padding_mode, align_corners=False)
+    return out.to(image.dtype)
 
 
 def extract_patches(
@@ -131,23 +145,22 @@ def extract_patches(
     keypoints = check_keypoints(keypoints, batch=image.shape[0])
     check_positive(patch_size, "patch_size", integer=True)
     check_positive(scale, "scale")
-    if padding_mode not in ("zeros", "border"):
-        raise ValueRangeError(f"padding_mode must be 'zeros' or 'border', got {padding_mode!r}")
+    check_choice(padding_mode, "padding_mode", PADDING_MODES)
     check_same_device(("image", image), ("keypoints", keypoints))
-    centers = keypoints.to(image.dtype)
+    centers = keypoints.to(torch.promote_types(image.dtype, torch.float32))
     if offsets is not None:
         offsets = check_keypoints(offsets, "offsets", batch=keypoints.shape[0], num=keypoints.shape[1])
-        centers = centers + offsets.to(image.dtype)
+        centers = centers + offsets.to(centers.dtype)
     b, n = centers.shape[:2]
     c = image.shape[1]
     p = int(patch_size)
     if n == 0:
         return image.new_zeros((b, 0, c, p, p))
     level, k = antialias_downsample(image, scale) if antialias else (image, 1)
-    centers = _to_level(centers, k)
+    centers = level_coordinates(centers, k)
     step = scale / k
     half = float(p // 2)
-    ramp = (torch.arange(p, device=image.device, dtype=image.dtype) - half) * step
+    ramp = (torch.arange(p, device=image.device, dtype=centers.dtype) - half) * step
     xs = centers[..., 0, None, None] + ramp.view(1, 1, 1, p)  # (B,N,1,P)
     ys = centers[..., 1, None, None] + ramp.view(1, 1, p, 1)  # (B,N,P,1)
     xy = torch.stack(torch.broadcast_tensors(xs, ys), dim=-1)  # (B,N,P,P,2)
@@ -179,17 +192,14 @@ class PatchExtractor(nn.Module):
         4.0
     """
 
-    def __init__(
-        self, patch_size: int = 32, window_size: Optional[int] = None, padding_mode: str = "border"
-    ) -> None:
+    def __init__(self, patch_size: int = 32, window_size: Optional[int] = None, padding_mode: str = "border") -> None:
         super().__init__()
         check_positive(patch_size, "patch_size", integer=True)
         if window_size is not None:
             check_positive(window_size, "window_size", integer=True)
             if window_size < patch_size:
                 raise ShapeError(f"window_size must be >= patch_size ({patch_size}), got {window_size}")
-        if padding_mode not in ("zeros", "border"):
-            raise ValueRangeError(f"padding_mode must be 'zeros' or 'border', got {padding_mode!r}")
+        check_choice(padding_mode, "padding_mode", PADDING_MODES)
         self.patch_size = int(patch_size)
         self.window_size = int(window_size) if window_size is not None else int(patch_size)
         self.padding_mode = padding_mode
@@ -210,9 +220,7 @@ class PatchExtractor(nn.Module):
     def forward(
         self, image: torch.Tensor, keypoints: torch.Tensor, offsets: Optional[torch.Tensor] = None
     ) -> torch.Tensor:
-        return extract_patches(
-            image, keypoints, self.patch_size, offsets, self.scale, padding_mode=self.padding_mode
-        )
+        return extract_patches(image, keypoints, self.patch_size, offsets, self.scale, padding_mode=self.padding_mode)
 
     def extra_repr(self) -> str:
         return f"patch_size={self.patch_size}, window_size={self.window_size}, padding_mode={self.padding_mode!r}"

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Optional, Union
+from typing import Optional, Union, cast
 
 import torch
 from torch import nn
 
-from ._checks import check_floating, check_odd_positive, check_positive, check_tensor
+from ._checks import check_choice, check_floating, check_odd_positive, check_positive, check_tensor
 from .errors import ShapeError
 
-__all__ = ["SoftArgmaxRefine", "quadratic_refine", "soft_argmax_refine"]
+__all__ = ["SUBPIXEL_METHODS", "SoftArgmaxRefine", "quadratic_refine", "refine_peaks", "soft_argmax_refine"]
+
+#: Sub-pixel peak methods of :func:`refine_peaks`.
+SUBPIXEL_METHODS = ("soft", "quadratic")
 
 
 def soft_argmax_refine(
@@ -108,9 +111,7 @@ class SoftArgmaxRefine(nn.Module):
         torch.Size([4, 16, 16])
     """
 
-    def __init__(
-        self, window: Optional[int] = 5, temperature: float = 0.02, return_spread: bool = False
-    ) -> None:
+    def __init__(self, window: Optional[int] = 5, temperature: float = 0.02, return_spread: bool = False) -> None:
         super().__init__()
         if window is not None:
             check_odd_positive(window, "window")
@@ -171,3 +172,24 @@ def quadratic_refine(similarity: torch.Tensor) -> torch.Tensor:
     dx = offset(at(ay, ax - 1), s0, at(ay, ax + 1), okx)
     dy = offset(at(ay - 1, ax), s0, at(ay + 1, ax), oky)
     return torch.stack([ax.to(similarity.dtype) + dx, ay.to(similarity.dtype) + dy], dim=-1)
+
+
+def refine_peaks(
+    similarity: torch.Tensor, method: str = "soft", window: Optional[int] = 5, temperature: float = 0.02
+) -> torch.Tensor:
+    """Sub-pixel peak of each map by ``method``: ``"soft"`` (:func:`soft_argmax_refine` with ``window`` and
+    ``temperature``) or ``"quadratic"`` (:func:`quadratic_refine`).
+
+    Returns:
+        positions :math:`(M,2)`, (x, y) map pixels.
+
+    Example:
+        >>> sim = torch.zeros(1, 9, 9)
+        >>> sim[0, 4, 5] = 1.0
+        >>> refine_peaks(sim, "quadratic")
+        tensor([[5., 4.]])
+    """
+    check_choice(method, "method", SUBPIXEL_METHODS)
+    if method == "quadratic":
+        return quadratic_refine(similarity)
+    return cast(torch.Tensor, soft_argmax_refine(similarity, window, temperature))

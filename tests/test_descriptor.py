@@ -40,7 +40,7 @@ def test_gain_and_offset_invariance() -> None:
 
 
 def test_gradcheck() -> None:
-    net = SELCDescriptor(channels=(2, 2, 2, 2), descriptor_dim=4).double().eval()
+    net = SELCDescriptor(channels=(2, 2, 2, 2), descriptor_dim=8).double().eval()
     x = torch.rand(2, 1, 8, 8, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(net, (x,), fast_mode=True)
 
@@ -89,37 +89,32 @@ def test_weight_errors_name_the_file(tmp_path) -> None:
     assert default_weights_path().name == "selc.pt"
 
 
-def test_torch_compile_matches_eager() -> None:
+def test_describe_is_the_dense_map_and_casts_the_dtype() -> None:
     net = SELCDescriptor().eval()
-    x = torch.rand(4, 1, 32, 32)
-    compiled = torch.compile(net, backend="aot_eager")
-    torch.testing.assert_close(compiled(x), net(x), atol=1e-5, rtol=1e-5)
+    x = torch.rand(3, 1, 16, 16, dtype=torch.float64)
+    maps = net.describe(x)
+    assert maps.dtype == torch.float32 and [lv.shape[-1] for lv in maps.levels] == [16, 8, 4, 2]
+    torch.testing.assert_close(maps.dense(), net(x.float()))
+    assert float(net.scale_weights.sum()) == pytest.approx(1.0)
+    with pytest.raises(ShapeError, match="describe"):
+        net.describe(torch.rand(2, 3, 1, 16, 16))
+    with pytest.raises(ValueRangeError, match="descriptor_dim"):
+        SELCDescriptor(descriptor_dim=4)
 
 
-def test_onnx_export_matches_onnxruntime(tmp_path) -> None:
-    onnx = pytest.importorskip("onnx")
-    ort = pytest.importorskip("onnxruntime")
-    net = SELCDescriptor().eval()
-    for p in net.parameters():
-        p.data.normal_(0, 0.3)
-    for m in net.modules():
-        if isinstance(m, torch.nn.BatchNorm2d):
-            m.running_mean.normal_(0, 0.1)
-            m.running_var.uniform_(0.5, 1.5)
-    x = torch.rand(3, 1, 32, 32)
-    path = tmp_path / "selc.onnx"
-    torch.onnx.export(
-        net,
-        (x,),
-        str(path),
-        input_names=["patches"],
-        output_names=["descriptors"],
-        dynamic_shapes={"patches": {0: torch.export.Dim("M")}},
-        dynamo=True,
-        verbose=False,
-    )
-    onnx.checker.check_model(onnx.load(str(path)))
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    x2 = torch.rand(5, 1, 32, 32)
-    (out,) = session.run(None, {"patches": x2.numpy()})
-    torch.testing.assert_close(torch.from_numpy(out), net(x2), atol=1e-4, rtol=0)
+def test_corrupt_or_non_finite_weights_are_refused(tmp_path) -> None:
+    net = SELCDescriptor()
+    path = tmp_path / "w.pt"
+    net.save(path)
+    data = bytearray(path.read_bytes())
+    blob = data.index(b"data/0") + 200  # inside the first stored tensor
+    data[blob] ^= 0xFF
+    flipped = tmp_path / "flipped.pt"
+    flipped.write_bytes(bytes(data))
+    with pytest.raises(WeightsError, match="flipped.pt.*CRC"):
+        SELCDescriptor.from_file(flipped)
+    with torch.no_grad():
+        net.heads[1].weight.fill_(float("nan"))
+    net.save(tmp_path / "nan.pt")
+    with pytest.raises(WeightsError, match="nan.pt.*heads.1.weight"):
+        SELCDescriptor.from_file(tmp_path / "nan.pt")

@@ -63,9 +63,7 @@ def test_evaluate_drift_on_a_clean_slow_sequence(tmp_path) -> None:
         per_frame = m["per_frame"]
         assert all(len(v) == 12 for v in per_frame.values())
         assert per_frame["survival"][0] == 1.0 and per_frame["mean_error"][0] == 0.0
-        assert all(
-            a >= b for a, b in zip(per_frame["survival"], per_frame["survival"][1:])
-        )  # no re-detection
+        assert all(a >= b for a, b in zip(per_frame["survival"], per_frame["survival"][1:]))  # no re-detection
         assert 0 < m["num_tracks"] <= 30
     # the same FAST points of frame 0 for every method
     assert len({m["num_tracks"] for m in res["methods"].values()}) == 1

@@ -318,3 +318,25 @@ def test_benchmark_script_end_to_end(tmp_path: Path) -> None:
     for name in ("tracking.md", "tracking.png", "tracking_truth_table.rst", "tracking_rows.npz"):
         assert (tmp_path / name).is_file()
     assert "## Round trip" in (tmp_path / "tracking.md").read_text()
+
+
+def test_benchmark_reads_a_folder_of_frames_or_a_video(tmp_path: Path) -> None:
+    import cv2
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import tracking as bench  # noqa: E402
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    writer = cv2.VideoWriter(str(tmp_path / "clip.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (128, 96))
+    for k in range(5):
+        frame = moved(2 * k, 0)[:96, :128]
+        cv2.imwrite(str(folder / f"frame{k}.png"), frame)
+        writer.write(cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_GRAY2BGR))
+    writer.release()
+    for source in (folder, tmp_path / "clip.avi"):
+        frames = bench._load_clip(source, 4)
+        assert len(frames) == 4 and frames[0].shape == (1, 96, 128)
+        clip = round_trip_clip(frames, camera="low_quality")
+        res = evaluate_round_trip({"lk": lambda start: LKTracker(max_points=20)}, [clip])
+        assert 5 < res["methods"]["lk"]["metrics"]["num_tracks"] <= 20

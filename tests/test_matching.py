@@ -93,9 +93,7 @@ def test_border_keypoints(name: str) -> None:
     pts = cv2.goodFeaturesToTrack((img * 255).astype(np.uint8), 2000, 0.01, 3)[:, 0]
     dist = np.minimum.reduce([pts[:, 0], pts[:, 1], w - 1 - pts[:, 0], h - 1 - pts[:, 1]])
     kps = torch.from_numpy(pts[(dist >= 3) & (dist < 8)])[None]  # 3 to 8 px from the border
-    out = local_match(
-        _t(img), _t(_shift(img, 1.0, -2.0)), kps, FilterBankDescriptor(7, 2, 1.5), temperature=0.005
-    )
+    out = local_match(_t(img), _t(_shift(img, 1.0, -2.0)), kps, FilterBankDescriptor(7, 2, 1.5), temperature=0.005)
     err = (out["keypoints1"][0] - kps[0] - torch.tensor([1.0, -2.0])).norm(dim=-1)
     assert kps.shape[1] >= 30
     assert float(err.median()) < 0.1
@@ -106,7 +104,7 @@ def test_pyramid_recovers_large_motion(astronaut: np.ndarray) -> None:
     kps = _corners(astronaut, margin=80)
     moved = _t(_shift(astronaut, 22.0, -18.0))
     net = FilterBankDescriptor(7, 2, 1.5)
-    single = local_match(_t(astronaut), moved, kps, net, patch_size=32, temperature=0.005)
+    single = local_match(_t(astronaut), moved, kps, net, patch_size=32, levels=1, temperature=0.005)
     pyramid = local_match(_t(astronaut), moved, kps, net, patch_size=32, window_size=128, temperature=0.005)
     err_single = (single["keypoints1"][0] - kps[0] - torch.tensor([22.0, -18.0])).norm(dim=-1)
     err_pyr = (pyramid["keypoints1"][0] - kps[0] - torch.tensor([22.0, -18.0])).norm(dim=-1)
@@ -175,18 +173,16 @@ def test_rgb_input_is_converted_for_gray_descriptor() -> None:
 
 
 def test_gradients_flow_to_descriptor_and_images() -> None:
-    net = SELCDescriptor(channels=(2, 2, 2, 2), descriptor_dim=4).double().eval()
+    net = SELCDescriptor(channels=(2, 2, 2, 2), descriptor_dim=8).double().eval()
     img0 = torch.rand(1, 1, 20, 20, dtype=torch.float64, requires_grad=True)
     img1 = torch.rand(1, 1, 20, 20, dtype=torch.float64, requires_grad=True)
     kps = torch.tensor([[[9.3, 10.6], [5.0, 7.2]]], dtype=torch.float64)
 
     def f(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-        return local_match(a, b, kps, net, patch_size=8, temperature=0.5, mutual_check=False)["keypoints1"]
+        return local_match(a, b, kps, net, patch_size=8, levels=1, temperature=0.5, mutual_check=False)["keypoints1"]
 
     assert torch.autograd.gradcheck(f, (img0, img1), fast_mode=True, atol=1e-5)
-    out = local_match(
-        img0.float().detach(), img1.float().detach(), kps.float(), net.float().train(), patch_size=16
-    )
+    out = local_match(img0.float().detach(), img1.float().detach(), kps.float(), net.float().train(), patch_size=16)
     out["keypoints1"].sum().backward()
     grads = [p.grad for p in net.parameters() if p.grad is not None]
     assert grads and all(torch.isfinite(g).all() for g in grads)

@@ -10,7 +10,9 @@ import torch
 from _handmade import FilterBankDescriptor
 
 from kornia_selc import (
+    DeviceError,
     DTypeError,
+    MatchConfig,
     SELCDescriptor,
     ShapeError,
     ValueRangeError,
@@ -101,18 +103,75 @@ def test_outputs_written_in_place_and_empty(points: np.ndarray, net) -> None:
     assert p1.dtype == np.float32 and st.dtype == np.uint8 and e.dtype == np.float32
 
 
-def test_matcher_is_cached_between_calls(points: np.ndarray, net) -> None:
+def test_backend_is_cached_between_calls(points: np.ndarray, net) -> None:
     clear_matcher_cache()
     calc_optical_flow(view(), view(1), points, None, descriptor=net)
-    assert len(optical_flow._MATCHERS) == 1
-    (first,) = optical_flow._MATCHERS.values()
-    calc_optical_flow(view(), view(2), points, None, descriptor=net)
-    assert len(optical_flow._MATCHERS) == 1 and next(iter(optical_flow._MATCHERS.values())) is first
-    assert first.descriptor is net
-    calc_optical_flow(view(), view(2), points, None, maxLevel=0, descriptor=net)  # other settings
-    assert len(optical_flow._MATCHERS) == 2
+    assert len(optical_flow._BACKENDS) == 1
+    (first,) = optical_flow._BACKENDS.values()
+    calc_optical_flow(view(), view(2), points, None, maxLevel=0, descriptor=net)  # other search, same backend
+    assert len(optical_flow._BACKENDS) == 1 and next(iter(optical_flow._BACKENDS.values())) is first
+    assert first.module is net
     clear_matcher_cache()
-    assert len(optical_flow._MATCHERS) == 0
+    assert len(optical_flow._BACKENDS) == 0
+
+
+@pytest.mark.parametrize("max_level", [1, 2, 3])
+def test_search_reaches_as_far_as_lk(max_level: int) -> None:
+    reach = optical_flow.lk_reach((21, 21), max_level)
+    for patch in (32, (16, 32)):
+        pyramid = optical_flow.lk_search_pyramid((480, 640), MatchConfig(patch_size=patch), (21, 21), max_level)
+        assert pyramid.reach >= reach
+        scales = [lv.scale for lv in pyramid.levels]
+        assert all(a / b <= 4.0 + 1e-6 for a, b in zip(scales, scales[1:]))
+    assert len(optical_flow.lk_search_pyramid((480, 640), MatchConfig(), (21, 21), 0)) == 1
+
+
+def test_a_shift_lk_reaches_is_found(net) -> None:
+    # 60 px: beyond maxLevel=1 (21 px) and within maxLevel=3 (84 px), for LK and for the drop-in alike
+    shift = 60.0
+    big = np.ascontiguousarray(_CAMERA[40:440, 20:500])
+    moved = np.ascontiguousarray(np.roll(big, int(shift), axis=1))
+    fast = cv2.FastFeatureDetector.create(30, True)
+    pts = np.array([k.pt for k in fast.detect(big, None) if 120 < k.pt[0] < 360 and 80 < k.pt[1] < 320], np.float32)
+    pts = pts[:40].reshape(-1, 1, 2)
+    truth = pts[:, 0] + [shift, 0]
+    for level, expect in ((1, False), (3, True)):
+        lk, st_lk, _ = cv2.calcOpticalFlowPyrLK(big, moved, pts, None, winSize=(21, 21), maxLevel=level)
+        ours, st, _ = calc_optical_flow(big, moved, pts, None, winSize=(21, 21), maxLevel=level, descriptor=net)
+        found = (st[:, 0] == 1) & (np.linalg.norm(ours[:, 0] - truth, axis=1) < 1.0)
+        found_lk = (st_lk[:, 0] == 1) & (np.linalg.norm(lk[:, 0] - truth, axis=1) < 1.0)
+        assert (found.mean() > 0.8) == expect and (found_lk.mean() > 0.8) == expect
+
+
+def test_bgr_colour_order() -> None:
+    # an RGB descriptor that sees only the red channel; the texture is only in red
+    class RedOnly(torch.nn.Module):
+        in_channels = 3
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.inner = FilterBankDescriptor()
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return self.inner(x[:, :1])
+
+    rgb0 = np.zeros((240, 320, 3), np.uint8)
+    rgb1 = rgb0.copy()
+    rgb0[..., 0], rgb1[..., 0] = view(), view(2, 1)
+    rgb0[..., 2] = rgb1[..., 2] = 90  # blue is flat
+    fast = cv2.FastFeatureDetector.create(30, True)
+    pts = np.array([k.pt for k in fast.detect(view(), None) if 30 < k.pt[0] < 290 and 30 < k.pt[1] < 210], np.float32)
+    pts = pts[:20].reshape(-1, 1, 2)
+    p1, st, _ = calc_optical_flow(rgb0[..., ::-1].copy(), rgb1[..., ::-1].copy(), pts, None, descriptor=RedOnly())
+    err = np.linalg.norm(p1[:, 0] - pts[:, 0] - [2.0, 1.0], axis=1)
+    assert np.median(err) < 0.2 and st.mean() > 0.8
+
+
+def test_device_errors(points: np.ndarray, net) -> None:
+    with pytest.raises(DeviceError, match="meta"):
+        calc_optical_flow(view(), view(1), points, None, descriptor=net, device="meta")
+    with pytest.raises(DeviceError, match="bogus"):
+        calc_optical_flow(view(), view(1), points, None, descriptor=net, device="bogus")
 
 
 def test_random_descriptor_and_rgb(points: np.ndarray) -> None:
@@ -136,9 +195,7 @@ def test_errors(points: np.ndarray, net) -> None:
     with pytest.raises(ValueRangeError, match="OPTFLOW_USE_INITIAL_FLOW"):
         calc_optical_flow(view(), view(), points, None, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net)
     with pytest.raises(ShapeError, match="next_pts"):
-        calc_optical_flow(
-            view(), view(), points, points[:3], flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net
-        )
+        calc_optical_flow(view(), view(), points, points[:3], flags=cv2.OPTFLOW_USE_INITIAL_FLOW, descriptor=net)
 
 
 @pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")

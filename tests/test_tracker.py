@@ -10,6 +10,7 @@ import torch
 from _handmade import FilterBankDescriptor
 
 from kornia_selc import (
+    DenseMaps,
     DeviceError,
     DTypeError,
     SELCDescriptor,
@@ -20,6 +21,7 @@ from kornia_selc import (
 from kornia_selc.data import SyntheticSequence
 from kornia_selc.tracker import (
     SELCTracker,
+    TrackerConfig,
     TrackerOutput,
     TrackStatus,
     default_min_distance,
@@ -75,9 +77,7 @@ def test_tracks_synthetic_sequence_within_one_pixel(sequence: SyntheticSequence)
     first, last = outputs[0], outputs[-1]
     _, visible = sequence.ground_truth(first.positions)
     visible_at_end = int(visible[-1].sum())
-    survivors = [
-        i for i, s in zip(last.ids.tolist(), last.status.tolist()) if s == TRACKED and i < len(first)
-    ]
+    survivors = [i for i, s in zip(last.ids.tolist(), last.status.tolist()) if s == TRACKED and i < len(first)]
     # Most of the frame-0 points that stay in view are followed through all 30 frames ...
     assert len(survivors) >= 0.7 * visible_at_end
     # ... and at least 95 % of the frame-0 survivors lie within 1 px of the truth at frame 29.
@@ -108,7 +108,7 @@ def test_reuses_dense_maps_one_patch_per_track(camera: np.ndarray) -> None:
 
 
 def test_lost_tracks_are_reported_once_and_never_as_tracked(camera: np.ndarray) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, geometric_check="homography")
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=60)
     tracker.update(camera)
     prev = tracker.update(view(1))
     occluded = view(2).copy()
@@ -126,9 +126,7 @@ def test_lost_tracks_are_reported_once_and_never_as_tracked(camera: np.ndarray) 
     coffee = cv2.cvtColor(skimage.data.coffee(), cv2.COLOR_RGB2GRAY)[50:290, 100:420]
     old_ids = set(out.ids[out.alive].tolist())
     later = [tracker.update(coffee), tracker.update(np.roll(coffee, 1, axis=1))]
-    assert not any(
-        i in old_ids and s == TRACKED for i, s in zip(later[0].ids.tolist(), later[0].status.tolist())
-    )
+    assert not any(i in old_ids and s == TRACKED for i, s in zip(later[0].ids.tolist(), later[0].status.tolist()))
     # a lost id never comes back
     lost_ids = set(out.ids[out.lost].tolist()) | set(later[0].ids[later[0].lost].tolist())
     for o in later[1:]:
@@ -156,7 +154,7 @@ def test_redetection_keeps_the_count_at_max_points(sequence: SyntheticSequence) 
 def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
     shift = 20  # beyond the fine patch's reach (P/2 - 4 = 12 px)
     moved = view(shift)
-    fine_only = SELCTracker(FilterBankDescriptor(), max_points=40, pyramid=False, motion_model="none")
+    fine_only = SELCTracker(FilterBankDescriptor(), max_points=40, levels=1, motion_model="none")
     first = fine_only.update(camera)
     out = fine_only.update(moved)
     start = dict(zip(first.ids.tolist(), first.positions.numpy()))
@@ -169,7 +167,7 @@ def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
     # the scene is a plane: the homography check removes the few look-alike matches of the hand-made
     # descriptor
     tracker = SELCTracker(
-        FilterBankDescriptor(), max_points=40, motion_model="none", geometric_check="homography"
+        FilterBankDescriptor(), max_points=40, motion_model="none", geometric_check="homography", jump_margin=30.0
     )
     assert tracker.update(camera).positions.shape == first.positions.shape
     out = tracker.update(moved)
@@ -185,7 +183,7 @@ def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
 
 @pytest.mark.parametrize("coarse", ["always", "auto"])
 def test_coarse_modes_agree(camera: np.ndarray, coarse: str) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, coarse=coarse, motion_model="none")
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, coarse=coarse, motion_model="none", jump_margin=12.0)
     first = tracker.update(camera)
     out = tracker.update(view(9, -4))
     start = dict(zip(first.ids.tolist(), first.positions.numpy()))
@@ -201,7 +199,7 @@ def test_coarse_modes_agree(camera: np.ndarray, coarse: str) -> None:
 
 def test_predicted_positions_centre_the_search(camera: np.ndarray) -> None:
     shift = 25
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, pyramid=False)
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, levels=1)
     first = tracker.update(camera)
     predicted = tracker.positions + torch.tensor([shift + 1.5, -1.0])  # e.g. from an IMU, 1.8 px off
     out = tracker.update(view(shift), predicted=predicted.numpy())
@@ -219,8 +217,8 @@ def test_predicted_positions_centre_the_search(camera: np.ndarray) -> None:
 def test_constant_velocity_prediction(camera: np.ndarray) -> None:
     # 18 px per frame: beyond the fine level's reach, so the first step needs the coarse level; then the
     # constant-velocity prediction centres the fine patches and the coarse level is no longer needed.
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False)
-    still = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False, motion_model="none")
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False, jump_margin=20.0)
+    still = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False, motion_model="none", jump_margin=20.0)
     coarse, coarse_still = [], []
     for t in range(4):
         out = tracker.update(view(18 * t))
@@ -244,7 +242,8 @@ def test_output_types_and_reset(camera: np.ndarray) -> None:
     assert set(out.status.tolist()) <= {TRACKED, NEW, LOST}
     assert int(out.alive.sum()) == tracker.num_tracks and torch.equal(out.ids[out.alive], tracker.ids)
     arrays = out.numpy()
-    assert sorted(arrays) == ["age", "confidence", "ids", "positions", "status"]
+    assert sorted(arrays) == ["age", "confidence", "ids", "positions", "reason", "status"]
+    assert out.reason.dtype == torch.uint8 and bool((out.reason[out.alive] == 0).all())
     tracker.reset()
     assert tracker.frame_index == -1 and tracker.num_tracks == 0
     again = tracker.update(camera)
@@ -302,7 +301,7 @@ def test_defaults_from_resolution() -> None:
     assert default_min_distance(480, 640) == 20.0 and default_min_distance(1080, 1920) == 45.0
     tracker = SELCTracker(FilterBankDescriptor(), max_points=5)
     tracker.update(np.zeros((1080, 1920), np.uint8))
-    assert tracker.coarse_scale == 4.0
+    assert tracker.pyramid is not None and [lv.scale for lv in tracker.pyramid.levels] == [4.0, 1.0]
 
 
 def test_input_errors(camera: np.ndarray) -> None:
@@ -332,26 +331,70 @@ def test_input_errors(camera: np.ndarray) -> None:
         SELCTracker(FilterBankDescriptor(), max_points=2.5)  # type: ignore[arg-type]
     with pytest.raises(DTypeError, match="descriptor"):
         SELCTracker(lambda x: x)  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match="temperature"):
+        SELCTracker(FilterBankDescriptor(), temperature=float("nan"))
+    with pytest.raises(ValueRangeError, match="anchor_threshold"):
+        SELCTracker(FilterBankDescriptor(), anchor_threshold=float("nan"))
+    with pytest.raises(ValueRangeError, match="unknown TrackerConfig setting.*'pyramid'"):
+        SELCTracker(FilterBankDescriptor(), pyramid=False)
+    with pytest.raises(ValueRangeError, match="frame must hold values in \\[0, 1\\]"):
+        tracker.update(camera.astype(np.float32))  # OpenCV's 0..255 float convention
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_device_mismatch(camera: np.ndarray) -> None:
-    tracker = SELCTracker(FilterBankDescriptor().cuda(), max_points=5)
+    tracker = SELCTracker(FilterBankDescriptor().to("meta"), max_points=5)
     with pytest.raises(DeviceError, match="frame"):
         tracker.update(torch.rand(1, 1, 64, 64))
-    out = tracker.update(camera)
-    assert out.positions.device.type == "cuda"
 
 
-@pytest.mark.slow
-def test_compiled_descriptor_gives_the_same_tracks(camera: np.ndarray) -> None:
-    eager = SELCTracker(SELCDescriptor(), max_points=20)
-    compiled = SELCTracker(SELCDescriptor(), max_points=20, compile=True)
-    compiled.descriptor.load_state_dict(eager.descriptor.state_dict())
+def test_config_presets_and_sixteen_pixel_fine_patches(camera: np.ndarray) -> None:
+    cfg = TrackerConfig(patch_size=(16, 32), max_points=20)  # one argument: 16 px fine under 32 px coarse
+    tracker = SELCTracker(FilterBankDescriptor(), cfg)
+    tracker.update(camera)
+    out = tracker.update(view(2, 1))
+    assert tracker.pyramid is not None
+    assert [lv.patch_size for lv in tracker.pyramid.levels] == [32, 16]
+    assert tracker.stats["described"] == int(out.tracked.sum()) + tracker.stats["new"] + 2 * tracker.stats["coarse"]
+    assert SELCTracker(FilterBankDescriptor(), "fast").config.patch_size == (16, 32)
+    assert SELCTracker(FilterBankDescriptor(), "paper").config.coarse == "always"
+    assert SELCTracker(FilterBankDescriptor(), cfg, max_points=7).config.max_points == 7
+
+
+def test_backends_give_the_same_tracks(camera: np.ndarray) -> None:
+    torch.manual_seed(0)
+    net = SELCDescriptor()
+    trackers = [SELCTracker(net, max_points=20, backend=b, min_confidence=0.3) for b in ("eager", "onnxruntime")]
     for shift in range(3):
-        a, b = eager.update(view(shift)), compiled.update(view(shift))
+        a, b = (t.update(view(shift)) for t in trackers)
         assert torch.equal(a.ids, b.ids) and torch.equal(a.status, b.status)
         torch.testing.assert_close(a.positions, b.positions, atol=1e-3, rtol=0)
+
+
+class _Dense(torch.nn.Module):
+    """The reference path: the materialised dense maps of a SELCDescriptor (a plain module output)."""
+
+    in_channels = 1
+
+    def __init__(self, net: SELCDescriptor) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, patches: torch.Tensor) -> torch.Tensor:
+        return self.net(patches)
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_fast_path_and_reference_path_give_the_same_tracks(sequence: SyntheticSequence) -> None:
+    net = SELCDescriptor.from_pretrained()
+    fast = SELCTracker(net, max_points=60)
+    reference = SELCTracker(_Dense(net), max_points=60)
+    outs_fast, err_fast = _run(fast, sequence)
+    outs_ref, err_ref = _run(reference, sequence)
+    assert isinstance(reference._table.maps, DenseMaps) and not isinstance(fast._table.maps, DenseMaps)
+    for a, b in zip(outs_fast, outs_ref):
+        assert torch.equal(a.ids, b.ids) and torch.equal(a.status, b.status)
+        torch.testing.assert_close(a.positions, b.positions, atol=1e-3, rtol=0)
+    assert (err_fast <= 1.0).mean() >= 0.95
 
 
 @pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")

@@ -39,9 +39,13 @@ from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
 from .._checks import check_positive
+from ..backends import DenseDescriptor, make_backend
+from ..config import MatchConfig
+from ..detection import detect_fast
 from ..errors import ValueRangeError
-from ..patches import extract_patches
-from ..supervision import bidirectional_lk, detect_fast
+from ..maps import DescriptorMaps
+from ..pyramid import SearchPyramid, build_pyramid
+from ..supervision import bidirectional_lk
 from .hpatches import describe_descriptor
 from .methods import SELCMethod
 
@@ -122,9 +126,7 @@ def make_benchmark_pair(
     check_positive(width, "width", integer=True)
     image = cv2.resize(load_photo(photo), (width, height), interpolation=cv2.INTER_AREA)
     matrix = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]], dtype=np.float64)
-    moved = cv2.warpAffine(
-        image, matrix, (width, height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
-    )
+    moved = cv2.warpAffine(image, matrix, (width, height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     return torch.from_numpy(image)[None, None].clone(), torch.from_numpy(moved)[None, None].clone()
 
 
@@ -145,24 +147,41 @@ def _xfeat_parameters(model: nn.Module) -> int:
     return count_parameters(model) - (count_parameters(fine) if isinstance(fine, nn.Module) else 0)
 
 
-class _TimedModule(nn.Module):
-    """Forwards to ``module`` and adds the seconds spent in each call to ``seconds``."""
+class TimedDescriptor:
+    """A :class:`~kornia_selc.backends.DenseDescriptor` that adds the seconds spent describing to ``seconds``.
 
-    def __init__(self, module: nn.Module) -> None:
-        super().__init__()
-        self.module = module
-        self.in_channels = getattr(module, "in_channels", None)
+    Example:
+        >>> timed = TimedDescriptor(make_backend(SELCDescriptor(), "eager"))
+        >>> _ = timed.describe(torch.rand(4, 1, 16, 16))
+        >>> timed.seconds > 0, timed.patches
+        (True, 4)
+    """
+
+    def __init__(self, descriptor: DenseDescriptor) -> None:
+        self.inner = descriptor
+        self.in_channels = descriptor.in_channels
+        self.descriptor_dim = descriptor.descriptor_dim
         self.seconds = 0.0
+        self.patches = 0
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    @property
+    def device(self) -> torch.device:
+        return self.inner.device
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.inner.dtype
+
+    def describe(self, patches: torch.Tensor) -> DescriptorMaps:
         start = time.perf_counter()
-        out = self.module(x)
+        out = self.inner.describe(patches)
         self.seconds += time.perf_counter() - start
+        self.patches += int(patches.shape[0])
         return out
 
 
 def _time(
-    fn: Callable[[], Any], repetitions: int, budget: float, inner: Optional[_TimedModule] = None
+    fn: Callable[[], Any], repetitions: int, budget: float, inner: Optional[TimedDescriptor] = None
 ) -> dict[str, Any]:
     """Median and minimum ms of ``fn`` (and the median time spent in ``inner``) over up to ``repetitions``
     runs, stopping once ``budget`` seconds are spent."""
@@ -205,16 +224,17 @@ def _bench_selc(
     repetitions: int,
     budget: float,
 ) -> dict[str, Any]:
-    timed = _TimedModule(descriptor)
-    method = SELCMethod(timed, patch_size=patch_size, window_size=window_size)
+    timed = TimedDescriptor(make_backend(descriptor, "eager"))
+    levels = 1 if window_size is None or window_size <= patch_size else 2
+    config = MatchConfig(patch_size=patch_size, levels=levels, window_size=window_size if levels > 1 else None)
+    method = SELCMethod(timed, config)
     frame0, frame1 = frames
     n = keypoints.shape[1]
     sub = keypoints[:, : min(n, 16)]
     per_point = n / max(sub.shape[1], 1)
     flops = count_flops(lambda: method(frame0, frame1, sub)) * per_point
-    net_flops = (
-        count_flops(lambda: _network_only(descriptor, frame0, sub, patch_size, window_size)) * per_point
-    )
+    pyramid = build_pyramid((int(frame0.shape[-2]), int(frame0.shape[-1])), config.pyramid)
+    net_flops = count_flops(lambda: _network_only(timed, frame0, sub, pyramid)) * per_point
     with torch.inference_mode():  # warm-up: one chunk
         method(frame0, frame1, keypoints[:, : method._chunk()])
     cell = _time(lambda: method(frame0, frame1, keypoints), repetitions, budget, timed)
@@ -222,23 +242,18 @@ def _bench_selc(
         gflops=_gflops(flops),
         network_gflops=_gflops(net_flops),
         patch_size=patch_size,
-        window_size=method.window_size,
+        window_size=window_size if levels > 1 else None,
     )
     return cell
 
 
 def _network_only(
-    descriptor: nn.Module,
-    frame: torch.Tensor,
-    keypoints: torch.Tensor,
-    patch_size: int,
-    window_size: Optional[int],
+    descriptor: DenseDescriptor, frame: torch.Tensor, keypoints: torch.Tensor, pyramid: SearchPyramid
 ) -> None:
     """The descriptor on the patches one pair needs (both frames: counted twice the patches of one)."""
-    levels = [1.0] if window_size is None or window_size <= patch_size else [window_size / patch_size, 1.0]
-    for scale in levels:
-        patches = extract_patches(frame, keypoints, patch_size, scale=scale).flatten(0, 1)
-        descriptor(torch.cat([patches, patches]))
+    for level in pyramid.levels:
+        patches = level.extract(frame, keypoints).flatten(0, 1)
+        descriptor.describe(torch.cat([patches, patches]))
 
 
 def _bench_lk(
@@ -261,9 +276,7 @@ def _bench_lk(
             g0 = np.clip(np.rint(frame0[0, 0].numpy() * 255.0), 0, 255).astype(np.uint8)
             g1 = np.clip(np.rint(frame1[0, 0].numpy() * 255.0), 0, 255).astype(np.uint8)
             pts = keypoints[0].numpy().astype(np.float32).reshape(-1, 1, 2)
-            return cv2.calcOpticalFlowPyrLK(
-                g0, g1, pts, None, winSize=(21, 21), maxLevel=2, criteria=criteria
-            )
+            return cv2.calcOpticalFlowPyrLK(g0, g1, pts, None, winSize=(21, 21), maxLevel=2, criteria=criteria)
 
     run()
     cell = _time(run, repetitions, budget)

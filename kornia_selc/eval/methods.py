@@ -28,16 +28,19 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence, Union
 
 import cv2
-import kornia.color
 import kornia.feature
 import numpy as np
 import torch
 from torch import nn
 
 from .._checks import check_image, check_keypoints, check_positive, check_same_device
+from ..backends import make_backend
+from ..config import MatchConfig, merge_config
+from ..detection import detect_fast
 from ..errors import ShapeError, ValueRangeError, WeightsError
+from ..frames import gray_u8, to_channels
 from ..matching import local_match
-from ..supervision import bidirectional_lk, detect_fast
+from ..supervision import bidirectional_lk
 
 __all__ = [
     "KORNIA_FEATURES",
@@ -97,16 +100,6 @@ def _check_pair(image0: object, image1: object, keypoints0: object) -> tuple[tor
     return image0, image1, keypoints0
 
 
-def _gray(image: torch.Tensor) -> torch.Tensor:
-    return kornia.color.rgb_to_grayscale(image) if image.shape[1] == 3 else image
-
-
-def _gray_u8(image: torch.Tensor) -> np.ndarray:
-    """``(C,H,W)`` float tensor in [0, 1] -> ``(H,W)`` uint8 array."""
-    gray = _gray(image[None])[0, 0].detach().to("cpu", torch.float32).numpy()
-    return np.ascontiguousarray(np.clip(np.rint(gray * 255.0), 0, 255).astype(np.uint8))
-
-
 def _output(keypoints1: torch.Tensor, valid: torch.Tensor) -> dict[str, torch.Tensor]:
     nan = torch.full_like(keypoints1, float("nan"))
     return {"keypoints1": torch.where(valid[..., None], keypoints1, nan), "valid": valid}
@@ -114,28 +107,25 @@ def _output(keypoints1: torch.Tensor, valid: torch.Tensor) -> dict[str, torch.Te
 
 # ------------------------------------------------------------------------------------------------- SELC
 class SELCMethod(nn.Module):
-    r"""FAST + SELC: each keypoint is searched in a patch of ``image1`` around the same position.
+    r"""FAST + SELC: each keypoint is searched in patches of ``image1`` around the same position.
 
-    Runs :func:`~kornia_selc.local_match` in :func:`torch.inference_mode` with the mutual check on; a point
-    is returned when it passes the check (back-match within ``mutual_threshold`` pixels) and lands inside
-    ``image1``. Keypoints are processed ``chunk_size`` at a time so that large patches fit in memory.
+    Runs :func:`~kornia_selc.local_match` in :func:`torch.inference_mode` on an inference backend
+    (:mod:`kornia_selc.backends`); a point is returned when it passes every check of the matcher
+    (confidence, mutual check, peak inside its patch) and lands inside ``image1``. Keypoints are processed
+    ``chunk_size`` at a time so that large patches fit in memory.
 
     Args:
-        descriptor: dense descriptor module ``(M,C,P,P) -> (M,D,P,P)``, e.g.
-            :class:`~kornia_selc.SELCDescriptor`.
-        patch_size: patch side ``P``.
-        window_size: coarse window of the 2-level pyramid (``None``: single level).
-        mutual_threshold: largest back-match error in pixels.
+        descriptor: dense descriptor, e.g. :class:`~kornia_selc.SELCDescriptor` (or any
+            :class:`~kornia_selc.backends.DenseDescriptor`).
+        config: a :class:`~kornia_selc.config.MatchConfig` or preset name.
         chunk_size: keypoints per descriptor call (``None``: about :math:`2^{21}` patch pixels per call).
-        channels_last: convert the descriptor to channels-last memory format, as
-            :class:`~kornia_selc.SELCTracker` does (same values, faster on CPU).
         label: name shown in tables (default built from the settings; it names the descriptor's class when
             that is not :class:`~kornia_selc.SELCDescriptor`).
-        matcher_kwargs: further arguments of :func:`~kornia_selc.local_match` (``temperature``,
-            ``refine_window``, ``iterations``, ``subpixel``, ...).
+        backend: inference backend.
+        overrides: config fields (``patch_size``, ``levels``, ``window_size``, ``min_confidence``, ...).
 
     Example:
-        >>> method = SELCMethod(SELCDescriptor().eval(), patch_size=16)
+        >>> method = SELCMethod(SELCDescriptor().eval(), patch_size=16, levels=1)
         >>> image = torch.rand(1, 1, 48, 48)
         >>> out = method(image, image, torch.tensor([[[20.0, 24.0], [30.0, 10.0]]]))
         >>> out["keypoints1"].shape, out["valid"].shape
@@ -144,46 +134,38 @@ class SELCMethod(nn.Module):
 
     def __init__(
         self,
-        descriptor: nn.Module,
-        patch_size: int = 32,
-        window_size: Optional[int] = None,
-        mutual_threshold: float = 1.0,
+        descriptor: object,
+        config: Union[MatchConfig, str, None] = None,
         chunk_size: Optional[int] = None,
-        channels_last: bool = True,
         label: Optional[str] = None,
-        **matcher_kwargs: object,
+        backend: str = "auto",
+        **overrides: object,
     ) -> None:
         super().__init__()
-        check_positive(patch_size, "patch_size", integer=True)
-        if window_size is not None:
-            check_positive(window_size, "window_size", integer=True)
         if chunk_size is not None:
             check_positive(chunk_size, "chunk_size", integer=True)
-        if channels_last and isinstance(descriptor, nn.Module):
-            descriptor = descriptor.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        self.config = merge_config(MatchConfig, config, **overrides)
         self.descriptor = descriptor
-        self.patch_size = int(patch_size)
-        self.window_size = None if window_size is None or window_size <= patch_size else int(window_size)
-        self.mutual_threshold = float(mutual_threshold)
+        self._run = make_backend(descriptor, backend)
         self.chunk_size = chunk_size
-        self.matcher_kwargs = dict(matcher_kwargs)
         if label is None:
             kind = type(descriptor).__name__
             name = "SELC" if kind == "SELCDescriptor" else f"SELC matcher + {kind}"
-            if self.window_size is None:
-                label = f"FAST + {name} (single, P={self.patch_size})"
+            patch = self.config.patch_size
+            if self.config.levels == 1:
+                label = f"FAST + {name} (single, P={patch})"
             else:
-                label = f"FAST + {name} (pyramid, P={self.patch_size}, W={self.window_size})"
+                window = "auto" if self.config.window_size is None else self.config.window_size
+                label = f"FAST + {name} (pyramid, P={patch}, W={window})"
         self.label = label
 
     def _chunk(self) -> int:
         if self.chunk_size is not None:
             return self.chunk_size
-        return max(1, (1 << 21) // (self.patch_size * self.patch_size))
+        side = self.config.pyramid.coarse_patch_size
+        return max(1, (1 << 21) // (side * side))
 
-    def forward(
-        self, image0: torch.Tensor, image1: torch.Tensor, keypoints0: torch.Tensor
-    ) -> dict[str, torch.Tensor]:
+    def forward(self, image0: torch.Tensor, image1: torch.Tensor, keypoints0: torch.Tensor) -> dict[str, torch.Tensor]:
         """Place ``keypoints0`` :math:`(B,N,2)` of ``image0`` in ``image1`` (both :math:`(B,C,H,W)`).
 
         Returns:
@@ -195,17 +177,7 @@ class SELCMethod(nn.Module):
         points, valids = [], []
         with torch.inference_mode():
             for start in range(0, max(keypoints0.shape[1], 1), chunk):
-                res = local_match(
-                    image0,
-                    image1,
-                    keypoints0[:, start : start + chunk],
-                    self.descriptor,
-                    patch_size=self.patch_size,
-                    window_size=self.window_size,
-                    mutual_check=True,
-                    mutual_threshold=self.mutual_threshold,
-                    **self.matcher_kwargs,  # type: ignore[arg-type]
-                )
+                res = local_match(image0, image1, keypoints0[:, start : start + chunk], self._run, config=self.config)
                 points.append(res["keypoints1"])
                 valids.append(res["valid"])
         return _output(torch.cat(points, dim=1), torch.cat(valids, dim=1))
@@ -240,9 +212,7 @@ class LKMethod(nn.Module):
         self.fb_threshold = fb_threshold
         self.label = f"FAST + LK (bidirectional, {win_size}x{win_size}, {levels} levels)"
 
-    def forward(
-        self, image0: torch.Tensor, image1: torch.Tensor, keypoints0: torch.Tensor
-    ) -> dict[str, torch.Tensor]:
+    def forward(self, image0: torch.Tensor, image1: torch.Tensor, keypoints0: torch.Tensor) -> dict[str, torch.Tensor]:
         """Place ``keypoints0`` :math:`(B,N,2)` of ``image0`` in ``image1`` (both :math:`(B,C,H,W)`).
 
         Returns:
@@ -274,9 +244,7 @@ class _DescriptorMatchingMethod(nn.Module, abc.ABC):
     ) -> tuple[np.ndarray, np.ndarray]:
         """Indices ``(i0, i1)`` of the mutual nearest neighbours between ``kp0`` and ``kp1``."""
 
-    def forward(
-        self, image0: torch.Tensor, image1: torch.Tensor, keypoints0: torch.Tensor
-    ) -> dict[str, torch.Tensor]:
+    def forward(self, image0: torch.Tensor, image1: torch.Tensor, keypoints0: torch.Tensor) -> dict[str, torch.Tensor]:
         """Place ``keypoints0`` :math:`(B,N,2)` of ``image0`` in ``image1`` (both :math:`(B,C,H,W)`).
 
         Returns:
@@ -321,34 +289,27 @@ class OpenCVDescriptorMethod(_DescriptorMatchingMethod):
         (True, True)
     """
 
-    def __init__(
-        self, kind: str = "orb", fast: Optional[FastConfig] = None, keypoint_size: Optional[float] = None
-    ):
+    def __init__(self, kind: str = "orb", fast: Optional[FastConfig] = None, keypoint_size: Optional[float] = None):
         super().__init__(fast)
         if kind not in ("orb", "sift"):
             raise ValueRangeError(f"kind must be 'orb' or 'sift', got {kind!r}")
         self.kind = kind
-        self.keypoint_size = float(
-            keypoint_size if keypoint_size is not None else (31.0 if kind == "orb" else 12.0)
-        )
+        self.keypoint_size = float(keypoint_size if keypoint_size is not None else (31.0 if kind == "orb" else 12.0))
         self.label = f"FAST + {kind.upper()} (MNN)"
 
     def _extractor(self) -> cv2.Feature2D:
         return cv2.ORB.create() if self.kind == "orb" else cv2.SIFT.create()
 
     def _describe(self, gray: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, Optional[np.ndarray]]:
-        kps = [
-            cv2.KeyPoint(float(x), float(y), self.keypoint_size, 0.0, 0.0, 0, i)
-            for i, (x, y) in enumerate(points)
-        ]
+        kps = [cv2.KeyPoint(float(x), float(y), self.keypoint_size, 0.0, 0.0, 0, i) for i, (x, y) in enumerate(points)]
         kept, desc = self._extractor().compute(gray, kps)
         return np.array([k.class_id for k in kept], dtype=np.int64), desc
 
     def _match_one(
         self, image0: torch.Tensor, image1: torch.Tensor, kp0: torch.Tensor, kp1: torch.Tensor
     ) -> tuple[np.ndarray, np.ndarray]:
-        ids0, d0 = self._describe(_gray_u8(image0), kp0.detach().cpu().numpy())
-        ids1, d1 = self._describe(_gray_u8(image1), kp1.detach().cpu().numpy())
+        ids0, d0 = self._describe(gray_u8(image0)[0], kp0.detach().cpu().numpy())
+        ids1, d1 = self._describe(gray_u8(image1)[0], kp1.detach().cpu().numpy())
         empty = np.zeros((0,), np.int64)
         if d0 is None or d1 is None or len(ids0) == 0 or len(ids1) == 0:
             return empty, empty
@@ -437,9 +398,7 @@ class KorniaDescriptorMethod(_DescriptorMatchingMethod):
         patch_support: side in pixels of the region a patch descriptor sees.
     """
 
-    def __init__(
-        self, name: str, model: nn.Module, fast: Optional[FastConfig] = None, patch_support: float = 32.0
-    ):
+    def __init__(self, name: str, model: nn.Module, fast: Optional[FastConfig] = None, patch_support: float = 32.0):
         super().__init__(fast)
         if name not in KORNIA_FEATURES:
             raise ValueRangeError(f"name must be one of {tuple(KORNIA_FEATURES)}, got {name!r}")
@@ -450,7 +409,7 @@ class KorniaDescriptorMethod(_DescriptorMatchingMethod):
         self.label = f"FAST + {_KORNIA_LABELS[name]} (MNN)"
 
     def _describe(self, image: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
-        gray = _gray(image[None]).float()
+        gray = to_channels(image[None], 1).float()
         pts = points[None].float()
         if self.name == "xfeat":
             model = self.model
@@ -536,6 +495,7 @@ def build_methods(
             methods[name] = SELCMethod(
                 descriptor,  # type: ignore[arg-type]
                 patch_size=patch_size,
+                levels=1,
                 min_confidence=min_confidence,
             )
         elif name == "selc-pyramid":

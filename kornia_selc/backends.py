@@ -1,0 +1,330 @@
+"""The descriptor protocol, and the inference backends that run a descriptor: eager, compiled, ONNX Runtime.
+
+Everything that runs a descriptor (the matchers, the tracker, :func:`~kornia_selc.calc_optical_flow`, the
+evaluation, the CLI) goes through a :class:`DenseDescriptor`, which has:
+
+- ``in_channels`` (1 gray or 3 RGB), ``descriptor_dim``, ``device`` and ``dtype``;
+- ``describe(patches (M,C,P,P)) -> DescriptorMaps`` (:mod:`kornia_selc.maps`).
+
+:func:`as_descriptor` adapts what users pass: a :class:`~kornia_selc.SELCDescriptor`, any
+:class:`torch.nn.Module` that maps ``(M,C,P,P)`` patches to ``(M,D,P,P)`` maps (its ``in_channels``
+attribute, 1 when absent, says what it takes), or an object that already follows the protocol.
+:func:`make_backend` picks how it runs, from one option used everywhere (``backend=``):
+
+- ``"eager"``: plain PyTorch. For :class:`~kornia_selc.SELCDescriptor` the batch normalisations are folded
+  into the convolutions first (:func:`torch.nn.utils.fusion.fuse_conv_bn_eval`; same values to rounding).
+- ``"compile"``: :func:`torch.compile` (inductor, dynamic shapes). It generates C++ on the first call of a
+  shape family, which needs a C++ compiler; seconds to a minute of warm-up, cached on disk by torch.
+- ``"onnxruntime"``: the network exported to ONNX once per patch size and channel count (dynamic batch),
+  run by ONNX Runtime on the CPU. Needs the optional extra: ``pip install kornia-selc[onnx]``.
+- ``"auto"`` (default): ``"eager"``; the environment variable ``KORNIA_SELC_BACKEND`` changes the default
+  for a whole program (e.g. ``compile`` in a long-running front end).
+
+All backends agree with eager to 1e-4 (tested). Each backend describes patches with the descriptor's
+dtype and on its device; patches are cast to that dtype.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import importlib.util
+import io
+import os
+import shutil
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Optional, Protocol, runtime_checkable
+
+import torch
+from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+from ._checks import check_choice, check_tensor
+from .errors import DeviceError, DTypeError, SELCError, ShapeError
+from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
+
+__all__ = [
+    "BACKENDS",
+    "BackendUnavailableError",
+    "DenseDescriptor",
+    "ModuleDescriptor",
+    "as_descriptor",
+    "default_backend",
+    "make_backend",
+]
+
+#: Values of every ``backend=`` option.
+BACKENDS = ("auto", "eager", "compile", "onnxruntime")
+
+#: Environment variable that sets what ``backend="auto"`` means.
+BACKEND_ENV = "KORNIA_SELC_BACKEND"
+
+
+class BackendUnavailableError(SELCError, RuntimeError):
+    """An inference backend needs something that is not installed (the message says what to install)."""
+
+
+@runtime_checkable
+class DenseDescriptor(Protocol):
+    """What the package needs from a dense patch descriptor (see the module docstring)."""
+
+    @property
+    def in_channels(self) -> int: ...
+
+    @property
+    def descriptor_dim(self) -> int: ...
+
+    @property
+    def device(self) -> torch.device: ...
+
+    @property
+    def dtype(self) -> torch.dtype: ...
+
+    def describe(self, patches: torch.Tensor) -> DescriptorMaps: ...
+
+
+def _module_device_dtype(module: nn.Module) -> tuple[torch.device, torch.dtype]:
+    for t in list(module.parameters()) + list(module.buffers()):
+        if t.is_floating_point():
+            return t.device, t.dtype
+    return torch.device("cpu"), torch.float32
+
+
+class ModuleDescriptor:
+    """A dense descriptor :class:`torch.nn.Module` behind the :class:`DenseDescriptor` protocol.
+
+    Args:
+        module: maps patches ``(M,C,P,P)`` to dense maps ``(M,D,P,P)``, to per-scale maps (a tuple, see
+            :class:`~kornia_selc.maps.MultiScaleMaps`) or to :class:`DescriptorMaps`.
+        run: what to call instead of ``module`` (a compiled or exported form of it); default ``module``.
+
+    Example:
+        >>> net = torch.nn.Conv2d(1, 8, 3, padding=1)
+        >>> desc = ModuleDescriptor(net)
+        >>> desc.in_channels, desc.descriptor_dim, type(desc.describe(torch.rand(2, 1, 16, 16))).__name__
+        (1, 8, 'DenseMaps')
+    """
+
+    def __init__(self, module: nn.Module, run: Optional[Callable[[torch.Tensor], Any]] = None) -> None:
+        if not isinstance(module, nn.Module):
+            raise DTypeError(f"descriptor must be a torch.nn.Module, got {type(module).__name__}")
+        self.module = module
+        self.in_channels = int(getattr(module, "in_channels", 1))
+        if self.in_channels not in (1, 3):
+            raise ShapeError(f"descriptor.in_channels must be 1 or 3, got {self.in_channels}")
+        self.run = run if run is not None else module
+        self._dim: Optional[int] = getattr(module, "descriptor_dim", None)
+
+    @property
+    def descriptor_dim(self) -> int:
+        """``D``; a module without a ``descriptor_dim`` attribute is run once (in eval mode) to find it."""
+        if self._dim is None:
+            training = self.module.training
+            self.module.eval()
+            try:
+                with torch.inference_mode():
+                    probe = torch.zeros(1, self.in_channels, 16, 16, device=self.device, dtype=self.dtype)
+                    self._dim = int(_wrap(self.run(probe)).dim)
+            finally:
+                self.module.train(training)
+        return self._dim
+
+    @property
+    def device(self) -> torch.device:
+        return _module_device_dtype(self.module)[0]
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return _module_device_dtype(self.module)[1]
+
+    def describe(self, patches: torch.Tensor) -> DescriptorMaps:
+        patches = _check_patches(patches, self)
+        return _wrap(self.run(patches))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({type(self.module).__name__})"
+
+
+def _wrap(output: object) -> DescriptorMaps:
+    if isinstance(output, DescriptorMaps):
+        return output
+    if isinstance(output, torch.Tensor):
+        return DenseMaps(output)
+    if isinstance(output, (tuple, list)) and output and all(isinstance(t, torch.Tensor) for t in output):
+        return DenseMaps(output[0]) if len(output) == 1 else MultiScaleMaps(list(output))
+    raise DTypeError(f"a descriptor must return a (M,D,P,P) tensor or DescriptorMaps, got {type(output).__name__}")
+
+
+def _check_patches(patches: object, descriptor: DenseDescriptor) -> torch.Tensor:
+    patches = check_tensor(patches, "patches")
+    if patches.dim() != 4 or patches.shape[1] != descriptor.in_channels:
+        raise ShapeError(
+            f"patches must have shape (M,{descriptor.in_channels},P,P) for this descriptor, got {tuple(patches.shape)}"
+        )
+    if not patches.is_floating_point():
+        raise DTypeError(f"patches must be a floating point tensor, got dtype {patches.dtype}")
+    if patches.device != descriptor.device:
+        raise DeviceError(f"patches are on {patches.device} but the descriptor is on {descriptor.device}")
+    return patches.to(descriptor.dtype)
+
+
+def as_descriptor(descriptor: object) -> DenseDescriptor:
+    """Adapt ``descriptor`` to the :class:`DenseDescriptor` protocol (see the module docstring).
+
+    Raises:
+        DTypeError: it is neither a module nor an object with the protocol.
+
+    Example:
+        >>> as_descriptor(SELCDescriptor()).descriptor_dim
+        32
+    """
+    if isinstance(descriptor, DenseDescriptor):
+        return descriptor
+    if isinstance(descriptor, nn.Module):
+        return ModuleDescriptor(descriptor)
+    raise DTypeError(
+        "descriptor must be a torch.nn.Module mapping (M,C,P,P) patches to (M,D,P,P) maps, or an object with "
+        f"in_channels, descriptor_dim, device, dtype and describe(patches); got {type(descriptor).__name__}"
+    )
+
+
+def default_backend() -> str:
+    """What ``backend="auto"`` means here: ``$KORNIA_SELC_BACKEND`` when set, else ``"eager"``.
+
+    Example:
+        >>> default_backend() in BACKENDS
+        True
+    """
+    chosen = os.environ.get(BACKEND_ENV, "").strip().lower() or "eager"
+    check_choice(chosen, BACKEND_ENV, BACKENDS[1:])
+    return chosen
+
+
+class _SELCInference(nn.Module):
+    """The per-scale maps of a :class:`~kornia_selc.SELCDescriptor` with the batch norms folded in."""
+
+    def __init__(self, descriptor: nn.Module) -> None:
+        super().__init__()
+        net: Any = copy.deepcopy(descriptor).eval()
+        for block in net.blocks:
+            block.conv = fuse_conv_bn_eval(block.conv, block.norm)
+            block.norm = nn.Identity()
+        self.net = net
+        self.in_channels = net.in_channels
+        self.descriptor_dim = net.descriptor_dim
+
+    def forward(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return self.net.scale_maps(patches)
+
+
+def _inference_module(descriptor: DenseDescriptor) -> Optional[nn.Module]:
+    """The module a backend runs for ``descriptor``, or ``None`` when it is not a module."""
+    from .descriptor import SELCDescriptor
+
+    if isinstance(descriptor, SELCDescriptor):
+        return _SELCInference(descriptor)
+    if isinstance(descriptor, ModuleDescriptor):
+        return descriptor.module
+    return None
+
+
+def _have_cxx_compiler() -> bool:
+    return any(shutil.which(cc) for cc in (os.environ.get("CXX", ""), "g++", "c++", "clang++") if cc)
+
+
+def _compiled(descriptor: DenseDescriptor) -> DenseDescriptor:
+    module = _inference_module(descriptor)
+    if module is None:
+        raise DTypeError("backend='compile' needs a torch.nn.Module descriptor")
+    if not _have_cxx_compiler():
+        warnings.warn(
+            "backend='compile' needs a C++ compiler (g++ or clang++) for torch.compile's CPU code; "
+            "none was found, running eager instead",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return ModuleDescriptor(module.eval())
+    return ModuleDescriptor(module.eval(), run=torch.compile(module, dynamic=True))
+
+
+class _OnnxRun:
+    """Runs an exported module in ONNX Runtime; one export and session per (patch size, dtype)."""
+
+    def __init__(self, module: nn.Module, in_channels: int) -> None:
+        if importlib.util.find_spec("onnxruntime") is None or importlib.util.find_spec("onnx") is None:
+            raise BackendUnavailableError("backend='onnxruntime' needs ONNX Runtime: pip install kornia-selc[onnx]")
+        self.module = module
+        self.in_channels = in_channels
+        self._sessions: dict[tuple[int, int], Any] = {}
+        self._lock = threading.Lock()
+
+    def _session(self, height: int, width: int) -> Any:
+        key = (height, width)
+        with self._lock:
+            if key not in self._sessions:
+                self._sessions[key] = self._export(height, width)
+            return self._sessions[key]
+
+    def _export(self, height: int, width: int) -> Any:
+        import onnxruntime
+
+        example = torch.zeros(2, self.in_channels, height, width)
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "descriptor.onnx"
+            module = copy.deepcopy(self.module).to("cpu", torch.float32).eval()
+            with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+                warnings.simplefilter("ignore")
+                torch.onnx.export(
+                    module,
+                    (example,),
+                    str(path),
+                    input_names=["patches"],
+                    dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+                    dynamo=True,
+                )
+            options = onnxruntime.SessionOptions()
+            options.intra_op_num_threads = max(1, torch.get_num_threads())
+            return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+    def __call__(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        if patches.shape[0] == 0:
+            with torch.inference_mode():
+                out = self.module(patches)
+            return tuple(out) if isinstance(out, (tuple, list)) else (out,)
+        session = self._session(int(patches.shape[-2]), int(patches.shape[-1]))
+        feed = {"patches": patches.detach().to("cpu", torch.float32).contiguous().numpy()}
+        outputs = session.run(None, feed)
+        return tuple(torch.from_numpy(o).to(patches.device, patches.dtype) for o in outputs)
+
+
+def _onnx(descriptor: DenseDescriptor) -> DenseDescriptor:
+    module = _inference_module(descriptor)
+    if module is None:
+        raise DTypeError("backend='onnxruntime' needs a torch.nn.Module descriptor")
+    return ModuleDescriptor(module, run=_OnnxRun(module.eval(), descriptor.in_channels))
+
+
+def make_backend(descriptor: object, backend: str = "auto") -> DenseDescriptor:
+    """Wrap ``descriptor`` to run on ``backend`` (``"auto"``, ``"eager"``, ``"compile"``, ``"onnxruntime"``).
+
+    Raises:
+        BackendUnavailableError: ``"onnxruntime"`` without the ``onnx`` extra installed.
+        ValueRangeError: an unknown backend name.
+
+    Example:
+        >>> desc = make_backend(SELCDescriptor(), "eager")
+        >>> type(desc.describe(torch.rand(3, 1, 16, 16))).__name__
+        'MultiScaleMaps'
+    """
+    check_choice(backend, "backend", BACKENDS)
+    chosen = default_backend() if backend == "auto" else backend
+    base = as_descriptor(descriptor)
+    if chosen == "compile":
+        return _compiled(base)
+    if chosen == "onnxruntime":
+        return _onnx(base)
+    module = _inference_module(base)
+    return ModuleDescriptor(module.eval()) if module is not None else base

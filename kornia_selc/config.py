@@ -1,0 +1,153 @@
+"""Matching configuration: one dataclass with presets, shared by every entry point that matches patches.
+
+:class:`MatchConfig` holds the search levels (:class:`~kornia_selc.pyramid.PyramidConfig`'s fields), the
+sub-pixel peak and the acceptance of a match. :func:`~kornia_selc.local_match`,
+:class:`~kornia_selc.LocalMatcher`, :class:`~kornia_selc.SELCMatcher`, :func:`~kornia_selc.calc_optical_flow`
+and the evaluation take one (or a preset name) plus keyword overrides, merged once by :func:`merge_config`
+(LightGlue's ``default_conf`` pattern); :class:`~kornia_selc.tracker.TrackerConfig` extends it with the
+tracker's own fields. Every value is checked when the config is made, so a bad one fails at construction
+with an error naming it.
+
+Example:
+    >>> cfg = merge_config(MatchConfig, "fast", min_confidence=0.5)
+    >>> cfg.patch_size, cfg.min_confidence
+    ((16, 32), 0.5)
+    >>> merge_config(MatchConfig, None, widow_size=3)
+    Traceback (most recent call last):
+    ...
+    kornia_selc.errors.ValueRangeError: unknown MatchConfig setting(s) 'widow_size'; ...
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar, Optional, TypeVar, Union
+
+from ._checks import check_choice, check_odd_positive, check_positive, check_range
+from .errors import DTypeError, ValueRangeError
+from .pyramid import PatchSize, PyramidConfig
+from .refine import SUBPIXEL_METHODS
+
+__all__ = ["MatchConfig", "merge_config"]
+
+_Config = TypeVar("_Config", bound="MatchConfig")
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """Settings of local matching (see the module docstring). Field names are keyword arguments everywhere.
+
+    Search levels (:mod:`kornia_selc.pyramid`):
+
+    Args:
+        patch_size: fine patch side, or ``(fine, coarse)``; e.g. ``(16, 32)``.
+        levels: number of search levels; ``1`` matches at full resolution only.
+        window_size: coarsest window in image pixels; ``None`` chooses it from the image size.
+        margin: patch border (patch pixels) where a peak is not trusted.
+        antialias: box-filter the image for the coarse levels.
+        padding_mode: pixels outside the image read the ``"border"`` or ``"zeros"``.
+        subpixel: sub-pixel peak, ``"soft"`` (windowed soft-argmax, differentiable) or ``"quadratic"``
+            (parabola fit, :func:`~kornia_selc.quadratic_refine`).
+        temperature: soft-argmax temperature.
+        refine_window: soft-argmax window (odd), ``None`` for the whole map.
+        nms_radius: neighbourhood excluded around the peak before the second peak is taken.
+        iterations: fine-level passes; each later one re-centres the target patch on the last estimate.
+        mutual_check: match back from the target into the source patch.
+        mutual_threshold: largest back-match error in image pixels of an accepted match.
+        min_confidence: smallest peak similarity of an accepted match (similarities lie in [-1, 1]).
+    """
+
+    patch_size: PatchSize = 32
+    levels: int = 2
+    window_size: Optional[int] = None
+    margin: int = 4
+    antialias: bool = True
+    padding_mode: str = "border"
+    subpixel: str = "soft"
+    temperature: float = 0.02
+    refine_window: Optional[int] = 5
+    nms_radius: int = 2
+    iterations: int = 1
+    mutual_check: bool = True
+    mutual_threshold: float = 1.0
+    min_confidence: float = 0.8
+
+    #: Named presets: overrides of the defaults.
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        "default": {},
+        # 16 px fine patches under 32 px coarse ones: about a quarter of the descriptor work per point.
+        "fast": {"patch_size": (16, 32)},
+        # wide search for pairs with large motion (HPatches-style viewpoint changes at 480x640).
+        "wide": {"window_size": 256},
+        # full resolution only (motion within a few pixels of the initial guesses).
+        "single": {"levels": 1},
+    }
+
+    def __post_init__(self) -> None:
+        for name in ("antialias", "mutual_check"):
+            if not isinstance(getattr(self, name), bool):
+                raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        check_choice(self.subpixel, "subpixel", SUBPIXEL_METHODS)
+        check_positive(self.temperature, "temperature")
+        if self.refine_window is not None:
+            check_odd_positive(self.refine_window, "refine_window")
+        check_positive(self.nms_radius, "nms_radius", integer=True, allow_zero=True)
+        check_positive(self.iterations, "iterations", integer=True)
+        check_positive(self.mutual_threshold, "mutual_threshold")
+        check_range(self.min_confidence, "min_confidence", -1.0, 1.0)
+        self.pyramid  # noqa: B018 - builds and so checks the search-level fields
+
+    @property
+    def pyramid(self) -> PyramidConfig:
+        """The search-level fields as a :class:`~kornia_selc.pyramid.PyramidConfig`."""
+        return PyramidConfig(
+            patch_size=self.patch_size,
+            levels=self.levels,
+            window_size=self.window_size,
+            margin=self.margin,
+            antialias=self.antialias,
+            padding_mode=self.padding_mode,
+        )
+
+    def replace(self: _Config, **overrides: Any) -> _Config:
+        """A copy with ``overrides`` (checked like the constructor's arguments)."""
+        _check_names(type(self), overrides)
+        return dataclasses.replace(self, **overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (e.g. to save with results)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _check_names(kind: type, overrides: dict[str, Any]) -> None:
+    known = {f.name for f in fields(kind)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueRangeError(
+            f"unknown {kind.__name__} setting(s) {', '.join(repr(u) for u in unknown)}; "
+            f"known settings: {', '.join(sorted(known))}"
+        )
+
+
+def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, /, **overrides: Any) -> _Config:
+    """One merge of defaults, a preset or config, and keyword overrides, checked once.
+
+    Args:
+        kind: the config class (:class:`MatchConfig` or a subclass).
+        config: ``None`` (the defaults), a preset name of ``kind.presets``, or a ``kind`` instance.
+        overrides: field values that replace the config's.
+
+    Raises:
+        ValueRangeError: an unknown preset or field name, or a value out of range.
+        DTypeError: ``config`` is of another type.
+    """
+    if config is None:
+        config = "default"
+    if isinstance(config, str):
+        check_choice(config, "preset", tuple(kind.presets))
+        _check_names(kind, overrides)
+        return kind(**{**kind.presets[config], **overrides})
+    if not isinstance(config, kind):
+        raise DTypeError(f"config must be a {kind.__name__}, a preset name or None, got {type(config).__name__}")
+    return config.replace(**overrides) if overrides else config

@@ -1,0 +1,421 @@
+"""Descriptor maps of a stack of patches, and the two operations matching needs from them.
+
+Matching a keypoint needs two things from the dense descriptor maps of ``M`` patches: the descriptor at a
+sub-pixel position (:meth:`DescriptorMaps.sample`) and the similarity of a descriptor with every pixel
+(:meth:`DescriptorMaps.similarity`, Eq. 1). Two representations provide them:
+
+- :class:`DenseMaps`: a plain ``(M,D,P,P)`` tensor, what any dense descriptor module returns; the
+  operations are :func:`~kornia_selc.sample_descriptors` and :func:`~kornia_selc.similarity_map`.
+- :class:`MultiScaleMaps`: the maps of :class:`~kornia_selc.SELCDescriptor` as it computes them, one map per
+  scale at that scale's own resolution (``(M,D_s,P/2^s,P/2^s)``). The dense map is their concatenation
+  after bilinear upsampling to ``P x P``; because upsampling is linear, the similarity of a descriptor with
+  the dense map is the sum over scales of each scale's 1-channel similarity, upsampled. So the
+  full-resolution ``D``-channel map is never built: the similarity costs ``D_s`` multiply-adds per pixel of
+  each scale instead of ``D`` per full-resolution pixel, and only 1-channel maps are upsampled; the
+  per-pixel L2 normalisation of the dense map comes from a 1-channel norm map computed once. Both
+  operations give the values of the materialised map to rounding (:meth:`MultiScaleMaps.dense`).
+
+Both support row selection, concatenation and assignment, so the tracker keeps them per track.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Optional, Sequence, TypeVar, Union
+
+import torch
+import torch.nn.functional as F
+
+from ._checks import check_descriptor_maps, check_tensor
+from .errors import ShapeError
+
+__all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_descriptors", "similarity_map"]
+
+Rows = Union[torch.Tensor, slice]
+
+
+def sample_descriptors(dense: torch.Tensor, points: torch.Tensor, normalize: bool = True) -> torch.Tensor:
+    """Bilinearly sample one descriptor per map at a sub-pixel position (differentiable in both inputs).
+
+    Positions outside the map read the border (as the patches do).
+
+    Args:
+        dense: descriptor maps :math:`(M,D,H,W)`.
+        points: one (x, y) position per map, in map pixels, :math:`(M,2)`.
+        normalize: L2-normalise the sampled descriptors.
+
+    Returns:
+        descriptors :math:`(M,D)`.
+
+    Example:
+        >>> dense = torch.nn.functional.normalize(torch.rand(3, 8, 16, 16), dim=1)
+        >>> sample_descriptors(dense, torch.full((3, 2), 7.5)).shape
+        torch.Size([3, 8])
+    """
+    dense = check_descriptor_maps(dense)
+    points = check_tensor(points, "points")
+    if points.shape != (dense.shape[0], 2):
+        raise ShapeError(f"points must have shape ({dense.shape[0]},2), got {tuple(points.shape)}")
+    m, d, h, w = dense.shape
+    if m == 0:
+        return dense.new_zeros((0, d))
+    grid = _pixel_grid(points.to(dense.dtype).view(m, 1, 1, 2), h, w)
+    desc = F.grid_sample(dense, grid, mode="bilinear", padding_mode="border", align_corners=False).view(m, d)
+    return F.normalize(desc, dim=1, eps=1e-8) if normalize else desc
+
+
+def similarity_map(dense: torch.Tensor, descriptors: torch.Tensor) -> torch.Tensor:
+    r"""Similarity of a keypoint descriptor with every pixel of a dense map, :math:`C = D\,d` (Eq. 1).
+
+    Args:
+        dense: descriptor maps :math:`(M,D,H,W)`.
+        descriptors: one descriptor per map :math:`(M,D)`.
+
+    Returns:
+        similarity maps :math:`(M,H,W)`; cosine similarities when both inputs are L2-normalised.
+
+    Example:
+        >>> dense = torch.nn.functional.normalize(torch.rand(2, 4, 5, 5), dim=1)
+        >>> sim = similarity_map(dense, dense[:, :, 2, 3])
+        >>> bool((sim[:, 2, 3] - 1.0).abs().max() < 1e-6)
+        True
+    """
+    dense = check_descriptor_maps(dense)
+    descriptors = check_tensor(descriptors, "descriptors")
+    if descriptors.shape != dense.shape[:2]:
+        raise ShapeError(
+            f"descriptors must have shape {tuple(dense.shape[:2])} to match dense, got {tuple(descriptors.shape)}"
+        )
+    return torch.einsum("mdhw,md->mhw", dense, descriptors)
+
+
+def _pixel_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Pixel (x, y) -> the normalised grid of :func:`torch.nn.functional.grid_sample` (``align_corners=False``)."""
+    gx = (2.0 * xy[..., 0] + 1.0) / width - 1.0
+    gy = (2.0 * xy[..., 1] + 1.0) / height - 1.0
+    return torch.stack([gx, gy], dim=-1)
+
+
+class DescriptorMaps(abc.ABC):
+    """Dense descriptor maps of ``M`` patches, each ``P x P`` pixels with ``D`` channels (see the module)."""
+
+    @property
+    @abc.abstractmethod
+    def num(self) -> int:
+        """Number of maps ``M``."""
+
+    @property
+    @abc.abstractmethod
+    def size(self) -> tuple[int, int]:
+        """``(H, W)`` of the full-resolution map."""
+
+    @property
+    @abc.abstractmethod
+    def dim(self) -> int:
+        """Descriptor dimension ``D``."""
+
+    @property
+    @abc.abstractmethod
+    def dtype(self) -> torch.dtype:
+        """Floating dtype of the maps."""
+
+    @property
+    @abc.abstractmethod
+    def device(self) -> torch.device:
+        """Device of the maps."""
+
+    @abc.abstractmethod
+    def sample(self, points: torch.Tensor) -> torch.Tensor:
+        """L2-normalised descriptors :math:`(M,D)` at one sub-pixel (x, y) position per map :math:`(M,2)`."""
+
+    @abc.abstractmethod
+    def similarity(self, descriptors: torch.Tensor) -> torch.Tensor:
+        """Similarity maps :math:`(M,H,W)` of one descriptor per map :math:`(M,D)` (Eq. 1)."""
+
+    @abc.abstractmethod
+    def dense(self) -> torch.Tensor:
+        """The full-resolution maps :math:`(M,D,H,W)`."""
+
+    @abc.abstractmethod
+    def select(self, rows: Rows) -> DescriptorMaps:
+        """The maps of ``rows`` (indices, a boolean mask or a slice)."""
+
+    @abc.abstractmethod
+    def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
+        """Overwrite the maps of ``rows`` with ``other`` (same representation, ``len(rows)`` maps), in place."""
+
+    @classmethod
+    @abc.abstractmethod
+    def cat(cls, maps: Sequence[DescriptorMaps]) -> DescriptorMaps:
+        """Concatenate maps of one representation along ``M``."""
+
+    @abc.abstractmethod
+    def empty_like(self, num: int) -> DescriptorMaps:
+        """Zero maps of the same kind, size, dtype and device, ``num`` of them."""
+
+    def __len__(self) -> int:
+        return self.num
+
+    def _check_rows_of(self, tensor: torch.Tensor, name: str, trailing: tuple[int, ...]) -> torch.Tensor:
+        tensor = check_tensor(tensor, name)
+        if tensor.shape != (self.num, *trailing):
+            shape = ",".join(str(s) for s in (self.num, *trailing))
+            raise ShapeError(f"{name} must have shape ({shape}), got {tuple(tensor.shape)}")
+        return tensor.to(self.dtype)
+
+
+class DenseMaps(DescriptorMaps):
+    """Maps held as one ``(M,D,H,W)`` tensor (the output of any dense descriptor module).
+
+    Example:
+        >>> maps = DenseMaps(torch.nn.functional.normalize(torch.rand(2, 8, 16, 16), dim=1))
+        >>> maps.similarity(maps.sample(torch.full((2, 2), 5.0))).shape
+        torch.Size([2, 16, 16])
+    """
+
+    def __init__(self, tensor: torch.Tensor) -> None:
+        self.tensor = check_descriptor_maps(tensor, "dense maps")
+
+    @property
+    def num(self) -> int:
+        return int(self.tensor.shape[0])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return int(self.tensor.shape[-2]), int(self.tensor.shape[-1])
+
+    @property
+    def dim(self) -> int:
+        return int(self.tensor.shape[1])
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.tensor.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.tensor.device
+
+    def sample(self, points: torch.Tensor) -> torch.Tensor:
+        return sample_descriptors(self.tensor, self._check_rows_of(points, "points", (2,)))
+
+    def similarity(self, descriptors: torch.Tensor) -> torch.Tensor:
+        return similarity_map(self.tensor, self._check_rows_of(descriptors, "descriptors", (self.dim,)))
+
+    def dense(self) -> torch.Tensor:
+        return self.tensor
+
+    def select(self, rows: Rows) -> DenseMaps:
+        return DenseMaps(self.tensor[rows])
+
+    def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
+        self.tensor[rows] = _same_kind(self, other).tensor
+
+    @classmethod
+    def cat(cls, maps: Sequence[DescriptorMaps]) -> DenseMaps:
+        return DenseMaps(torch.cat([_of_kind(cls, m).tensor for m in maps]))
+
+    def empty_like(self, num: int) -> DenseMaps:
+        return DenseMaps(self.tensor.new_zeros((num, *self.tensor.shape[1:])))
+
+
+def _resize_index(
+    out_size: int, in_size: int, device: torch.device, dtype: torch.dtype
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """First source index and weight of the second one, per output pixel, of a bilinear resize.
+
+    The rule of :func:`torch.nn.functional.interpolate` with ``align_corners=False``: output pixel ``i``
+    reads source position ``max(0, (i + 0.5) * in / out - 0.5)`` between ``floor`` and ``floor + 1`` (the
+    latter clamped to the last pixel, which a 1-pixel replicate pad stands for).
+    """
+    src = ((torch.arange(out_size, device=device, dtype=dtype) + 0.5) * (in_size / out_size) - 0.5).clamp(min=0)
+    first = src.floor()
+    return first.long().clamp(max=in_size - 1), src - first
+
+
+class MultiScaleMaps(DescriptorMaps):
+    r"""Maps held per scale, at each scale's resolution; the dense map is their upsampled concatenation.
+
+    Scale ``s`` holds :math:`L_s` of shape :math:`(M,D_s,h_s,w_s)`. The full-resolution map is the
+    concatenation :math:`u(x) = [\operatorname{up}(L_0)(x); \dots]` with ``up`` bilinear resizing to ``size``
+    (``align_corners=False``), L2-normalised per pixel: :math:`u(x) / \lVert u(x) \rVert`. :meth:`similarity`
+    and :meth:`sample` give what they would give on that map without building it: the similarity of a
+    descriptor is the sum of the scales' 1-channel similarities, upsampled, divided by the norm map; the norm
+    map :math:`\lVert u(x) \rVert` comes from the inner products of neighbouring pixels of each scale
+    (bilinear interpolation mixes four of them), computed once per set of maps.
+
+    Args:
+        levels: the per-scale maps, finest first; the first defines ``size``.
+
+    Example:
+        >>> levels = [torch.randn(3, 8, 16, 16), torch.randn(3, 8, 8, 8), torch.randn(3, 8, 4, 4)]
+        >>> maps = MultiScaleMaps(levels)
+        >>> maps.dim, maps.size, maps.dense().shape
+        (24, (16, 16), torch.Size([3, 24, 16, 16]))
+        >>> q = torch.nn.functional.normalize(torch.randn(3, 24), dim=1)
+        >>> torch.allclose(maps.similarity(q), similarity_map(maps.dense(), q), atol=1e-5)
+        True
+    """
+
+    def __init__(self, levels: Sequence[torch.Tensor]) -> None:
+        if len(levels) == 0:
+            raise ShapeError("levels must hold at least one map")
+        self.levels = tuple(check_descriptor_maps(t, f"levels[{i}]") for i, t in enumerate(levels))
+        m = self.levels[0].shape[0]
+        for i, t in enumerate(self.levels):
+            if t.shape[0] != m:
+                raise ShapeError(f"levels[{i}] has {t.shape[0]} maps but levels[0] has {m}")
+        self.dims = tuple(int(t.shape[1]) for t in self.levels)
+        self._inv_norm: Optional[torch.Tensor] = None
+
+    @property
+    def num(self) -> int:
+        return int(self.levels[0].shape[0])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return int(self.levels[0].shape[-2]), int(self.levels[0].shape[-1])
+
+    @property
+    def dim(self) -> int:
+        return sum(self.dims)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.levels[0].dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.levels[0].device
+
+    def _up(self, x: torch.Tensor) -> torch.Tensor:
+        if tuple(x.shape[-2:]) == self.size:
+            return x
+        return F.interpolate(x, size=self.size, mode="bilinear", align_corners=False)
+
+    def _squared_norm(self, level: torch.Tensor) -> torch.Tensor:
+        r""":math:`\lVert \operatorname{up}(L)(x) \rVert^2` per output pixel :math:`(M,H,W)`, exactly."""
+        h, w = self.size
+        lh, lw = level.shape[-2:]
+        if (lh, lw) == (h, w):
+            return (level * level).sum(dim=1)
+        pad = F.pad(level, (0, 1, 0, 1), mode="replicate")  # (M,D,lh+1,lw+1): the clamped neighbours
+
+        def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+            return (a * b).sum(dim=1)
+
+        s = dot(pad, pad)  # (lh+1, lw+1)
+        right = dot(pad[..., :, :-1], pad[..., :, 1:])  # (lh+1, lw)
+        down = dot(pad[..., :-1, :], pad[..., 1:, :])  # (lh, lw+1)
+        diag = dot(pad[..., :-1, :-1], pad[..., 1:, 1:])  # (lh, lw)
+        anti = dot(pad[..., :-1, 1:], pad[..., 1:, :-1])  # (lh, lw)
+        y0, ay = _resize_index(h, lh, level.device, level.dtype)
+        x0, ax = _resize_index(w, lw, level.device, level.dtype)
+        wy = (1 - ay)[:, None], ay[:, None]
+        wx = (1 - ax)[None, :], ax[None, :]
+
+        def at(grid: torch.Tensor, dy: int, dx: int) -> torch.Tensor:
+            return grid.index_select(1, y0 + dy).index_select(2, x0 + dx)
+
+        total = torch.zeros((level.shape[0], h, w), device=level.device, dtype=level.dtype)
+        for i in (0, 1):
+            for j in (0, 1):
+                total = total + (wy[i] * wy[i]) * (wx[j] * wx[j]) * at(s, i, j)
+        two = 2.0 * wx[0] * wx[1]
+        total = total + (wy[0] * wy[0]) * two * at(right, 0, 0) + (wy[1] * wy[1]) * two * at(right, 1, 0)
+        two_y = 2.0 * wy[0] * wy[1]
+        total = total + two_y * (wx[0] * wx[0]) * at(down, 0, 0) + two_y * (wx[1] * wx[1]) * at(down, 0, 1)
+        total = total + two_y * (wx[0] * wx[1]) * (at(diag, 0, 0) + at(anti, 0, 0))
+        return total
+
+    @property
+    def inverse_norm(self) -> torch.Tensor:
+        r""":math:`1 / \lVert u(x) \rVert` of the concatenated, upsampled map :math:`(M,1,H,W)` (computed once)."""
+        if self._inv_norm is None:
+            squared = torch.stack([self._squared_norm(level) for level in self.levels]).sum(dim=0)
+            self._inv_norm = torch.rsqrt(squared.clamp_min(1e-16))[:, None]
+        return self._inv_norm
+
+    def dense(self) -> torch.Tensor:
+        return torch.cat([self._up(level) for level in self.levels], dim=1) * self.inverse_norm
+
+    def similarity(self, descriptors: torch.Tensor) -> torch.Tensor:
+        descriptors = self._check_rows_of(descriptors, "descriptors", (self.dim,))
+        queries = descriptors.split(self.dims, dim=1)
+        sims = [self._up(torch.einsum("mdhw,md->mhw", lv, q)[:, None]) for lv, q in zip(self.levels, queries)]
+        return (torch.stack(sims).sum(dim=0) * self.inverse_norm)[:, 0]
+
+    def sample(self, points: torch.Tensor) -> torch.Tensor:
+        points = self._check_rows_of(points, "points", (2,))
+        m = self.num
+        if m == 0:
+            return points.new_zeros((0, self.dim))
+        h, w = self.size
+        # bilinear sampling of the full-resolution map with border padding: its four integer neighbours ...
+        x = points[:, 0].clamp(0, w - 1)
+        y = points[:, 1].clamp(0, h - 1)
+        x0, y0 = x.floor(), y.floor()
+        fx, fy = x - x0, y - y0
+        x1, y1 = (x0 + 1).clamp(max=w - 1), (y0 + 1).clamp(max=h - 1)
+        nx = torch.stack([x0, x1, x0, x1], dim=1)  # (M,4)
+        ny = torch.stack([y0, y0, y1, y1], dim=1)
+        weights = torch.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], dim=1)
+        flat = (ny * w + nx).long()  # each neighbour's value is divided by the norm map there
+        weights = weights * self.inverse_norm.flatten(1).gather(1, flat)
+        parts = []
+        for level in self.levels:
+            lh, lw = level.shape[-2:]
+            # ... whose upsampled value is the bilinear value of the level at the source position of the
+            # resize (align_corners=False, negative positions clamped to 0, as torch's upsampling does).
+            sx = ((nx + 0.5) * (lw / w) - 0.5).clamp(min=0)
+            sy = ((ny + 0.5) * (lh / h) - 0.5).clamp(min=0)
+            grid = _pixel_grid(torch.stack([sx, sy], dim=-1).view(m, 1, 4, 2), lh, lw)
+            values = F.grid_sample(level, grid, mode="bilinear", padding_mode="border", align_corners=False)
+            parts.append((values.view(m, -1, 4) * weights[:, None]).sum(dim=-1))
+        return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8)
+
+    def select(self, rows: Rows) -> MultiScaleMaps:
+        selected = MultiScaleMaps([level[rows] for level in self.levels])
+        if self._inv_norm is not None:
+            selected._inv_norm = self._inv_norm[rows]
+        return selected
+
+    def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
+        other = _same_kind(self, other)
+        for level, new in zip(self.levels, other.levels):
+            level[rows] = new
+        if self._inv_norm is not None:
+            self._inv_norm[rows] = other.inverse_norm
+
+    @classmethod
+    def cat(cls, maps: Sequence[DescriptorMaps]) -> MultiScaleMaps:
+        parts = [_of_kind(cls, m).levels for m in maps]
+        return MultiScaleMaps([torch.cat(scale) for scale in zip(*parts)])
+
+    def empty_like(self, num: int) -> MultiScaleMaps:
+        return MultiScaleMaps([level.new_zeros((num, *level.shape[1:])) for level in self.levels])
+
+
+_Maps = TypeVar("_Maps", bound=DescriptorMaps)
+
+
+def _of_kind(kind: type[_Maps], other: DescriptorMaps) -> _Maps:
+    if not isinstance(other, kind):
+        raise ShapeError(f"cannot combine {kind.__name__} with {type(other).__name__}")
+    return other
+
+
+def _same_kind(reference: _Maps, other: DescriptorMaps) -> _Maps:
+    return _of_kind(type(reference), other)
+
+
+def as_maps(output: Union[torch.Tensor, DescriptorMaps]) -> DescriptorMaps:
+    """Wrap a descriptor's output: a ``(M,D,P,P)`` tensor becomes :class:`DenseMaps`, maps stay as they are.
+
+    Example:
+        >>> type(as_maps(torch.rand(2, 8, 16, 16))).__name__
+        'DenseMaps'
+    """
+    if isinstance(output, DescriptorMaps):
+        return output
+    return DenseMaps(output)

@@ -1,0 +1,287 @@
+"""Search levels: the one description of the coarse-to-fine search that every matcher and the tracker use.
+
+A :class:`SearchLevel` is one level of the search: patches of ``patch_size`` pixels that each cover
+``patch_size * scale`` image pixels (anti-aliased when ``scale >= 2``), cut by
+:func:`~kornia_selc.extract_patches`. A peak closer than ``margin`` patch pixels to the patch border is not
+trusted (the true peak may lie outside), so a level *reaches* ``(patch_size // 2 - margin) * scale`` image
+pixels from its centre. A :class:`SearchPyramid` is the list of levels, coarsest first, finest (``scale
+1``) last; :func:`build_pyramid` makes it from a :class:`PyramidConfig`, which every entry point shares:
+
+- ``patch_size``: the fine level's patch side, or ``(fine, coarse)``: e.g. ``(16, 32)`` for a 16 px fine
+  level under 32 px coarse levels.
+- ``levels``: number of levels; ``1`` is the single (fine) level, everywhere.
+- ``window_size``: side in image pixels of the coarsest level's window; ``None`` (everywhere) chooses it
+  from the image size (:func:`auto_window_size`). Intermediate levels are spaced geometrically.
+
+Example:
+    >>> pyramid = build_pyramid((480, 640), PyramidConfig(patch_size=(16, 32), window_size=96))
+    >>> [(lv.patch_size, lv.scale) for lv in pyramid.levels]
+    [(32, 3.0), (16, 1.0)]
+    >>> pyramid.reach
+    36.0
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional, Union
+
+import torch
+
+from ._checks import check_choice, check_positive
+from .errors import ValueRangeError
+from .patches import (
+    PADDING_MODES,
+    antialias_downsample,
+    extract_patches,
+    image_to_patch,
+    level_coordinates,
+    patch_to_image,
+)
+
+__all__ = [
+    "PyramidConfig",
+    "SearchLevel",
+    "SearchPyramid",
+    "auto_window_size",
+    "build_pyramid",
+]
+
+PatchSize = Union[int, tuple[int, int]]
+
+#: Smallest patch side the descriptor takes.
+MIN_PATCH_SIZE = 8
+
+
+def _split_patch_size(patch_size: Any) -> tuple[int, int]:
+    if isinstance(patch_size, (tuple, list)):
+        if len(patch_size) != 2:
+            raise ValueRangeError(f"patch_size must be an int or (fine, coarse), got {patch_size!r}")
+        fine, coarse = patch_size
+    else:
+        fine = coarse = patch_size
+    for name, value in (("patch_size (fine)", fine), ("patch_size (coarse)", coarse)):
+        check_positive(value, name, integer=True)
+        if int(value) < MIN_PATCH_SIZE:
+            raise ValueRangeError(f"{name} must be >= {MIN_PATCH_SIZE}, got {value}")
+    return int(fine), int(coarse)
+
+
+@dataclass(frozen=True)
+class SearchLevel:
+    """One level of the search (see the module docstring).
+
+    Args:
+        patch_size: patch side ``P`` in patch pixels.
+        scale: image pixels per patch pixel (1 at full resolution).
+        margin: border of the patch, in patch pixels, where a peak is not trusted.
+        antialias: box-filter the image by ``floor(scale)`` before resampling.
+        padding_mode: how pixels outside the image read (``"border"`` or ``"zeros"``).
+
+    Example:
+        >>> level = SearchLevel(patch_size=32, scale=4.0)
+        >>> level.window_size, level.reach, level.centre
+        (128.0, 48.0, 16.0)
+    """
+
+    patch_size: int = 32
+    scale: float = 1.0
+    margin: int = 4
+    antialias: bool = True
+    padding_mode: str = "border"
+
+    def __post_init__(self) -> None:
+        check_positive(self.patch_size, "patch_size", integer=True)
+        if self.patch_size < MIN_PATCH_SIZE:
+            raise ValueRangeError(f"patch_size must be >= {MIN_PATCH_SIZE}, got {self.patch_size}")
+        check_positive(self.scale, "scale")
+        check_positive(self.margin, "margin", integer=True, allow_zero=True)
+        if self.margin >= self.patch_size // 2:
+            raise ValueRangeError(f"margin must be < patch_size // 2 ({self.patch_size // 2}), got {self.margin}")
+        check_choice(self.padding_mode, "padding_mode", PADDING_MODES)
+
+    @property
+    def window_size(self) -> float:
+        """Side of the image window a patch covers, in image pixels."""
+        return self.patch_size * self.scale
+
+    @property
+    def centre(self) -> float:
+        """Patch pixel of the patch centre (``patch_size // 2``)."""
+        return float(self.patch_size // 2)
+
+    @property
+    def reach(self) -> float:
+        """How far from the patch centre (image pixels, per axis) a trusted peak can lie."""
+        return (self.patch_size // 2 - self.margin) * self.scale
+
+    def to_image(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+        """Patch pixels -> image pixels for patches centred at ``centres``."""
+        return patch_to_image(points, centres, self.patch_size, self.scale)
+
+    def to_patch(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+        """Image pixels -> patch pixels for patches centred at ``centres``."""
+        return image_to_patch(points, centres, self.patch_size, self.scale)
+
+    def peak_offset(self, points: torch.Tensor) -> torch.Tensor:
+        """Chebyshev distance (patch pixels) of patch positions ``(...,2)`` from the patch centre."""
+        return (points - self.centre).abs().amax(dim=-1)
+
+    def trusted(self, points: torch.Tensor) -> torch.Tensor:
+        """Which patch positions ``(...,2)`` lie at least ``margin`` pixels inside the patch."""
+        return self.peak_offset(points) <= self.patch_size // 2 - self.margin
+
+    def _filtered(self, image: torch.Tensor, cache: Optional[dict]) -> tuple[torch.Tensor, int]:
+        if not self.antialias or self.scale < 2.0:
+            return image, 1
+        k = max(1, int(math.floor(self.scale + 1e-6)))
+        key = ("box", k)
+        if cache is not None and key in cache:
+            return cache[key]
+        filtered = antialias_downsample(image, self.scale)
+        if cache is not None:
+            cache[key] = filtered
+        return filtered
+
+    def extract(self, image: torch.Tensor, centres: torch.Tensor, cache: Optional[dict] = None) -> torch.Tensor:
+        """Patches ``(B,N,C,P,P)`` of ``image (B,C,H,W)`` centred at ``centres (B,N,2)``.
+
+        Args:
+            image: the images.
+            centres: patch centres in image pixels.
+            cache: a per-image dict (e.g. :attr:`kornia_selc.frames.Frame.cache`) that keeps the
+                box-filtered image for the other levels and later calls on the same image.
+        """
+        filtered, k = self._filtered(image, cache)
+        if k == 1:
+            return extract_patches(
+                image, centres, self.patch_size, scale=self.scale, antialias=False, padding_mode=self.padding_mode
+            )
+        return extract_patches(
+            filtered,
+            level_coordinates(centres, k),
+            self.patch_size,
+            scale=self.scale / k,
+            antialias=False,
+            padding_mode=self.padding_mode,
+        )
+
+
+@dataclass(frozen=True)
+class SearchPyramid:
+    """Search levels, coarsest first; the last one is the fine level (``scale == 1``)."""
+
+    levels: tuple[SearchLevel, ...]
+
+    def __post_init__(self) -> None:
+        if not self.levels:
+            raise ValueRangeError("a search pyramid needs at least one level")
+
+    @property
+    def fine(self) -> SearchLevel:
+        """The full-resolution level."""
+        return self.levels[-1]
+
+    @property
+    def coarse(self) -> tuple[SearchLevel, ...]:
+        """The levels above the fine one, coarsest first (empty for a single level)."""
+        return self.levels[:-1]
+
+    @property
+    def reach(self) -> float:
+        """How far (image pixels, per axis) from the search centre a match can be found."""
+        return max(level.reach for level in self.levels)
+
+    def __len__(self) -> int:
+        return len(self.levels)
+
+
+def auto_window_size(height: int, width: int, patch_size: int = 32) -> int:
+    """Coarsest window for an image size: about 1/8 of the short side, a multiple of ``patch_size``.
+
+    At least twice the patch size, so that a coarse level always widens the search. For 32 px patches:
+    64 at 480p, 96 at 720p, 128 at 1080p, 192 at 2560x1440, 256 at 4K.
+
+    Example:
+        >>> auto_window_size(1080, 1920)
+        128
+    """
+    check_positive(height, "height", integer=True)
+    check_positive(width, "width", integer=True)
+    check_positive(patch_size, "patch_size", integer=True)
+    factor = max(2, int(round(min(height, width) / (8.0 * patch_size))))
+    return factor * patch_size
+
+
+@dataclass(frozen=True)
+class PyramidConfig:
+    """How the search levels are built (see the module docstring); shared by every entry point.
+
+    Args:
+        patch_size: fine patch side, or ``(fine, coarse)``.
+        levels: number of levels (1: the fine level only).
+        window_size: coarsest window in image pixels; ``None`` chooses it from the image size.
+        margin: patch border (patch pixels) where a peak is not trusted (at most ``patch_size // 2 - 1``).
+        antialias: box-filter the image for coarse levels.
+        padding_mode: ``"border"`` or ``"zeros"``.
+    """
+
+    patch_size: PatchSize = 32
+    levels: int = 2
+    window_size: Optional[int] = None
+    margin: int = 4
+    antialias: bool = True
+    padding_mode: str = "border"
+    _sizes: tuple[int, int] = field(init=False, repr=False, compare=False, default=(0, 0))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_sizes", _split_patch_size(self.patch_size))
+        check_positive(self.levels, "levels", integer=True)
+        if self.window_size is not None:
+            check_positive(self.window_size, "window_size", integer=True)
+        check_positive(self.margin, "margin", integer=True, allow_zero=True)
+        check_choice(self.padding_mode, "padding_mode", PADDING_MODES)
+        if self.levels > 1 and self.window_size is not None and self.window_size < self._sizes[1]:
+            raise ValueRangeError(
+                f"window_size must be >= the coarse patch size ({self._sizes[1]}), got {self.window_size}"
+            )
+
+    @property
+    def fine_patch_size(self) -> int:
+        return self._sizes[0]
+
+    @property
+    def coarse_patch_size(self) -> int:
+        return self._sizes[1]
+
+
+def build_pyramid(image_size: tuple[int, int], config: PyramidConfig) -> SearchPyramid:
+    """The search levels of ``config`` for images of ``image_size`` ``(height, width)``.
+
+    The coarsest level covers ``window_size`` pixels (or :func:`auto_window_size`); with more than two
+    levels the scales between it and 1 are spaced geometrically. When the window is not larger than the
+    coarse patch, only the fine level is built.
+
+    Example:
+        >>> [lv.scale for lv in build_pyramid((1080, 1920), PyramidConfig(levels=3, window_size=256)).levels]
+        [8.0, 2.8284271247461903, 1.0]
+    """
+    fine_p, coarse_p = config.fine_patch_size, config.coarse_patch_size
+
+    def level(patch_size: int, scale: float) -> SearchLevel:
+        margin = min(config.margin, patch_size // 2 - 1)  # small patches keep a trusted centre
+        return SearchLevel(patch_size, scale, margin, config.antialias, config.padding_mode)
+
+    fine = level(fine_p, 1.0)
+    if config.levels == 1:
+        return SearchPyramid((fine,))
+    h, w = image_size
+    window = config.window_size if config.window_size is not None else auto_window_size(h, w, coarse_p)
+    top = window / coarse_p
+    if top <= 1.0:
+        return SearchPyramid((fine,))
+    n = config.levels - 1
+    scales = [top ** ((n - i) / n) for i in range(n)]  # coarsest first, all > 1
+    coarse = tuple(level(coarse_p, float(s)) for s in scales)
+    return SearchPyramid(coarse + (fine,))

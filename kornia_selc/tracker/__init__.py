@@ -1,0 +1,46 @@
+"""The multi-frame tracker: :class:`SELCTracker`, its config, track table, acceptance parts and re-detection.
+
+- :mod:`~kornia_selc.tracker.config`: :class:`TrackerConfig` (every setting, presets).
+- :mod:`~kornia_selc.tracker.output`: :class:`TrackerOutput`, :class:`TrackStatus`, :class:`LossReason`.
+- :mod:`~kornia_selc.tracker.table`: :class:`TrackTable`, the per-track state.
+- :mod:`~kornia_selc.tracker.acceptance`: the acceptance parts (jump, anchor, geometry).
+- :mod:`~kornia_selc.tracker.redetect`: :class:`Redetector` (FAST refill), :func:`default_min_distance`.
+- :mod:`~kornia_selc.tracker.tracker`: :class:`SELCTracker`.
+"""
+
+from __future__ import annotations
+
+from ..pyramid import auto_window_size as default_window_size
+from .acceptance import (
+    AcceptanceCheck,
+    AnchorCheck,
+    FrameMatches,
+    JumpCheck,
+    LocalMotionCheck,
+    RansacCheck,
+    default_acceptance,
+)
+from .config import TrackerConfig
+from .output import LossReason, TrackerOutput, TrackStatus
+from .redetect import Redetector, default_min_distance
+from .table import TrackTable
+from .tracker import SELCTracker
+
+__all__ = [
+    "AcceptanceCheck",
+    "AnchorCheck",
+    "FrameMatches",
+    "JumpCheck",
+    "LocalMotionCheck",
+    "LossReason",
+    "RansacCheck",
+    "Redetector",
+    "SELCTracker",
+    "TrackStatus",
+    "TrackTable",
+    "TrackerConfig",
+    "TrackerOutput",
+    "default_acceptance",
+    "default_min_distance",
+    "default_window_size",
+]

@@ -1,0 +1,280 @@
+"""Acceptance parts of the tracker: checks that a frame's matches pass after the matching itself.
+
+The matching step already refuses a match on its own evidence (no texture, low peak similarity, failed
+mutual check, peak out of reach, border). The parts here look beyond one match: how far it jumped from the
+track, whether the track's anchor agrees, whether its motion agrees with the other tracks'. Each part is a
+small callable, passed to :class:`~kornia_selc.SELCTracker` in order (``acceptance=[...]``; by default
+:func:`default_acceptance` builds them from the config); it returns the rows it rejects and may move the
+accepted ones (the anchor correction does). A part sees a :class:`FrameMatches`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Protocol, Sequence
+
+import cv2
+import numpy as np
+import torch
+
+from ..maps import DescriptorMaps
+from ..matching import find_peaks
+from ..pyramid import SearchLevel
+from ..refine import refine_peaks
+from .config import TrackerConfig
+from .output import LossReason
+
+__all__ = [
+    "AcceptanceCheck",
+    "AnchorCheck",
+    "FrameMatches",
+    "JumpCheck",
+    "LocalMotionCheck",
+    "RansacCheck",
+    "default_acceptance",
+    "geometric_threshold",
+]
+
+
+@dataclass
+class FrameMatches:
+    """The tracked rows of one frame, as the acceptance parts see them (``K`` rows, one per live track).
+
+    Attributes:
+        previous: positions in the previous frame :math:`(K,2)`.
+        predicted: search centres (the motion prediction) :math:`(K,2)`.
+        positions: matched positions in this frame :math:`(K,2)`; parts may move them.
+        confidence: fine-level peak similarity :math:`(K,)`.
+        ok: rows still accepted :math:`(K,)`; a part only looks at these.
+        maps: fine descriptor maps of this frame's patches around the matches (``K`` maps).
+        centres: centres of those patches :math:`(K,2)`.
+        anchor: the tracks' anchor descriptors :math:`(K,D)`.
+        level: the fine search level.
+        image_size: ``(height, width)``.
+        velocity: the tracks' last displacement :math:`(K,2)`.
+        scores: per-row diagnostics the parts add (name -> :math:`(K,)`).
+    """
+
+    previous: torch.Tensor
+    predicted: torch.Tensor
+    positions: torch.Tensor
+    confidence: torch.Tensor
+    ok: torch.Tensor
+    maps: DescriptorMaps
+    centres: torch.Tensor
+    anchor: torch.Tensor
+    level: SearchLevel
+    image_size: tuple[int, int]
+    velocity: torch.Tensor
+    scores: dict[str, torch.Tensor] = field(default_factory=dict)
+
+
+class AcceptanceCheck(Protocol):
+    """An acceptance part: ``reason`` names its rejections; calling it returns the rejected rows ``(K,)``."""
+
+    reason: LossReason
+
+    def __call__(self, matches: FrameMatches) -> torch.Tensor: ...
+
+
+def geometric_threshold(config: TrackerConfig, image_size: tuple[int, int]) -> float:
+    """The geometric check's threshold in pixels: the config's, or 0.2 % of the image diagonal (>= 1 px).
+
+    Example:
+        >>> geometric_threshold(TrackerConfig(), (480, 640))
+        1.6
+    """
+    if config.geometric_threshold is not None:
+        return float(config.geometric_threshold)
+    return max(1.0, round(0.002 * math.hypot(*image_size), 2))
+
+
+class JumpCheck:
+    """Rejects matches farther than ``factor * |expected motion| + margin`` pixels from the last position.
+
+    The expected motion is the largest of the predicted displacement, the track's last displacement and the
+    median displacement of the frame's accepted matches (the motion of a track without history: a camera
+    that starts moving moves every track alike).
+    """
+
+    reason = LossReason.JUMP
+
+    def __init__(self, factor: float, margin: float) -> None:
+        self.factor, self.margin = float(factor), float(margin)
+
+    def __call__(self, matches: FrameMatches) -> torch.Tensor:
+        jump = (matches.positions - matches.previous).norm(dim=-1)
+        expected = torch.maximum((matches.predicted - matches.previous).norm(dim=-1), matches.velocity.norm(dim=-1))
+        moved = (matches.positions - matches.previous)[matches.ok]
+        if moved.shape[0] > 0:
+            expected = expected.clamp(min=float(moved.median(dim=0).values.norm()))
+        allowed = self.factor * expected + self.margin
+        matches.scores["jump"] = jump
+        return jump > allowed
+
+
+class AnchorCheck:
+    """Finds each track's anchor (its first descriptor) in this frame's maps; drift ends the track.
+
+    When the anchor's peak similarity reaches ``min_similarity`` and lies farther than ``threshold`` pixels from
+    the match, the track has drifted (or jumped to a look-alike) and is rejected; when it lies within the
+    threshold and ``correct`` is set, the match moves onto the anchor's sub-pixel peak, so frame-to-frame errors
+    do not accumulate (the template-update strategy of Matthews et al., PAMI 2004). A weaker anchor peak (the
+    appearance changed) leaves the match as it is.
+    """
+
+    reason = LossReason.ANCHOR_DRIFT
+
+    def __init__(self, config: TrackerConfig, correct: bool) -> None:
+        self.config = config
+        self.correct = bool(correct)
+        self.threshold = float(config.anchor_threshold)
+        self.min_similarity = float(config.anchor_min_similarity)
+
+    def locate(
+        self, maps: DescriptorMaps, anchor: torch.Tensor, centres: torch.Tensor, level: SearchLevel
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Anchor peaks: image positions :math:`(K,2)`, similarity :math:`(K,)`, margin :math:`(K,)`, trusted."""
+        cfg = self.config
+        sim = maps.similarity(anchor)
+        _, peak, second = find_peaks(sim, cfg.nms_radius)
+        points = refine_peaks(sim, cfg.subpixel, cfg.refine_window, cfg.temperature)
+        margin = torch.where(torch.isfinite(second), peak - second, peak + 1.0)
+        return level.to_image(points, centres), peak, margin, level.trusted(points)
+
+    def __call__(self, matches: FrameMatches) -> torch.Tensor:
+        pos_a, peak, _, inside = self.locate(matches.maps, matches.anchor, matches.centres, matches.level)
+        distance = (pos_a - matches.positions).norm(dim=-1)
+        matches.scores["anchor_similarity"] = peak
+        matches.scores["anchor_distance"] = distance
+        trusted = (peak >= self.min_similarity) & inside
+        far = distance > self.threshold
+        if self.correct:
+            move = matches.ok & trusted & ~far
+            matches.positions = torch.where(move[:, None], pos_a, matches.positions)
+        return trusted & far
+
+
+class LocalMotionCheck:
+    """Each track's motion must agree with the motion of some of its accepted nearest neighbours.
+
+    Independently moving objects (hands, people, leaves) keep their tracks, since neighbours on one object
+    move alike, and so do tracks on the edge of an object, which still have neighbours on their own side; a
+    wrong match agrees with none. Neighbours are the ``neighbours`` nearest tracks (in the previous frame)
+    within ``radius`` pixels (default half the image's short side). Two motions agree when they differ
+    by at most ``threshold + relative * |motion|`` pixels (rotation and scale change make neighbours' motions
+    differ in proportion to the motion). A track with at least ``min_neighbours`` accepted neighbours needs
+    ``min_agree`` of them to agree. A track with ``min_neighbours`` neighbours of which fewer were accepted
+    (most of its surroundings failed: a scene cut, a noise frame, a flash) has no support and is rejected too;
+    an isolated track, with fewer neighbours than that, is kept.
+    """
+
+    reason = LossReason.GEOMETRY
+
+    def __init__(
+        self,
+        threshold: float,
+        neighbours: int = 8,
+        min_neighbours: int = 3,
+        min_agree: int = 2,
+        radius: Optional[float] = None,
+        relative: float = 0.1,
+    ) -> None:
+        self.threshold = float(threshold)
+        self.neighbours = int(neighbours)
+        self.min_neighbours = int(min_neighbours)
+        self.min_agree = int(min_agree)
+        self.radius = radius
+        self.relative = float(relative)
+
+    def __call__(self, matches: FrameMatches) -> torch.Tensor:
+        k_rows = int(matches.ok.shape[0])
+        residual = torch.full_like(matches.confidence, float("nan"))
+        matches.scores["motion_residual"] = residual
+        if k_rows <= self.min_neighbours:
+            return torch.zeros_like(matches.ok)
+        prev = matches.previous
+        motion = matches.positions - prev
+        radius = self.radius if self.radius is not None else min(matches.image_size) / 2.0
+        dist = torch.cdist(prev, prev)
+        dist.fill_diagonal_(float("inf"))
+        near, idx = dist.topk(min(self.neighbours, k_rows - 1), dim=1, largest=False)
+        close = near <= radius
+        accepted = close & matches.ok[idx]
+        n_close, n_ok = close.sum(dim=1), accepted.sum(dim=1)
+        other = motion[idx]  # (K,k,2)
+        diff = (motion[:, None] - other).norm(dim=-1)
+        allowed = self.threshold + self.relative * torch.maximum(motion.norm(dim=-1)[:, None], other.norm(dim=-1))
+        agree = (accepted & (diff <= allowed)).sum(dim=1)
+        judged = n_ok >= self.min_neighbours
+        disagree = judged & (agree < self.min_agree)
+        unsupported = ~judged & (n_close >= self.min_neighbours)
+        # diagnostics: the disagreement with the min_agree-th closest accepted motion
+        ranked = torch.where(accepted, diff, torch.full_like(diff, float("inf"))).sort(dim=1).values
+        kth = ranked[:, min(self.min_agree, ranked.shape[1]) - 1]
+        residual.copy_(torch.where(judged, kth, torch.full_like(kth, float("nan"))))
+        return disagree | unsupported
+
+
+class RansacCheck:
+    """RANSAC fundamental matrix (or homography) between previous and new positions; outliers are rejected.
+
+    Only the outliers of the best model end; a frame whose model explains few matches keeps its inliers (no
+    frame-wide rejection). Skipped with fewer than twice the model's minimal sample.
+    """
+
+    reason = LossReason.GEOMETRY
+
+    def __init__(self, model: str, threshold: float) -> None:
+        self.model = model
+        self.threshold = float(threshold)
+
+    def __call__(self, matches: FrameMatches) -> torch.Tensor:
+        rows = matches.ok.nonzero().squeeze(1)
+        reject = torch.zeros_like(matches.ok)
+        support = 16 if self.model == "fundamental" else 8
+        if int(rows.numel()) < support:
+            return reject
+        a = matches.previous[rows].double().cpu().numpy()
+        b = matches.positions[rows].double().cpu().numpy()
+        if self.model == "fundamental":
+            model, mask = cv2.findFundamentalMat(a, b, cv2.FM_RANSAC, self.threshold, 0.999)
+        else:
+            model, mask = cv2.findHomography(a, b, cv2.RANSAC, self.threshold, maxIters=2000, confidence=0.999)
+        if model is None or mask is None or mask.shape[0] != a.shape[0]:
+            return reject
+        inlier = torch.from_numpy(mask.reshape(-1).astype(np.bool_)).to(reject.device)
+        reject[rows] = ~inlier
+        return reject
+
+
+def default_acceptance(config: TrackerConfig, image_size: tuple[int, int]) -> list[AcceptanceCheck]:
+    """The acceptance parts of ``config``, in order: jump, anchor (unless off), geometric check (if any).
+
+    Example:
+        >>> [type(p).__name__ for p in default_acceptance(TrackerConfig(), (480, 640))]
+        ['JumpCheck', 'AnchorCheck', 'LocalMotionCheck']
+    """
+    parts: list[AcceptanceCheck] = [JumpCheck(config.jump_factor, config.jump_margin)]
+    if config.anchor != "off":
+        parts.append(AnchorCheck(config, correct=config.anchor == "correct"))
+    threshold = geometric_threshold(config, image_size)
+    if config.geometric_check == "local":
+        parts.append(LocalMotionCheck(threshold))
+    elif config.geometric_check is not None:
+        parts.append(RansacCheck(config.geometric_check, threshold))
+    return parts
+
+
+def run_acceptance(
+    parts: Sequence[Callable[[FrameMatches], torch.Tensor]], matches: FrameMatches, reason: torch.Tensor
+) -> None:
+    """Run ``parts`` in order on the rows still accepted; write each rejection's reason into ``reason``."""
+    for part in parts:
+        if not bool(matches.ok.any()):
+            return
+        failed = part(matches) & matches.ok
+        code = int(getattr(part, "reason", LossReason.GEOMETRY))
+        reason[failed] = code
+        matches.ok = matches.ok & ~failed

@@ -1,0 +1,112 @@
+"""TrackerConfig: every setting of :class:`~kornia_selc.SELCTracker`, checked once, with presets."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Optional
+
+from .._checks import check_choice, check_positive, check_range
+from ..backends import BACKENDS
+from ..config import MatchConfig
+from ..errors import DTypeError
+from ..frames import COLOR_ORDERS
+
+__all__ = ["ANCHOR_MODES", "COARSE_MODES", "GEOMETRIC_CHECKS", "MOTION_MODELS", "TrackerConfig"]
+
+COARSE_MODES = ("auto", "always")
+ANCHOR_MODES = ("correct", "check", "off")
+MOTION_MODELS = ("constant_velocity", "none")
+GEOMETRIC_CHECKS = (None, "local", "fundamental", "homography")
+
+
+@dataclass(frozen=True)
+class TrackerConfig(MatchConfig):
+    """Settings of :class:`~kornia_selc.SELCTracker`: the matching fields of
+    :class:`~kornia_selc.config.MatchConfig` plus the tracker's own. Every field is also a keyword argument of
+    ``SELCTracker`` and a ``--flag`` of ``kornia-selc track``.
+
+    Args:
+        max_points: number of tracks kept (refilled by FAST re-detection).
+        coarse: ``"auto"``: the coarse levels run only for the tracks whose fine match fails (re-acquisition);
+            ``"always"``: every track runs every level (the paper's scheme, Sec. VI-D).
+        min_distance: smallest distance between a new corner and any track, pixels; ``None``: 1/24 of the
+            short side, at least 8 (:func:`default_min_distance`).
+        fast_threshold: FAST threshold (0..255 scale).
+        border: tracks closer than this to the image edge are dropped and no corner is detected there (pixels).
+        min_texture: smallest standard deviation of a patch's intensities (images in [0, 1]) that is matched;
+            flatter patches (a black or saturated frame) end the track as ``TEXTURELESS``.
+        anchor: ``"correct"`` (the descriptor of the track's first frame, its *anchor*, is found in every new
+            frame; when it is found near the track, the track moves onto it, so frame-to-frame errors do not
+            accumulate; when it is found far away the track has drifted and ends), ``"check"`` (drift ends the
+            track, no correction) or ``"off"``.
+        anchor_threshold: largest distance in pixels between the anchor's peak and the track.
+        anchor_min_similarity: anchor peak similarity from which the anchor is trusted.
+        motion_model: ``"constant_velocity"`` (search around position + last displacement; a new track starts
+            with the median displacement of the live tracks) or ``"none"``.
+        jump_factor: a match may move at most ``jump_factor * |expected motion| + jump_margin`` pixels from
+            the track's last position (a longer jump ends the track as ``JUMP``); the expected motion is the
+            largest of the predicted displacement, the last displacement and the frame's median displacement.
+        jump_margin: see ``jump_factor`` (pixels).
+        geometric_check: ``"local"`` (each track's motion must agree with the median motion of its nearest
+            neighbours, so independently moving objects keep their tracks), ``"fundamental"`` /
+            ``"homography"`` (RANSAC between the previous and new positions of the tracked points, OpenCV;
+            only the outliers end) or ``None``.
+        geometric_threshold: largest disagreement in pixels; ``None``: 0.2 % of the image diagonal, at least
+            1 px.
+        redetect: refill to ``max_points`` with FAST corners every frame.
+        color_order: channel order of ``HxWx3`` numpy frames, ``"rgb"`` (default) or ``"bgr"`` (OpenCV).
+        backend: inference backend of the descriptor (:mod:`kornia_selc.backends`).
+        diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
+    """
+
+    max_points: int = 500
+    coarse: str = "auto"
+    min_distance: Optional[float] = None
+    fast_threshold: int = 20
+    border: int = 4
+    min_texture: float = 0.01
+    anchor: str = "correct"
+    anchor_threshold: float = 2.0
+    anchor_min_similarity: float = 0.8
+    motion_model: str = "constant_velocity"
+    jump_factor: float = 3.0
+    jump_margin: float = 8.0
+    geometric_check: Optional[str] = "local"
+    geometric_threshold: Optional[float] = None
+    redetect: bool = True
+    color_order: str = "rgb"
+    backend: str = "auto"
+    diagnostics: bool = False
+
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        "default": {},
+        "fast": {"patch_size": (16, 32)},
+        "accurate": {"patch_size": 32, "iterations": 2},
+        # the paper's pyramid for every point, no anchor and no geometric check
+        "paper": {"coarse": "always", "anchor": "off", "geometric_check": None},
+    }
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_positive(self.max_points, "max_points", integer=True)
+        check_choice(self.coarse, "coarse", COARSE_MODES)
+        if self.min_distance is not None:
+            check_positive(self.min_distance, "min_distance", allow_zero=True)
+        check_positive(self.fast_threshold, "fast_threshold", integer=True)
+        check_range(self.fast_threshold, "fast_threshold", 1, 255, integer=True)
+        check_positive(self.border, "border", integer=True, allow_zero=True)
+        check_positive(self.min_texture, "min_texture", allow_zero=True)
+        check_choice(self.anchor, "anchor", ANCHOR_MODES)
+        check_positive(self.anchor_threshold, "anchor_threshold")
+        check_range(self.anchor_min_similarity, "anchor_min_similarity", -1.0, 1.0)
+        check_choice(self.motion_model, "motion_model", MOTION_MODELS)
+        check_positive(self.jump_factor, "jump_factor", allow_zero=True)
+        check_positive(self.jump_margin, "jump_margin")
+        check_choice(self.geometric_check, "geometric_check", GEOMETRIC_CHECKS)
+        if self.geometric_threshold is not None:
+            check_positive(self.geometric_threshold, "geometric_threshold")
+        for name in ("redetect", "diagnostics"):
+            if not isinstance(getattr(self, name), bool):
+                raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        check_choice(self.color_order, "color_order", COLOR_ORDERS)
+        check_choice(self.backend, "backend", BACKENDS)

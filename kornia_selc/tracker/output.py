@@ -1,0 +1,136 @@
+"""What the tracker returns for a frame: track status, the reason a track ended, and the output rows."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+import torch
+
+__all__ = ["LossReason", "TrackStatus", "TrackerOutput"]
+
+
+class TrackStatus(enum.IntEnum):
+    """Status of a track in one :class:`TrackerOutput`."""
+
+    #: followed from the previous frame.
+    TRACKED = 0
+    #: detected in this frame (FAST); its position is the corner itself.
+    NEW = 1
+    #: lost in this frame; reported once with its last reliable position, then dropped.
+    LOST = 2
+
+
+class LossReason(enum.IntEnum):
+    """Why a track ended (:attr:`TrackerOutput.reason` of its ``LOST`` row); ``NONE`` for live rows.
+
+    The first failing check names the reason, in the order of :meth:`SELCTracker.update
+    <kornia_selc.SELCTracker.update>`.
+    """
+
+    #: the row is alive.
+    NONE = 0
+    #: the target patch (or the track's own patch) has no texture: a black, saturated or flat frame.
+    TEXTURELESS = 1
+    #: the peak similarity stayed below ``min_confidence`` on every search level tried.
+    LOW_CONFIDENCE = 2
+    #: the match did not come back to the track when matched back (``mutual_threshold``).
+    MUTUAL_CHECK = 3
+    #: the peak lay on the border of the search patch on every level tried: out of reach.
+    OUT_OF_REACH = 4
+    #: the match moved farther from the track than the motion prediction allows (``max_jump``).
+    JUMP = 5
+    #: the anchor (the track's first descriptor) is found elsewhere: the track drifted.
+    ANCHOR_DRIFT = 6
+    #: the motion disagrees with the track's neighbours or with the frame's epipolar geometry.
+    GEOMETRY = 7
+    #: the track left the image (or came closer than ``border`` pixels to its edge).
+    BORDER = 8
+
+
+@dataclass
+class TrackerOutput:
+    """What :meth:`SELCTracker.update <kornia_selc.SELCTracker.update>` returns for one frame.
+
+    The rows are the live tracks (status ``TRACKED`` or ``NEW``), in the order of
+    :attr:`SELCTracker.ids <kornia_selc.SELCTracker.ids>` after the call, followed by the tracks lost in this
+    frame (status ``LOST``).
+
+    Attributes:
+        ids: track ids :math:`(N,)` int64, unique over the tracker's life (until ``reset()``).
+        positions: (x, y) pixels in this frame :math:`(N,2)`; for lost tracks the last reliable position
+            (in the previous frame).
+        status: :class:`TrackStatus` values :math:`(N,)` uint8.
+        confidence: fine-level peak similarity of the match :math:`(N,)` (at most 1); 1 for new tracks.
+        age: frames since the track was detected :math:`(N,)` int64 (0 for new tracks).
+        frame_index: index of the frame since the last reset (0 for the first).
+        reason: :class:`LossReason` values :math:`(N,)` uint8: why each ``LOST`` row ended, ``NONE`` for the
+            others.
+        diagnostics: with ``TrackerConfig(diagnostics=True)``, per-row scores of the tracked and lost rows
+            (``confidence``, ``mutual_error``, ``anchor_similarity``, ``anchor_distance``, ``texture``,
+            ``jump``, ``motion_residual``, ``level``: the search level that matched), ``(N,)`` each, NaN for
+            new rows; ``None`` otherwise. They are what the acceptance thresholds are calibrated on.
+    """
+
+    ids: torch.Tensor
+    positions: torch.Tensor
+    status: torch.Tensor
+    confidence: torch.Tensor
+    age: torch.Tensor
+    frame_index: int
+    reason: torch.Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.uint8))
+    diagnostics: Optional[dict[str, torch.Tensor]] = None
+
+    def __post_init__(self) -> None:
+        if self.reason.numel() != self.ids.numel():
+            self.reason = torch.zeros(self.ids.shape, dtype=torch.uint8, device=self.ids.device)
+
+    @property
+    def tracked(self) -> torch.Tensor:
+        """Boolean mask of the rows with status ``TRACKED``."""
+        return self.status == int(TrackStatus.TRACKED)
+
+    @property
+    def new(self) -> torch.Tensor:
+        """Boolean mask of the rows with status ``NEW``."""
+        return self.status == int(TrackStatus.NEW)
+
+    @property
+    def lost(self) -> torch.Tensor:
+        """Boolean mask of the rows with status ``LOST``."""
+        return self.status == int(TrackStatus.LOST)
+
+    @property
+    def alive(self) -> torch.Tensor:
+        """Boolean mask of the live rows (``TRACKED`` or ``NEW``)."""
+        return self.status != int(TrackStatus.LOST)
+
+    def reason_counts(self) -> dict[str, int]:
+        """How many rows ended for each :class:`LossReason` (only reasons that occur).
+
+        Example:
+            >>> out = TrackerOutput(
+            ...     ids=torch.arange(3), positions=torch.zeros(3, 2), status=torch.tensor([0, 2, 2]).byte(),
+            ...     confidence=torch.ones(3), age=torch.zeros(3, dtype=torch.long), frame_index=1,
+            ...     reason=torch.tensor([0, 2, 2]).byte())
+            >>> out.reason_counts()
+            {'LOW_CONFIDENCE': 2}
+        """
+        values, counts = torch.unique(self.reason[self.lost], return_counts=True)
+        return {LossReason(int(v)).name: int(c) for v, c in zip(values, counts)}
+
+    def numpy(self) -> dict[str, np.ndarray]:
+        """The fields as numpy arrays (``ids``, ``positions``, ``status``, ``confidence``, ``age``, ``reason``)."""
+        return {
+            "ids": self.ids.cpu().numpy(),
+            "positions": self.positions.float().cpu().numpy(),
+            "status": self.status.cpu().numpy(),
+            "confidence": self.confidence.float().cpu().numpy(),
+            "age": self.age.cpu().numpy(),
+            "reason": self.reason.cpu().numpy(),
+        }
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])

@@ -1,0 +1,121 @@
+"""The track table: the per-track state of :class:`~kornia_selc.SELCTracker`, held in slots.
+
+A slot holds one track (``id >= 0``) or is free (``id == -1``). All state lives in tensors indexed by slot,
+so every step of the tracker works on all slots at once; new tracks fill free slots first, and the table
+grows (with some spare slots) or compacts (drops free slots) only when it must, so the state, in particular
+the descriptor maps, is seldom copied.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+
+from ..maps import DescriptorMaps
+
+__all__ = ["TrackTable"]
+
+
+class TrackTable:
+    """Per-slot track state.
+
+    Attributes:
+        ids: track id per slot :math:`(S,)` int64, ``-1`` for a free slot.
+        positions: last position in image pixels :math:`(S,2)`.
+        velocity: last displacement :math:`(S,2)` (pixels per frame).
+        age: frames since detection :math:`(S,)` int64.
+        anchor: descriptor at detection :math:`(S,D)` (``None`` before the first track).
+        maps: the fine descriptor maps of the last frame's patches, the source of the next match.
+        centres: centres of those patches :math:`(S,2)` (integer pixels).
+    """
+
+    def __init__(self, device: torch.device, dtype: torch.dtype) -> None:
+        self.ids = torch.zeros(0, dtype=torch.long, device=device)
+        self.positions = torch.zeros(0, 2, device=device, dtype=dtype)
+        self.velocity = torch.zeros(0, 2, device=device, dtype=dtype)
+        self.age = torch.zeros(0, dtype=torch.long, device=device)
+        self.centres = torch.zeros(0, 2, device=device, dtype=dtype)
+        self.anchor: Optional[torch.Tensor] = None
+        self.maps: Optional[DescriptorMaps] = None
+
+    @property
+    def slots(self) -> int:
+        """Number of slots ``S``."""
+        return int(self.ids.shape[0])
+
+    @property
+    def live(self) -> torch.Tensor:
+        """Boolean mask of the slots that hold a track."""
+        return self.ids >= 0
+
+    def __len__(self) -> int:
+        """Number of live tracks."""
+        return int(self.live.sum())
+
+    def add(
+        self,
+        ids: torch.Tensor,
+        positions: torch.Tensor,
+        velocity: torch.Tensor,
+        anchor: torch.Tensor,
+        maps: DescriptorMaps,
+        capacity: int,
+    ) -> torch.Tensor:
+        """Start tracks in free slots, growing the table (up to a quarter spare, at most ``capacity``).
+
+        Returns:
+            the slots that received the tracks, in the order of ``ids``.
+        """
+        q = int(ids.shape[0])
+        free = (~self.live).nonzero().squeeze(1)
+        extra = q - min(q, int(free.numel()))
+        if self.maps is None or self.anchor is None:
+            self.maps, self.anchor = maps.empty_like(0), anchor[:0]
+        if extra > 0:
+            needed = self.slots + extra
+            self._grow(max(needed, min(capacity, -(-5 * needed // 4))) - self.slots)
+            free = (~self.live).nonzero().squeeze(1)
+        target = free[:q]
+        self.ids[target] = ids
+        self.positions[target] = positions
+        self.velocity[target] = velocity
+        self.age[target] = 0
+        self.centres[target] = positions
+        self.anchor[target] = anchor.to(self.anchor.dtype)
+        self.maps.assign(target, maps)
+        return target
+
+    def _grow(self, n: int) -> None:
+        self.ids = torch.cat([self.ids, self.ids.new_full((n,), -1)])
+        self.positions = torch.cat([self.positions, self.positions.new_zeros((n, 2))])
+        self.velocity = torch.cat([self.velocity, self.velocity.new_zeros((n, 2))])
+        self.age = torch.cat([self.age, self.age.new_zeros((n,))])
+        self.centres = torch.cat([self.centres, self.centres.new_zeros((n, 2))])
+        if self.anchor is not None and self.maps is not None:
+            self.anchor = torch.cat([self.anchor, self.anchor.new_zeros((n, self.anchor.shape[1]))])
+            self.maps = type(self.maps).cat([self.maps, self.maps.empty_like(n)])
+
+    def release(self, rows: torch.Tensor) -> None:
+        """Free the slots ``rows`` (boolean mask or indices)."""
+        self.ids[rows] = -1
+
+    def compact_if_sparse(self) -> Optional[torch.Tensor]:
+        """Drop the free slots (one copy of the state) when more than a quarter of them (and 64) are free.
+
+        Free slots cost a wasted descriptor patch per frame; a compaction costs a copy of the maps, about as
+        much as a hundred patches, so a few free slots are kept.
+
+        Returns:
+            the kept slot indices, or ``None`` when nothing changed.
+        """
+        live = self.live
+        free = int((~live).sum())
+        if free <= max(64, self.slots // 4):
+            return None
+        keep = live.nonzero().squeeze(1)
+        self.ids, self.positions, self.velocity = self.ids[keep], self.positions[keep], self.velocity[keep]
+        self.age, self.centres = self.age[keep], self.centres[keep]
+        if self.anchor is not None and self.maps is not None:
+            self.anchor, self.maps = self.anchor[keep], self.maps.select(keep)
+        return keep

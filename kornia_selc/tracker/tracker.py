@@ -1,0 +1,548 @@
+"""SELCTracker: follow a few hundred keypoints through a video, frame by frame (a SLAM / VIO front end).
+
+The tracker turns the matcher into a multi-frame front end (:meth:`SELCTracker.update` is written as its
+numbered steps):
+
+* **Reuse of the dense maps.** The fine patches cut in frame ``t`` around the tracks' predicted positions
+  are the source patches of frame ``t + 1``: their maps are kept, and each track's position inside them
+  (generally not the patch centre) is where its descriptor is sampled. Each frame therefore runs the
+  descriptor once per track, on the new frame only.
+* **Search levels.** The fine level matches around the motion prediction (constant velocity, or positions
+  given by the caller, e.g. from an IMU). A track whose fine match fails is *re-acquired* through the coarse
+  levels of the search pyramid (:mod:`kornia_selc.pyramid`; centred half way between its last position and
+  the prediction, so a motion that turns around is found as well as one that speeds up), and then through
+  its anchor, before it is given up.
+* **Acceptance.** A match needs texture in its patch, a peak similarity of at least ``min_confidence``, a
+  mutual check (matching back lands within ``mutual_threshold`` pixels of the track), a peak inside the
+  patch's trusted area, and to stay ``border`` pixels inside the image; then the acceptance parts
+  (:mod:`~kornia_selc.tracker.acceptance`: jump bound, anchor drift check and correction, the geometric
+  check) run in order. Each lost track is reported once with the :class:`LossReason` that ended it.
+* **Track management.** FAST corners refill the set to ``max_points``, at least ``min_distance`` pixels
+  from the live tracks (:class:`~kornia_selc.tracker.redetect.Redetector`), as VINS front ends do.
+
+The tracker runs under :func:`torch.inference_mode` through an inference backend
+(:mod:`kornia_selc.backends`): it is the deployment API, not the differentiable one (use
+:func:`~kornia_selc.local_match` for training).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Optional, Sequence, Union
+
+import numpy as np
+import torch
+
+from .._checks import check_floating, check_tensor
+from ..backends import DenseDescriptor, make_backend
+from ..config import merge_config
+from ..errors import DeviceError, DTypeError, ShapeError
+from ..frames import Frame, FrameLike
+from ..maps import DescriptorMaps
+from ..matching import inside_image, match_level, match_maps
+from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
+from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
+from .config import TrackerConfig
+from .output import LossReason, TrackerOutput, TrackStatus
+from .redetect import Redetector
+from .table import TrackTable
+
+__all__ = ["SELCTracker"]
+
+#: Reasons a failed fine match is retried through the coarse levels and the anchor.
+_RETRY = (LossReason.LOW_CONFIDENCE, LossReason.MUTUAL_CHECK, LossReason.OUT_OF_REACH)
+
+
+@dataclass
+class _Fine:
+    """The fine-level match of ``K`` tracks."""
+
+    positions: torch.Tensor
+    confidence: torch.Tensor
+    mutual_error: torch.Tensor
+    trusted: torch.Tensor
+    texture: torch.Tensor
+    maps: DescriptorMaps
+    centres: torch.Tensor
+    level: torch.Tensor  # index of the pyramid level the search started from (for the diagnostics)
+
+    def take(self, rows: torch.Tensor, other: _Fine) -> None:
+        """Replace the rows ``rows`` (mask) with ``other``'s matching rows (``other`` holds only those rows)."""
+        idx = rows.nonzero().squeeze(1)
+        for name in ("positions", "confidence", "mutual_error", "trusted", "texture", "centres", "level"):
+            getattr(self, name)[idx] = getattr(other, name)
+        self.maps.assign(idx, other.maps)
+
+
+class SELCTracker:
+    r"""Multi-frame keypoint tracker with the SELC descriptor (the module docstring says what each step does).
+
+    Feed frames one by one with :meth:`update` (or call the tracker). Each call returns a
+    :class:`TrackerOutput` with the ids, positions, status, confidence, age and loss reason of every track.
+
+    Args:
+        descriptor: dense patch descriptor (default: :meth:`SELCDescriptor.from_pretrained()
+            <kornia_selc.SELCDescriptor.from_pretrained>`): a :class:`~kornia_selc.SELCDescriptor`, any module
+            mapping ``(M,C,P,P)`` patches to ``(M,D,P,P)`` maps, or a
+            :class:`~kornia_selc.backends.DenseDescriptor`. Its ``in_channels`` (1 if absent) selects gray or
+            RGB input; computation runs on its device and in its dtype. The backend runs a snapshot of its
+            weights.
+        config: a :class:`~kornia_selc.tracker.TrackerConfig` or a preset name (``"default"``, ``"fast"``,
+            ``"accurate"``, ``"paper"``).
+        acceptance: the acceptance parts, in order (default:
+            :func:`~kornia_selc.tracker.acceptance.default_acceptance` of the config).
+        redetector: makes new corners (default: :class:`~kornia_selc.tracker.redetect.Redetector` of the
+            config).
+        overrides: config fields, e.g. ``max_points=300``, ``patch_size=(16, 32)``, ``anchor="check"``.
+
+    Example:
+        >>> import skimage.data
+        >>> tracker = SELCTracker(SELCDescriptor(), max_points=50)
+        >>> image = skimage.data.camera()[:240, :320]
+        >>> first = tracker.update(image)
+        >>> out = tracker.update(np.roll(image, 1, axis=1))
+        >>> out.positions.shape[1], int(first.new.sum())
+        (2, 50)
+    """
+
+    def __init__(
+        self,
+        descriptor: Optional[object] = None,
+        config: Union[TrackerConfig, str, None] = None,
+        acceptance: Optional[Sequence[Callable[[FrameMatches], torch.Tensor]]] = None,
+        redetector: Optional[Redetector] = None,
+        **overrides: Any,
+    ) -> None:
+        self.config = merge_config(TrackerConfig, config, **overrides)
+        if descriptor is None:
+            from ..descriptor import SELCDescriptor
+
+            descriptor = SELCDescriptor.from_pretrained()
+        self.descriptor = descriptor
+        self._desc: DenseDescriptor = make_backend(descriptor, self.config.backend)
+        cfg = self.config
+        self._acceptance = None if acceptance is None else list(acceptance)
+        self.redetector = (
+            redetector if redetector is not None else Redetector(cfg.fast_threshold, cfg.border, cfg.min_distance)
+        )
+        #: counts of the last update: ``tracked``, ``new``, ``lost``, ``coarse`` (tracks that ran the coarse
+        #: levels), ``reacquired`` (of those, tracks kept), ``described`` (patches through the descriptor) and
+        #: ``lost_reasons`` (:class:`LossReason` name -> count).
+        self.stats: dict[str, Any] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget every track and the previous frame; the next :meth:`update` starts afresh (ids from 0)."""
+        self._previous: Optional[Frame] = None
+        self._size: Optional[tuple[int, int]] = None
+        self._pyramid: Optional[SearchPyramid] = None
+        self._parts: list[Callable[[FrameMatches], torch.Tensor]] = []
+        self._frame_index = -1
+        self._next_id = 0
+        self._table = TrackTable(self._desc.device, self._desc.dtype)
+        self._conf = torch.zeros(0, device=self._desc.device, dtype=self._desc.dtype)
+
+    @property
+    def ids(self) -> torch.Tensor:
+        """Ids of the live tracks :math:`(K,)`, the row order that ``predicted`` of :meth:`update` follows."""
+        return self._table.ids[self._table.live]
+
+    @property
+    def positions(self) -> torch.Tensor:
+        """Positions of the live tracks in the last frame :math:`(K,2)`, in the order of :attr:`ids`."""
+        return self._table.positions[self._table.live]
+
+    @property
+    def num_tracks(self) -> int:
+        """Number of live tracks."""
+        return len(self._table)
+
+    @property
+    def frame_index(self) -> int:
+        """Index of the last frame since the last reset (``-1`` before the first)."""
+        return self._frame_index
+
+    @property
+    def pyramid(self) -> Optional[SearchPyramid]:
+        """The search levels (known after the first frame)."""
+        return self._pyramid
+
+    # ------------------------------------------------------------------------------------------ update
+    def __call__(self, frame: FrameLike, predicted: Optional[Union[torch.Tensor, np.ndarray]] = None) -> TrackerOutput:
+        return self.update(frame, predicted)
+
+    def update(self, frame: FrameLike, predicted: Optional[Union[torch.Tensor, np.ndarray]] = None) -> TrackerOutput:
+        """Track the live points into ``frame``, drop the lost ones and refill with new corners.
+
+        Args:
+            frame: a ``(C,H,W)`` or ``(1,C,H,W)`` float tensor in [0, 1] (C = 1 or 3, RGB), or a numpy ``HxW``
+                / ``HxWx3`` image, uint8 or float in [0, 1] (channel order ``color_order``). Every frame of a
+                sequence has the same size.
+            predicted: optional search centres in this frame for the live tracks, :math:`(K,2)` in the order
+                of :attr:`ids` (e.g. from an IMU); rows with NaN fall back to the motion model.
+
+        Returns:
+            :class:`TrackerOutput` of this frame.
+        """
+        with torch.inference_mode():
+            return self._update(frame, predicted)
+
+    def _update(self, frame_in: FrameLike, predicted: Optional[Union[torch.Tensor, np.ndarray]]) -> TrackerOutput:
+        cfg, table = self.config, self._table
+        self._described = 0
+        # 1. the frame, in the descriptor's channels, device and dtype
+        frame = self._frame(frame_in)
+        # 2. the first frame of a sequence fixes its size and search levels
+        if self._size is None:
+            self._start(frame)
+        elif self._size != frame.size:
+            raise ShapeError(
+                f"frame has size {frame.size} but the sequence started at {self._size}; call reset() for a new sequence"
+            )
+        self._frame_index += 1
+        rows = table.live.nonzero().squeeze(1)
+        pred = None if predicted is None else self._check_predicted(predicted, int(rows.numel()))
+        self._conf = torch.ones(table.slots, device=table.ids.device, dtype=table.positions.dtype)
+        # 3.-7. follow the live tracks (prediction, fine match, re-acquisition, acceptance, state update)
+        lost, scores, tracked, coarse, reacquired = None, None, 0, 0, 0
+        motion = torch.zeros(2, device=table.ids.device, dtype=table.positions.dtype)
+        if rows.numel() > 0 and self._previous is not None:
+            lost, scores, motion, coarse, reacquired = self._track(frame, self._previous, rows, pred)
+            tracked = int(rows.numel()) - int(lost["ids"].numel())
+        # 8. refill with new corners
+        new = self._birth(frame, motion) if (cfg.redetect or self._previous is None) else None
+        self._previous = frame
+        # 9. compact the table when many slots are free, then report
+        if scores is not None:  # per-slot scores cover the slots of before the birth: pad the new ones
+            grow = table.slots - next(iter(scores["slots"].values())).shape[0]
+            scores["slots"] = {k: torch.cat([v, v.new_full((grow,), float("nan"))]) for k, v in scores["slots"].items()}
+        keep = table.compact_if_sparse()
+        if keep is not None:
+            self._conf = self._conf[keep]
+            new = None if new is None else new[keep]
+            if scores is not None:
+                scores["slots"] = {k: v[keep] for k, v in scores["slots"].items()}
+        out = self._output(new, lost, scores)
+        self.stats = {
+            "tracked": tracked,
+            "new": 0 if new is None else int(new.sum()),
+            "lost": 0 if lost is None else int(lost["ids"].numel()),
+            "coarse": coarse,
+            "reacquired": reacquired,
+            "described": self._described,
+            "lost_reasons": out.reason_counts(),
+        }
+        return out
+
+    # ---------------------------------------------------------------------------------------- the steps
+    def _frame(self, frame: FrameLike) -> Frame:
+        device = self._desc.device
+        if isinstance(frame, torch.Tensor) and frame.device != device:
+            raise DeviceError(
+                f"frame is on {frame.device} but the descriptor is on {device}; move them to the same device"
+            )
+        return Frame.from_input(
+            frame, self._desc.in_channels, device, self._desc.dtype, color_order=self.config.color_order
+        )
+
+    def _start(self, frame: Frame) -> None:
+        self._size = frame.size
+        self._pyramid = build_pyramid(frame.size, self.config.pyramid)
+        parts = self._acceptance if self._acceptance is not None else default_acceptance(self.config, frame.size)
+        self._parts = list(parts)
+
+    def _check_predicted(self, predicted: object, k: int) -> torch.Tensor:
+        table = self._table
+        if isinstance(predicted, np.ndarray):
+            if not np.issubdtype(predicted.dtype, np.floating):
+                raise DTypeError(f"predicted must be a floating point array, got dtype {predicted.dtype}")
+            predicted = torch.from_numpy(np.ascontiguousarray(predicted)).to(table.ids.device)
+        predicted = check_tensor(predicted, "predicted")
+        check_floating(predicted, "predicted")
+        if predicted.shape != (k, 2):
+            raise ShapeError(
+                f"predicted must have shape ({k},2), one row per live track in the order of tracker.ids, "
+                f"got {tuple(predicted.shape)}"
+            )
+        if predicted.device != table.ids.device:
+            raise DeviceError(f"predicted is on {predicted.device} but the tracks are on {table.ids.device}")
+        return predicted.to(table.positions.dtype)
+
+    def _describe(self, patches: torch.Tensor) -> DescriptorMaps:
+        self._described += int(patches.shape[0])
+        return self._desc.describe(patches)
+
+    def _fine(
+        self, frame: Frame, centres: torch.Tensor, source: DescriptorMaps, points0: torch.Tensor, level_index: int
+    ) -> _Fine:
+        """Fine match of ``K`` tracks into patches of ``frame`` centred at the integer ``centres``."""
+        cfg = self.config
+        level = self._fine_level
+        patches = level.extract(frame.image, centres[None], frame.cache)[0]
+        maps = self._describe(patches)
+        res = match_maps(source, points0, maps, cfg, mutual=True)
+        back = (res["points0_back"] - points0).norm(dim=-1) * level.scale
+        return _Fine(
+            positions=level.to_image(res["points1"], centres),
+            confidence=res["confidence"],
+            mutual_error=back,
+            trusted=level.trusted(res["points1"]),
+            texture=patches.flatten(1).std(dim=1),
+            maps=maps,
+            centres=centres,
+            level=torch.full_like(res["confidence"], float(level_index)),
+        )
+
+    @property
+    def _levels(self) -> SearchPyramid:
+        if self._pyramid is None:
+            raise RuntimeError("the search levels are built by the first frame")
+        return self._pyramid
+
+    @property
+    def _fine_level(self) -> SearchLevel:
+        return self._levels.fine
+
+    def _verdict(self, fine: _Fine) -> torch.Tensor:
+        """Reason codes :math:`(K,)` of the fine matches' own checks (``NONE`` where they pass)."""
+        cfg = self.config
+        h, w = self._size  # type: ignore[misc]
+        reason = torch.zeros_like(fine.confidence, dtype=torch.uint8)
+        checks = (
+            (fine.texture < cfg.min_texture, LossReason.TEXTURELESS),
+            (fine.confidence < cfg.min_confidence, LossReason.LOW_CONFIDENCE),
+            (fine.mutual_error > cfg.mutual_threshold, LossReason.MUTUAL_CHECK),
+            (~fine.trusted, LossReason.OUT_OF_REACH),
+            (~inside_image(fine.positions, h, w, float(cfg.border)), LossReason.BORDER),
+        )
+        for failed, code in reversed(checks):  # the first failing check names the reason
+            reason[failed] = int(code)
+        return reason
+
+    def _coarse(self, frame: Frame, previous: Frame, origin: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+        """Coarse-to-fine estimate through the coarse levels: tracks at ``origin`` in ``previous``, searched
+        around ``centres`` in ``frame``. Returns image positions :math:`(K,2)`."""
+        for level in self._levels.coarse:
+            self._described += 2 * int(origin.shape[0])
+            res = match_level(
+                level,
+                self._desc,
+                previous.image,
+                frame.image,
+                origin[None],
+                centres[None],
+                self.config,
+                False,
+                (previous.cache, frame.cache),
+            )
+            centres = res.keypoints1[0]
+        return centres
+
+    def _track(
+        self, frame: Frame, previous: Frame, rows: torch.Tensor, pred: Optional[torch.Tensor]
+    ) -> tuple[dict[str, torch.Tensor], Optional[dict[str, dict[str, torch.Tensor]]], torch.Tensor, int, int]:
+        cfg, table, level = self.config, self._table, self._fine_level
+        pyramid = self._levels
+        # 3. predict: constant velocity (or the caller's positions)
+        last = table.positions[rows]
+        velocity = table.velocity[rows]
+        predicted = last + velocity if cfg.motion_model == "constant_velocity" else last.clone()
+        if pred is not None:
+            predicted = torch.where(torch.isfinite(pred), pred, predicted)
+        source = table.maps.select(rows)  # type: ignore[union-attr]
+        points0 = level.to_patch(last, table.centres[rows])
+        # 4. fine match around the prediction ("always": every track runs the coarse levels first)
+        centres = predicted
+        coarse_rows = 0
+        if cfg.coarse == "always" and pyramid.coarse:
+            centres = self._coarse(frame, previous, last, predicted)
+            coarse_rows = int(rows.numel())
+        fine = self._fine(frame, centres.round(), source, points0, 0 if cfg.coarse == "always" else len(pyramid) - 1)
+        reason = self._verdict(fine)
+        h, w = self._size  # type: ignore[misc]
+        reason[~inside_image(predicted, h, w, float(cfg.border))] = int(LossReason.BORDER)  # leaving the view
+        # 5. re-acquire failed tracks through the coarse levels, then through their anchor
+        retry = _is_retry(reason)
+        reacquired = 0
+        if cfg.coarse == "auto" and pyramid.coarse and bool(retry.any()):
+            idx = retry.nonzero().squeeze(1)
+            coarse_rows = int(idx.numel())
+            hedge = last[idx] + 0.5 * (predicted[idx] - last[idx])
+            estimate = self._coarse(frame, previous, last[idx], hedge)
+            again = self._fine(frame, estimate.round(), source.select(idx), points0[idx], 0)
+            verdict = self._verdict(again)
+            passed = verdict == 0
+            take = torch.zeros_like(retry)
+            take[idx[passed]] = True
+            fine.take(take, _select(again, passed))
+            reason[idx] = verdict  # a track that still fails ends with the reason of its last attempt
+            reacquired = int(passed.sum())
+        if cfg.anchor != "off":
+            reacquired += self._anchor_reacquire(fine, reason, table.anchor[rows])  # type: ignore[index]
+        # 6. acceptance parts: jump bound, anchor drift, geometry
+        matches = FrameMatches(
+            previous=last,
+            predicted=predicted,
+            positions=fine.positions,
+            confidence=fine.confidence,
+            ok=reason == 0,
+            maps=fine.maps,
+            centres=fine.centres,
+            anchor=table.anchor[rows],  # type: ignore[index]
+            level=level,
+            image_size=self._size,  # type: ignore[arg-type]
+            velocity=velocity,
+        )
+        run_acceptance(self._parts, matches, reason)
+        outside = (reason == 0) & ~inside_image(matches.positions, h, w, float(cfg.border))
+        reason[outside] = int(LossReason.BORDER)
+        ok = reason == 0
+        # 7. update the state; the lost tracks are reported once, with their last reliable position
+        kept = rows[ok]
+        moved = matches.positions[ok] - last[ok]
+        table.velocity[kept] = moved
+        table.positions[kept] = matches.positions[ok]
+        table.age[kept] += 1
+        table.centres[rows] = fine.centres
+        table.maps.assign(rows, fine.maps)  # type: ignore[union-attr]
+        self._conf[rows] = fine.confidence
+        gone = rows[~ok]
+        lost = {
+            "ids": table.ids[gone].clone(),
+            "positions": last[~ok],
+            "confidence": fine.confidence[~ok],
+            "age": table.age[gone].clone(),
+            "reason": reason[~ok],
+        }
+        table.release(gone)
+        scores = self._scores(rows, fine, matches, ~ok) if cfg.diagnostics else None
+        motion = moved.median(dim=0).values if moved.shape[0] > 0 else torch.zeros_like(last[0])
+        return lost, scores, motion, coarse_rows, reacquired
+
+    def _anchor_reacquire(self, fine: _Fine, reason: torch.Tensor, anchor: torch.Tensor) -> int:
+        """Accept a failed match where the track's anchor is found, strongly and unambiguously, in its patch."""
+        retry = _is_retry(reason)
+        if not bool(retry.any()):
+            return 0
+        idx = retry.nonzero().squeeze(1)
+        cfg = self.config
+        check = AnchorCheck(cfg, correct=True)
+        pos, peak, margin, inside = check.locate(
+            fine.maps.select(idx), anchor[idx], fine.centres[idx], self._fine_level
+        )
+        found = inside & (peak >= max(cfg.anchor_min_similarity, cfg.min_confidence)) & (margin >= _ANCHOR_MARGIN)
+        good = idx[found]
+        fine.positions[good] = pos[found]
+        fine.confidence[good] = peak[found]
+        reason[good] = 0
+        return int(good.numel())
+
+    def _scores(
+        self, rows: torch.Tensor, fine: _Fine, matches: FrameMatches, lost: torch.Tensor
+    ) -> dict[str, dict[str, torch.Tensor]]:
+        """Diagnostics: ``"slots"`` (tracked rows in their slots, NaN elsewhere) and ``"lost"`` (lost rows)."""
+        values = {
+            "confidence": fine.confidence,
+            "mutual_error": fine.mutual_error,
+            "texture": fine.texture,
+            "level": fine.level,
+            **matches.scores,
+        }
+        slots = self._table.slots
+        per_slot, per_lost = {}, {}
+        for name, v in values.items():
+            full = torch.full((slots,), float("nan"), device=v.device, dtype=torch.float32)
+            full[rows[~lost]] = v[~lost].float()
+            per_slot[name], per_lost[name] = full, v[lost].float()
+        return {"slots": per_slot, "lost": per_lost}
+
+    def _birth(self, frame: Frame, motion: torch.Tensor) -> Optional[torch.Tensor]:
+        """Detect corners away from the live tracks and start tracks on them; returns the mask of new slots."""
+        cfg, table = self.config, self._table
+        missing = cfg.max_points - len(table)
+        live = table.live
+        existing = table.positions[live] if bool(live.any()) else None
+        points = self.redetector(frame, existing, missing)
+        q = int(points.shape[0])
+        if q == 0:
+            return None
+        level = self._fine_level
+        patches = level.extract(frame.image, points[None], frame.cache)[0]
+        maps = self._describe(patches)
+        anchor = maps.sample(points.new_full((q, 2), level.centre))
+        ids = torch.arange(self._next_id, self._next_id + q, device=table.ids.device, dtype=torch.long)
+        self._next_id += q
+        velocity = motion.expand(q, 2) if cfg.motion_model == "constant_velocity" else torch.zeros_like(points)
+        slots = table.add(ids, points, velocity, anchor, maps, cfg.max_points)
+        if self._conf.shape[0] < table.slots:
+            self._conf = torch.cat([self._conf, self._conf.new_ones(table.slots - self._conf.shape[0])])
+        self._conf[slots] = 1.0
+        mask = torch.zeros(table.slots, dtype=torch.bool, device=table.ids.device)
+        mask[slots] = True
+        return mask
+
+    def _output(
+        self,
+        new: Optional[torch.Tensor],
+        lost: Optional[dict[str, torch.Tensor]],
+        scores: Optional[dict[str, dict[str, torch.Tensor]]],
+    ) -> TrackerOutput:
+        """Live slots in slot order (``NEW`` where ``new``, else ``TRACKED``), then the tracks lost now."""
+        table = self._table
+        live = table.live
+        if new is None:
+            new = torch.zeros_like(live)
+        status = torch.where(new, int(TrackStatus.NEW), int(TrackStatus.TRACKED)).to(torch.uint8)[live]
+        ids, pos, age, conf = table.ids[live], table.positions[live], table.age[live], self._conf[live]
+        reason = torch.zeros_like(status)
+        diagnostics = None
+        if scores is not None:
+            diagnostics = {k: torch.cat([v[live], scores["lost"][k]]) for k, v in scores["slots"].items()}
+        if lost is not None and lost["ids"].numel() > 0:
+            n = int(lost["ids"].numel())
+            status = torch.cat(
+                [status, torch.full((n,), int(TrackStatus.LOST), dtype=torch.uint8, device=status.device)]
+            )
+            ids = torch.cat([ids, lost["ids"]])
+            pos = torch.cat([pos, lost["positions"]])
+            conf = torch.cat([conf, lost["confidence"].to(conf.dtype)])
+            age = torch.cat([age, lost["age"]])
+            reason = torch.cat([reason, lost["reason"]])
+        return TrackerOutput(
+            ids=ids.clone(),
+            positions=pos.clone(),
+            status=status,
+            confidence=conf.clone(),
+            age=age.clone(),
+            frame_index=self._frame_index,
+            reason=reason,
+            diagnostics=diagnostics,
+        )
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(config={self.config})"
+
+
+#: Smallest margin (peak minus second peak) of an anchor match that re-acquires a track.
+_ANCHOR_MARGIN = 0.1
+
+
+def _is_retry(reason: torch.Tensor) -> torch.Tensor:
+    retry = torch.zeros_like(reason, dtype=torch.bool)
+    for code in _RETRY:
+        retry |= reason == int(code)
+    return retry
+
+
+def _select(fine: _Fine, rows: torch.Tensor) -> _Fine:
+    return _Fine(
+        positions=fine.positions[rows],
+        confidence=fine.confidence[rows],
+        mutual_error=fine.mutual_error[rows],
+        trusted=fine.trusted[rows],
+        texture=fine.texture[rows],
+        maps=fine.maps.select(rows),
+        centres=fine.centres[rows],
+        level=fine.level[rows],
+    )

@@ -1,0 +1,74 @@
+"""The per-scale maps of SELCDescriptor give the values of the dense map they stand for."""
+
+import pytest
+import torch
+
+from kornia_selc import DenseMaps, MultiScaleMaps, SELCDescriptor, ShapeError, sample_descriptors, similarity_map
+
+
+@pytest.fixture(scope="module")
+def maps() -> MultiScaleMaps:
+    torch.manual_seed(0)
+    net = SELCDescriptor().eval()
+    with torch.no_grad():
+        net.scale_logits.copy_(torch.tensor([0.3, -0.2, 0.1, 0.5]))
+        return net.describe(torch.rand(6, 1, 16, 16))
+
+
+def test_similarity_equals_the_dense_map(maps: MultiScaleMaps) -> None:
+    dense = maps.dense()
+    q = torch.nn.functional.normalize(torch.randn(6, 32), dim=1)
+    torch.testing.assert_close(maps.similarity(q), similarity_map(dense, q), atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("xy", [(7.3, 8.9), (0.0, 0.0), (15.0, 15.0), (-2.0, 3.4), (15.7, 0.2), (3.5, 12.25)])
+def test_sample_equals_bilinear_sampling_of_the_dense_map(maps: MultiScaleMaps, xy: tuple) -> None:
+    points = torch.tensor([xy] * 6)
+    torch.testing.assert_close(maps.sample(points), sample_descriptors(maps.dense(), points), atol=1e-5, rtol=0)
+
+
+def test_self_similarity_peaks_at_the_point(maps: MultiScaleMaps) -> None:
+    sim = maps.similarity(maps.sample(torch.full((6, 2), 8.0)))
+    peak = sim.flatten(1).argmax(dim=1)
+    assert bool(((peak // 16 - 8).abs() <= 1).all() and ((peak % 16 - 8).abs() <= 1).all())
+    assert float(sim.amax()) <= 1.0 + 1e-5
+
+
+def test_rows_select_assign_and_cat(maps: MultiScaleMaps) -> None:
+    a, b = maps.select(slice(0, 2)), maps.select(torch.tensor([4, 5]))
+    both = MultiScaleMaps.cat([a, b])
+    torch.testing.assert_close(both.dense(), maps.dense()[[0, 1, 4, 5]])
+    target = maps.empty_like(4)
+    target.assign(torch.tensor([3, 0]), a)
+    torch.testing.assert_close(target.dense()[3], maps.dense()[0])
+    torch.testing.assert_close(target.dense()[1], torch.zeros_like(target.dense()[1]))
+    with pytest.raises(ShapeError, match="combine"):
+        target.assign(torch.tensor([0]), DenseMaps(maps.dense()[:1]))
+
+
+def test_dense_maps_and_checks() -> None:
+    dense = torch.nn.functional.normalize(torch.randn(3, 8, 9, 9), dim=1)
+    maps = DenseMaps(dense)
+    torch.testing.assert_close(maps.sample(torch.tensor([[4.0, 4.0]] * 3)), dense[:, :, 4, 4])
+    with pytest.raises(ShapeError, match="descriptors"):
+        maps.similarity(torch.rand(3, 7))
+    with pytest.raises(ShapeError, match="points"):
+        maps.sample(torch.rand(2, 2))
+    with pytest.raises(ShapeError, match="levels"):
+        MultiScaleMaps([torch.rand(2, 4, 8, 8), torch.rand(3, 4, 4, 4)])
+    empty = maps.empty_like(0)
+    assert empty.sample(torch.zeros(0, 2)).shape == (0, 8)
+
+
+def test_gradients_flow_through_the_per_scale_maps() -> None:
+    levels = [
+        torch.randn(2, 4, 8, 8, dtype=torch.float64, requires_grad=True),
+        torch.randn(2, 4, 4, 4, dtype=torch.float64, requires_grad=True),
+    ]
+    points = torch.tensor([[3.3, 4.6], [1.2, 6.9]], dtype=torch.float64)
+
+    def f(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        m = MultiScaleMaps([a, b])
+        return m.similarity(m.sample(points))
+
+    assert torch.autograd.gradcheck(f, tuple(levels), fast_mode=True)
