@@ -75,10 +75,10 @@ Size = tuple[int, int]
 REALISTIC_PRESETS: dict[str, SequenceDegradation] = {
     "clean": SequenceDegradation(shutter=(0.2, 0.5), exposure_stops=(0.1, 0.3), vignetting=(0.0, 0.15),
                                  noise_sigma=(0.002, 0.005), jpeg_quality=(88.0, 95.0), light_change=(0.1, 0.3)),
-    "low_quality": SequenceDegradation(shutter=(0.6, 1.0), exposure_stops=(0.3, 0.8), vignetting=(0.1, 0.4),
-                                       defocus=(0.6, 1.4), noise_sigma=(0.008, 0.02), photons=(300.0, 1000.0),
-                                       jpeg_quality=(30.0, 60.0), light_change=(0.3, 0.8),
-                                       low_light=(0.1, 0.25), restore=(0.4, 0.7)),
+    "low_quality": SequenceDegradation(shutter=(0.5, 0.9), exposure_stops=(0.3, 0.7), vignetting=(0.1, 0.35),
+                                       defocus=(0.6, 1.3), noise_sigma=(0.006, 0.012), photons=(800.0, 2000.0),
+                                       jpeg_quality=(30.0, 55.0), light_change=(0.2, 0.6),
+                                       low_light=(0.2, 0.35), restore=(0.5, 0.8)),
 }
 
 # fmt: on
@@ -97,7 +97,7 @@ class HandheldMotion:
         shake: the fast part.
     """
 
-    pan: TrajectoryStrength = TrajectoryStrength(0.12, 3.0, 0.06, 0.03, 0.01, (30.0, 90.0))
+    pan: TrajectoryStrength = TrajectoryStrength(0.07, 2.0, 0.04, 0.02, 0.01, (30.0, 90.0))
     shake: TrajectoryStrength = TrajectoryStrength(0.003, 0.25, 0.003, 0.0, 0.0, (3.0, 9.0))
 
 
@@ -119,13 +119,13 @@ class ForegroundObjects:
             order.
     """
 
-    count: tuple[int, int] = (2, 3)
-    size: tuple[float, float] = (0.2, 0.35)
-    speed: tuple[float, float] = (0.004, 0.015)
+    count: tuple[int, int] = (1, 3)
+    size: tuple[float, float] = (0.12, 0.25)
+    speed: tuple[float, float] = (0.004, 0.012)
     spin: float = 1.5
     wobble: float = 0.04
     feather: float = 2.5
-    kinds: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    kinds: tuple[float, float, float, float] = (1.0, 1.0, 0.5, 1.5)
 
 
 _KINDS = ("enter", "leave", "cross", "wander")
@@ -226,16 +226,19 @@ class _Object:
         direction = np.array([math.cos(angle), math.sin(angle)])
         speed = short * rng.uniform(*config.speed) * (0.4 if kind == "wander" else 1.0)
         last = max(1.0, num_frames - 1.0)
-        target = np.array([rng.uniform(0.2, 0.8) * (w - 1), rng.uniform(0.2, 0.8) * (h - 1)])
-        if kind in ("enter", "cross"):
-            when = last * rng.uniform(0.35, 0.6) if kind == "enter" else last * rng.uniform(0.25, 0.45)
-            need = (self._exit_distance(target, -direction) + self.radius) / when
-            speed = max(speed, need)
+        point = np.array([rng.uniform(0.2, 0.8) * (w - 1), rng.uniform(0.2, 0.8) * (h - 1)])
+        if kind in ("enter", "cross"):  # fully inside, just past the edge, at time ``when``
+            when = last * (rng.uniform(0.35, 0.6) if kind == "enter" else rng.uniform(0.25, 0.4))
+            depth = rng.uniform(1.0, 1.5) * self.radius
+            target = point - direction * max(0.0, self._exit_distance(point, -direction) - depth)
+            speed = max(speed, (depth + self.radius) / when)
             start = target - direction * speed * when
+        elif kind == "leave":  # starts inside, a few radii from the edge it leaves by
+            ahead = self._exit_distance(point, direction)
+            start = point + direction * max(0.0, ahead - rng.uniform(1.0, 3.0) * self.radius)
+            speed = max(speed, (self._exit_distance(start, direction) + self.radius) / (0.85 * last))
         else:
-            start = target
-            if kind == "leave":
-                speed = max(speed, (self._exit_distance(target, direction) + self.radius) / (0.85 * last))
+            start = point
         self.start = start
         self.velocity = direction * min(speed, 0.06 * short)
         self.spin = rng.uniform(-config.spin, config.spin)
