@@ -20,33 +20,31 @@ Example:
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar, Optional, TypeVar, Union
+from typing import Any, Callable, ClassVar, Optional, TypeVar, Union
 
 from ._checks import check_choice, check_odd_positive, check_positive, check_range
 from .errors import DTypeError, ValueRangeError
-from .pyramid import PatchSize, PyramidConfig
+from .pyramid import PyramidConfig
 from .refine import SUBPIXEL_METHODS
 
-__all__ = ["MatchConfig", "merge_config"]
+__all__ = ["MatchConfig", "add_config_arguments", "config_from_args", "merge_config"]
 
 _Config = TypeVar("_Config", bound="MatchConfig")
 
 
 @dataclass(frozen=True)
-class MatchConfig:
+class MatchConfig(PyramidConfig):
     """Settings of local matching (see the module docstring). Field names are keyword arguments everywhere.
 
-    Search levels (:mod:`kornia_selc.pyramid`):
+    The search-level fields are :class:`~kornia_selc.pyramid.PyramidConfig`'s (a ``MatchConfig`` is one):
+    ``patch_size`` (fine side, or ``(fine, coarse)``, e.g. ``(16, 32)``), ``levels`` (``1`` matches at full
+    resolution only), ``window_size`` (coarsest window in image pixels; ``None`` chooses it from the image
+    size), ``margin`` (patch border where a peak is not trusted), ``antialias`` and ``padding_mode``.
 
     Args:
-        patch_size: fine patch side, or ``(fine, coarse)``; e.g. ``(16, 32)``.
-        levels: number of search levels; ``1`` matches at full resolution only.
-        window_size: coarsest window in image pixels; ``None`` chooses it from the image size.
-        margin: patch border (patch pixels) where a peak is not trusted.
-        antialias: box-filter the image for the coarse levels.
-        padding_mode: pixels outside the image read the ``"border"`` or ``"zeros"``.
         subpixel: sub-pixel peak, ``"soft"`` (windowed soft-argmax, differentiable) or ``"quadratic"``
             (parabola fit, :func:`~kornia_selc.quadratic_refine`).
         temperature: soft-argmax temperature.
@@ -58,12 +56,6 @@ class MatchConfig:
         min_confidence: smallest peak similarity of an accepted match (similarities lie in [-1, 1]).
     """
 
-    patch_size: PatchSize = 32
-    levels: int = 2
-    window_size: Optional[int] = None
-    margin: int = 4
-    antialias: bool = True
-    padding_mode: str = "border"
     subpixel: str = "soft"
     temperature: float = 0.02
     refine_window: Optional[int] = 5
@@ -85,6 +77,7 @@ class MatchConfig:
     }
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         for name in ("antialias", "mutual_check"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
@@ -96,19 +89,6 @@ class MatchConfig:
         check_positive(self.iterations, "iterations", integer=True)
         check_positive(self.mutual_threshold, "mutual_threshold")
         check_range(self.min_confidence, "min_confidence", -1.0, 1.0)
-        self.pyramid  # noqa: B018 - builds and so checks the search-level fields
-
-    @property
-    def pyramid(self) -> PyramidConfig:
-        """The search-level fields as a :class:`~kornia_selc.pyramid.PyramidConfig`."""
-        return PyramidConfig(
-            patch_size=self.patch_size,
-            levels=self.levels,
-            window_size=self.window_size,
-            margin=self.margin,
-            antialias=self.antialias,
-            padding_mode=self.padding_mode,
-        )
 
     def replace(self: _Config, **overrides: Any) -> _Config:
         """A copy with ``overrides`` (checked like the constructor's arguments)."""
@@ -117,11 +97,11 @@ class MatchConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (e.g. to save with results)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
 
 
 def _check_names(kind: type, overrides: dict[str, Any]) -> None:
-    known = {f.name for f in fields(kind)}
+    known = {f.name for f in fields(kind) if f.init}
     unknown = sorted(set(overrides) - known)
     if unknown:
         raise ValueRangeError(
@@ -151,3 +131,89 @@ def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, 
     if not isinstance(config, kind):
         raise DTypeError(f"config must be a {kind.__name__}, a preset name or None, got {type(config).__name__}")
     return config.replace(**overrides) if overrides else config
+
+
+def _parse_patch_size(text: str) -> Union[int, tuple[int, int]]:
+    parts = [p.strip() for p in text.split(",")]
+    values = tuple(int(p) for p in parts)
+    if len(values) == 1:
+        return values[0]
+    if len(values) == 2:
+        return values
+    raise ValueError(text)
+
+
+def _parse_bool(text: str) -> bool:
+    lowered = text.strip().lower()
+    if lowered in ("1", "true", "yes", "on"):
+        return True
+    if lowered in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(text)
+
+
+def _option_type(name: str, annotation: str, default: Any) -> tuple[Callable[[str], Any], str]:
+    """An argparse type for a config field (from its annotation) and the metavar it shows."""
+    if name == "patch_size":
+        base: Callable[[str], Any] = _parse_patch_size
+        metavar, expected = "P|FINE,COARSE", "a patch side or FINE,COARSE (e.g. 16,32)"
+    elif isinstance(default, bool):
+        base, metavar, expected = _parse_bool, "true/false", "true or false"
+    elif "int" in annotation:
+        base, metavar, expected = int, "INT", "a whole number"
+    elif "float" in annotation:
+        base, metavar, expected = float, "FLOAT", "a number"
+    else:
+        base, metavar, expected = str, "TEXT", "text"
+    optional = annotation.startswith("Optional")
+    if optional:
+        metavar, expected = metavar + "|none", expected + " or none"
+
+    def parse(text: str) -> Any:
+        if optional and text.strip().lower() == "none":
+            return None
+        try:
+            return base(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+
+    return parse, metavar
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig]) -> None:
+    """Add ``--preset NAME`` and one ``--<field>`` option per field of ``kind`` (dashes for underscores).
+
+    :func:`config_from_args` builds the config from them; every value is checked by the config itself, so
+    the command line and the Python API refuse the same things.
+    """
+    parser.add_argument(
+        "--preset", default=None, choices=sorted(kind.presets), help=f"{kind.__name__} preset (default: default)"
+    )
+    group = parser.add_argument_group(f"{kind.__name__} settings (default: the preset's value)")
+    defaults = kind()
+    for f in fields(kind):
+        if not f.init:
+            continue
+        default = getattr(defaults, f.name)
+        parse, metavar = _option_type(f.name, str(f.type), default)
+        shown = ",".join(str(v) for v in default) if isinstance(default, tuple) else default
+        group.add_argument(
+            "--" + f.name.replace("_", "-"),
+            dest=_DEST + f.name,
+            type=parse,
+            default=None,
+            metavar=metavar,
+            help=f"(default {shown})",
+        )
+
+
+def config_from_args(kind: type[_Config], args: argparse.Namespace) -> _Config:
+    """The config of ``--preset`` and the ``--<field>`` options that :func:`add_config_arguments` added."""
+    overrides = {}
+    for name, value in vars(args).items():
+        if name.startswith(_DEST) and value is not None:
+            overrides[name[len(_DEST) :]] = value
+    return merge_config(kind, getattr(args, "preset", None), **overrides)
+
+
+_DEST = "config__"

@@ -187,7 +187,8 @@ class SELCDescriptor(nn.Module):
         weights = self.scale_weights.sqrt()
         out = []
         for i, (feat, head) in enumerate(zip(feats, self.heads)):
-            h = head(feat)
+            # a 1x1 convolution as a channel product: several times faster on CPU for so few channels
+            h = torch.einsum("mchw,dc->mdhw", feat, head.weight[:, :, 0, 0]) + head.bias[None, :, None, None]
             out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
         return tuple(out)
 

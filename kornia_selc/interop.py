@@ -106,7 +106,7 @@ class SELCMatcher(nn.Module):
         self.max_keypoints = int(max_keypoints)
         self.min_distance = min_distance
         self.fast_threshold = int(fast_threshold)
-        fine = self.config.pyramid.fine_patch_size
+        fine = self.config.fine_patch_size
         self.laf_scale = float(laf_scale) if laf_scale is not None else fine / 2.0
 
     def _keypoints(self, image0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -139,7 +139,7 @@ class SELCMatcher(nn.Module):
         check_unit_range(image1, "image1")
         channels = self._run.in_channels
         gray0, gray1 = to_channels(image0, channels, "image0"), to_channels(image1, channels, "image1")
-        pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), self.config.pyramid)
+        pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), self.config)
         if self.backend is None:
             out = match_pyramid(pyramid, self._run, gray0, gray1, kps, None, self.config)
         else:

@@ -282,7 +282,7 @@ def local_match(
     desc = as_descriptor(descriptor)
     image0 = to_channels(image0, desc.in_channels, "image0")
     image1 = to_channels(image1, desc.in_channels, "image1")
-    pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), cfg.pyramid)
+    pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), cfg)
     return match_pyramid(pyramid, desc, image0, image1, keypoints0.to(image0.dtype), init, cfg)
 
 

@@ -80,16 +80,16 @@ def lk_search_pyramid(
         >>> [(lv.patch_size, round(lv.scale, 2)) for lv in pyramid.levels], pyramid.reach >= 84
         ([(32, 7.0), (32, 2.65), (16, 1.0)], True)
     """
-    pyr = config.pyramid
+    pyr = config
     if max_level == 0:
-        return build_pyramid(image_size, config.replace(levels=1).pyramid)
+        return build_pyramid(image_size, config.replace(levels=1))
     if config.window_size is not None:
         return build_pyramid(image_size, pyr)
     coarse = pyr.coarse_patch_size
     per_scale_reach = coarse // 2 - pyr.margin
     scale = max(2.0, math.ceil(lk_reach(win_size, max_level) / per_scale_reach))
     levels = max(pyr.levels, 1 + math.ceil(math.log(scale) / math.log(_LEVEL_RATIO) - 1e-9))
-    return build_pyramid(image_size, config.replace(window_size=int(scale * coarse), levels=levels).pyramid)
+    return build_pyramid(image_size, config.replace(window_size=int(scale * coarse), levels=levels))
 
 
 def _device(device: Optional[Union[str, torch.device]], descriptor: Optional[torch.nn.Module]) -> torch.device:

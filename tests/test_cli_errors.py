@@ -58,15 +58,30 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     [
         (["--device", "bogus"], "argument --device: --device 'bogus' is not a torch device"),
         (["--max-frames", "-3"], "argument --max-frames: must be >= 1, got -3"),
-        (["--max-points", "0"], "argument --max-points: must be >= 1, got 0"),
         (["--threads", "0"], "argument --threads: must be >= 1, got 0"),
         (["--threads", "-2"], "argument --threads: must be >= 1, got -2"),
-        (["--patch-size", "x"], "argument --patch-size: expected a whole number >= 1, got 'x'"),
+        (["--patch-size", "x"], "argument --patch-size: expected a patch side or FINE,COARSE (e.g. 16,32), got 'x'"),
+        (["--levels", "two"], "argument --levels: expected a whole number, got 'two'"),
+        (["--preset", "slow"], "argument --preset: invalid choice: 'slow'"),
     ],
 )
 def test_track_usage_errors(folder: Path, argv: list[str], says: str, capsys) -> None:
     rc, err = _run(["track", str(folder), *argv], capsys)
     assert rc == 2 and says in _one_line(err) and err.startswith("kornia-selc track: error:")
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--max-points", "0"], "max_points must be > 0, got 0"),
+        (["--min-confidence", "nan"], "min_confidence must be a finite number, got nan"),
+        (["--backend", "tensorrt"], "backend must be one of"),
+        (["--patch-size", "16,4"], "patch_size (coarse) must be >= 8, got 4"),
+    ],
+)
+def test_track_config_errors(folder: Path, argv: list[str], says: str, capsys) -> None:
+    rc, err = _run(["track", str(folder), *argv], capsys)
+    assert rc == 1 and says in _one_line(err) and err.startswith("kornia-selc track: error:")
 
 
 @pytest.mark.skipif(not NO_CUDA, reason="this machine has a CUDA device")

@@ -12,16 +12,8 @@ from _handmade import FilterBankDescriptor
 from kornia_selc import SELCDescriptor, default_weights_path
 from kornia_selc.backends import make_backend
 from kornia_selc.pyramid import SearchLevel
-from kornia_selc.tracker import (
-    AnchorCheck,
-    FrameMatches,
-    JumpCheck,
-    LocalMotionCheck,
-    LossReason,
-    SELCTracker,
-    TrackerConfig,
-    TrackerOutput,
-)
+from kornia_selc.tracker import FrameMatches, LossReason, SELCTracker, TrackerConfig, TrackerOutput
+from kornia_selc.tracker.acceptance import AnchorCheck, JumpCheck, LocalMotionCheck
 
 _CAMERA = skimage.data.camera()
 _COFFEE = cv2.cvtColor(skimage.data.coffee(), cv2.COLOR_RGB2GRAY)[50:290, 100:420]

@@ -26,7 +26,9 @@ import cv2
 import numpy as np
 
 from .._io import atomic_write
+from ..config import add_config_arguments, config_from_args
 from ..errors import SELCError
+from ..tracker.config import TrackerConfig
 from ._common import (
     OUTPUT_ROOT,
     add_command,
@@ -35,7 +37,6 @@ from ._common import (
     int_at_least,
     load_descriptor,
     parse_device,
-    positive_int,
 )
 
 __all__ = ["register", "run"]
@@ -71,10 +72,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--motion", default="moderate", help="slow, moderate, fast or mixed (default moderate)")
     parser.add_argument("--degrade", default="mild", help="none, mild or low_quality (default mild)")
     parser.add_argument("--seed", type=int, default=0, help="sequence seed (default 0)")
-    parser.add_argument("--max-points", type=positive_int, default=500, help="tracks kept (default 500)")
     parser.add_argument("--device", type=parse_device, default="cpu", help="torch device (default cpu)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_descriptor_arguments(parser, random_init=False)
+    add_config_arguments(parser, TrackerConfig)
 
 
 def _errors(
@@ -115,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     )
     frames = seq.frames.to(args.device)
     homographies = seq.homographies.numpy()
-    tracker = SELCTracker(descriptor.to(args.device), max_points=args.max_points)
+    tracker = SELCTracker(descriptor.to(args.device), config_from_args(TrackerConfig, args))
     history = TrackHistory()
     births: dict[int, tuple[int, np.ndarray]] = {}
     errors = []

@@ -18,7 +18,9 @@ from typing import Any, Optional
 import cv2
 import numpy as np
 
+from ..config import add_config_arguments, config_from_args
 from ..errors import SELCError
+from ..tracker.config import TrackerConfig
 from ._common import (
     OUTPUT_ROOT,
     add_command,
@@ -104,20 +106,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--device", type=parse_device, default="cpu", help="torch device, e.g. cpu or cuda (default cpu)"
     )
-    parser.add_argument("--max-points", type=positive_int, default=500, help="tracks kept (default 500)")
-    parser.add_argument("--patch-size", type=positive_int, default=32, help="patch side in pixels (default 32)")
-    parser.add_argument(
-        "--window-size",
-        type=positive_int,
-        default=None,
-        help="coarse window in pixels (default: 1/8 of the short side)",
-    )
-    parser.add_argument(
-        "--pyramid", action=argparse.BooleanOptionalAction, default=True, help="coarse-to-fine (default on)"
-    )
     parser.add_argument("--max-frames", type=positive_int, default=None, help="stop after this many frames")
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
     add_descriptor_arguments(parser, random_init=False)
+    add_config_arguments(parser, TrackerConfig)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -131,13 +123,7 @@ def run(args: argparse.Namespace) -> int:
     apply_threads(args.threads)
     frames = open_frames(args.input)
     descriptor, _ = load_descriptor(args.weights, "track")
-    tracker = SELCTracker(
-        descriptor.to(args.device),
-        max_points=args.max_points,
-        patch_size=args.patch_size,
-        window_size=args.window_size,
-        pyramid=args.pyramid,
-    )
+    tracker = SELCTracker(descriptor.to(args.device), config_from_args(TrackerConfig, args))
     total = len(frames) if args.max_frames is None else min(len(frames), args.max_frames)
     prefix = Path(args.out) if args.out is not None else OUTPUT_ROOT / f"{Path(args.input).stem}_tracks"
     history = TrackHistory()

@@ -233,7 +233,7 @@ def _bench_selc(
     sub = keypoints[:, : min(n, 16)]
     per_point = n / max(sub.shape[1], 1)
     flops = count_flops(lambda: method(frame0, frame1, sub)) * per_point
-    pyramid = build_pyramid((int(frame0.shape[-2]), int(frame0.shape[-1])), config.pyramid)
+    pyramid = build_pyramid((int(frame0.shape[-2]), int(frame0.shape[-1])), config)
     net_flops = count_flops(lambda: _network_only(timed, frame0, sub, pyramid)) * per_point
     with torch.inference_mode():  # warm-up: one chunk
         method(frame0, frame1, keypoints[:, : method._chunk()])

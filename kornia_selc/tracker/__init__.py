@@ -3,7 +3,8 @@
 - :mod:`~kornia_selc.tracker.config`: :class:`TrackerConfig` (every setting, presets).
 - :mod:`~kornia_selc.tracker.output`: :class:`TrackerOutput`, :class:`TrackStatus`, :class:`LossReason`.
 - :mod:`~kornia_selc.tracker.table`: :class:`TrackTable`, the per-track state.
-- :mod:`~kornia_selc.tracker.acceptance`: the acceptance parts (jump, anchor, geometry).
+- :mod:`~kornia_selc.tracker.acceptance`: the acceptance parts (:class:`~.acceptance.JumpCheck`,
+  :class:`~.acceptance.AnchorCheck`, :class:`~.acceptance.LocalMotionCheck`, :class:`~.acceptance.RansacCheck`).
 - :mod:`~kornia_selc.tracker.redetect`: :class:`Redetector` (FAST refill), :func:`default_min_distance`.
 - :mod:`~kornia_selc.tracker.tracker`: :class:`SELCTracker`.
 """
@@ -11,15 +12,7 @@
 from __future__ import annotations
 
 from ..pyramid import auto_window_size as default_window_size
-from .acceptance import (
-    AcceptanceCheck,
-    AnchorCheck,
-    FrameMatches,
-    JumpCheck,
-    LocalMotionCheck,
-    RansacCheck,
-    default_acceptance,
-)
+from .acceptance import FrameMatches, default_acceptance
 from .config import TrackerConfig
 from .output import LossReason, TrackerOutput, TrackStatus
 from .redetect import Redetector, default_min_distance
@@ -27,13 +20,8 @@ from .table import TrackTable
 from .tracker import SELCTracker
 
 __all__ = [
-    "AcceptanceCheck",
-    "AnchorCheck",
     "FrameMatches",
-    "JumpCheck",
-    "LocalMotionCheck",
     "LossReason",
-    "RansacCheck",
     "Redetector",
     "SELCTracker",
     "TrackStatus",

@@ -248,7 +248,7 @@ class SELCTracker:
 
     def _start(self, frame: Frame) -> None:
         self._size = frame.size
-        self._pyramid = build_pyramid(frame.size, self.config.pyramid)
+        self._pyramid = build_pyramid(frame.size, self.config)
         parts = self._acceptance if self._acceptance is not None else default_acceptance(self.config, frame.size)
         self._parts = list(parts)
 
