@@ -6,7 +6,7 @@ import os
 import zipfile
 from importlib import resources
 from pathlib import Path
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Optional, Sequence, Union, cast
 
 import torch
 import torch.nn.functional as F
@@ -188,7 +188,8 @@ class SELCDescriptor(nn.Module):
         out = []
         for i, (feat, head) in enumerate(zip(feats, self.heads)):
             # a 1x1 convolution as a channel product: several times faster on CPU for so few channels
-            h = torch.einsum("mchw,dc->mdhw", feat, head.weight[:, :, 0, 0]) + head.bias[None, :, None, None]
+            conv = cast(nn.Conv2d, head)
+            h = torch.einsum("mchw,dc->mdhw", feat, conv.weight[:, :, 0, 0]) + cast(torch.Tensor, conv.bias)[:, None, None]
             out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
         return tuple(out)
 
