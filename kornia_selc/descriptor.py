@@ -189,7 +189,8 @@ class SELCDescriptor(nn.Module):
         for i, (feat, head) in enumerate(zip(feats, self.heads)):
             # a 1x1 convolution as a channel product: several times faster on CPU for so few channels
             conv = cast(nn.Conv2d, head)
-            h = torch.einsum("mchw,dc->mdhw", feat, conv.weight[:, :, 0, 0]) + cast(torch.Tensor, conv.bias)[:, None, None]
+            bias = cast(torch.Tensor, conv.bias)[:, None, None]
+            h = torch.einsum("mchw,dc->mdhw", feat, conv.weight[:, :, 0, 0]) + bias
             out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
         return tuple(out)
 
