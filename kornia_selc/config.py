@@ -54,6 +54,13 @@ class MatchConfig(PyramidConfig):
         mutual_check: match back from the target into the source patch.
         mutual_threshold: largest back-match error in image pixels of an accepted match.
         min_confidence: smallest peak similarity of an accepted match (similarities lie in [-1, 1]).
+        photometric_window: odd window side of the final photometric step
+            (:func:`~kornia_selc.photometric.photometric_refine`: Gauss-Newton on normalised intensities, which
+            takes the descriptor's few-tenths-of-a-pixel match to Lucas-Kanade's precision); ``None`` keeps the
+            descriptor's position (e.g. to train through :func:`~kornia_selc.local_match`: gradients reach the
+            descriptor only through that position).
+        photometric_iterations: Gauss-Newton iterations of the photometric step.
+        photometric_min_ncc: smallest normalised cross-correlation at which the photometric step is kept.
     """
 
     subpixel: str = "soft"
@@ -64,6 +71,9 @@ class MatchConfig(PyramidConfig):
     mutual_check: bool = True
     mutual_threshold: float = 1.0
     min_confidence: float = 0.8
+    photometric_window: Optional[int] = 13
+    photometric_iterations: int = 5
+    photometric_min_ncc: float = 0.8
 
     #: Named presets: overrides of the defaults.
     presets: ClassVar[dict[str, dict[str, Any]]] = {
@@ -89,6 +99,10 @@ class MatchConfig(PyramidConfig):
         check_positive(self.iterations, "iterations", integer=True)
         check_positive(self.mutual_threshold, "mutual_threshold")
         check_range(self.min_confidence, "min_confidence", -1.0, 1.0)
+        if self.photometric_window is not None:
+            check_odd_positive(self.photometric_window, "photometric_window")
+        check_positive(self.photometric_iterations, "photometric_iterations", integer=True)
+        check_range(self.photometric_min_ncc, "photometric_min_ncc", -1.0, 1.0)
 
     def replace(self: _Config, **overrides: Any) -> _Config:
         """A copy with ``overrides`` (checked like the constructor's arguments)."""

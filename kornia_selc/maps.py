@@ -248,11 +248,12 @@ def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: tor
                 [0.2500, 0.7500],
                 [0.0000, 1.0000]])
     """
-    first, frac = _resize_index(out_size, in_size, device, dtype)
-    rows = torch.arange(out_size, device=device)
-    matrix = torch.zeros(out_size, in_size, device=device, dtype=dtype)
-    matrix.index_put_((rows, first), 1 - frac, accumulate=True)
-    matrix.index_put_((rows, (first + 1).clamp(max=in_size - 1)), frac, accumulate=True)
+    with torch.inference_mode(False):  # cached: usable under autograd even when first made in inference mode
+        first, frac = _resize_index(out_size, in_size, device, dtype)
+        rows = torch.arange(out_size, device=device)
+        matrix = torch.zeros(out_size, in_size, device=device, dtype=dtype)
+        matrix.index_put_((rows, first), 1 - frac, accumulate=True)
+        matrix.index_put_((rows, (first + 1).clamp(max=in_size - 1)), frac, accumulate=True)
     return matrix
 
 

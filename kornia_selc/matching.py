@@ -21,6 +21,7 @@ from .config import MatchConfig, merge_config
 from .errors import ShapeError
 from .frames import to_channels
 from .maps import DenseMaps, DescriptorMaps, sample_descriptors, similarity_map
+from .photometric import photometric_refine
 from .pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .refine import refine_peaks
 
@@ -247,7 +248,9 @@ def local_match(
     first map and correlated with the second map; the peak is refined to sub-pixel precision
     (:func:`~kornia_selc.refine_peaks`). The search levels of the config (:mod:`kornia_selc.pyramid`) run
     coarse to fine, each centred on the previous level's estimate; ``iterations > 1`` repeats the fine level
-    re-centred on its own estimate. The mutual check matches the found point back into the source patch and
+    re-centred on its own estimate. A final photometric step (``photometric_window``,
+    :func:`~kornia_selc.photometric.photometric_refine`) refines the match on the image intensities where it
+    is trustworthy. The mutual check matches the found point back into the source patch and
     requires it to land within ``mutual_threshold`` image pixels of the keypoint. Differentiable in the images,
     the keypoints and the descriptor's parameters.
 
@@ -324,6 +327,16 @@ def match_pyramid(
     h0, w0 = image0.shape[-2:]
     h1, w1 = image1.shape[-2:]
     keypoints1 = res.keypoints1
+    if cfg.photometric_window is not None:
+        keypoints1 = photometric_refine(
+            image0,
+            keypoints0,
+            image1,
+            keypoints1,
+            window=cfg.photometric_window,
+            iterations=cfg.photometric_iterations,
+            min_ncc=cfg.photometric_min_ncc,
+        )["points1"]
     valid = inside_image(keypoints0, h0, w0) & inside_image(keypoints1, h1, w1) & res.trusted
     valid = valid & (res.confidence >= cfg.min_confidence)
     out = {

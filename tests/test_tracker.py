@@ -92,10 +92,16 @@ def test_tracks_synthetic_sequence_within_one_pixel(sequence: SyntheticSequence)
 
 
 def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
-    _, with_anchor = _run(SELCTracker(FilterBankDescriptor(), max_points=30, anchor="correct"), sequence)
-    _, without = _run(SELCTracker(FilterBankDescriptor(), max_points=30, anchor="off"), sequence)
+    def run(**settings: object) -> np.ndarray:
+        return _run(SELCTracker(FilterBankDescriptor(), max_points=30, **settings), sequence)[1]
+
+    # descriptor positions only: the anchor correction removes the frame-to-frame drift
+    with_anchor, without = run(anchor="correct", photometric_window=None), run(anchor="off", photometric_window=None)
     assert with_anchor.mean() < 0.5
     assert with_anchor.mean() < 0.75 * without.mean()
+    # the photometric step to each track's first window is drift-free too, and more precise
+    photometric = run(anchor="off")
+    assert photometric.mean() < 0.75 * without.mean() and np.median(photometric) < np.median(with_anchor)
 
 
 def test_reuses_dense_maps_one_patch_per_track(camera: np.ndarray) -> None:
@@ -146,7 +152,7 @@ def test_redetection_keeps_the_count_at_max_points(sequence: SyntheticSequence) 
         d = torch.cdist(live, live) + torch.eye(live.shape[0]) * 1e9
         new_rows = out.new[out.alive]
         if bool(new_rows.any()):  # new corners keep the minimum distance to every other live track
-            assert float(d[new_rows].min()) >= 12.0 - 1e-3
+            assert float(d[new_rows].min()) >= 12.0 - 0.75  # tracks are rounded to whole pixels for the test
     ages = out.age[out.alive]
     assert int(ages.max()) == 11 and int(ages.min()) >= 0
 

@@ -26,6 +26,7 @@ class TrackTable:
         velocity: last displacement :math:`(S,2)` (pixels per frame).
         age: frames since detection :math:`(S,)` int64.
         anchor: descriptor at detection :math:`(S,D)` (``None`` before the first track).
+        template: intensity window at detection :math:`(S,W,W)` for the photometric step (``None`` without).
         maps: the fine descriptor maps of the last frame's patches, the source of the next match.
         centres: centres of those patches :math:`(S,2)` (integer pixels).
     """
@@ -37,6 +38,7 @@ class TrackTable:
         self.age = torch.zeros(0, dtype=torch.long, device=device)
         self.centres = torch.zeros(0, 2, device=device, dtype=dtype)
         self.anchor: Optional[torch.Tensor] = None
+        self.template: Optional[torch.Tensor] = None
         self.maps: Optional[DescriptorMaps] = None
 
     @property
@@ -61,6 +63,7 @@ class TrackTable:
         anchor: torch.Tensor,
         maps: DescriptorMaps,
         capacity: int,
+        template: Optional[torch.Tensor] = None,
     ) -> torch.Tensor:
         """Start tracks in free slots, growing the table (up to a quarter spare, at most ``capacity``).
 
@@ -72,6 +75,7 @@ class TrackTable:
         extra = q - min(q, int(free.numel()))
         if self.maps is None or self.anchor is None:
             self.maps, self.anchor = maps.empty_like(0), anchor[:0]
+            self.template = None if template is None else template[:0]
         if extra > 0:
             needed = self.slots + extra
             self._grow(max(needed, min(capacity, -(-5 * needed // 4))) - self.slots)
@@ -84,6 +88,8 @@ class TrackTable:
         self.centres[target] = positions
         self.anchor[target] = anchor.to(self.anchor.dtype)
         self.maps.assign(target, maps)
+        if self.template is not None and template is not None:
+            self.template[target] = template.to(self.template.dtype)
         return target
 
     def _grow(self, n: int) -> None:
@@ -95,6 +101,8 @@ class TrackTable:
         if self.anchor is not None and self.maps is not None:
             self.anchor = torch.cat([self.anchor, self.anchor.new_zeros((n, self.anchor.shape[1]))])
             self.maps = type(self.maps).cat([self.maps, self.maps.empty_like(n)])
+        if self.template is not None:
+            self.template = torch.cat([self.template, self.template.new_zeros((n, *self.template.shape[1:]))])
 
     def release(self, rows: torch.Tensor) -> None:
         """Free the slots ``rows`` (boolean mask or indices)."""
@@ -118,4 +126,6 @@ class TrackTable:
         self.age, self.centres = self.age[keep], self.centres[keep]
         if self.anchor is not None and self.maps is not None:
             self.anchor, self.maps = self.anchor[keep], self.maps.select(keep)
+        if self.template is not None:
+            self.template = self.template[keep]
         return keep

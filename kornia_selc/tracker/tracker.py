@@ -37,9 +37,10 @@ from .._checks import check_floating, check_tensor
 from ..backends import DenseDescriptor, make_backend
 from ..config import merge_config
 from ..errors import DeviceError, DTypeError, ShapeError
-from ..frames import Frame, FrameLike
+from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
 from ..matching import inside_image, match_level, match_maps
+from ..photometric import refine_to_template, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
 from .config import TrackerConfig
@@ -395,6 +396,8 @@ class SELCTracker:
             velocity=velocity,
         )
         run_acceptance(self._parts, matches, reason)
+        if cfg.photometric_window is not None and table.template is not None:
+            self._photometric(frame, matches, table.template[rows], reason == 0)
         outside = (reason == 0) & ~inside_image(matches.positions, h, w, float(cfg.border))
         reason[outside] = int(LossReason.BORDER)
         ok = reason == 0
@@ -419,6 +422,23 @@ class SELCTracker:
         scores = self._scores(rows, fine, matches, ~ok) if cfg.diagnostics else None
         motion = moved.median(dim=0).values if moved.shape[0] > 0 else torch.zeros_like(last[0])
         return lost, scores, motion, coarse_rows, reacquired
+
+    def _photometric(self, frame: Frame, matches: FrameMatches, template: torch.Tensor, ok: torch.Tensor) -> None:
+        """The final photometric step of the accepted rows, against each track's window from its first frame."""
+        cfg = self.config
+        idx = ok.nonzero().squeeze(1)
+        ncc = torch.full_like(matches.confidence, float("nan"))
+        if idx.numel() > 0:
+            out = refine_to_template(
+                frame.image,
+                matches.positions[idx][None],
+                template[idx][None],
+                cfg.photometric_iterations,
+                cfg.photometric_min_ncc,
+            )
+            matches.positions[idx] = out["points1"][0]
+            ncc[idx] = out["ncc"][0]
+        matches.scores["photometric_ncc"] = ncc
 
     def _anchor_reacquire(self, fine: _Fine, reason: torch.Tensor, anchor: torch.Tensor) -> int:
         """Accept a failed match where the track's anchor is found, strongly and unambiguously, in its patch."""
@@ -471,10 +491,14 @@ class SELCTracker:
         patches = level.extract(frame.image, points[None], frame.cache)[0]
         maps = self._describe(patches)
         anchor = maps.sample(points.new_full((q, 2), level.centre))
+        template = None
+        if cfg.photometric_window is not None:
+            gray = to_channels(frame.image, 1).to(points.dtype)
+            template = sample_windows(gray, points[None], cfg.photometric_window)[0]
         ids = torch.arange(self._next_id, self._next_id + q, device=table.ids.device, dtype=torch.long)
         self._next_id += q
         velocity = motion.expand(q, 2) if cfg.motion_model == "constant_velocity" else torch.zeros_like(points)
-        slots = table.add(ids, points, velocity, anchor, maps, cfg.max_points)
+        slots = table.add(ids, points, velocity, anchor, maps, cfg.max_points, template)
         if self._conf.shape[0] < table.slots:
             self._conf = torch.cat([self._conf, self._conf.new_ones(table.slots - self._conf.shape[0])])
         self._conf[slots] = 1.0

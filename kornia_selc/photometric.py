@@ -1,0 +1,144 @@
+"""A final photometric step: Gauss-Newton on normalised intensities around a descriptor match.
+
+The descriptor finds the right place robustly (blur, noise, lighting), to a few tenths of a pixel; a few
+Lucas-Kanade iterations on a small window around it then reach Lucas-Kanade's precision, a few hundredths of
+a pixel on clean frames. Both windows are normalised (zero mean, unit variance) at every iteration, so a
+gain and offset change between the images does not bias the step (a zero-mean normalised cross-correlation
+form of Lucas-Kanade). The refined position is kept only where the step is trustworthy: the iterations stay
+within ``max_shift`` pixels of the start, the window has texture in both directions, and the final
+normalised cross-correlation reaches ``min_ncc``; elsewhere the descriptor's position stays.
+
+Example:
+    >>> import numpy as np, skimage.data
+    >>> image = torch.from_numpy(skimage.data.camera()).float()[None, None] / 255
+    >>> moved = torch.roll(image, shifts=(1, 2), dims=(2, 3))
+    >>> points0 = torch.tensor([[[300.0, 200.0], [100.0, 400.0]]])
+    >>> out = photometric_refine(image, points0, moved, points0 + torch.tensor([2.3, 0.8]))
+    >>> (out["points1"] - points0 - torch.tensor([2.0, 1.0])).abs().max() < 0.05, bool(out["accepted"].all())
+    (tensor(True), True)
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ._checks import check_image, check_keypoints, check_odd_positive, check_positive, check_same_device
+from .errors import ShapeError
+from .frames import to_channels
+
+__all__ = ["photometric_refine", "refine_to_template", "sample_windows"]
+
+
+def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torch.Tensor:
+    """Bilinear ``size x size`` windows of a 1-channel ``image (B,1,H,W)`` centred at ``points (B,N,2)``.
+
+    Pixels outside the image repeat the border. Returns :math:`(B,N,S,S)`.
+
+    Example:
+        >>> sample_windows(torch.rand(1, 1, 20, 20), torch.tensor([[[5.0, 6.0]]]), 3).shape
+        torch.Size([1, 1, 3, 3])
+    """
+    b, n = points.shape[:2]
+    h, w = image.shape[-2:]
+    r = torch.arange(size, device=points.device, dtype=points.dtype) - (size - 1) / 2.0
+    xs = points[..., 0, None, None] + r.view(1, 1, 1, size)
+    ys = points[..., 1, None, None] + r.view(1, 1, size, 1)
+    gx = (2.0 * xs + 1.0) / w - 1.0
+    gy = (2.0 * ys + 1.0) / h - 1.0
+    grid = torch.stack(torch.broadcast_tensors(gx, gy), dim=-1).reshape(b, n * size, size, 2)
+    out = F.grid_sample(image, grid.to(image.dtype), mode="bilinear", padding_mode="border", align_corners=False)
+    return out.reshape(b, n, size, size)
+
+
+def _normalise(window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    mean = window.mean(dim=(-2, -1), keepdim=True)
+    centred = window - mean
+    std = centred.square().mean(dim=(-2, -1), keepdim=True).sqrt()
+    return centred / std.clamp_min(1e-6), std
+
+
+def photometric_refine(
+    image0: torch.Tensor,
+    points0: torch.Tensor,
+    image1: torch.Tensor,
+    points1: torch.Tensor,
+    window: int = 13,
+    iterations: int = 5,
+    min_ncc: float = 0.8,
+    max_shift: float = 1.0,
+) -> dict[str, torch.Tensor]:
+    """Refine ``points1`` (the matches in ``image1`` of ``points0`` in ``image0``) photometrically.
+
+    Args:
+        image0: source images :math:`(B,C,H,W)` in [0, 1] (RGB is turned to gray).
+        points0: positions in ``image0`` :math:`(B,N,2)`.
+        image1: target images :math:`(B,C,H',W')`.
+        points1: starting positions in ``image1`` :math:`(B,N,2)` (e.g. a descriptor match).
+        window: odd side of the windows.
+        iterations: Gauss-Newton iterations.
+        min_ncc: smallest final normalised cross-correlation of a kept refinement.
+        max_shift: largest distance in pixels a kept refinement moves from ``points1``.
+
+    Returns:
+        dict with ``points1 (B,N,2)`` (refined where accepted, else as given), ``ncc (B,N)`` (of the
+        refined windows) and ``accepted (B,N)`` bool.
+    """
+    image0 = check_image(image0, "image0")
+    points0 = check_keypoints(points0, "points0", batch=image0.shape[0])
+    check_keypoints(points1, "points1", batch=image0.shape[0], num=points0.shape[1])
+    check_same_device(("image0", image0), ("points0", points0))
+    check_odd_positive(window, "window")
+    dtype = torch.promote_types(image0.dtype, torch.float32)
+    template = sample_windows(to_channels(image0, 1, "image0").to(dtype), points0.to(dtype), window)
+    return refine_to_template(image1, points1, template, iterations, min_ncc, max_shift)
+
+
+def refine_to_template(
+    image: torch.Tensor,
+    points: torch.Tensor,
+    template: torch.Tensor,
+    iterations: int = 5,
+    min_ncc: float = 0.8,
+    max_shift: float = 1.0,
+) -> dict[str, torch.Tensor]:
+    """:func:`photometric_refine` with the source windows given: ``template (B,N,S,S)`` (e.g. a track's
+    windows from its first frame), matched around ``points (B,N,2)`` of ``image (B,C,H,W)``."""
+    image = check_image(image, "image")
+    points = check_keypoints(points, "points", batch=image.shape[0])
+    check_same_device(("image", image), ("points", points))
+    check_positive(iterations, "iterations", integer=True)
+    check_positive(max_shift, "max_shift")
+    b, n = points.shape[:2]
+    if template.dim() != 4 or template.shape[:2] != (b, n) or template.shape[-1] != template.shape[-2]:
+        raise ShapeError(f"template must have shape ({b},{n},S,S), got {tuple(template.shape)}")
+    if n == 0:
+        return {"points1": points, "ncc": points.new_zeros((b, 0)), "accepted": torch.zeros((b, 0), dtype=torch.bool)}
+    window = int(template.shape[-1])
+    dtype = torch.promote_types(image.dtype, torch.float32)
+    start = points.to(dtype)
+    gray = to_channels(image, 1, "image").to(dtype)
+    t_hat, t_std = _normalise(template.to(dtype))
+    p = start.clone()
+    for _ in range(int(iterations)):
+        big = sample_windows(gray, p, window + 2)  # one pixel more on each side for the gradients
+        inner = big[..., 1:-1, 1:-1]
+        gx = 0.5 * (big[..., 1:-1, 2:] - big[..., 1:-1, :-2])
+        gy = 0.5 * (big[..., 2:, 1:-1] - big[..., :-2, 1:-1])
+        i_hat, i_std = _normalise(inner)
+        scale = 1.0 / i_std.clamp_min(1e-6)
+        jx, jy, r = gx * scale, gy * scale, i_hat - t_hat
+        a, c, d = (jx * jx).sum((-2, -1)), (jx * jy).sum((-2, -1)), (jy * jy).sum((-2, -1))
+        ex, ey = (jx * r).sum((-2, -1)), (jy * r).sum((-2, -1))
+        det = a * d - c * c
+        safe = det > 1e-9 * (a + d).clamp_min(1e-12) ** 2
+        det = torch.where(safe, det, torch.ones_like(det))
+        step = -torch.stack([(d * ex - c * ey) / det, (a * ey - c * ex) / det], dim=-1)
+        step = torch.where(safe[..., None], step, torch.zeros_like(step))
+        p = p + step.clamp(-0.5, 0.5)
+    i_hat, i_std = _normalise(sample_windows(gray, p, window))
+    ncc = (i_hat * t_hat).mean(dim=(-2, -1))
+    textured = (t_std[..., 0, 0] > 1e-3) & (i_std[..., 0, 0] > 1e-3)
+    accepted = textured & (ncc >= min_ncc) & ((p - start).norm(dim=-1) <= max_shift) & torch.isfinite(p).all(-1)
+    refined = torch.where(accepted[..., None], p, start).to(points.dtype)
+    return {"points1": refined, "ncc": ncc.to(points.dtype), "accepted": accepted}

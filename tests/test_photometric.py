@@ -1,0 +1,90 @@
+"""The final photometric step: Lucas-Kanade precision from a descriptor's start, and only where trustworthy."""
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+import torch
+
+from kornia_selc import SELCDescriptor, ShapeError, calc_optical_flow, default_weights_path
+from kornia_selc.photometric import photometric_refine, refine_to_template, sample_windows
+from kornia_selc.tracker import SELCTracker
+
+_GRAY = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2GRAY)
+
+
+def _shifted(dx: float, dy: float) -> np.ndarray:
+    h, w = _GRAY.shape
+    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(_GRAY, m, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+def _corners(n: int = 150) -> np.ndarray:
+    kps = sorted(cv2.FastFeatureDetector.create(20, True).detect(_GRAY, None), key=lambda k: -k.response)
+    h, w = _GRAY.shape
+    return np.array([k.pt for k in kps if 30 < k.pt[0] < w - 30 and 30 < k.pt[1] < h - 30][:n], np.float32)
+
+
+def _t(image: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(image).float()[None, None] / 255
+
+
+@pytest.mark.parametrize("gain,offset", [(1.0, 0.0), (0.5, 0.2)])
+def test_refines_a_rough_start_onto_the_truth(gain: float, offset: float) -> None:
+    pts = torch.from_numpy(_corners())[None]
+    shift = torch.tensor([1.3, -0.6])
+    target = _t(_shifted(1.3, -0.6)) * gain + offset  # the photometric step is blind to gain and offset
+    start = pts + shift + torch.tensor([0.35, -0.25])  # a descriptor-like error
+    out = photometric_refine(_t(_GRAY), pts, target, start)
+    err = (out["points1"][0] - pts[0] - shift).norm(dim=-1)
+    assert float(out["accepted"].float().mean()) > 0.9
+    assert float(err[out["accepted"][0]].median()) < 0.05
+    assert bool((out["ncc"][out["accepted"]] >= 0.8).all())
+
+
+def test_keeps_the_start_where_it_cannot_be_trusted() -> None:
+    pts = torch.from_numpy(_corners(20))[None]
+    flat = torch.full_like(_t(_GRAY), 0.4)
+    out = photometric_refine(_t(_GRAY), pts, flat, pts + 0.3)
+    assert not bool(out["accepted"].any()) and torch.equal(out["points1"], pts + 0.3)
+    noise = torch.rand_like(_t(_GRAY))
+    out = photometric_refine(_t(_GRAY), pts, noise, pts + 0.3)
+    assert float(out["accepted"].float().mean()) < 0.2  # the correlation with noise stays low
+    far = photometric_refine(_t(_GRAY), pts, _t(_shifted(3.0, 0.0)), pts, max_shift=1.0)  # 3 px is too far
+    assert float(far["accepted"].float().mean()) < 0.2
+
+
+def test_shapes_and_errors() -> None:
+    img = _t(_GRAY)
+    empty = photometric_refine(img, torch.zeros(1, 0, 2), img, torch.zeros(1, 0, 2))
+    assert empty["points1"].shape == (1, 0, 2) and empty["accepted"].shape == (1, 0)
+    windows = sample_windows(img, torch.tensor([[[100.0, 100.0], [50.5, 60.25]]]), 7)
+    assert windows.shape == (1, 2, 7, 7)
+    with pytest.raises(ShapeError, match="template"):
+        refine_to_template(img, torch.zeros(1, 2, 2), torch.zeros(1, 3, 7, 7))
+    with pytest.raises(ShapeError, match="points1"):
+        photometric_refine(img, torch.zeros(1, 2, 2), img, torch.zeros(1, 3, 2))
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_drop_in_and_tracker_sub_pixel_precision_on_a_pure_shift() -> None:
+    pts = _corners().reshape(-1, 1, 2)
+    truth = pts[:, 0] + [1.3, -0.6]
+    moved = _shifted(1.3, -0.6)
+    p1, st, _ = calc_optical_flow(_GRAY, moved, pts, None)
+    ok = st[:, 0] == 1
+    assert ok.mean() > 0.9 and np.median(np.linalg.norm(p1[ok, 0] - truth[ok], axis=1)) < 0.1
+    coarse, _, _ = calc_optical_flow(_GRAY, moved, pts, None, photometric_window=None)
+    assert np.median(np.linalg.norm(coarse[ok, 0] - truth[ok], axis=1)) > np.median(
+        np.linalg.norm(p1[ok, 0] - truth[ok], axis=1)
+    )
+    tracker = SELCTracker(max_points=150)
+    first = tracker.update(_GRAY)
+    out = tracker.update(moved)
+    start = dict(zip(first.ids.tolist(), first.positions.numpy()))
+    err = [
+        np.linalg.norm(p - start[i] - [1.3, -0.6])
+        for i, p, s in zip(out.ids.tolist(), out.positions.numpy(), out.tracked.tolist())
+        if s
+    ]
+    assert len(err) > 100 and np.median(err) < 0.1
