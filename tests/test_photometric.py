@@ -6,7 +6,7 @@ import pytest
 import skimage.data
 import torch
 
-from kornia_selc import SELCDescriptor, ShapeError, calc_optical_flow, default_weights_path
+from kornia_selc import ShapeError, calc_optical_flow, default_weights_path
 from kornia_selc.photometric import photometric_refine, refine_to_template, sample_windows
 from kornia_selc.tracker import SELCTracker
 
