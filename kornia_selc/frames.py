@@ -143,8 +143,10 @@ def as_image(
     check_choice(color_order, "color_order", COLOR_ORDERS)
     if isinstance(frame, np.ndarray):
         image, is_u8 = _numpy_to_tensor(frame, name, color_order)
+        if is_u8 and dtype == torch.float32:  # numpy's conversion is several times faster than torch's here
+            image = torch.from_numpy(np.multiply(image.numpy(), np.float32(1.0 / 255.0), dtype=np.float32))
         image = image.to(device or torch.device("cpu"))
-        image = image.to(dtype).mul_(1.0 / 255.0) if is_u8 else image.to(dtype)
+        image = image.to(dtype).mul_(1.0 / 255.0) if is_u8 and image.dtype == torch.uint8 else image.to(dtype)
         if not is_u8:
             check_unit_range(image, name)
     elif isinstance(frame, torch.Tensor):

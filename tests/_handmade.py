@@ -46,3 +46,16 @@ class FilterBankDescriptor(nn.Module):
         w = self.weight.to(patches.dtype)
         y = F.conv2d(F.pad(patches, [w.shape[-1] // 2] * 4, mode="replicate"), w)
         return F.normalize(y, dim=1, eps=1e-8)
+
+
+class RedOnly(nn.Module):
+    """An RGB descriptor that sees only the red channel (through :class:`FilterBankDescriptor`)."""
+
+    in_channels = 3
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.inner = FilterBankDescriptor()
+
+    def forward(self, patches: torch.Tensor) -> torch.Tensor:
+        return self.inner(patches[:, :1])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import skimage.data
 import torch
-from _handmade import FilterBankDescriptor
+from _handmade import FilterBankDescriptor, RedOnly
 
 from kornia_selc import (
     DeviceError,
@@ -145,16 +145,6 @@ def test_a_shift_lk_reaches_is_found(net) -> None:
 
 def test_bgr_colour_order() -> None:
     # an RGB descriptor that sees only the red channel; the texture is only in red
-    class RedOnly(torch.nn.Module):
-        in_channels = 3
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.inner = FilterBankDescriptor()
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            return self.inner(x[:, :1])
-
     rgb0 = np.zeros((240, 320, 3), np.uint8)
     rgb1 = rgb0.copy()
     rgb0[..., 0], rgb1[..., 0] = view(), view(2, 1)

@@ -133,3 +133,24 @@ def test_bad_inputs_raise_typed_errors() -> None:
         extract_patches(img, torch.rand(1, 3, 2), 8, offsets=torch.rand(1, 2, 2))
     with pytest.raises(ShapeError, match="window_size"):
         PatchExtractor(patch_size=32, window_size=16)
+
+
+def test_border_padding_repeats_the_edge_and_zeros_pad_with_zero() -> None:
+    img = torch.arange(1.0, 101.0).view(1, 1, 10, 10) / 100.0
+    corner = torch.tensor([[[0.0, 0.0]]])
+    border = extract_patches(img, corner, 8)[0, 0, 0]
+    zeros = extract_patches(img, corner, 8, padding_mode="zeros")[0, 0, 0]
+    # the patch centre (4, 4) is the image corner; the rows and columns before it are outside the image
+    torch.testing.assert_close(border[:4, :4], torch.full((4, 4), float(img[0, 0, 0, 0])))
+    torch.testing.assert_close(border[4, 4:], img[0, 0, 0, :4])
+    assert float(zeros[:4].abs().sum()) == 0.0 and torch.equal(zeros[4:, 4:], border[4:, 4:])
+    assert PatchExtractor(8, padding_mode="zeros")(img, corner).abs().sum() < border.abs().sum()
+
+
+def test_half_precision_wide_images_keep_their_pixels() -> None:
+    img = torch.rand(1, 1, 8, 4000)
+    kps = torch.tensor([[[3990.0, 4.0], [2001.0, 3.0]]])
+    full = extract_patches(img, kps, 8)
+    half = extract_patches(img.half(), kps.half(), 8)
+    assert half.dtype == torch.float16 and bool(torch.isfinite(half).all())
+    torch.testing.assert_close(half.float(), full, atol=2e-3, rtol=0)  # float16 rounding of the values only

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import skimage.data
 import torch
-from _handmade import FilterBankDescriptor
+from _handmade import FilterBankDescriptor, RedOnly
 
 from kornia_selc import (
     DenseMaps,
@@ -277,13 +277,26 @@ def test_frame_kinds_give_the_same_tracks(camera: np.ndarray, frame) -> None:
     torch.testing.assert_close(out.positions, ref.positions, atol=0.02, rtol=0)
 
 
-def test_rgb_descriptor_and_bgr_order() -> None:
-    rgb = np.ascontiguousarray(skimage.data.astronaut()[100:300, 100:340])
-    net = SELCDescriptor(in_channels=3)
-    tracker = SELCTracker(net, max_points=10, color_order="bgr")
-    out = tracker.update(rgb[..., ::-1])
-    assert out.positions.shape == (10, 2)
-    assert tracker.update(torch.from_numpy(rgb).permute(2, 0, 1).float() / 255).positions.shape[1] == 2
+@pytest.mark.parametrize("order", ["bgr", "rgb"])
+def test_colour_order_of_numpy_frames(order: str) -> None:
+    # the texture is only in red, and the descriptor sees only red: the channel order decides everything
+    frames = []
+    for dx in (0, 2, 4):
+        bgr = np.zeros((240, 320, 3), np.uint8)
+        bgr[..., 2], bgr[..., 0] = view(dx), 90  # OpenCV's BGR layout: red last, blue flat
+        frames.append(bgr)
+    tracker = SELCTracker(RedOnly(), max_points=40, color_order=order, photometric_window=None)
+    outs = [tracker.update(f) for f in frames]
+    start = dict(zip(outs[0].ids.tolist(), outs[0].positions.numpy()))
+    good = [
+        np.linalg.norm(p - start[i] - [4, 0]) < 0.5
+        for i, p, s in zip(outs[-1].ids.tolist(), outs[-1].positions.numpy(), outs[-1].tracked.tolist())
+        if s and i in start
+    ]
+    if order == "bgr":  # the right order
+        assert sum(good) >= 0.8 * len(start)
+    else:
+        assert sum(good) <= 0.2 * len(start)
 
 
 def test_blank_and_tiny_frames() -> None:
