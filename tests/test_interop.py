@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import re
-
 import cv2
 import numpy as np
 import pytest
@@ -40,11 +38,15 @@ def pair() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return img, _warp(img, h), h
 
 
-def test_documented_loftr_keys() -> None:
-    doc = LoFTR.forward.__doc__ or ""
-    returns = doc[doc.index("Returns:") :]
-    documented = set(re.findall(r"``(\w+)``", returns))
-    assert set(LOFTR_OUTPUT) <= documented
+def test_loftr_itself_returns_these_keys() -> None:
+    # a randomly initialised kornia LoFTR (nothing downloaded): the keys, ranks and dtypes SELCMatcher copies
+    loftr = LoFTR(pretrained=None).eval()
+    with torch.inference_mode():
+        out = loftr({"image0": torch.rand(1, 1, 64, 96), "image1": torch.rand(1, 1, 64, 96)})
+    assert set(LOFTR_OUTPUT) <= set(out)
+    for key, shape in LOFTR_OUTPUT.items():
+        assert out[key].dim() == len(shape)
+    assert out["batch_indexes"].dtype == torch.int64 and out["keypoints0"].dtype == torch.float32
 
 
 def test_output_keys_and_shapes_match_loftr(pair) -> None:

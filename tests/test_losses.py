@@ -38,15 +38,6 @@ P = 16
 HALF = P // 2
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    # these tensors are tiny: one thread is faster, and immune to contention on a busy machine
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def _field(d: int = 128, size: int = 80, seed: int = 0, smooth: float = 1.0, dtype=torch.float32) -> torch.Tensor:
     """A random descriptor field ``(D,H,W)``, Gaussian-smoothed so similarity maps are smooth bumps."""
     f = torch.randn(1, d, size, size, generator=torch.Generator().manual_seed(seed), dtype=torch.float64)

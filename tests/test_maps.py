@@ -46,6 +46,14 @@ def test_rows_select_assign_and_cat(maps: MultiScaleMaps) -> None:
         target.assign(torch.tensor([0]), DenseMaps(maps.dense()[:1]))
 
 
+def test_maps_follow_the_device_and_dtype(device: torch.device) -> None:
+    net = SELCDescriptor().double().to(device)
+    maps = net.describe(torch.rand(3, 1, 16, 16, dtype=torch.float64, device=device))
+    q = maps.sample(torch.full((3, 2), 7.5, dtype=torch.float64, device=device))
+    sim = maps.similarity(q)
+    assert q.device == sim.device == maps.dense().device and sim.dtype == torch.float64
+
+
 def test_dense_maps_and_checks() -> None:
     dense = torch.nn.functional.normalize(torch.randn(3, 8, 9, 9), dim=1)
     maps = DenseMaps(dense)

@@ -18,15 +18,6 @@ from kornia_selc.losses import (
 from kornia_selc.supervision import chain_matches, lk_match_targets
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    # small tensors: one thread is faster, and immune to contention on a busy machine
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 # ----------------------------------------------------------------------------------- match reprojection
 def _match_dict(m: int = 5, seed: int = 0, dtype: torch.dtype = torch.float32) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)

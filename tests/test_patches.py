@@ -107,9 +107,9 @@ def test_empty_border_outside_and_tiny() -> None:
     assert one[0, 0, 0, 1, 1] == 1.0
 
 
-def test_dtype_and_device_follow_input() -> None:
-    img = torch.rand(1, 1, 20, 20, dtype=torch.float64)
-    out = extract_patches(img, torch.rand(1, 3, 2, dtype=torch.float64) * 19, 8)
+def test_dtype_and_device_follow_input(device: torch.device) -> None:
+    img = torch.rand(1, 1, 20, 20, dtype=torch.float64, device=device)
+    out = extract_patches(img, torch.rand(1, 3, 2, dtype=torch.float64, device=device) * 19, 8)
     assert out.dtype == torch.float64 and out.device == img.device
 
 

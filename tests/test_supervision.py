@@ -18,15 +18,6 @@ from kornia_selc.supervision import (
 )
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    # these tensors are tiny: one thread is faster, and immune to contention on a busy machine
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="module")
 def camera() -> np.ndarray:
     return skimage.data.camera().astype(np.float32) / 255.0
