@@ -18,6 +18,7 @@ from .optical_flow import calc_optical_flow
 from .patches import PatchExtractor, antialias_downsample, extract_patches, image_to_patch, patch_to_image
 from .pyramid import PyramidConfig, SearchLevel, SearchPyramid, build_pyramid
 from .refine import SoftArgmaxRefine, quadratic_refine, refine_peaks, soft_argmax_refine
+from .refiner import SELCRefiner, refine_matches
 from .tracker import LossReason, SELCTracker, TrackerConfig, TrackerOutput, TrackStatus
 
 __version__ = "0.1.0.dev0"
@@ -38,6 +39,7 @@ __all__ = [
     "SELCDescriptor",
     "SELCError",
     "SELCMatcher",
+    "SELCRefiner",
     "SELCTracker",
     "SearchLevel",
     "SearchPyramid",
@@ -62,6 +64,7 @@ __all__ = [
     "match_dense",
     "patch_to_image",
     "quadratic_refine",
+    "refine_matches",
     "refine_peaks",
     "sample_descriptors",
     "similarity_map",
