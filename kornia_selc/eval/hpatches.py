@@ -6,6 +6,12 @@ positions come from the ground-truth homographies ``H_1_k``. MMA and recall at 1
 (:mod:`kornia_selc.eval.metrics`) are averaged over the pairs of each split: ``i_`` illumination, ``v_``
 viewpoint and, in the synthetic stand-in written by :func:`kornia_selc.data.write_hpatches`, ``l_`` low
 quality. The eight over-size sequences of the D2-Net protocol are dropped with ``exclude_oversize=True``.
+
+A matcher that detects its own keypoints (:class:`~kornia_selc.eval.methods.MatcherMethod`: kornia's SIFT or
+LoFTR, OpenCV's ORB / SIFT, with or without SELC refinement) returns its own ``keypoints0`` with its matches;
+the true positions are then those of *its* keypoints, so its MMA is over all of its matches and its recall
+over those of its matches whose true position lies in the image (not comparable with the FAST methods'
+recall, whose denominator is the FAST points).
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from torch import nn
 
 from .._checks import check_positive
 from ..errors import ValueRangeError
-from .methods import FastConfig, build_methods
+from .methods import REFINED_SUFFIX, FastConfig, build_methods
 from .metrics import DEFAULT_THRESHOLDS, MatchingAccuracy, points_in_image
 
 __all__ = ["DEFAULT_METHODS", "SPLIT_NAMES", "describe_descriptor", "evaluate_hpatches"]
@@ -54,6 +60,17 @@ def describe_descriptor(descriptor: Optional[nn.Module], source: Optional[str] =
     return f"{text}, {params:,} parameters"
 
 
+def _uses_selc(name: str) -> bool:
+    return name.startswith("selc") or name.endswith(REFINED_SUFFIX)
+
+
+def _descriptor_of(method: nn.Module) -> Optional[nn.Module]:
+    """The SELC descriptor module a method (or its refiner) runs, if it is a module."""
+    refiner = getattr(method, "refiner", None)
+    found = getattr(method if refiner is None else refiner, "descriptor", None)
+    return found if isinstance(found, nn.Module) else None
+
+
 def _split_of(name: str) -> str:
     prefix = name.split("_", 1)[0]
     return prefix if prefix in SPLIT_NAMES else "other"
@@ -78,6 +95,7 @@ def evaluate_hpatches(
     descriptor_source: Optional[str] = None,
     progress: Optional[Callable[[str], None]] = None,
     min_confidence: float = 0.8,
+    max_features: int = 1000,
 ) -> dict[str, Any]:
     """Evaluate matching methods on an HPatches folder (real or synthetic) with the "FAST + X" protocol.
 
@@ -104,11 +122,13 @@ def evaluate_hpatches(
         descriptor_source: how the descriptor was obtained, for the report (e.g. ``"weights selc.pt"``).
         progress: called with a short message after each sequence (e.g. ``print`` or a tqdm ``write``).
         min_confidence: SELC returns a match only when its peak similarity is above this.
+        max_features: keypoints per image of the matchers with their own keypoints (``kornia-sift``, ...).
 
     Returns:
         dict with ``benchmark``, ``root``, ``protocol`` (settings), ``descriptor`` (description),
         ``splits`` (the evaluated split keys, plus ``"all"``), ``num_sequences`` per split, ``methods``
-        (name -> ``label``, ``ms_per_pair`` and ``splits``: split -> the :meth:`MatchingAccuracy.compute`
+        (name -> ``label``, ``keypoints`` (``"FAST (protocol)"`` or ``"own matches"``), ``ms_per_pair`` and
+        ``splits``: split -> the :meth:`MatchingAccuracy.compute`
         summary with ``mma`` and ``recall`` at each threshold) and ``skipped`` (name -> reason).
 
     Example:
@@ -145,10 +165,11 @@ def evaluate_hpatches(
             lk_fb_threshold=lk_fb_threshold,
             kornia_weights=kornia_weights,
             min_confidence=min_confidence,
+            max_features=max_features,
         )
-        if descriptor is None and any(n.startswith("selc") for n in runners):
-            first = next(m for n, m in runners.items() if n.startswith("selc"))
-            descriptor = first.descriptor if isinstance(first.descriptor, nn.Module) else None
+        users = [m for n, m in runners.items() if _uses_selc(n)]
+        if descriptor is None and users:
+            descriptor = _descriptor_of(users[0])
             descriptor_source = descriptor_source or "shipped weights (from_pretrained)"
     for name, reason in skipped.items():
         logger.warning("skipping %s: %s", name, reason)
@@ -179,9 +200,13 @@ def evaluate_hpatches(
                 start = time.perf_counter()
                 out = module(images[0][None], images[k][None], keypoints0)
                 seconds[mname] += time.perf_counter() - start
+                truth, view = target, in_view
+                if "keypoints0" in out:  # a matcher with its own keypoints: the truth of its keypoints
+                    truth = warp_points(out["keypoints0"], homographies[k - 1])
+                    view = points_in_image(truth, images[k].shape[-2], images[k].shape[-1])
                 for key in (split, "all"):
                     acc = accs[mname].setdefault(key, MatchingAccuracy(ts))
-                    acc.update(out["keypoints1"], target, out["valid"], in_view)
+                    acc.update(out["keypoints1"], truth, out["valid"], view)
             num_pairs += 1
         if progress is not None:
             progress(f"{name}: {len(images) - 1} pairs, {keypoints0.shape[1]} keypoints")
@@ -208,6 +233,7 @@ def evaluate_hpatches(
         "methods": {
             name: {
                 "label": str(getattr(module, "label", name)),
+                "keypoints": "own matches" if getattr(module, "own_keypoints", False) else "FAST (protocol)",
                 "ms_per_pair": 1000.0 * seconds[name] / max(num_pairs, 1),
                 "splits": {key: acc.compute() for key, acc in accs[name].items()},
             }
