@@ -330,3 +330,16 @@ def test_untrusted_refinements_leave_the_match_unchanged() -> None:
     near_truth = (far["keypoints1"] - kp0 - shift).norm(dim=-1) < 1.0
     assert far["refined"].float().mean() < 0.3 and not bool(near_truth.any())
 
+
+def test_the_docs_page_runs(tmp_path, monkeypatch) -> None:
+    from test_docs import code_blocks
+
+    blocks = code_blocks("refine_matches", "python")
+    assert len(blocks) == 3
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "docs_refine_matches"}
+    for line, code in blocks:
+        exec(compile(code, f"docs/refine_matches.rst:{line}", "exec"), namespace)
+    assert namespace["refined"]["refined"].any()
+    assert torch.isfinite(namespace["loss"]) and all(p.grad is not None for p in namespace["net"].parameters())
+    assert set(namespace["out"]) == {"keypoints0", "keypoints1", "valid", "refined"}
