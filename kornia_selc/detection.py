@@ -129,10 +129,11 @@ def _spread_stencil(
     for x, y in blockers:
         _stamp(taken, int(x), int(y), disk, r)
     keep: list[int] = []
-    for i, (x, y) in enumerate(ixy):
+    for i in np.flatnonzero(~taken[ixy[:, 1], ixy[:, 0]]):  # the candidates the blockers leave free
+        x, y = ixy[i]
         if taken[y, x]:
             continue
-        keep.append(i)
+        keep.append(int(i))
         if len(keep) == max_points:
             break
         _stamp(taken, int(x), int(y), disk, r)
@@ -173,10 +174,13 @@ def _detect_one(
     existing: Optional[np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
     fast = cv2.FastFeatureDetector.create(threshold=int(threshold), nonmaxSuppression=bool(nms))
+    blockers = np.zeros((0, 2), np.int64)
+    if existing is not None:
+        blockers = np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64)
     kps = fast.detect(gray, None)
     if not kps:
         return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
-    pts = np.array([k.pt for k in kps], dtype=np.float32)
+    pts = cv2.KeyPoint_convert(kps).astype(np.float32).reshape(-1, 2)
     resp = np.array([k.response for k in kps], dtype=np.float32)
     order = np.argsort(-resp, kind="stable")
     pts, resp = pts[order], resp[order]
@@ -185,9 +189,6 @@ def _detect_one(
     # Greedy, strongest first (as VINS front ends do): a point is kept when no kept or existing point lies
     # closer than min_distance. FAST corners sit on integer pixels and existing points are rounded, so both
     # tests below are exact and give the same corners.
-    blockers = np.zeros((0, 2), np.int64)
-    if existing is not None:
-        blockers = np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64)
     ixy = np.rint(pts).astype(np.int64)
     if math.ceil(min_distance) - 1 <= _STENCIL_MAX_RADIUS:
         keep = _spread_stencil(ixy, gray.shape, min_distance, max_points, blockers)
