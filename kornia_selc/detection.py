@@ -28,6 +28,7 @@ from .errors import DTypeError, ShapeError
 from .frames import gray_u8
 
 __all__ = [
+    "Box",
     "FastDetector",
     "FastFeatures",
     "ImageLike",
@@ -165,6 +166,29 @@ def _spread_pairwise(ixy: np.ndarray, min_distance: float, max_points: int, bloc
     return keep
 
 
+#: Margin (pixels) searched around a region: FAST's circle (3) plus non-maximum suppression's neighbour (1).
+_FAST_MARGIN = 4
+
+Box = tuple[int, int, int, int]
+
+
+def _fast_in(fast: cv2.FastFeatureDetector, gray: np.ndarray, regions: Optional[list[Box]]) -> list:
+    """FAST keypoints of ``gray``, or of the ``(y0, y1, x0, x1)`` regions only: each is searched with a margin,
+    so a corner inside it is found as a search of the whole image finds it (same test, same suppression)."""
+    if regions is None:
+        return list(fast.detect(gray, None))
+    h, w = gray.shape
+    found = []
+    for y0, y1, x0, x1 in regions:
+        ys, xs = max(y0 - _FAST_MARGIN, 0), max(x0 - _FAST_MARGIN, 0)
+        crop = np.ascontiguousarray(gray[ys : min(y1 + _FAST_MARGIN, h), xs : min(x1 + _FAST_MARGIN, w)])
+        for k in fast.detect(crop, None):
+            x, y = k.pt[0] + xs, k.pt[1] + ys
+            if x0 <= x < x1 and y0 <= y < y1:
+                found.append(cv2.KeyPoint(x, y, k.size, k.angle, k.response, k.octave, k.class_id))
+    return found
+
+
 def _detect_one(
     gray: np.ndarray,
     max_points: int,
@@ -172,17 +196,18 @@ def _detect_one(
     threshold: int,
     nms: bool,
     existing: Optional[np.ndarray],
+    regions: Optional[list[Box]] = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     fast = cv2.FastFeatureDetector.create(threshold=int(threshold), nonmaxSuppression=bool(nms))
     blockers = np.zeros((0, 2), np.int64)
     if existing is not None:
         blockers = np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64)
-    kps = fast.detect(gray, None)
+    kps = _fast_in(fast, gray, regions)
     if not kps:
         return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
     pts = cv2.KeyPoint_convert(kps).astype(np.float32).reshape(-1, 2)
     resp = np.array([k.response for k in kps], dtype=np.float32)
-    order = np.argsort(-resp, kind="stable")
+    order = np.lexsort((pts[:, 0], pts[:, 1], -resp))  # strongest first, ties in raster order
     pts, resp = pts[order], resp[order]
     if min_distance <= 0:
         return pts[:max_points], resp[:max_points]
@@ -206,6 +231,7 @@ def detect_fast(
     nms: bool = True,
     existing: Optional[PointsLike] = None,
     color_order: str = "rgb",
+    regions: Optional[list[Box]] = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     r"""FAST corners (OpenCV ``cv2.FastFeatureDetector``, 9-16 segment test) with NMS, strongest first.
 
@@ -225,6 +251,9 @@ def detect_fast(
             ``(K,2)`` for one image or ``(B,K,2)`` for a batch, (x, y) pixels (rounded to the nearest pixel
             for the test). Rows with NaN are ignored.
         color_order: channel order of a colour numpy image, ``"rgb"`` or ``"bgr"``.
+        regions: search only these ``(y0, y1, x0, x1)`` boxes (pixel rows ``y0 <= y < y1``, columns
+            ``x0 <= x < x1``) of a single image; a corner in a box is found exactly as a search of the whole
+            image finds it, at a cost that follows the boxes' area. ``None``: the whole image.
 
     Returns:
         ``(keypoints, responses)``: ``(N,2)`` (x, y) pixels and ``(N,)`` FAST responses for one image, or
@@ -246,7 +275,11 @@ def detect_fast(
     ex: list[Optional[np.ndarray]] = [None] * grays.shape[0]
     if existing is not None:
         ex = list(points_to_numpy(existing, "existing", grays.shape[0], batched))
-    results = [_detect_one(g, int(max_points), float(min_distance), int(threshold), nms, e) for g, e in zip(grays, ex)]
+    if regions is not None and grays.shape[0] != 1:
+        raise ShapeError(f"regions apply to one image, got a batch of {grays.shape[0]}")
+    results = [
+        _detect_one(g, int(max_points), float(min_distance), int(threshold), nms, e, regions) for g, e in zip(grays, ex)
+    ]
     device, dtype = result_device_dtype(image)
     if not batched:
         pts, resp = results[0]

@@ -340,7 +340,7 @@ def match_pyramid(
     valid = inside_image(keypoints0, h0, w0) & inside_image(keypoints1, h1, w1) & res.trusted
     valid = valid & (res.confidence >= cfg.min_confidence)
     out = {
-        "keypoints1": keypoints1,
+        "keypoints1": keypoints1.to(image0.dtype),
         "confidence": res.confidence.to(image0.dtype),
         "margin": res.margin.to(image0.dtype),
     }

@@ -236,3 +236,11 @@ def test_bad_inputs() -> None:
         similarity_map(torch.rand(2, 4, 5, 5), torch.rand(2, 3))
     with pytest.raises(ShapeError, match="points"):
         sample_descriptors(torch.rand(2, 4, 5, 5), torch.rand(3, 2))
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float64])
+def test_other_image_dtypes_are_matched_and_kept(dtype: torch.dtype) -> None:
+    img = torch.rand(1, 1, 64, 64).to(dtype)
+    out = local_match(img, img, torch.tensor([[[20.0, 30.0]]], dtype=dtype), SELCDescriptor())
+    assert out["keypoints1"].dtype == out["confidence"].dtype == dtype
+    assert bool(torch.isfinite(out["keypoints1"].float()).all())

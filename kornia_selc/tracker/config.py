@@ -54,6 +54,8 @@ class TrackerConfig(MatchConfig):
         geometric_threshold: largest disagreement in pixels; ``None``: 0.2 % of the image diagonal, at least
             1 px.
         redetect: refill to ``max_points`` with FAST corners every frame.
+        redetect_cells: rows of the re-detection grid: only cells short of their share of tracks are searched
+            (:class:`~kornia_selc.tracker.redetect.Redetector`); 0 searches the whole image every frame.
         color_order: channel order of ``HxWx3`` numpy frames, ``"rgb"`` (default) or ``"bgr"`` (OpenCV).
         backend: inference backend of the descriptor (:mod:`kornia_selc.backends`).
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
@@ -74,6 +76,7 @@ class TrackerConfig(MatchConfig):
     geometric_check: Optional[str] = "local"
     geometric_threshold: Optional[float] = None
     redetect: bool = True
+    redetect_cells: int = 8
     color_order: str = "rgb"
     backend: str = "auto"
     diagnostics: bool = False
@@ -108,5 +111,6 @@ class TrackerConfig(MatchConfig):
         for name in ("redetect", "diagnostics"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        check_positive(self.redetect_cells, "redetect_cells", integer=True, allow_zero=True)
         check_choice(self.color_order, "color_order", COLOR_ORDERS)
         check_choice(self.backend, "backend", BACKENDS)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Optional
 
+import numpy as np
 import torch
 
 from .._checks import check_positive
-from ..detection import detect_fast
+from ..detection import Box, detect_fast
 from ..frames import Frame
 
 __all__ = ["Redetector", "default_min_distance"]
@@ -32,10 +33,18 @@ class Redetector:
     ``min_distance`` pixels from each other and from the live tracks, and ``border`` pixels inside the image,
     as VINS front ends refill their tracks.
 
+    With ``cells > 0`` the image is divided into a grid (``cells`` rows of square cells) and only the cells
+    holding fewer tracks than their share (``max_points / number of cells``) are searched, as ORB-SLAM
+    spreads its features: at steady state the search covers the few places where tracks were lost or new
+    content came into view, so its cost follows the missing tracks rather than the resolution. The first
+    frame, and any frame where most cells are short, search the whole image. ``cells=0`` always searches
+    the whole image.
+
     Args:
         threshold: FAST threshold (0..255 scale).
         border: no corner closer than this to the image edge (pixels).
         min_distance: smallest distance in pixels; ``None``: :func:`default_min_distance` of the frame.
+        cells: rows of the search grid (0: no grid).
 
     Example:
         >>> import numpy as np, skimage.data
@@ -45,10 +54,37 @@ class Redetector:
         torch.Size([10, 2])
     """
 
-    def __init__(self, threshold: int, border: int, min_distance: Optional[float] = None) -> None:
+    def __init__(self, threshold: int, border: int, min_distance: Optional[float] = None, cells: int = 8) -> None:
+        check_positive(cells, "cells", integer=True, allow_zero=True)
         self.threshold = int(threshold)
         self.border = int(border)
         self.min_distance = min_distance
+        self.cells = int(cells)
+
+    def regions(self, size: tuple[int, int], existing: Optional[torch.Tensor], count: int) -> Optional[list[Box]]:
+        """The boxes ``(y0, y1, x0, x1)`` of the short cells, or ``None`` for the whole image."""
+        if self.cells == 0 or existing is None or existing.numel() == 0:
+            return None
+        h, w = size
+        side = max(1, min(h, w) // self.cells)
+        rows, cols = -(-h // side), -(-w // side)
+        target = (int(existing.shape[0]) + count) / (rows * cols)
+        xy = existing.float().cpu().numpy()
+        ix = np.clip((xy[:, 0] // side).astype(np.int64), 0, cols - 1)
+        iy = np.clip((xy[:, 1] // side).astype(np.int64), 0, rows - 1)
+        counts = np.bincount(iy * cols + ix, minlength=rows * cols).reshape(rows, cols)
+        short = counts < target
+        if short.mean() > 0.5:
+            return None
+        boxes = []
+        for r in range(rows):
+            free = np.flatnonzero(short[r])
+            if free.size == 0:
+                continue
+            breaks = np.flatnonzero(np.diff(free) > 1)
+            for a, b in zip(np.r_[free[0], free[breaks + 1]], np.r_[free[breaks], free[-1]]):
+                boxes.append((r * side, min((r + 1) * side, h), int(a) * side, min((int(b) + 1) * side, w)))
+        return boxes
 
     def __call__(self, frame: Frame, existing: Optional[torch.Tensor], count: int) -> torch.Tensor:
         """Up to ``count`` corners ``(Q,2)`` of ``frame`` (image pixels, the frame's device and dtype)."""
@@ -60,5 +96,7 @@ class Redetector:
         gray = frame.gray_u8()[b : h - b, b : w - b]
         near = None if existing is None or existing.numel() == 0 else (existing.float().cpu().numpy() - b)
         spacing = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
-        points, _ = detect_fast(gray, count, spacing, self.threshold, nms=True, existing=near)
+        shifted = None if existing is None or existing.numel() == 0 else existing - b
+        boxes = self.regions(gray.shape, shifted, count)
+        points, _ = detect_fast(gray, count, spacing, self.threshold, nms=True, existing=near, regions=boxes)
         return points.to(image.device, image.dtype) + b

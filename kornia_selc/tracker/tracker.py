@@ -123,9 +123,9 @@ class SELCTracker:
         self._desc: DenseDescriptor = make_backend(descriptor, self.config.backend)
         cfg = self.config
         self._acceptance = None if acceptance is None else list(acceptance)
-        self.redetector = (
-            redetector if redetector is not None else Redetector(cfg.fast_threshold, cfg.border, cfg.min_distance)
-        )
+        if redetector is None:
+            redetector = Redetector(cfg.fast_threshold, cfg.border, cfg.min_distance, cfg.redetect_cells)
+        self.redetector = redetector
         #: counts of the last update: ``tracked``, ``new``, ``lost``, ``coarse`` (tracks that ran the coarse
         #: levels), ``reacquired`` (of those, tracks kept), ``described`` (patches through the descriptor) and
         #: ``lost_reasons`` (:class:`LossReason` name -> count).
