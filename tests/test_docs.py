@@ -14,7 +14,7 @@ from kornia_selc.cli import build_parser
 from kornia_selc.train.config import load_config
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
-PYTHON_PAGES = ["getting_started", "tutorial_opencv", "tutorial_kornia", "evaluation"]
+PYTHON_PAGES = ["getting_started", "tutorial_opencv", "tutorial_kornia", "evaluation", "tracking", "architecture"]
 COMMAND_PAGES = ["getting_started", "training", "evaluation", "tutorial_opencv", "conventions"]
 
 
