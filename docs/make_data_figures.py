@@ -19,7 +19,9 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from PIL import Image  # noqa: E402
 
+from kornia_selc._io import atomic_write  # noqa: E402
 from kornia_selc.data import (  # noqa: E402
+    RealisticSequence,
     SyntheticPairs,
     SyntheticSequence,
     adjust_gamma,
@@ -29,6 +31,7 @@ from kornia_selc.data import (  # noqa: E402
     low_light,
     motion_blur,
     sensor_noise,
+    stereo_motorcycle,
     uneven_shading,
     vignetting,
     warp_points,
@@ -43,10 +46,7 @@ def _save(fig: plt.Figure, path: Path, colors: int = 128) -> int:
     fig.savefig(buffer, format="png", dpi=fig.dpi)
     plt.close(fig)
     image = Image.open(buffer).convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    image.save(tmp, optimize=True)
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: image.save(tmp, optimize=True))
     return path.stat().st_size
 
 
@@ -103,6 +103,51 @@ def sequence_figure(path: Path) -> int:
     return _save(fig, path)
 
 
+def realistic_figure(path: Path) -> int:
+    """Frames of a realistic sequence, clean and low quality (same scene), with the truth of a grid of points:
+    trails of the background points in one colour, of the points on moving objects in another; hidden points
+    are not drawn."""
+    shown = (0, 13, 26, 39)
+    fig, axes = plt.subplots(2, len(shown), figsize=(10.4, 4.2), dpi=100)
+    for row, preset in enumerate(("clean", "low_quality")):
+        seq = RealisticSequence("coins", num_frames=40, seed=5, preset=preset)
+        ys, xs = torch.meshgrid(torch.arange(20.0, 480, 40), torch.arange(20.0, 640, 40), indexing="ij")
+        truth = seq.truth(torch.stack([xs, ys], -1).reshape(-1, 2))
+        for ax, t in zip(axes[row], shown):
+            _show(ax, seq.frame(t), f"{preset}: frame {t}")
+            for n in range(truth.layer.shape[0]):
+                seen = truth.visible[max(0, t - 10) : t + 1, n]
+                if not seen[-1]:
+                    continue
+                trail = truth.positions[max(0, t - 10) : t + 1, n][seen]
+                color = COLORS[0] if int(truth.layer[n]) == 0 else COLORS[1 + int(truth.layer[n])]
+                ax.plot(trail[:, 0], trail[:, 1], "-", lw=1.0, color=color)
+                ax.plot(*truth.positions[t, n].tolist(), "o", ms=2.5, mfc=color, mec="white", mew=0.4)
+            ax.set_xlim(-0.5, 639.5)
+            ax.set_ylim(479.5, -0.5)
+    fig.tight_layout(pad=0.3)
+    return _save(fig, path)
+
+
+def stereo_figure(path: Path) -> int:
+    """The stereo pair with the true right-image position of FAST-like grid points of the left image."""
+    pair = stereo_motorcycle()
+    ys, xs = torch.meshgrid(torch.arange(60.0, 480, 70), torch.arange(120.0, 700, 80), indexing="ij")
+    points0 = torch.stack([xs, ys], -1).reshape(-1, 2)
+    points1, ok = pair.true_points(points0)
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 3.4), dpi=100)
+    _show(axes[0], pair.image0, "left (x, y)")
+    _show(axes[1], pair.image1, "right (x - d(x, y), y)")
+    for k in range(points0.shape[0]):
+        if not bool(ok[k]):
+            continue
+        c = COLORS[k % 10]
+        axes[0].plot(*points0[k].tolist(), "o", ms=5, mfc=c, mec="white", mew=0.8)
+        axes[1].plot(*points1[k].tolist(), "o", ms=5, mfc=c, mec="white", mew=0.8)
+    fig.tight_layout(pad=0.3)
+    return _save(fig, path)
+
+
 def degradations_figure(path: Path) -> int:
     """Each degradation on the same crop."""
     photo = load_photo("astronaut")[40:220, 150:390]
@@ -134,6 +179,8 @@ def main() -> None:
         "pairs.png": pairs_figure(args.out / "pairs.png"),
         "sequence.png": sequence_figure(args.out / "sequence.png"),
         "degradations.png": degradations_figure(args.out / "degradations.png"),
+        "realistic.png": realistic_figure(args.out / "realistic.png"),
+        "stereo.png": stereo_figure(args.out / "stereo.png"),
     }
     for name, size in sizes.items():
         print(f"{args.out / name}: {size / 1024:.0f} KB")

@@ -116,7 +116,7 @@ from .synthetic import (
     split_degradations,
     trajectory_strength,
 )
-from .views import PhotoBank, Photos, make_base, random_placement, render_view
+from .views import PhotoBank, Photos, RenderedSequence, make_base, random_placement, render_view
 
 __all__ = [
     "adjust_brightness",
@@ -183,6 +183,7 @@ __all__ = [
     "relative_homographies",
     "render_group",
     "render_view",
+    "RenderedSequence",
     "resolve_photos",
     "resolve_sequence_degradation",
     "resolve_split_degradations",

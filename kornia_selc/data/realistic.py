@@ -401,7 +401,6 @@ class RealisticSequence(RenderedSequence):
         self._objects = [
             _Object(rng_geo, ref.load(self.color), objects, self.image_size, self.num_frames) for ref in chosen
         ]
-        #: names of the photos the objects were cut from (object 1 first).
         self.object_sources = [ref.name for ref in chosen]
         self.num_objects = count
         self.camera = SequenceCamera(degradation, rng_photo, self.num_frames, self.image_size, (self.seed, 11, 2))

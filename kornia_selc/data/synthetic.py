@@ -384,7 +384,6 @@ class SyntheticSequence(RenderedSequence):
         h0t = self.trajectory.homographies(self.num_frames)
         self.homographies = torch.from_numpy(h0t)
         self.relative_homographies = torch.from_numpy(relative_homographies(h0t))
-        #: the camera drawn from ``degrade`` (:class:`SequenceCamera`): shutter, exposure, noise, JPEG.
         self.camera = SequenceCamera(
             resolve_sequence_degradation(degrade), rng_photo, self.num_frames, self.image_size, (self.seed, 7, 2)
         )
