@@ -312,6 +312,8 @@ def _refine(
     caches1: list[dict] = [{} for _ in range(b)]
     m = int(kp0.shape[0])
     centres = kp1
+    # with frames, the source patches come from the same (Gaussian pyramid) sampler, in the identity frame
+    unit = None if frames is None else torch.eye(2, dtype=kp0.dtype, device=kp0.device).expand(m, 2, 2)
     fine_maps0 = None
     for i, level in enumerate(steps):
         mutual = cfg.mutual_check and i == len(steps) - 1
@@ -319,7 +321,7 @@ def _refine(
         if level is pyramid.fine and fine_maps0 is not None:
             maps0, maps1 = fine_maps0, desc.describe(patches1)
         else:
-            patches0 = _cut(level, image0, kp0, counts, None, caches0)
+            patches0 = _cut(level, image0, kp0, counts, unit, caches0)
             both = desc.describe(torch.cat([patches0, patches1]))
             maps0, maps1 = both.select(slice(0, m)), both.select(slice(m, 2 * m))
             if level is pyramid.fine:

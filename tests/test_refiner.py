@@ -343,3 +343,25 @@ def test_the_docs_page_runs(tmp_path, monkeypatch) -> None:
     assert namespace["refined"]["refined"].any()
     assert torch.isfinite(namespace["loss"]) and all(p.grad is not None for p in namespace["net"].parameters())
     assert set(namespace["out"]) == {"keypoints0", "keypoints1", "valid", "refined"}
+
+
+@pytest.mark.parametrize("with_lafs", [False, True])
+def test_a_coarse_level_reaches_matches_further_off(with_lafs: bool) -> None:
+    image0, image1, shift = _shifted_pair(9, -6)
+    kp0 = _corners(image0, 40, 16.0)
+    truth = kp0 + shift
+    start = truth + torch.tensor([14.0, -3.0])  # beyond the 12 px reach of the 32 px fine level
+    n = len(kp0)
+    more = {}
+    if with_lafs:  # upright LAFs of one scale: the identity frame, through the affine sampler
+        more = {
+            "lafs0": KF.laf_from_center_scale_ori(kp0[None], torch.full((1, n, 1, 1), 6.0)),
+            "lafs1": KF.laf_from_center_scale_ori(start[None], torch.full((1, n, 1, 1), 6.0)),
+        }
+    desc = FilterBankDescriptor()
+    fine = refine_matches(_dict(kp0, start, **more), image0, image1, desc)
+    coarse = refine_matches(_dict(kp0, start, **more), image0, image1, desc, levels=2, window_size=96)
+    error = (coarse["keypoints1"] - truth).norm(dim=-1)
+    assert fine["refined"].float().mean() < 0.3
+    assert coarse["refined"].float().mean() > 0.8
+    assert error[coarse["refined"]].median() < 0.25
