@@ -21,6 +21,7 @@ __all__ = [
     "check_positive",
     "check_range",
     "check_same_device",
+    "check_similarity_maps",
     "check_tensor",
 ]
 
@@ -77,6 +78,15 @@ def check_descriptor_maps(dense: object, name: str = "dense") -> torch.Tensor:
         raise ShapeError(f"{name} must have shape (M,D,H,W), got {tuple(dense.shape)}")
     check_floating(dense, name)
     return dense
+
+
+def check_similarity_maps(similarity: object, name: str = "similarity") -> torch.Tensor:
+    """Check a ``(M,H,W)`` floating point stack of similarity maps."""
+    similarity = check_tensor(similarity, name)
+    if similarity.dim() != 3:
+        raise ShapeError(f"{name} must have shape (M,H,W), got {tuple(similarity.shape)}")
+    check_floating(similarity, name)
+    return similarity
 
 
 def check_same_device(*named: tuple[str, torch.Tensor]) -> None:

@@ -205,7 +205,7 @@ def _detect_one(
     kps = _fast_in(fast, gray, regions)
     if not kps:
         return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
-    pts = cv2.KeyPoint_convert(kps).astype(np.float32).reshape(-1, 2)
+    pts = np.asarray(cv2.KeyPoint.convert(kps), dtype=np.float32).reshape(-1, 2)
     resp = np.array([k.response for k in kps], dtype=np.float32)
     order = np.lexsort((pts[:, 0], pts[:, 1], -resp))  # strongest first, ties in raster order
     pts, resp = pts[order], resp[order]

@@ -15,13 +15,13 @@ from typing import Any, Optional, Union
 import torch
 from torch import nn
 
-from ._checks import check_image, check_keypoints, check_positive, check_same_device, check_tensor
+from ._checks import check_image, check_keypoints, check_positive, check_same_device, check_similarity_maps
 from .backends import DenseDescriptor, as_descriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
 from .frames import to_channels
 from .maps import DenseMaps, DescriptorMaps, sample_descriptors, similarity_map
-from .photometric import photometric_refine
+from .photometric import photometric_refine, sample_windows
 from .pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .refine import refine_peaks
 
@@ -56,9 +56,7 @@ def find_peaks(similarity: torch.Tensor, nms_radius: int = 2) -> tuple[torch.Ten
         >>> find_peaks(sim, nms_radius=1)
         (tensor([[2, 1]]), tensor([1.]), tensor([0.5000]))
     """
-    similarity = check_tensor(similarity, "similarity")
-    if similarity.dim() != 3:
-        raise ShapeError(f"similarity must have shape (M,H,W), got {tuple(similarity.shape)}")
+    similarity = check_similarity_maps(similarity)
     check_positive(nms_radius, "nms_radius", integer=True, allow_zero=True)
     m, h, w = similarity.shape
     flat = similarity.reshape(m, h * w)
@@ -328,15 +326,10 @@ def match_pyramid(
     h1, w1 = image1.shape[-2:]
     keypoints1 = res.keypoints1
     if cfg.photometric_window is not None:
-        keypoints1 = photometric_refine(
-            image0,
-            keypoints0,
-            image1,
-            keypoints1,
-            window=cfg.photometric_window,
-            iterations=cfg.photometric_iterations,
-            min_ncc=cfg.photometric_min_ncc,
-        )["points1"]
+        gray0 = to_channels(image0, 1, "image0")
+        template = sample_windows(gray0.to(keypoints0.dtype), keypoints0, cfg.photometric_window)
+        refined = photometric_refine(image1, keypoints1, template, cfg.photometric_iterations, cfg.photometric_min_ncc)
+        keypoints1 = refined["points"]
     valid = inside_image(keypoints0, h0, w0) & inside_image(keypoints1, h1, w1) & res.trusted
     valid = valid & (res.confidence >= cfg.min_confidence)
     out = {

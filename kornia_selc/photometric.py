@@ -13,8 +13,9 @@ Example:
     >>> image = torch.from_numpy(skimage.data.camera()).float()[None, None] / 255
     >>> moved = torch.roll(image, shifts=(1, 2), dims=(2, 3))
     >>> points0 = torch.tensor([[[300.0, 200.0], [100.0, 400.0]]])
-    >>> out = photometric_refine(image, points0, moved, points0 + torch.tensor([2.3, 0.8]))
-    >>> (out["points1"] - points0 - torch.tensor([2.0, 1.0])).abs().max() < 0.05, bool(out["accepted"].all())
+    >>> template = sample_windows(image, points0, 13)
+    >>> out = photometric_refine(moved, points0 + torch.tensor([2.3, 0.8]), template)
+    >>> (out["points"] - points0 - torch.tensor([2.0, 1.0])).abs().max() < 0.05, bool(out["accepted"].all())
     (tensor(True), True)
 """
 
@@ -27,7 +28,7 @@ from ._checks import check_image, check_keypoints, check_odd_positive, check_pos
 from .errors import ShapeError
 from .frames import to_channels
 
-__all__ = ["photometric_refine", "refine_to_template", "sample_windows"]
+__all__ = ["photometric_refine", "sample_windows"]
 
 
 def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torch.Tensor:
@@ -59,42 +60,6 @@ def _normalise(window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def photometric_refine(
-    image0: torch.Tensor,
-    points0: torch.Tensor,
-    image1: torch.Tensor,
-    points1: torch.Tensor,
-    window: int = 13,
-    iterations: int = 5,
-    min_ncc: float = 0.8,
-    max_shift: float = 1.0,
-) -> dict[str, torch.Tensor]:
-    """Refine ``points1`` (the matches in ``image1`` of ``points0`` in ``image0``) photometrically.
-
-    Args:
-        image0: source images :math:`(B,C,H,W)` in [0, 1] (RGB is turned to gray).
-        points0: positions in ``image0`` :math:`(B,N,2)`.
-        image1: target images :math:`(B,C,H',W')`.
-        points1: starting positions in ``image1`` :math:`(B,N,2)` (e.g. a descriptor match).
-        window: odd side of the windows.
-        iterations: Gauss-Newton iterations.
-        min_ncc: smallest final normalised cross-correlation of a kept refinement.
-        max_shift: largest distance in pixels a kept refinement moves from ``points1``.
-
-    Returns:
-        dict with ``points1 (B,N,2)`` (refined where accepted, else as given), ``ncc (B,N)`` (of the
-        refined windows) and ``accepted (B,N)`` bool.
-    """
-    image0 = check_image(image0, "image0")
-    points0 = check_keypoints(points0, "points0", batch=image0.shape[0])
-    check_keypoints(points1, "points1", batch=image0.shape[0], num=points0.shape[1])
-    check_same_device(("image0", image0), ("points0", points0))
-    check_odd_positive(window, "window")
-    dtype = torch.promote_types(image0.dtype, torch.float32)
-    template = sample_windows(to_channels(image0, 1, "image0").to(dtype), points0.to(dtype), window)
-    return refine_to_template(image1, points1, template, iterations, min_ncc, max_shift)
-
-
-def refine_to_template(
     image: torch.Tensor,
     points: torch.Tensor,
     template: torch.Tensor,
@@ -102,8 +67,21 @@ def refine_to_template(
     min_ncc: float = 0.8,
     max_shift: float = 1.0,
 ) -> dict[str, torch.Tensor]:
-    """:func:`photometric_refine` with the source windows given: ``template (B,N,S,S)`` (e.g. a track's
-    windows from its first frame), matched around ``points (B,N,2)`` of ``image (B,C,H,W)``."""
+    """Refine ``points`` of ``image`` photometrically towards their source windows ``template``.
+
+    Args:
+        image: target images :math:`(B,C,H,W)` in [0, 1] (RGB is turned to gray).
+        points: starting positions in ``image`` :math:`(B,N,2)` (e.g. descriptor matches).
+        template: the source windows :math:`(B,N,S,S)`, ``S`` odd: :func:`sample_windows` of the source
+            image at the source points, or a track's windows from the frame it was detected in.
+        iterations: Gauss-Newton iterations.
+        min_ncc: smallest final normalised cross-correlation of a kept refinement.
+        max_shift: largest distance in pixels a kept refinement moves from ``points``.
+
+    Returns:
+        dict with ``points (B,N,2)`` (refined where accepted, else as given), ``ncc (B,N)`` (of the refined
+        windows) and ``accepted (B,N)`` bool.
+    """
     image = check_image(image, "image")
     points = check_keypoints(points, "points", batch=image.shape[0])
     check_same_device(("image", image), ("points", points))
@@ -112,8 +90,9 @@ def refine_to_template(
     b, n = points.shape[:2]
     if template.dim() != 4 or template.shape[:2] != (b, n) or template.shape[-1] != template.shape[-2]:
         raise ShapeError(f"template must have shape ({b},{n},S,S), got {tuple(template.shape)}")
+    check_odd_positive(int(template.shape[-1]), "template side")
     if n == 0:
-        return {"points1": points, "ncc": points.new_zeros((b, 0)), "accepted": torch.zeros((b, 0), dtype=torch.bool)}
+        return {"points": points, "ncc": points.new_zeros((b, 0)), "accepted": torch.zeros((b, 0), dtype=torch.bool)}
     window = int(template.shape[-1])
     dtype = torch.promote_types(image.dtype, torch.float32)
     start = points.to(dtype)
@@ -141,4 +120,4 @@ def refine_to_template(
     textured = (t_std[..., 0, 0] > 1e-3) & (i_std[..., 0, 0] > 1e-3)
     accepted = textured & (ncc >= min_ncc) & ((p - start).norm(dim=-1) <= max_shift) & torch.isfinite(p).all(-1)
     refined = torch.where(accepted[..., None], p, start).to(points.dtype)
-    return {"points1": refined, "ncc": ncc.to(points.dtype), "accepted": accepted}
+    return {"points": refined, "ncc": ncc.to(points.dtype), "accepted": accepted}

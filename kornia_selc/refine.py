@@ -7,8 +7,7 @@ from typing import Optional, Union, cast
 import torch
 from torch import nn
 
-from ._checks import check_choice, check_floating, check_odd_positive, check_positive, check_tensor
-from .errors import ShapeError
+from ._checks import check_choice, check_odd_positive, check_positive, check_similarity_maps
 
 __all__ = ["SUBPIXEL_METHODS", "SoftArgmaxRefine", "quadratic_refine", "refine_peaks", "soft_argmax_refine"]
 
@@ -46,10 +45,7 @@ def soft_argmax_refine(
         >>> soft_argmax_refine(sim)
         tensor([[5.5000, 4.0000]])
     """
-    similarity = check_tensor(similarity, "similarity")
-    if similarity.dim() != 3:
-        raise ShapeError(f"similarity must have shape (M,H,W), got {tuple(similarity.shape)}")
-    check_floating(similarity, "similarity")
+    similarity = check_similarity_maps(similarity)
     if window is not None:
         check_odd_positive(window, "window")
     check_positive(temperature, "temperature")
@@ -146,10 +142,7 @@ def quadratic_refine(similarity: torch.Tensor) -> torch.Tensor:
         >>> quadratic_refine(sim)
         tensor([[4.3000, 3.8000]])
     """
-    similarity = check_tensor(similarity, "similarity")
-    if similarity.dim() != 3:
-        raise ShapeError(f"similarity must have shape (M,H,W), got {tuple(similarity.shape)}")
-    check_floating(similarity, "similarity")
+    similarity = check_similarity_maps(similarity)
     m, h, w = similarity.shape
     if m == 0 or h == 0 or w == 0:
         return similarity.new_zeros((m, 2))

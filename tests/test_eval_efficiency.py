@@ -19,7 +19,7 @@ from kornia_selc.eval import (
 def test_count_flops_and_parameters() -> None:
     assert count_flops(lambda: torch.ones(4, 5) @ torch.ones(5, 6)) == 2 * 4 * 5 * 6
     net = SELCDescriptor()
-    assert count_parameters(net) == 5308
+    assert count_parameters(net) == 4256
     # conv FLOPs of the network on one 32x32 patch (its docstring: 0.92 MFLOP)
     assert count_flops(lambda: net(torch.rand(1, 1, 32, 32))) == 917504
     assert count_flops(lambda: net(torch.rand(3, 1, 32, 32))) == 3 * 917504
@@ -56,7 +56,7 @@ def test_benchmark_efficiency_quick() -> None:
     assert res["settings"]["patch_sizes"] == {"480p": 32}
     methods = res["methods"]
     assert list(methods) == ["selc-single", "lk", "lk-bidirectional"]
-    assert methods["selc-single"]["params"] == 5308
+    assert methods["selc-single"]["params"] == 4256
     single = methods["selc-single"]["per_resolution"]["480p"]
     assert single["fps"] == pytest.approx(1000.0 / single["ms"])
     assert 0 < single["network_ms"] <= single["ms"]

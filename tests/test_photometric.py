@@ -7,7 +7,7 @@ import skimage.data
 import torch
 
 from kornia_selc import ShapeError, calc_optical_flow, default_weights_path
-from kornia_selc.photometric import photometric_refine, refine_to_template, sample_windows
+from kornia_selc.photometric import photometric_refine, sample_windows
 from kornia_selc.tracker import SELCTracker
 
 _GRAY = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2GRAY)
@@ -35,8 +35,8 @@ def test_refines_a_rough_start_onto_the_truth(gain: float, offset: float) -> Non
     shift = torch.tensor([1.3, -0.6])
     target = _t(_shifted(1.3, -0.6)) * gain + offset  # the photometric step is blind to gain and offset
     start = pts + shift + torch.tensor([0.35, -0.25])  # a descriptor-like error
-    out = photometric_refine(_t(_GRAY), pts, target, start)
-    err = (out["points1"][0] - pts[0] - shift).norm(dim=-1)
+    out = photometric_refine(target, start, sample_windows(_t(_GRAY), pts, 13))
+    err = (out["points"][0] - pts[0] - shift).norm(dim=-1)
     assert float(out["accepted"].float().mean()) > 0.9
     assert float(err[out["accepted"][0]].median()) < 0.05
     assert bool((out["ncc"][out["accepted"]] >= 0.8).all())
@@ -44,26 +44,27 @@ def test_refines_a_rough_start_onto_the_truth(gain: float, offset: float) -> Non
 
 def test_keeps_the_start_where_it_cannot_be_trusted() -> None:
     pts = torch.from_numpy(_corners(20))[None]
+    template = sample_windows(_t(_GRAY), pts, 13)
     flat = torch.full_like(_t(_GRAY), 0.4)
-    out = photometric_refine(_t(_GRAY), pts, flat, pts + 0.3)
-    assert not bool(out["accepted"].any()) and torch.equal(out["points1"], pts + 0.3)
+    out = photometric_refine(flat, pts + 0.3, template)
+    assert not bool(out["accepted"].any()) and torch.equal(out["points"], pts + 0.3)
     noise = torch.rand_like(_t(_GRAY))
-    out = photometric_refine(_t(_GRAY), pts, noise, pts + 0.3)
+    out = photometric_refine(noise, pts + 0.3, template)
     assert float(out["accepted"].float().mean()) < 0.2  # the correlation with noise stays low
-    far = photometric_refine(_t(_GRAY), pts, _t(_shifted(3.0, 0.0)), pts, max_shift=1.0)  # 3 px is too far
+    far = photometric_refine(_t(_shifted(3.0, 0.0)), pts, template, max_shift=1.0)  # 3 px is too far
     assert float(far["accepted"].float().mean()) < 0.2
 
 
 def test_shapes_and_errors() -> None:
     img = _t(_GRAY)
-    empty = photometric_refine(img, torch.zeros(1, 0, 2), img, torch.zeros(1, 0, 2))
-    assert empty["points1"].shape == (1, 0, 2) and empty["accepted"].shape == (1, 0)
+    empty = photometric_refine(img, torch.zeros(1, 0, 2), torch.zeros(1, 0, 13, 13))
+    assert empty["points"].shape == (1, 0, 2) and empty["accepted"].shape == (1, 0)
     windows = sample_windows(img, torch.tensor([[[100.0, 100.0], [50.5, 60.25]]]), 7)
     assert windows.shape == (1, 2, 7, 7)
     with pytest.raises(ShapeError, match="template"):
-        refine_to_template(img, torch.zeros(1, 2, 2), torch.zeros(1, 3, 7, 7))
-    with pytest.raises(ShapeError, match="points1"):
-        photometric_refine(img, torch.zeros(1, 2, 2), img, torch.zeros(1, 3, 2))
+        photometric_refine(img, torch.zeros(1, 2, 2), torch.zeros(1, 3, 7, 7))
+    with pytest.raises(ShapeError, match="points"):
+        photometric_refine(img, torch.zeros(2, 3), windows)
 
 
 @pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")

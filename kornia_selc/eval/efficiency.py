@@ -80,7 +80,7 @@ def count_parameters(module: nn.Module) -> int:
 
     Example:
         >>> count_parameters(SELCDescriptor())
-        5308
+        4256
     """
     return sum(p.numel() for p in module.parameters())
 
@@ -161,16 +161,9 @@ class TimedDescriptor:
         self.inner = descriptor
         self.in_channels = descriptor.in_channels
         self.descriptor_dim = descriptor.descriptor_dim
+        self.device, self.dtype = descriptor.device, descriptor.dtype
         self.seconds = 0.0
         self.patches = 0
-
-    @property
-    def device(self) -> torch.device:
-        return self.inner.device
-
-    @property
-    def dtype(self) -> torch.dtype:
-        return self.inner.dtype
 
     def describe(self, patches: torch.Tensor) -> DescriptorMaps:
         start = time.perf_counter()
@@ -349,7 +342,7 @@ def benchmark_efficiency(
         >>> res = benchmark_efficiency(SELCDescriptor(), resolutions=["480p"], methods=["selc-single", "lk"],
         ...                            num_keypoints=8, repetitions=1)
         >>> sorted(res["methods"]), res["methods"]["selc-single"]["params"]
-        (['lk', 'selc-single'], 5308)
+        (['lk', 'selc-single'], 4256)
     """
     unknown = [r for r in resolutions if r not in RESOLUTIONS]
     if unknown:

@@ -40,7 +40,7 @@ from ..errors import DeviceError, DTypeError, ShapeError
 from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
 from ..matching import inside_image, match_level, match_maps
-from ..photometric import refine_to_template, sample_windows
+from ..photometric import photometric_refine, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
 from .config import TrackerConfig
@@ -429,14 +429,14 @@ class SELCTracker:
         idx = ok.nonzero().squeeze(1)
         ncc = torch.full_like(matches.confidence, float("nan"))
         if idx.numel() > 0:
-            out = refine_to_template(
+            out = photometric_refine(
                 frame.image,
                 matches.positions[idx][None],
                 template[idx][None],
                 cfg.photometric_iterations,
                 cfg.photometric_min_ncc,
             )
-            matches.positions[idx] = out["points1"][0]
+            matches.positions[idx] = out["points"][0]
             ncc[idx] = out["ncc"][0]
         matches.scores["photometric_ncc"] = ncc
 
