@@ -20,9 +20,9 @@ def test_count_flops_and_parameters() -> None:
     assert count_flops(lambda: torch.ones(4, 5) @ torch.ones(5, 6)) == 2 * 4 * 5 * 6
     net = SELCDescriptor()
     assert count_parameters(net) == 4256
-    # conv FLOPs of the network on one 32x32 patch (its docstring: 0.92 MFLOP)
-    assert count_flops(lambda: net(torch.rand(1, 1, 32, 32))) == 917504
-    assert count_flops(lambda: net(torch.rand(3, 1, 32, 32))) == 3 * 917504
+    # FLOPs of the network on one 32x32 patch (its docstring: 0.56 MFLOP)
+    assert count_flops(lambda: net.scale_maps(torch.rand(1, 1, 32, 32))) == 561152
+    assert count_flops(lambda: net.scale_maps(torch.rand(3, 1, 32, 32))) == 3 * 561152
     assert isinstance(cpu_name(), str) and cpu_name()
 
 
@@ -61,12 +61,12 @@ def test_benchmark_efficiency_quick() -> None:
     assert single["fps"] == pytest.approx(1000.0 / single["ms"])
     assert 0 < single["network_ms"] <= single["ms"]
     # network: 2 x 8 patches of 32x32; end to end adds the similarity maps
-    assert single["network_gflops"] == pytest.approx(16 * 917504 / 1e9)
+    assert single["network_gflops"] == pytest.approx(16 * 561152 / 1e9)
     assert single["gflops"] > single["network_gflops"]
     assert methods["lk"]["per_resolution"]["480p"]["gflops"] is None
     table = efficiency_table(res)
     assert table.splitlines()[0] == "| Model | Params | 480p GFLOPs | net ms | ms | FPS |"
-    assert "| SELC single patch | 0.0053M | 0.0" in table
+    assert "| SELC single patch | 0.0043M | 0.0" in table
 
 
 def test_benchmark_efficiency_other_descriptor_and_errors() -> None:
