@@ -3,12 +3,15 @@
 - Real datasets, read from their official layouts: :class:`HPatchesDataset`, :class:`EuRoCDataset`,
   :class:`KITTIOdometryDataset`, plus :class:`ImageFolderDataset` and :class:`VideoDataset` for any frames,
   and :class:`ClipDataset` / :func:`iter_clips` for clips of consecutive frames.
+- A real pair with truth: :func:`stereo_motorcycle` (scikit-image's rectified stereo pair and its disparity).
 - Synthetic data with exact ground truth, made from real photos (scikit-image's bundled photos,
   :data:`TRAIN_PHOTOS` / :data:`EVAL_PHOTOS`, or a folder of your own): :class:`SyntheticPairs` (splits
   ``illumination``, ``viewpoint``, ``low_quality``), :class:`SyntheticSequence`, :class:`SyntheticSequences`,
-  and :func:`write_hpatches`, which writes them in the HPatches layout.
-- The building blocks: degradations (numpy, OpenCV), random homographies and trajectories, and
-  :func:`warp_points`.
+  :class:`RealisticSequence` / :class:`RealisticSequences` (a hand-held camera, objects moving on their own,
+  per-layer motion blur, a real camera's light and noise), round trips (:func:`round_trip_clip`), and
+  :func:`write_hpatches`, which writes pairs in the HPatches layout.
+- The building blocks: effects and degradations (numpy, OpenCV), random homographies and trajectories,
+  :func:`warp_points`, the cameras of the synthetic videos (:class:`SequenceCamera`).
 """
 
 from __future__ import annotations

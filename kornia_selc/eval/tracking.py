@@ -7,7 +7,8 @@ reference every table compares against, started from the same points on the same
 
 - **With truth** (:func:`truth_metrics`, :func:`evaluate_tracking`; footage with exact truth such as
   :class:`~kornia_selc.data.RealisticSequence`): per frame, the share of the started tracks that is alive
-  (survival), the share whose point is still visible (the most any tracker can keep), recall@t (alive,
+  (survival), the share whose point was visible in every frame so far (the most any tracker can keep, as a
+  lost track never comes back), recall@t (alive,
   point visible and within ``t`` px of the truth, over all started tracks), precision@t (the same over the
   alive tracks: a track alive on a hidden point counts as wrong), the median and mean error of the alive
   tracks on visible points; why tracks ended (the tracker's ``reason`` codes when its output has them) and
