@@ -60,7 +60,7 @@ def register(subparsers: Any) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="folder holding kornia weights (xfeat.pt, ...); torch's hub cache is searched too",
+        help="folder holding kornia weights (xfeat.pt, loftr_outdoor.ckpt, ...); torch's hub cache is searched too",
     )
     hp.add_argument("--max-keypoints", type=positive_int, default=500, help="FAST keypoints in image 1 (default 500)")
     hp.add_argument("--split", nargs="+", choices=["i", "v", "l"], default=None, help="splits (default: all)")
