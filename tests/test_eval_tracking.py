@@ -230,7 +230,7 @@ class OracleTracker:
 
 
 def test_evaluate_tracking_oracle_and_lk_share_start_points() -> None:
-    seq = RealisticSequence("coins", num_frames=6, image_size=(96, 128), seed=1)
+    seq = RealisticSequence("coins", num_frames=8, image_size=(96, 128), seed=0)
     grid = torch.stack(torch.meshgrid(torch.arange(8.0, 120, 8), torch.arange(8.0, 90, 8), indexing="xy"), -1)
     points = grid.reshape(-1, 2).double()
     points = points[seq.truth(points).visible[0]]
@@ -241,7 +241,7 @@ def test_evaluate_tracking_oracle_and_lk_share_start_points() -> None:
     res = evaluate_tracking(trackers, [seq], rows=True)
     oracle, lk = res["methods"]["oracle"]["metrics"], res["methods"]["lk"]["metrics"]
     assert oracle["num_tracks"] == lk["num_tracks"] == points.shape[0]
-    for t in range(6):
+    for t in range(8):
         assert oracle["per_frame"]["recall@1"][t] == pytest.approx(oracle["per_frame"]["alive"][t])
         assert oracle["per_frame"]["alive"][t] == pytest.approx(oracle["per_frame"]["trackable"][t])
     assert oracle["end"]["precision@1"] == 1.0 and oracle["lost_visible"] == 0
