@@ -257,6 +257,27 @@ def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: tor
     return matrix
 
 
+@functools.lru_cache(maxsize=64)
+def _norm_weights(
+    out_size: int, in_size: int, device: torch.device, dtype: torch.dtype
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The two 1-D weight matrices of the squared norm of a bilinear resize (:meth:`MultiScaleMaps.squared_norm`).
+
+    A resized pixel mixes its two source pixels with weights ``1 - a`` and ``a``; its squared norm weighs
+    their own products by ``(1 - a)^2`` and ``a^2`` (``self``, ``(out, in + 1)`` on the replicate-padded
+    source) and their cross product by ``2 a (1 - a)`` (``cross``, ``(out, in)``).
+    """
+    with torch.inference_mode(False):  # cached: usable under autograd even when first made in inference mode
+        first, a = _resize_index(out_size, in_size, device, dtype)
+        rows = torch.arange(out_size, device=device)
+        own = torch.zeros(out_size, in_size + 1, device=device, dtype=dtype)
+        own.index_put_((rows, first), (1 - a) ** 2, accumulate=True)
+        own.index_put_((rows, first + 1), a * a, accumulate=True)
+        cross = torch.zeros(out_size, in_size, device=device, dtype=dtype)
+        cross.index_put_((rows, first), 2 * (1 - a) * a, accumulate=True)
+    return own, cross
+
+
 class MultiScaleMaps(DescriptorMaps):
     r"""Maps held per scale, at each scale's resolution; the dense map is their upsampled concatenation.
 
@@ -324,12 +345,40 @@ class MultiScaleMaps(DescriptorMaps):
         cols = _resize_matrix(w, int(lw), x.device, x.dtype)
         return torch.matmul(torch.matmul(rows, x), cols.T)
 
+    def squared_norm(self, level: torch.Tensor) -> torch.Tensor:
+        r""":math:`\lVert \operatorname{up}(L)(x) \rVert^2` of one level at full resolution :math:`(M,1,H,W)`, exactly.
+
+        A bilinear resize mixes the four pixels around each source position, so the squared norm of the mix
+        is a weighted sum of the inner products of those pixels with themselves and with their right, lower
+        and diagonal neighbours: five 1-channel product maps at the level's resolution, resized separably
+        (columns, then rows) with the weights of :func:`_norm_weights`, instead of the ``D``-channel
+        upsampled map.
+        """
+        h, w = self.size
+        lh, lw = int(level.shape[-2]), int(level.shape[-1])
+        if (lh, lw) == (h, w):
+            return (level * level).sum(dim=1, keepdim=True)
+        pad = F.pad(level, (0, 1, 0, 1), mode="replicate")  # the clamped neighbours of the resize
+
+        def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+            return (a * b).sum(dim=1)
+
+        own = dot(pad, pad)
+        right = dot(pad[..., :, :-1], pad[..., :, 1:])
+        down = dot(pad[..., :-1, :], pad[..., 1:, :])
+        diagonals = dot(pad[..., :-1, :-1], pad[..., 1:, 1:]) + dot(pad[..., :-1, 1:], pad[..., 1:, :-1])
+        col_own, col_cross = _norm_weights(w, lw, level.device, level.dtype)
+        row_own, row_cross = _norm_weights(h, lh, level.device, level.dtype)
+        same_rows = own @ col_own.T + right @ col_cross.T  # (M,lh+1,W): pairs within one source row
+        two_rows = down @ col_own.T + diagonals @ (0.5 * col_cross).T  # (M,lh,W): pairs across two rows
+        return (row_own @ same_rows + row_cross @ two_rows)[:, None]
+
     @property
     def inverse_norm(self) -> torch.Tensor:
         r""":math:`1 / \lVert u(x) \rVert` of the concatenated, upsampled map :math:`(M,1,H,W)` (computed once)."""
         if self._inv_norm is None:
-            squared = sum((up * up).sum(dim=1, keepdim=True) for up in map(self._up, self.levels))
-            self._inv_norm = torch.rsqrt(squared.clamp_min(1e-16))  # type: ignore[union-attr]
+            squared = torch.stack([self.squared_norm(level) for level in self.levels]).sum(dim=0)
+            self._inv_norm = torch.rsqrt(squared.clamp_min(1e-16))
         return self._inv_norm
 
     def dense(self) -> torch.Tensor:
