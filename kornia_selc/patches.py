@@ -106,6 +106,22 @@ def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.T
     return out.to(image.dtype)
 
 
+def _gather_patches(image: torch.Tensor, centers: torch.Tensor, p: int, padding_mode: str) -> torch.Tensor:
+    """Patches at integer centres by indexing: exactly what bilinear sampling reads there, several times faster."""
+    b, n = centers.shape[:2]
+    c, h, w = image.shape[1:]
+    ramp = torch.arange(p, device=image.device) - p // 2
+    xs = centers[..., 0, None] + ramp  # (B,N,P)
+    ys = centers[..., 1, None] + ramp
+    inside = ((xs >= 0) & (xs < w))[..., None, :] & ((ys >= 0) & (ys < h))[..., :, None]  # (B,N,P,P)
+    index = ys.clamp(0, h - 1)[..., :, None] * w + xs.clamp(0, w - 1)[..., None, :]
+    flat = image.flatten(2).gather(2, index.reshape(b, 1, n * p * p).expand(b, c, -1))
+    patches = flat.reshape(b, c, n, p, p).permute(0, 2, 1, 3, 4)
+    if padding_mode == "zeros":
+        patches = patches * inside[:, :, None].to(patches.dtype)
+    return patches
+
+
 def extract_patches(
     image: torch.Tensor,
     keypoints: torch.Tensor,
@@ -156,6 +172,8 @@ def extract_patches(
     p = int(patch_size)
     if n == 0:
         return image.new_zeros((b, 0, c, p, p))
+    if scale == 1.0 and not centers.requires_grad and bool((centers == centers.round()).all()):
+        return _gather_patches(image, centers.long(), p, padding_mode)  # whole pixels: a copy, no resampling
     level, k = antialias_downsample(image, scale) if antialias else (image, 1)
     centers = level_coordinates(centers, k)
     step = scale / k

@@ -154,3 +154,12 @@ def test_half_precision_wide_images_keep_their_pixels() -> None:
     half = extract_patches(img.half(), kps.half(), 8)
     assert half.dtype == torch.float16 and bool(torch.isfinite(half).all())
     torch.testing.assert_close(half.float(), full, atol=2e-3, rtol=0)  # float16 rounding of the values only
+
+
+@pytest.mark.parametrize("mode", ["border", "zeros"])
+def test_whole_pixel_patches_equal_bilinear_sampling(mode: str) -> None:
+    img = torch.rand(2, 3, 20, 24)
+    kps = torch.tensor([[[0.0, 0.0], [23.0, 19.0], [10.0, 7.0]], [[-5.0, 3.0], [30.0, 25.0], [12.0, 12.0]]])
+    copied = extract_patches(img, kps, 8, padding_mode=mode)  # whole-pixel centres: copied
+    sampled = extract_patches(img, kps.clone().requires_grad_(), 8, padding_mode=mode)  # differentiable: sampled
+    torch.testing.assert_close(copied, sampled.detach(), atol=1e-6, rtol=0)

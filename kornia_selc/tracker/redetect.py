@@ -36,15 +36,18 @@ class Redetector:
     With ``cells > 0`` the image is divided into a grid (``cells`` rows of square cells) and only the cells
     holding fewer tracks than their share (``max_points / number of cells``) are searched, as ORB-SLAM
     spreads its features: at steady state the search covers the few places where tracks were lost or new
-    content came into view, so its cost follows the missing tracks rather than the resolution. The first
-    frame, and any frame where most cells are short, search the whole image. ``cells=0`` always searches
-    the whole image.
+    content came into view, so its cost follows the missing tracks rather than the resolution. A searched
+    cell that gives no new corner (a flat sky, a wall) is left out for the next ``cooldown`` calls. The whole
+    image is searched on the first frame, when most cells are to be searched, and when the cells searched do
+    not give the corners asked for (so the count is refilled whenever the image has room for it).
+    ``cells=0`` always searches the whole image.
 
     Args:
         threshold: FAST threshold (0..255 scale).
         border: no corner closer than this to the image edge (pixels).
         min_distance: smallest distance in pixels; ``None``: :func:`default_min_distance` of the frame.
         cells: rows of the search grid (0: no grid).
+        cooldown: calls for which a cell that gave no corner is not searched again.
 
     Example:
         >>> import numpy as np, skimage.data
@@ -54,31 +57,49 @@ class Redetector:
         torch.Size([10, 2])
     """
 
-    def __init__(self, threshold: int, border: int, min_distance: Optional[float] = None, cells: int = 8) -> None:
+    def __init__(
+        self, threshold: int, border: int, min_distance: Optional[float] = None, cells: int = 8, cooldown: int = 10
+    ) -> None:
         check_positive(cells, "cells", integer=True, allow_zero=True)
+        check_positive(cooldown, "cooldown", integer=True, allow_zero=True)
         self.threshold = int(threshold)
         self.border = int(border)
         self.min_distance = min_distance
         self.cells = int(cells)
+        self.cooldown = int(cooldown)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget which cells gave no corner (a new sequence)."""
+        self._rest: Optional[np.ndarray] = None  # per cell: calls left before it is searched again
+
+    def _grid(self, size: tuple[int, int]) -> tuple[int, int, int]:
+        side = max(1, min(size) // self.cells)
+        return side, -(-size[0] // side), -(-size[1] // side)
+
+    def _cells_of(self, points: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        side, rows, cols = self._grid(size)
+        ix = np.clip((points[:, 0] // side).astype(np.int64), 0, cols - 1)
+        iy = np.clip((points[:, 1] // side).astype(np.int64), 0, rows - 1)
+        return iy * cols + ix
 
     def regions(self, size: tuple[int, int], existing: Optional[torch.Tensor], count: int) -> Optional[list[Box]]:
-        """The boxes ``(y0, y1, x0, x1)`` of the short cells, or ``None`` for the whole image."""
+        """The boxes ``(y0, y1, x0, x1)`` of the cells to search, or ``None`` for the whole image."""
         if self.cells == 0 or existing is None or existing.numel() == 0:
             return None
         h, w = size
-        side = max(1, min(h, w) // self.cells)
-        rows, cols = -(-h // side), -(-w // side)
+        side, rows, cols = self._grid(size)
         target = (int(existing.shape[0]) + count) / (rows * cols)
-        xy = existing.float().cpu().numpy()
-        ix = np.clip((xy[:, 0] // side).astype(np.int64), 0, cols - 1)
-        iy = np.clip((xy[:, 1] // side).astype(np.int64), 0, rows - 1)
-        counts = np.bincount(iy * cols + ix, minlength=rows * cols).reshape(rows, cols)
-        short = counts < target
-        if short.mean() > 0.5:
+        counts = np.bincount(self._cells_of(existing.float().cpu().numpy(), size), minlength=rows * cols)
+        search = counts < target
+        if self._rest is not None and self._rest.shape == search.shape:
+            search &= self._rest <= 0
+        if search.mean() > 0.5:
             return None
+        search = search.reshape(rows, cols)
         boxes = []
         for r in range(rows):
-            free = np.flatnonzero(short[r])
+            free = np.flatnonzero(search[r])
             if free.size == 0:
                 continue
             breaks = np.flatnonzero(np.diff(free) > 1)
@@ -99,4 +120,24 @@ class Redetector:
         shifted = None if existing is None or existing.numel() == 0 else existing - b
         boxes = self.regions(gray.shape, shifted, count)
         points, _ = detect_fast(gray, count, spacing, self.threshold, nms=True, existing=near, regions=boxes)
+        self._rest_cells(gray.shape, boxes, points.numpy())
+        if boxes is not None and points.shape[0] < count:  # the short cells were not enough: the whole image
+            points, _ = detect_fast(gray, count, spacing, self.threshold, nms=True, existing=near)
         return points.to(image.device, image.dtype) + b
+
+    def _rest_cells(self, size: tuple[int, int], boxes: Optional[list[Box]], found: np.ndarray) -> None:
+        """Searched cells that gave no corner rest for ``cooldown`` calls; the others count down."""
+        if self.cells == 0:
+            return
+        side, rows, cols = self._grid(size)
+        if self._rest is None or self._rest.shape != (rows * cols,):
+            self._rest = np.zeros(rows * cols, np.int64)
+        self._rest -= 1
+        searched = np.zeros((rows, cols), bool)
+        if boxes is None:
+            searched[:] = True
+        for y0, _, x0, x1 in boxes or []:
+            searched[y0 // side, x0 // side : -(-x1 // side)] = True
+        gave = np.zeros(rows * cols, bool)
+        gave[self._cells_of(found, size)] = True
+        self._rest[searched.reshape(-1) & ~gave] = self.cooldown

@@ -142,6 +142,9 @@ class SELCTracker:
         self._frame_index = -1
         self._next_id = 0
         self._table = TrackTable(self._desc.device, self._desc.dtype)
+        reset = getattr(self.redetector, "reset", None)
+        if callable(reset):
+            reset()
         self._conf = torch.zeros(0, device=self._desc.device, dtype=self._desc.dtype)
 
     @property
