@@ -73,3 +73,13 @@ def test_atomic_write_keeps_the_old_file_when_the_write_fails(tmp_path: Path) ->
     assert target.read_text() == "old" and sorted(p.name for p in target.parent.iterdir()) == ["result.json"]
     (target.parent / ".result.json.abc.tmp.json").write_text("left by a killed run")
     assert [p.name for p in remove_stale_temps(target)] == [".result.json.abc.tmp.json"]
+
+
+def test_atomic_write_gives_the_mode_of_a_plain_write(tmp_path: Path) -> None:
+    plain, atomic = tmp_path / "plain.txt", tmp_path / "atomic.txt"
+    plain.write_text("x")
+    atomic_write_text(atomic, "x")
+    assert atomic.stat().st_mode == plain.stat().st_mode
+    atomic.chmod(0o640)
+    atomic_write_text(atomic, "y")  # replacing keeps the file's mode
+    assert atomic.stat().st_mode & 0o777 == 0o640
