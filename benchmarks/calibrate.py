@@ -1,0 +1,297 @@
+"""Acceptance thresholds from curves of true and false matches, on data the benchmarks never use.
+
+Two parts, both on the *training* photos (``kornia_selc.data.TRAIN_PHOTOS``) with seeds that neither the
+training runs nor the benchmarks use, so the evaluation photos stay unseen by the choice:
+
+1. **Pairs** (the thresholds of one match: ``min_confidence``, ``mutual_threshold``): an HPatches-style
+   stand-in (illumination, viewpoint, low-quality pairs with exact homographies) matched with every check
+   open (``min_confidence=-1``, no mutual bound), keeping per keypoint its peak similarity, its back-match
+   error and its true error. A match is *correct* within 3 px. For every pair of thresholds the precision
+   (correct share of the accepted, MMA@3) and the recall (accepted and correct share of all, recall@3) are
+   computed per split and averaged; the chosen pair maximises F1 = 2PR / (P + R), the balance of the two.
+2. **Tracks** (the tracker's own thresholds: ``anchor_min_similarity`` / ``anchor_threshold``, the photometric
+   step's ``photometric_min_ncc``, the local motion check's ``geometric_threshold``): realistic sequences
+   (hand-held camera, independently moving objects, clean and low quality) tracked with those checks open,
+   diagnostics on. Each tracked row is one step of one track; its true step error is the distance between its
+   displacement and the true displacement of the point it was at in the previous frame. A step is *right*
+   within 1 px and *wrong* beyond 3 px (in between: not counted). For each score the share of right steps
+   kept and of wrong steps kept is tabulated against the threshold; the chosen threshold maximises the net
+   count of right minus wrong steps kept (a kept wrong step costs a track as much as a dropped right one:
+   either way it no longer follows its point).
+
+Run::
+
+    python benchmarks/calibrate.py                     # shipped weights; writes benchmarks/results/calibration.*
+    python benchmarks/calibrate.py --weights my.pt --pairs-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import torch
+
+from kornia_selc import SELCDescriptor, local_match
+from kornia_selc._io import atomic_write, atomic_write_text
+from kornia_selc.data import TRAIN_PHOTOS, HPatchesDataset, RealisticSequence, write_hpatches
+from kornia_selc.eval.methods import FastConfig
+from kornia_selc.tracker import SELCTracker
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIDENCES = [round(0.3 + 0.05 * i, 2) for i in range(14)]  # 0.30 .. 0.95
+MUTUALS = [0.5, 1.0, 1.5, 2.0, 3.0, math.inf]
+SPLITS = {"i": "illumination", "v": "viewpoint", "l": "low_quality"}
+
+
+def _project(h: np.ndarray, points: np.ndarray) -> np.ndarray:
+    q = np.concatenate([points, np.ones((len(points), 1))], axis=1) @ h.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def pair_records(descriptor: torch.nn.Module, size: tuple[int, int], seed: int, window: int) -> dict[str, np.ndarray]:
+    """Per keypoint of every stand-in pair: split, confidence, mutual error, accepted-by-geometry, true error."""
+    fast = FastConfig(max_points=500)
+    out: dict[str, list[np.ndarray]] = {"split": [], "confidence": [], "mutual": [], "inside": [], "error": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        write_hpatches(tmp, photos="train", image_size=size, seed=seed, sequences_per_photo=1)
+        data = HPatchesDataset(tmp)
+        for k in range(len(data)):
+            item = data[k]
+            image0 = item["images"][0][None]
+            keypoints = fast.detect(item["images"][0])[None]
+            for j, h in enumerate(item["homographies"]):
+                image1 = item["images"][j + 1][None]
+                with torch.inference_mode():
+                    res = local_match(
+                        image0,
+                        image1,
+                        keypoints,
+                        descriptor,
+                        window_size=window,
+                        min_confidence=-1.0,
+                        mutual_threshold=1e9,
+                    )
+                truth = _project(np.asarray(h), keypoints[0].double().numpy())
+                err = np.linalg.norm(res["keypoints1"][0].double().numpy() - truth, axis=1)
+                hh, ww = image1.shape[-2:]
+                visible = (truth[:, 0] >= 0) & (truth[:, 0] <= ww - 1) & (truth[:, 1] >= 0) & (truth[:, 1] <= hh - 1)
+                n = int(visible.sum())
+                out["split"].append(np.full(n, item["split"]))
+                out["confidence"].append(res["confidence"][0].numpy()[visible])
+                out["mutual"].append(res["mutual_error"][0].numpy()[visible])
+                # what the geometry alone refuses (peak at the patch border, outside the image): never accepted
+                geometric = res["valid"][0].numpy()  # min_confidence -1 and no mutual bound: only those checks
+                out["inside"].append(geometric[visible])
+                out["error"].append(err[visible])
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def pair_curves(rec: dict[str, np.ndarray], threshold_px: float = 3.0) -> list[dict[str, Any]]:
+    rows = []
+    for conf in CONFIDENCES:
+        for mutual in MUTUALS:
+            per_split = {}
+            for key, name in SPLITS.items():
+                s = rec["split"] == key
+                if not s.any():
+                    continue
+                accepted = s & rec["inside"] & (rec["confidence"] >= conf) & (rec["mutual"] <= mutual)
+                correct = accepted & (rec["error"] <= threshold_px)
+                precision = correct.sum() / max(int(accepted.sum()), 1)
+                recall = correct.sum() / max(int(s.sum()), 1)
+                per_split[name] = {"precision": float(precision), "recall": float(recall)}
+            p = float(np.mean([v["precision"] for v in per_split.values()]))
+            r = float(np.mean([v["recall"] for v in per_split.values()]))
+            f1 = 2 * p * r / (p + r) if p + r > 0 else 0.0
+            rows.append(
+                {
+                    "min_confidence": conf,
+                    "mutual_threshold": mutual,
+                    "precision": p,
+                    "recall": r,
+                    "f1": f1,
+                    "splits": per_split,
+                }
+            )
+    return rows
+
+
+def track_records(
+    descriptor: torch.nn.Module, size: tuple[int, int], frames: int, seeds: list[int]
+) -> dict[str, np.ndarray]:
+    """Per tracked row of realistic training-photo sequences: the diagnostics and the true step error."""
+    keys = (
+        "confidence",
+        "mutual_error",
+        "anchor_similarity",
+        "anchor_distance",
+        "motion_residual",
+        "photometric_ncc",
+        "texture",
+    )
+    out: dict[str, list[float]] = {k: [] for k in (*keys, "step_error", "preset")}
+    open_checks = dict(
+        diagnostics=True,
+        min_confidence=-1.0,
+        mutual_threshold=1e9,
+        anchor="check",
+        anchor_min_similarity=1.0,  # the anchor is located (scores) but never trusted: no rejection
+        jump_factor=1e3,
+        geometric_check="local",
+        geometric_threshold=1e6,  # residuals computed, nothing rejected
+        photometric_min_ncc=-1.0,
+        min_texture=0.0,
+    )
+    for preset in ("clean", "low_quality"):
+        for i, seed in enumerate(seeds):
+            photo = TRAIN_PHOTOS[(i + (preset == "low_quality")) % len(TRAIN_PHOTOS)]
+            seq = RealisticSequence(photo, num_frames=frames, image_size=size, seed=seed, preset=preset)
+            tracker = SELCTracker(descriptor, max_points=300, **open_checks)
+            previous: dict[int, np.ndarray] = {}
+            for t in range(frames):
+                res = tracker.update(seq.frames[t])
+                pos = res.positions.numpy().astype(np.float64)
+                ids = res.ids.tolist()
+                rows = [k for k, s in enumerate(res.tracked.tolist()) if s and ids[k] in previous]
+                if rows and t > 0:
+                    before = np.stack([previous[ids[k]] for k in rows])
+                    truth = seq.truth(torch.from_numpy(before), frame=t - 1)
+                    moved = truth.positions[t].numpy() - before
+                    seen = truth.visible[t].numpy()
+                    step = np.linalg.norm((pos[rows] - before) - moved, axis=1)
+                    d = res.diagnostics or {}
+                    for j, k in enumerate(rows):
+                        if not seen[j]:
+                            continue
+                        for key in keys:
+                            out[key].append(float(d[key][k]) if key in d else float("nan"))
+                        out["step_error"].append(float(step[j]))
+                        out["preset"].append(preset)
+                previous = {i: p for i, p, s in zip(ids, pos, res.alive.tolist()) if s}
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def score_curve(
+    values: np.ndarray, right: np.ndarray, wrong: np.ndarray, higher_is_better: bool
+) -> list[dict[str, float]]:
+    finite = np.isfinite(values)
+    grid = np.unique(np.quantile(values[finite], np.linspace(0.0, 1.0, 41))) if finite.any() else np.array([])
+    rows = []
+    for thr in grid:
+        keep = (values >= thr) if higher_is_better else (values <= thr)
+        keep = keep | ~finite  # a row without the score is not judged by it
+        tpr = float(keep[right].mean()) if right.any() else float("nan")
+        fpr = float(keep[wrong].mean()) if wrong.any() else float("nan")
+        net = int(keep[right].sum()) - int(keep[wrong].sum())
+        rows.append({"threshold": float(thr), "right_kept": tpr, "wrong_kept": fpr, "net": net})
+    return rows
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--weights", default=None, help="descriptor weights (default: the shipped weights)")
+    parser.add_argument("--size", type=int, nargs=2, default=(480, 640), metavar=("H", "W"))
+    parser.add_argument(
+        "--window-size", type=int, default=256, help="coarse window of the pairs (as the HPatches benchmark)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=4242, help="seed of the calibration data (training uses 0, benchmarks 2027 / 0..)"
+    )
+    parser.add_argument("--frames", type=int, default=30)
+    parser.add_argument("--sequences", type=int, default=4, help="realistic sequences per preset")
+    parser.add_argument("--pairs-only", action="store_true")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "calibration.json")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    descriptor = SELCDescriptor.from_file(args.weights) if args.weights else SELCDescriptor.from_pretrained()
+    t0 = time.perf_counter()
+    rec = pair_records(descriptor, tuple(args.size), args.seed, args.window_size)
+    curves = pair_curves(rec)
+    best = max(curves, key=lambda r: r["f1"])
+    print(
+        f"pairs: {len(rec['error'])} keypoints of the training-photo stand-in (seed {args.seed}); correct within 3 px"
+    )
+    print("| min_confidence | mutual_threshold | precision (MMA@3) | recall@3 | F1 |")
+    print("|---|---|---|---|---|")
+    for r in curves:
+        if r["mutual_threshold"] in (1.0, 2.0, math.inf) or r is best:
+            cells = [f"{r['min_confidence']:.2f}", str(r["mutual_threshold"])]
+            cells += [f"{100 * r[k]:.1f}" for k in ("precision", "recall", "f1")]
+            print("| " + " | ".join(cells) + " |")
+    print(f"best F1: min_confidence={best['min_confidence']}, mutual_threshold={best['mutual_threshold']}")
+    payload: dict[str, Any] = {
+        "command": "python benchmarks/calibrate.py " + " ".join(argv or sys.argv[1:]),
+        "pairs": {"best": best, "curves": curves},
+    }
+    if not args.pairs_only:
+        tr = track_records(descriptor, tuple(args.size), args.frames, [args.seed + k for k in range(args.sequences)])
+        right, wrong = tr["step_error"] <= 1.0, tr["step_error"] > 3.0
+        print(f"\ntracks: {len(tr['step_error'])} steps, {int(right.sum())} right (<= 1 px), {int(wrong.sum())} wrong")
+        choices = {}
+        for key, higher in (
+            ("confidence", True),
+            ("anchor_similarity", True),
+            ("photometric_ncc", True),
+            ("mutual_error", False),
+            ("anchor_distance", False),
+            ("motion_residual", False),
+            ("texture", True),
+        ):
+            rows = score_curve(tr[key], right, wrong, higher)
+            if not rows:
+                continue
+            pick = max(rows, key=lambda r: r["net"])
+            choices[key] = {"best": pick, "curve": rows}
+            kept = f"right kept {100 * pick['right_kept']:.1f} %, wrong kept {100 * pick['wrong_kept']:.1f} %"
+            print(f"  {key:18s} threshold {pick['threshold']:.3f}: {kept}")
+        payload["tracks"] = choices
+    payload["seconds"] = time.perf_counter() - t0
+    atomic_write_text(args.out, json.dumps(payload, indent=2, default=str))
+    _plot(payload, args.out.with_suffix(".png"))
+    print(f"wrote {args.out} ({payload['seconds']:.0f} s)")
+    return 0
+
+
+def _plot(payload: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for mutual in (1.0, 2.0, math.inf):
+        rows = [r for r in payload["pairs"]["curves"] if r["mutual_threshold"] == mutual]
+        axes[0].plot(
+            [100 * r["recall"] for r in rows],
+            [100 * r["precision"] for r in rows],
+            marker=".",
+            label=f"mutual <= {mutual} px",
+        )
+    axes[0].set_xlabel("recall@3 (%)")
+    axes[0].set_ylabel("MMA@3 (%)")
+    axes[0].set_title("pairs: min_confidence from 0.30 (right) to 0.95 (left)")
+    axes[0].legend()
+    for key, item in payload.get("tracks", {}).items():
+        axes[1].plot(
+            [100 * r["wrong_kept"] for r in item["curve"]], [100 * r["right_kept"] for r in item["curve"]], label=key
+        )
+    axes[1].set_xlabel("wrong steps kept (%)")
+    axes[1].set_ylabel("right steps kept (%)")
+    axes[1].set_title("tracks: one curve per score")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100))
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
