@@ -25,6 +25,8 @@ from typing import Optional
 import torch
 from torch import nn
 
+from kornia_selc.config import MatchConfig, add_config_arguments, config_from_args
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 
@@ -89,7 +91,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--methods", default="selc,selc-pyramid,lk,orb,sift,xfeat,hardnet,sosnet")
     parser.add_argument("--kornia-weights", type=Path, default=None, help="folder with kornia weights")
     parser.add_argument("--max-keypoints", type=int, default=500)
-    parser.add_argument("--window-size", type=int, default=256)
+    add_config_arguments(parser, MatchConfig, preset="wide")
     parser.add_argument("--exclude-oversize", action="store_true")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=RESULTS)
@@ -138,7 +140,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             methods=[m for m in args.methods.split(",") if m],
             descriptor=descriptor,
             max_keypoints=args.max_keypoints,
-            window_size=args.window_size,
+            config=config_from_args(MatchConfig, args),
             exclude_oversize=args.exclude_oversize,
             kornia_weights=args.kornia_weights,
             descriptor_source=source,

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import torch
 
+from kornia_selc.config import MatchConfig, add_config_arguments, config_from_args
+
 ROOT = Path(__file__).resolve().parents[1]
 SPLITS = {"i": "illumination", "v": "viewpoint", "l": "low_quality"}
 
@@ -59,8 +61,7 @@ def main() -> int:
     parser.add_argument("--sequences-per-photo", type=int, default=2)
     parser.add_argument("--size", type=int, nargs=2, default=(480, 640), metavar=("H", "W"))
     parser.add_argument("--max-keypoints", type=int, default=500)
-    parser.add_argument("--window-size", type=int, default=256)
-    parser.add_argument("--min-confidence", type=float, default=0.8)
+    add_config_arguments(parser, MatchConfig, preset="wide")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "pretrained_vs_lk.json")
     args = parser.parse_args()
@@ -81,8 +82,8 @@ def main() -> int:
                            sequences_per_photo=args.sequences_per_photo)
         t0 = time.perf_counter()
         res = evaluate_hpatches(root, methods=["selc", "selc-pyramid", "lk"], descriptor=desc,
-                                max_keypoints=args.max_keypoints, window_size=args.window_size,
-                                min_confidence=args.min_confidence, descriptor_source=source)
+                                max_keypoints=args.max_keypoints, config=config_from_args(MatchConfig, args),
+                                descriptor_source=source)
         seconds = time.perf_counter() - t0
     rows = check_targets(res)
     print(f"descriptor: {source}; stand-in seed {args.seed}, {args.size[0]}x{args.size[1]}, "

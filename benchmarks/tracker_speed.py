@@ -20,9 +20,9 @@ took), and the tables report the median over frames. FLOPs per frame are counted
 norm map's resampling products; sampling and element-wise operations are not counted) and compared with the
 GFLOP/s of a 2048 x 2048 float32 matmul measured in the same run. The warm-up of a backend is the time of the
 first two updates of a fresh tracker (``compile`` generates code there, ``onnxruntime`` exports and loads
-the model) minus the same for eager. ``calc_optical_flow`` (its defaults: ``winSize=(21,21)``,
-``maxLevel=3``) is timed on one pair per resolution against ``cv2.calcOpticalFlowPyrLK`` forward +
-backward on the same points.
+the model) minus the same for eager. ``calc_optical_flow`` is timed on one pair per resolution against
+``cv2.calcOpticalFlowPyrLK`` forward + backward on the same points, both with the LK parameters above
+(``winSize=(21,21)``, ``maxLevel=2``; ``calc_optical_flow`` builds SELC levels that reach as far).
 
 Run::
 
@@ -113,11 +113,15 @@ def make_sequence(source: np.ndarray, height: int, width: int, frames: int) -> l
     return out
 
 
+#: The LK parameters of every comparison here (21x21 window, 3 pyramid levels), given to calc_optical_flow too.
+LK_PARAMS = {"winSize": (21, 21), "maxLevel": 2}
+
+
 def lk_bidirectional(prev: np.ndarray, nxt: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """OpenCV forward + backward LK with the forward-backward check; returns the kept mask."""
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, None, winSize=(21, 21), maxLevel=2, criteria=crit)
-    p0, st0, _ = cv2.calcOpticalFlowPyrLK(nxt, prev, p1, None, winSize=(21, 21), maxLevel=2, criteria=crit)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, None, criteria=crit, **LK_PARAMS)
+    p0, st0, _ = cv2.calcOpticalFlowPyrLK(nxt, prev, p1, None, criteria=crit, **LK_PARAMS)
     fb = np.linalg.norm((p0 - pts).reshape(-1, 2), axis=1)
     return (st1.ravel() == 1) & (st0.ravel() == 1) & (fb < 0.5)
 
@@ -237,18 +241,18 @@ def warmup_seconds(frames: list[np.ndarray], descriptor: torch.nn.Module, points
 def drop_in_pair(
     frames: list[np.ndarray], descriptor: torch.nn.Module, points: int, repeats: int, backend: str
 ) -> dict:
-    """``calc_optical_flow`` (defaults) vs OpenCV LK forward + backward on one pair and the same points."""
+    """``calc_optical_flow`` vs OpenCV LK forward + backward on one pair, the same points and ``LK_PARAMS``."""
     h, w = frames[0].shape[:2]
     redetector = Redetector(10, 4, max(6.0, round(min(h, w) / 48.0)))
     pts = redetector(_frame(frames[0]), None, points).numpy().astype(np.float32).reshape(-1, 1, 2)
     ours, lk = [], []
-    calc_optical_flow(frames[0], frames[1], pts, None, descriptor=descriptor, backend=backend)  # prepare once
+    calc_optical_flow(frames[0], frames[1], pts, None, **LK_PARAMS, descriptor=descriptor, backend=backend)  # prepare
     for _ in range(repeats):
         t0 = time.perf_counter()
         lk_bidirectional(frames[0], frames[1], pts)
         lk.append((time.perf_counter() - t0) * 1000)
         t0 = time.perf_counter()
-        calc_optical_flow(frames[0], frames[1], pts, None, descriptor=descriptor, backend=backend)
+        calc_optical_flow(frames[0], frames[1], pts, None, **LK_PARAMS, descriptor=descriptor, backend=backend)
         ours.append((time.perf_counter() - t0) * 1000)
     return {"points": int(pts.shape[0]), "drop_in_ms": min(ours), "lk_ms": min(lk), "ratio": min(ours) / min(lk)}
 

@@ -36,7 +36,7 @@ import tempfile
 import threading
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Optional, Protocol, runtime_checkable
+from typing import Any, Callable, Optional, Protocol, Sequence, runtime_checkable
 
 import torch
 from torch import nn
@@ -142,19 +142,24 @@ class ModuleDescriptor:
 
     def describe(self, patches: torch.Tensor) -> DescriptorMaps:
         patches = _check_patches(patches, self)
-        return _wrap(self.run(patches))
+        return _wrap(self.run(patches), getattr(self.module, "level_squared_norms", None))
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({type(self.module).__name__})"
 
 
-def _wrap(output: object) -> DescriptorMaps:
+def _wrap(output: object, squared_norms: Optional[Sequence[Any]] = None) -> DescriptorMaps:
+    """A descriptor's output as maps; ``squared_norms``: the module's known per-level norms (see
+    :class:`~kornia_selc.maps.MultiScaleMaps`)."""
     if isinstance(output, DescriptorMaps):
         return output
     if isinstance(output, torch.Tensor):
         return DenseMaps(output)
     if isinstance(output, (tuple, list)) and output and all(isinstance(t, torch.Tensor) for t in output):
-        return DenseMaps(output[0]) if len(output) == 1 else MultiScaleMaps(list(output))
+        if len(output) == 1:
+            return DenseMaps(output[0])
+        known = squared_norms if squared_norms is not None and len(squared_norms) == len(output) else None
+        return MultiScaleMaps(list(output), squared_norms=known)
     raise DTypeError(f"a descriptor must return a (M,D,P,P) tensor or DescriptorMaps, got {type(output).__name__}")
 
 
@@ -215,6 +220,8 @@ class _SELCInference(nn.Module):
         self.net = net
         self.in_channels = net.in_channels
         self.descriptor_dim = net.descriptor_dim
+        with torch.no_grad():
+            self.level_squared_norms = tuple(float(w) for w in net.scale_weights)
 
     def forward(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return self.net.scale_maps(patches)

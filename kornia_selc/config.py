@@ -30,7 +30,10 @@ from .errors import DTypeError, ValueRangeError
 from .pyramid import PyramidConfig
 from .refine import SUBPIXEL_METHODS
 
-__all__ = ["MatchConfig", "add_config_arguments", "config_from_args", "merge_config"]
+__all__ = ["COARSE_MODES", "MatchConfig", "add_config_arguments", "config_from_args", "merge_config"]
+
+#: When the coarse search levels run (:attr:`MatchConfig.coarse`).
+COARSE_MODES = ("auto", "always")
 
 _Config = TypeVar("_Config", bound="MatchConfig")
 
@@ -45,6 +48,12 @@ class MatchConfig(PyramidConfig):
     size), ``margin`` (patch border where a peak is not trusted), ``antialias`` and ``padding_mode``.
 
     Args:
+        coarse: ``"always"``: every point runs every level, coarse to fine (the paper's scheme, Sec. III-C);
+            ``"auto"``: the fine level matches around the initial guesses first and the coarse levels run only
+            for the points whose fine match fails the acceptance below. ``"auto"`` costs about one fine patch
+            per point when the guesses are good (the tracker's motion prediction, whose default it is); when the
+            true motion exceeds the fine level's reach, a wrong fine match can pass the checks
+            (``benchmarks/pretrained_vs_lk.py``: viewpoint MMA@3 68 % with ``"always"``, 48 % with ``"auto"``).
         subpixel: sub-pixel peak, ``"soft"`` (windowed soft-argmax, differentiable) or ``"quadratic"``
             (parabola fit, :func:`~kornia_selc.quadratic_refine`).
         temperature: soft-argmax temperature.
@@ -53,7 +62,9 @@ class MatchConfig(PyramidConfig):
         iterations: fine-level passes; each later one re-centres the target patch on the last estimate.
         mutual_check: match back from the target into the source patch.
         mutual_threshold: largest back-match error in image pixels of an accepted match.
-        min_confidence: smallest peak similarity of an accepted match (similarities lie in [-1, 1]).
+        min_confidence: smallest peak similarity of an accepted match (similarities lie in [-1, 1]). The
+            defaults of these two maximise the F1 score of right against wrong matches on held-out pairs
+            (``benchmarks/calibrate.py``, which prints the curves for other weights or footage).
         photometric_window: odd window side of the final photometric step
             (:func:`~kornia_selc.photometric.photometric_refine`: Gauss-Newton on normalised intensities, which
             takes the descriptor's few-tenths-of-a-pixel match to Lucas-Kanade's precision); ``None`` keeps the
@@ -61,25 +72,31 @@ class MatchConfig(PyramidConfig):
             descriptor only through that position).
         photometric_iterations: Gauss-Newton iterations of the photometric step.
         photometric_min_ncc: smallest normalised cross-correlation at which the photometric step is kept.
+        photometric_max_shift: farthest (pixels) the photometric step may move a match and be kept; it
+            bounds the error of the descriptor's position it corrects (a few tenths of a pixel with 32 px fine
+            patches; 16 px patches pull a match towards the patch centre by up to about a third of its offset,
+            so the ``"fast"`` preset allows 3 px).
     """
 
+    coarse: str = "always"
     subpixel: str = "soft"
     temperature: float = 0.02
     refine_window: Optional[int] = 5
     nms_radius: int = 2
     iterations: int = 1
     mutual_check: bool = True
-    mutual_threshold: float = 1.0
-    min_confidence: float = 0.8
+    mutual_threshold: float = 3.0
+    min_confidence: float = 0.85
     photometric_window: Optional[int] = 13
     photometric_iterations: int = 5
     photometric_min_ncc: float = 0.8
+    photometric_max_shift: float = 1.0
 
     #: Named presets: overrides of the defaults.
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},
         # 16 px fine patches under 32 px coarse ones: about a quarter of the descriptor work per point.
-        "fast": {"patch_size": (16, 32)},
+        "fast": {"patch_size": (16, 32), "photometric_max_shift": 3.0},
         # wide search for pairs with large motion (HPatches-style viewpoint changes at 480x640).
         "wide": {"window_size": 256},
         # full resolution only (motion within a few pixels of the initial guesses).
@@ -91,6 +108,7 @@ class MatchConfig(PyramidConfig):
         for name in ("antialias", "mutual_check"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        check_choice(self.coarse, "coarse", COARSE_MODES)
         check_choice(self.subpixel, "subpixel", SUBPIXEL_METHODS)
         check_positive(self.temperature, "temperature")
         if self.refine_window is not None:
@@ -103,6 +121,7 @@ class MatchConfig(PyramidConfig):
             check_odd_positive(self.photometric_window, "photometric_window")
         check_positive(self.photometric_iterations, "photometric_iterations", integer=True)
         check_range(self.photometric_min_ncc, "photometric_min_ncc", -1.0, 1.0)
+        check_positive(self.photometric_max_shift, "photometric_max_shift")
 
     def replace(self: _Config, **overrides: Any) -> _Config:
         """A copy with ``overrides`` (checked like the constructor's arguments)."""
@@ -194,17 +213,18 @@ def _option_type(name: str, annotation: str, default: Any) -> tuple[Callable[[st
     return parse, metavar
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig]) -> None:
+def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig], preset: str = "default") -> None:
     """Add ``--preset NAME`` and one ``--<field>`` option per field of ``kind`` (dashes for underscores).
 
     :func:`config_from_args` builds the config from them; every value is checked by the config itself, so
-    the command line and the Python API refuse the same things.
+    the command line and the Python API refuse the same things. ``preset`` is the default of ``--preset``.
     """
+    check_choice(preset, "preset", tuple(kind.presets))
     parser.add_argument(
-        "--preset", default=None, choices=sorted(kind.presets), help=f"{kind.__name__} preset (default: default)"
+        "--preset", default=preset, choices=sorted(kind.presets), help=f"{kind.__name__} preset (default: {preset})"
     )
     group = parser.add_argument_group(f"{kind.__name__} settings (default: the preset's value)")
-    defaults = kind()
+    defaults = merge_config(kind, preset)
     for f in fields(kind):
         if not f.init:
             continue

@@ -150,6 +150,11 @@ class SELCDescriptor(nn.Module):
         r"""The weights :math:`w_s` of the scales in the similarity :math:`(4,)`, summing to 1."""
         return torch.softmax(self.scale_logits, dim=0)
 
+    @property
+    def level_squared_norms(self) -> tuple[torch.Tensor, ...]:
+        """The squared norm of every pixel of each scale's map, :math:`w_s` (the maps are normalised per pixel)."""
+        return tuple(self.scale_weights.unbind())
+
     def _check_patches(self, patches: object) -> tuple[torch.Tensor, Optional[torch.Size]]:
         patches = check_tensor(patches, "patches")
         lead: Optional[torch.Size] = None
@@ -206,12 +211,12 @@ class SELCDescriptor(nn.Module):
         patches, lead = self._check_patches(patches)
         if lead is not None:
             raise ShapeError(f"describe takes patches of shape (M,C,P,P), got {tuple(lead)} leading dimensions")
-        return MultiScaleMaps(self.scale_maps(patches))
+        return MultiScaleMaps(self.scale_maps(patches), squared_norms=self.level_squared_norms)
 
     def forward(self, patches: torch.Tensor) -> torch.Tensor:
         """Dense descriptor maps :math:`(M,D,P,P)` of ``patches`` :math:`(M,C,P,P)` (or ``(B,N,C,P,P)``)."""
         patches, lead = self._check_patches(patches)
-        dense = MultiScaleMaps(self.scale_maps(patches)).dense()
+        dense = MultiScaleMaps(self.scale_maps(patches), squared_norms=self.level_squared_norms).dense()
         return dense if lead is None else dense.reshape(*lead, *dense.shape[1:])
 
     # ----------------------------------------------------------------------------------------- weights

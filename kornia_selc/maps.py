@@ -291,6 +291,10 @@ class MultiScaleMaps(DescriptorMaps):
 
     Args:
         levels: the per-scale maps, finest first; the first defines ``size``.
+        inverse_norm: the norm map's inverse when it is already known (e.g. rows of other maps).
+        squared_norms: per level, the squared L2 norm that every pixel of it has (a per-pixel normalised
+            level, as :class:`~kornia_selc.SELCDescriptor`'s), or ``None`` where unknown; a known norm saves
+            its products (the full-resolution level then needs none).
 
     Example:
         >>> levels = [torch.randn(3, 8, 16, 16), torch.randn(3, 8, 8, 8), torch.randn(3, 8, 4, 4)]
@@ -302,7 +306,12 @@ class MultiScaleMaps(DescriptorMaps):
         True
     """
 
-    def __init__(self, levels: Sequence[torch.Tensor], inverse_norm: Optional[torch.Tensor] = None) -> None:
+    def __init__(
+        self,
+        levels: Sequence[torch.Tensor],
+        inverse_norm: Optional[torch.Tensor] = None,
+        squared_norms: Optional[Sequence[Union[float, torch.Tensor, None]]] = None,
+    ) -> None:
         if len(levels) == 0:
             raise ShapeError("levels must hold at least one map")
         self.levels = tuple(check_descriptor_maps(t, f"levels[{i}]") for i, t in enumerate(levels))
@@ -311,6 +320,11 @@ class MultiScaleMaps(DescriptorMaps):
             if t.shape[0] != m:
                 raise ShapeError(f"levels[{i}] has {t.shape[0]} maps but levels[0] has {m}")
         self.dims = tuple(int(t.shape[1]) for t in self.levels)
+        if squared_norms is not None and len(squared_norms) != len(self.levels):
+            raise ShapeError(
+                f"squared_norms must hold one value per level ({len(self.levels)}), got {len(squared_norms)}"
+            )
+        self._known = tuple(squared_norms) if squared_norms is not None else (None,) * len(self.levels)
         self._inv_norm: Optional[torch.Tensor] = None
         if inverse_norm is not None:
             self._inv_norm = inverse_norm
@@ -345,25 +359,27 @@ class MultiScaleMaps(DescriptorMaps):
         cols = _resize_matrix(w, int(lw), x.device, x.dtype)
         return torch.matmul(torch.matmul(rows, x), cols.T)
 
-    def squared_norm(self, level: torch.Tensor) -> torch.Tensor:
+    def squared_norm(self, level: torch.Tensor, known: Union[float, torch.Tensor, None] = None) -> torch.Tensor:
         r""":math:`\lVert \operatorname{up}(L)(x) \rVert^2` of one level at full resolution :math:`(M,1,H,W)`, exactly.
 
         A bilinear resize mixes the four pixels around each source position, so the squared norm of the mix
         is a weighted sum of the inner products of those pixels with themselves and with their right, lower
         and diagonal neighbours: five 1-channel product maps at the level's resolution, resized separably
         (columns, then rows) with the weights of :func:`_norm_weights`, instead of the ``D``-channel
-        upsampled map.
+        upsampled map. ``known``: the squared norm of every pixel of ``level``, when known.
         """
         h, w = self.size
         lh, lw = int(level.shape[-2]), int(level.shape[-1])
         if (lh, lw) == (h, w):
+            if known is not None:
+                return _constant(known, level, (level.shape[0], 1, h, w))
             return (level * level).sum(dim=1, keepdim=True)
         pad = F.pad(level, (0, 1, 0, 1), mode="replicate")  # the clamped neighbours of the resize
 
         def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
             return (a * b).sum(dim=1)
 
-        own = dot(pad, pad)
+        own = _constant(known, pad, (pad.shape[0], lh + 1, lw + 1)) if known is not None else dot(pad, pad)
         right = dot(pad[..., :, :-1], pad[..., :, 1:])
         down = dot(pad[..., :-1, :], pad[..., 1:, :])
         diagonals = dot(pad[..., :-1, :-1], pad[..., 1:, 1:]) + dot(pad[..., :-1, 1:], pad[..., 1:, :-1])
@@ -377,7 +393,8 @@ class MultiScaleMaps(DescriptorMaps):
     def inverse_norm(self) -> torch.Tensor:
         r""":math:`1 / \lVert u(x) \rVert` of the concatenated, upsampled map :math:`(M,1,H,W)` (computed once)."""
         if self._inv_norm is None:
-            squared = torch.stack([self.squared_norm(level) for level in self.levels]).sum(dim=0)
+            parts = [self.squared_norm(level, known) for level, known in zip(self.levels, self._known)]
+            squared = torch.stack(parts).sum(dim=0)
             self._inv_norm = torch.rsqrt(squared.clamp_min(1e-16))
         return self._inv_norm
 
@@ -422,7 +439,7 @@ class MultiScaleMaps(DescriptorMaps):
         return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8)
 
     def select(self, rows: Rows) -> MultiScaleMaps:
-        return MultiScaleMaps([level[rows] for level in self.levels], self.inverse_norm[rows])
+        return MultiScaleMaps([level[rows] for level in self.levels], self.inverse_norm[rows], self._known)
 
     def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
         other = _same_kind(self, other)
@@ -434,14 +451,21 @@ class MultiScaleMaps(DescriptorMaps):
     def cat(cls, maps: Sequence[DescriptorMaps]) -> MultiScaleMaps:
         kinds = [_of_kind(cls, m) for m in maps]
         levels = [torch.cat(scale) for scale in zip(*(m.levels for m in kinds))]
-        return MultiScaleMaps(levels, torch.cat([m.inverse_norm for m in kinds]))
+        known = [k if all(m._known[i] is k for m in kinds) else None for i, k in enumerate(kinds[0]._known)]
+        return MultiScaleMaps(levels, torch.cat([m.inverse_norm for m in kinds]), known)
 
     def empty_like(self, num: int) -> MultiScaleMaps:
         levels = [level.new_zeros((num, *level.shape[1:])) for level in self.levels]
-        return MultiScaleMaps(levels, self.inverse_norm.new_zeros((num, *self.inverse_norm.shape[1:])))
+        inverse = self.inverse_norm.new_zeros((num, *self.inverse_norm.shape[1:]))
+        return MultiScaleMaps(levels, inverse, self._known)
 
 
 _Maps = TypeVar("_Maps", bound=DescriptorMaps)
+
+
+def _constant(value: Union[float, torch.Tensor], like: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """``value`` (a number or a 0-dim tensor, whose gradient is kept) broadcast to ``shape``."""
+    return torch.as_tensor(value, dtype=like.dtype, device=like.device).expand(shape)
 
 
 def _of_kind(kind: type[_Maps], other: DescriptorMaps) -> _Maps:

@@ -309,9 +309,67 @@ def match_pyramid(
             out["mutual_error"] = empty.clone()
         out["valid"] = torch.zeros((b, 0), dtype=torch.bool, device=image0.device)
         return out
-    caches: tuple[dict, dict] = ({}, {})
     centres = keypoints0.detach() if init is None else init.to(image0.dtype)
-    steps = list(pyramid.coarse) + [pyramid.fine] * cfg.iterations
+    fine_steps = [pyramid.fine] * cfg.iterations
+    if cfg.coarse == "auto" and pyramid.coarse:
+        # the fine level around the initial guesses first; the coarse levels only where it fails
+        res = _run_levels(pyramid, fine_steps, descriptor, image0, image1, keypoints0, centres, cfg)
+        failed = ~_accepted(res, keypoints0, image0, image1, cfg)
+        for i in range(b):
+            idx = failed[i].nonzero().squeeze(1)
+            if idx.numel() == 0:
+                continue
+            sub = _run_levels(
+                pyramid,
+                list(pyramid.coarse) + fine_steps,
+                descriptor,
+                image0[i : i + 1],
+                image1[i : i + 1],
+                keypoints0[i : i + 1, idx],
+                centres[i : i + 1, idx],
+                cfg,
+            )
+            res = _merge(res, sub, i, idx)
+    else:
+        steps = list(pyramid.coarse) + fine_steps
+        res = _run_levels(pyramid, steps, descriptor, image0, image1, keypoints0, centres, cfg)
+    keypoints1 = res.keypoints1
+    if cfg.photometric_window is not None:
+        gray0 = to_channels(image0, 1, "image0")
+        template = sample_windows(gray0.to(keypoints0.dtype), keypoints0, cfg.photometric_window)
+        refined = photometric_refine(
+            image1,
+            keypoints1,
+            template,
+            cfg.photometric_iterations,
+            cfg.photometric_min_ncc,
+            cfg.photometric_max_shift,
+        )
+        keypoints1 = refined["points"]
+        res = LevelMatch(keypoints1, res.confidence, res.margin, res.trusted, res.keypoints0_back, res.maps0, res.maps1)
+    out = {
+        "keypoints1": keypoints1.to(image0.dtype),
+        "confidence": res.confidence.to(image0.dtype),
+        "margin": res.margin.to(image0.dtype),
+    }
+    if res.keypoints0_back is not None:
+        out["mutual_error"] = _mutual_error(res, keypoints0).to(image0.dtype)
+    out["valid"] = _accepted(res, keypoints0, image0, image1, cfg)
+    return out
+
+
+def _run_levels(
+    pyramid: SearchPyramid,
+    steps: list[SearchLevel],
+    descriptor: DenseDescriptor,
+    image0: torch.Tensor,
+    image1: torch.Tensor,
+    keypoints0: torch.Tensor,
+    centres: torch.Tensor,
+    cfg: MatchConfig,
+) -> LevelMatch:
+    """Run ``steps`` (levels of ``pyramid``) in order, each centred on the previous one's estimate."""
+    caches: tuple[dict, dict] = ({}, {})
     fine_maps0: Optional[DescriptorMaps] = None
     for i, level in enumerate(steps):
         mutual = cfg.mutual_check and i == len(steps) - 1
@@ -322,27 +380,45 @@ def match_pyramid(
         if level is pyramid.fine:
             fine_maps0 = res.maps0
         centres = res.keypoints1.detach()
+    return res
+
+
+def _mutual_error(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:
+    return (res.keypoints0_back - keypoints0).norm(dim=-1)  # type: ignore[operator]
+
+
+def _accepted(
+    res: LevelMatch, keypoints0: torch.Tensor, image0: torch.Tensor, image1: torch.Tensor, cfg: MatchConfig
+) -> torch.Tensor:
+    """The acceptance of :func:`local_match`: inside both images, trusted peak, confidence, mutual check."""
     h0, w0 = image0.shape[-2:]
     h1, w1 = image1.shape[-2:]
-    keypoints1 = res.keypoints1
-    if cfg.photometric_window is not None:
-        gray0 = to_channels(image0, 1, "image0")
-        template = sample_windows(gray0.to(keypoints0.dtype), keypoints0, cfg.photometric_window)
-        refined = photometric_refine(image1, keypoints1, template, cfg.photometric_iterations, cfg.photometric_min_ncc)
-        keypoints1 = refined["points"]
-    valid = inside_image(keypoints0, h0, w0) & inside_image(keypoints1, h1, w1) & res.trusted
-    valid = valid & (res.confidence >= cfg.min_confidence)
-    out = {
-        "keypoints1": keypoints1.to(image0.dtype),
-        "confidence": res.confidence.to(image0.dtype),
-        "margin": res.margin.to(image0.dtype),
-    }
+    ok = inside_image(keypoints0, h0, w0) & inside_image(res.keypoints1, h1, w1) & res.trusted
+    ok = ok & (res.confidence >= cfg.min_confidence)
     if res.keypoints0_back is not None:
-        err = (res.keypoints0_back - keypoints0).norm(dim=-1)
-        valid = valid & (err <= cfg.mutual_threshold)
-        out["mutual_error"] = err.to(image0.dtype)
-    out["valid"] = valid
-    return out
+        ok = ok & (_mutual_error(res, keypoints0) <= cfg.mutual_threshold)
+    return ok
+
+
+def _merge(res: LevelMatch, sub: LevelMatch, row: int, idx: torch.Tensor) -> LevelMatch:
+    """``res`` with the matches of batch row ``row`` at ``idx`` replaced by ``sub``'s (out of place)."""
+    rows = torch.full_like(idx, row)
+
+    def put(full: torch.Tensor, part: torch.Tensor) -> torch.Tensor:
+        return full.index_put((rows, idx), part[0])
+
+    back = None
+    if res.keypoints0_back is not None and sub.keypoints0_back is not None:
+        back = put(res.keypoints0_back, sub.keypoints0_back)
+    return LevelMatch(
+        keypoints1=put(res.keypoints1, sub.keypoints1),
+        confidence=put(res.confidence, sub.confidence),
+        margin=put(res.margin, sub.margin),
+        trusted=put(res.trusted, sub.trusted),
+        keypoints0_back=back,
+        maps0=res.maps0,
+        maps1=res.maps1,
+    )
 
 
 class LocalMatcher(nn.Module):

@@ -40,6 +40,8 @@ def test_eval_hpatches_command(hpatches_root: Path, weights: Path, tmp_path: Pat
             "15",
             "--kornia-weights",
             str(tmp_path),
+            "--patch-size",
+            "16,32",
             "--out",
             str(out),
             "--quiet",
@@ -51,6 +53,8 @@ def test_eval_hpatches_command(hpatches_root: Path, weights: Path, tmp_path: Pat
     assert f"weights {weights}" in printed
     results = json.loads((out / "hpatches.json").read_text())
     assert list(results["methods"]) == ["selc", "lk", "orb"]
+    assert results["methods"]["selc"]["config"]["patch_size"] == [16, 32]  # --patch-size over the "wide" preset
+    assert results["methods"]["selc"]["config"]["window_size"] == 256
     assert len(results["methods"]["lk"]["splits"]["v"]["mma"]) == 10
     assert len(results["methods"]["lk"]["splits"]["v"]["recall"]) == 10
     if "xfeat" in results["skipped"]:  # no local weights: reported, not downloaded

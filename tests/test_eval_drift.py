@@ -56,6 +56,7 @@ def test_evaluate_drift_on_a_clean_slow_sequence(tmp_path) -> None:
         degrade="none",
         summary_frames=(0, 10, 50),
         descriptor_source="hand-made filter bank",
+        tracker_kwargs={"max_missing": 0},  # a missing track would come back: survival could rise again
     )
     assert res["summary_frames"] == [0, 10]  # frame 50 is past the end
     assert res["sequences"] == ["astronaut/seed0"]

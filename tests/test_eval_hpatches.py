@@ -12,6 +12,7 @@ from torch import nn
 
 import kornia_selc.eval.methods as methods_module
 from kornia_selc import SELCDescriptor, ValueRangeError, WeightsError
+from kornia_selc.config import MatchConfig
 from kornia_selc.eval import (
     FastConfig,
     KorniaDescriptorMethod,
@@ -119,7 +120,7 @@ def test_real_methods_on_shifted_sequences(root: Path, tmp_path: Path) -> None:
         descriptor=FilterBankDescriptor(),
         max_keypoints=25,
         exclude_oversize=True,
-        window_size=64,
+        config=MatchConfig(window_size=64),
         descriptor_source="hand-made filter bank",
     )
     assert res["skipped"] == {}
@@ -231,3 +232,13 @@ def test_build_methods_errors_and_default_descriptor(monkeypatch: pytest.MonkeyP
         build_methods(["selc"])
     methods, _ = build_methods(["selc"], descriptor_factory=SELCDescriptor)
     assert isinstance(methods["selc"].descriptor, SELCDescriptor)
+
+
+def test_selc_methods_take_one_config(root: Path) -> None:
+    methods, _ = build_methods(["selc", "selc-pyramid"], descriptor=FilterBankDescriptor(), config="fast")
+    assert methods["selc"].config.levels == 1
+    assert methods["selc-pyramid"].config.patch_size == (16, 32)
+    default, _ = build_methods(["selc-pyramid"], descriptor=FilterBankDescriptor())
+    assert default["selc-pyramid"].config.window_size == 256  # the "wide" preset
+    res = evaluate_hpatches(root, methods=["selc"], descriptor=FilterBankDescriptor(), max_keypoints=5, config="single")
+    assert res["methods"]["selc"]["config"]["levels"] == 1

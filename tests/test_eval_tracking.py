@@ -257,7 +257,7 @@ def test_evaluate_round_trip_of_a_still_clip_and_selc_defaults() -> None:
     clip = round_trip_clip(frames, camera="clean", name="still")
     trackers = {
         "selc": lambda start: SELCTracker(SELCDescriptor(), max_points=15),
-        "lk": lambda start: LKTracker(max_points=15, points=start),
+        "lk": lambda start: LKTracker(max_points=15, points=start, border=0),  # the tracker's border (0)
     }
     res = evaluate_round_trip(trackers, [clip])
     lk, selc = res["methods"]["lk"]["metrics"], res["methods"]["selc"]["metrics"]

@@ -80,3 +80,36 @@ def test_gradients_flow_through_the_per_scale_maps() -> None:
         return m.similarity(m.sample(points))
 
     assert torch.autograd.gradcheck(f, tuple(levels), fast_mode=True)
+
+
+@pytest.mark.parametrize("size", [16, 32])
+def test_known_level_norms_give_the_computed_norm_map(size: int) -> None:
+    torch.manual_seed(1)
+    net = SELCDescriptor().eval()
+    with torch.no_grad():
+        net.scale_logits.copy_(torch.tensor([0.3, -0.2, 0.1, 0.5]))
+        levels = net.scale_maps(torch.rand(5, 1, size, size))
+        known = MultiScaleMaps(levels, squared_norms=[float(w) for w in net.scale_weights])
+        computed = MultiScaleMaps(levels)
+        torch.testing.assert_close(known.inverse_norm, computed.inverse_norm, atol=1e-5, rtol=1e-5)
+        # the backends pass the shipped descriptor's norms on
+        from kornia_selc.backends import make_backend
+
+        fast = make_backend(net, "eager").describe(torch.rand(3, 1, size, size))
+        assert isinstance(fast, MultiScaleMaps) and fast._known[0] is not None
+    with pytest.raises(ShapeError, match="squared_norms"):
+        MultiScaleMaps(levels, squared_norms=[1.0])
+
+
+def test_known_level_norms_keep_the_scale_weights_gradient() -> None:
+    torch.manual_seed(2)
+    net = SELCDescriptor().train()
+    patches = torch.rand(4, 1, 16, 16)
+    maps = net.describe(patches)
+    q = torch.nn.functional.normalize(torch.randn(4, 32), dim=1)
+    maps.similarity(q).square().sum().backward()
+    via_known = net.scale_logits.grad.clone()
+    net.zero_grad()
+    MultiScaleMaps(net.scale_maps(patches)).similarity(q).square().sum().backward()
+    torch.testing.assert_close(via_known, net.scale_logits.grad, atol=1e-5, rtol=1e-4)
+    assert float(via_known.abs().sum()) > 0

@@ -112,6 +112,54 @@ def test_pyramid_recovers_large_motion(astronaut: np.ndarray) -> None:
     assert float((err_single < 0.5).float().mean()) < 0.2
 
 
+class _Counting:
+    """A descriptor that counts the patches it describes."""
+
+    def __init__(self, net: torch.nn.Module) -> None:
+        from kornia_selc.backends import as_descriptor
+
+        self.inner = as_descriptor(net)
+        self.in_channels, self.descriptor_dim = self.inner.in_channels, self.inner.descriptor_dim
+        self.device, self.dtype = self.inner.device, self.inner.dtype
+        self.patches = 0
+
+    def describe(self, patches: torch.Tensor):  # type: ignore[no-untyped-def]
+        self.patches += int(patches.shape[0])
+        return self.inner.describe(patches)
+
+
+def test_coarse_auto_runs_the_coarse_levels_only_where_the_fine_match_fails(astronaut: np.ndarray) -> None:
+    kps = _corners(astronaut, margin=80)
+    n = kps.shape[1]
+    net = FilterBankDescriptor(7, 2, 1.5)
+    small = _t(_shift(astronaut, 2.0, -1.0))  # within the fine level's reach
+    large = _t(_shift(astronaut, 22.0, -18.0))  # beyond it
+    image = _t(astronaut)
+    cfg = {"patch_size": 32, "window_size": 128, "temperature": 0.005}
+    for moved, shift, fine_only in ((small, (2.0, -1.0), True), (large, (22.0, -18.0), False)):
+        counts = {}
+        outs = {}
+        for mode in ("always", "auto"):
+            desc = _Counting(net)
+            outs[mode] = local_match(image, moved, kps, desc, coarse=mode, **cfg)
+            counts[mode] = desc.patches
+            err = (outs[mode]["keypoints1"][0] - kps[0] - torch.tensor(shift)).norm(dim=-1)
+            assert float((err < 0.5).float().mean()) > 0.8, (mode, shift)
+        assert counts["always"] == 4 * n  # two levels, source and target patches
+        if fine_only:  # every fine match passes: one level's patches only, the same matches
+            assert counts["auto"] == 2 * n
+            torch.testing.assert_close(outs["auto"]["keypoints1"], outs["always"]["keypoints1"], atol=0.05, rtol=0)
+        else:  # the failures run both levels again
+            assert counts["auto"] > 2 * n
+    # a batch whose rows fail differently: each row is re-run on its own failures
+    both = local_match(
+        torch.cat([image, image]), torch.cat([small, large]), kps.expand(2, -1, -1), net, coarse="auto", **cfg
+    )
+    for row, shift in ((0, (2.0, -1.0)), (1, (22.0, -18.0))):
+        err = (both["keypoints1"][row] - kps[0] - torch.tensor(shift)).norm(dim=-1)
+        assert float((err < 0.5).float().mean()) > 0.8
+
+
 def test_initial_guess_is_search_centre(astronaut: np.ndarray) -> None:
     kps = _corners(astronaut, margin=80)
     shift = torch.tensor([40.0, 30.0])

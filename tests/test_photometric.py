@@ -89,3 +89,24 @@ def test_drop_in_and_tracker_sub_pixel_precision_on_a_pure_shift() -> None:
         if s
     ]
     assert len(err) > 100 and np.median(err) < 0.1
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_fast_preset_lets_the_photometric_step_undo_the_small_patch_bias() -> None:
+    from kornia_selc.config import MatchConfig, merge_config
+
+    assert merge_config(MatchConfig, "fast").photometric_max_shift == 3.0
+    with pytest.raises(ValueError, match="photometric_max_shift"):
+        MatchConfig(photometric_max_shift=float("nan"))
+    pts = _corners().reshape(-1, 1, 2)
+    truth = pts[:, 0] + [3.3, -2.1]  # most of a 16 px patch's reach: its peak is pulled towards the centre
+    moved = _shifted(3.3, -2.1)
+    errors = {}
+    for shift in (1.0, 3.0):
+        p1, st, _ = calc_optical_flow(
+            _GRAY, moved, pts, None, maxLevel=0, config="fast", photometric_max_shift=shift
+        )
+        ok = st[:, 0] == 1
+        assert ok.mean() > 0.7
+        errors[shift] = float(np.mean(np.linalg.norm(p1[ok, 0] - truth[ok], axis=1) > 1.0))
+    assert errors[3.0] < 0.1 < errors[1.0]

@@ -114,7 +114,7 @@ def test_reuses_dense_maps_one_patch_per_track(camera: np.ndarray) -> None:
 
 
 def test_lost_tracks_are_reported_once_and_never_as_tracked(camera: np.ndarray) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=60)
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, max_missing=0)  # a failed track ends at once
     tracker.update(camera)
     prev = tracker.update(view(1))
     occluded = view(2).copy()
@@ -144,7 +144,8 @@ def test_redetection_keeps_the_count_at_max_points(sequence: SyntheticSequence) 
     seen: set[int] = set()
     for t in range(12):
         out = tracker.update(sequence.frames[t])
-        assert int(out.alive.sum()) == tracker.num_tracks == 60
+        # the live tracks are the reported ones and those missing in this frame
+        assert int(out.alive.sum()) + tracker.stats["missing"] == tracker.num_tracks == 60
         new_ids = set(out.ids[out.new].tolist())
         assert not new_ids & seen  # ids are never reused
         seen |= set(out.ids.tolist())
@@ -223,8 +224,10 @@ def test_predicted_positions_centre_the_search(camera: np.ndarray) -> None:
 def test_constant_velocity_prediction(camera: np.ndarray) -> None:
     # 18 px per frame: beyond the fine level's reach, so the first step needs the coarse level; then the
     # constant-velocity prediction centres the fine patches and the coarse level is no longer needed.
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False, jump_margin=20.0)
-    still = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False, motion_model="none", jump_margin=20.0)
+    # max_missing=0: a missing track would be searched through the coarse level again
+    kw = {"max_points": 30, "redetect": False, "jump_margin": 20.0, "max_missing": 0}
+    tracker = SELCTracker(FilterBankDescriptor(), **kw)
+    still = SELCTracker(FilterBankDescriptor(), motion_model="none", **kw)
     coarse, coarse_still = [], []
     for t in range(4):
         out = tracker.update(view(18 * t))
@@ -354,6 +357,8 @@ def test_input_errors(camera: np.ndarray) -> None:
         SELCTracker(FilterBankDescriptor(), temperature=float("nan"))
     with pytest.raises(ValueRangeError, match="anchor_threshold"):
         SELCTracker(FilterBankDescriptor(), anchor_threshold=float("nan"))
+    with pytest.raises(ValueRangeError, match="max_missing"):
+        SELCTracker(FilterBankDescriptor(), max_missing=-1)
     with pytest.raises(ValueRangeError, match="unknown TrackerConfig setting.*'pyramid'"):
         SELCTracker(FilterBankDescriptor(), pyramid=False)
     with pytest.raises(ValueRangeError, match="frame must hold values in \\[0, 1\\]"):

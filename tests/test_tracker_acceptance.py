@@ -38,21 +38,42 @@ def _old_tracked(before: TrackerOutput, after: TrackerOutput) -> int:
 
 
 def test_black_frame_ends_every_track_as_textureless() -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=40)
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=40, max_missing=0)
     first, _ = _follow(tracker, [view(), view(1)])
     out = tracker.update(np.zeros_like(view()))
     assert int(out.tracked.sum()) == 0 and int(out.new.sum()) == 0
     assert _reasons(out) == {"TEXTURELESS": int(out.lost.sum())} and int(out.lost.sum()) >= 35
 
 
+def test_missing_tracks_come_back_after_a_black_frame_or_end_after_max_missing() -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=40)  # max_missing=2
+    before = _follow(tracker, [view(), view(1)])[-1]
+    black = tracker.update(np.zeros_like(view()))
+    # not one track is reported in the black frame, none ends, none is born
+    assert len(black) == 0 and tracker.stats["missing"] >= 35 and tracker.num_tracks == 40
+    back = tracker.update(view(3))  # the scene returns, moved on by 2 px
+    start = dict(zip(before.ids.tolist(), before.positions.numpy()))
+    err = [
+        np.linalg.norm(p - start[i] - [2, 0])
+        for i, p, s in zip(back.ids.tolist(), back.positions.numpy(), back.tracked.tolist())
+        if s and i in start
+    ]
+    assert len(err) >= 30 and max(err) < 0.5  # the same ids, at the right place
+    # three black frames in a row: the tracks end in the third, with the reason of their last failure
+    outs = _follow(tracker, [np.zeros_like(view())] * 3)
+    assert [len(o) for o in outs[:2]] == [0, 0] and int(outs[2].tracked.sum()) == 0
+    assert _reasons(outs[2]) == {"TEXTURELESS": int(outs[2].lost.sum())} and int(outs[2].lost.sum()) >= 30
+    assert tracker.num_tracks == 0
+
+
 def test_scene_cut_ends_the_old_tracks_for_their_own_reasons() -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=60)
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, max_missing=0)
     before = _follow(tracker, [view(), view(1)])[-1]
     out = tracker.update(_COFFEE)
     reasons = _reasons(out)
     assert _old_tracked(before, out) == 0
     assert reasons.get("LOW_CONFIDENCE", 0) >= 10 and reasons.get("MUTUAL_CHECK", 0) >= 5
-    permissive = SELCTracker(FilterBankDescriptor(), max_points=60, min_confidence=-1.0)
+    permissive = SELCTracker(FilterBankDescriptor(), max_points=60, min_confidence=-1.0, max_missing=0)
     _follow(permissive, [view(), view(1)])
     assert _reasons(permissive.update(_COFFEE)).get("MUTUAL_CHECK", 0) >= 20
 
@@ -78,7 +99,9 @@ def test_shipped_weights_keep_no_track_on_black_noise_or_cut_frames() -> None:
 
 
 def test_out_of_reach_and_jump() -> None:
-    fine = SELCTracker(FilterBankDescriptor(), max_points=40, levels=1, min_confidence=-1.0, mutual_threshold=50.0)
+    fine = SELCTracker(
+        FilterBankDescriptor(), max_points=40, levels=1, min_confidence=-1.0, mutual_threshold=50.0, max_missing=0
+    )
     out = _follow(fine, [view(), view(20)])[-1]  # 20 px: beyond the fine level's 12 px
     assert _reasons(out).get("OUT_OF_REACH", 0) >= 0.5 * int(out.lost.sum()) > 0
     # the whole frame moves 20 px: no track jumps (the expected motion is the frame's)
@@ -87,7 +110,8 @@ def test_out_of_reach_and_jump() -> None:
     # a still frame, then half of it moves 20 px: those tracks jump (3 * 0 + 8 px allowed)
     part = view().copy()
     part[:, 220:] = view(20)[:, 220:]  # a third of the frame
-    out = _follow(SELCTracker(FilterBankDescriptor(), max_points=60, motion_model="none"), [view(), view(), part])[-1]
+    jumps = SELCTracker(FilterBankDescriptor(), max_points=60, motion_model="none", max_missing=0)
+    out = _follow(jumps, [view(), view(), part])[-1]
     moved = out.positions[:, 0] > 220 + 20
     assert _reasons(out).get("JUMP", 0) >= 10 and not bool((out.tracked & moved).any())
 
@@ -96,9 +120,10 @@ def test_border() -> None:
     tracker = SELCTracker(FilterBankDescriptor(), max_points=60, redetect=False)
     outs = _follow(tracker, [view(12 * t) for t in range(6)])
     start = outs[0].positions
-    near_edge = int((start[:, 0] > 320 - 4 - 60).sum())  # these leave the image within 5 frames
+    near_edge = int((start[:, 0] > 320 - 60).sum())  # these leave the image within 5 frames
     counts = sum(_reasons(o).get("BORDER", 0) for o in outs[1:])
-    assert near_edge >= 3 and counts >= near_edge - 1
+    assert near_edge >= 4 and counts >= near_edge - 2
+    assert not any(bool((o.tracked & (o.positions[:, 0] > 319)).any()) for o in outs)  # never reported outside
 
 
 def test_velocity_reversal_keeps_the_tracks() -> None:
@@ -191,7 +216,7 @@ def test_every_reason_has_a_name() -> None:
 
 
 def test_diagnostics_and_stats() -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, diagnostics=True)
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, diagnostics=True, max_missing=0)
     out = _follow(tracker, [view(), view(1), np.zeros_like(view())])[1]
     d = out.diagnostics
     assert d is not None and {"confidence", "mutual_error", "texture", "jump", "anchor_similarity"} <= set(d)

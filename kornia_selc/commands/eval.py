@@ -44,6 +44,7 @@ DRIFT = (
 
 def register(subparsers: Any) -> None:
     """Add ``eval`` with its ``hpatches`` and ``drift`` sub-commands."""
+    from ..config import MatchConfig, add_config_arguments
     from ..eval.drift import DRIFT_METHODS
     from ..eval.hpatches import DEFAULT_METHODS
     from ..eval.methods import METHOD_NAMES
@@ -68,13 +69,12 @@ def register(subparsers: Any) -> None:
         "--exclude-oversize", action="store_true", help="drop the eight over-size sequences (D2-Net protocol)"
     )
     hp.add_argument("--max-sequences", type=positive_int, default=None, help="at most this many sequences per split")
-    hp.add_argument("--patch-size", type=positive_int, default=32, help="SELC patch side (default 32)")
-    hp.add_argument("--window-size", type=positive_int, default=256, help="SELC pyramid window (default 256)")
     hp.add_argument("--fast-threshold", type=int, default=20, help="FAST threshold, 0..255 scale (default 20)")
     hp.add_argument("--min-distance", type=float, default=10.0, help="FAST minimum distance in px (default 10)")
     hp.add_argument(
         "--lk-fb-threshold", type=positive_float, default=1.0, help="LK forward-backward threshold (default 1)"
     )
+    add_config_arguments(hp, MatchConfig, preset="wide")
     add_report_arguments(hp, "hpatches", run_hpatches)
 
     dr = add_command(sub, "drift", None, *DRIFT)
@@ -106,14 +106,16 @@ def run(args: argparse.Namespace) -> int:
 
 def run_hpatches(args: argparse.Namespace) -> int:
     """Run ``eval hpatches`` and write ``hpatches.md``, ``hpatches.json`` and ``hpatches_mma.png``."""
+    from ..config import MatchConfig, config_from_args
     from ..eval.hpatches import evaluate_hpatches
     from ..eval.report import hpatches_table, plot_hpatches
 
     descriptor, source = selc_descriptor(args, "eval hpatches")
-    names = ("methods", "max_keypoints", "exclude_oversize", "fast_threshold", "patch_size", "window_size")
+    names = ("methods", "max_keypoints", "exclude_oversize", "fast_threshold")
     more = ("lk_fb_threshold", "kornia_weights", "max_sequences")
     kwargs = benchmark_kwargs(args, source, *names, *more, splits="split", fast_min_distance="min_distance")
-    results = evaluate_hpatches(args.root, descriptor=descriptor, **kwargs)
+    config = config_from_args(MatchConfig, args)
+    results = evaluate_hpatches(args.root, descriptor=descriptor, config=config, **kwargs)
     head = (
         f"HPatches protocol on {results['root']}: {results['protocol']['num_pairs']} pairs, "
         f"sequences {results['num_sequences']}, descriptor: {results['descriptor']}"

@@ -13,7 +13,8 @@ its first frame) are tracked to the end without re-detection by:
 
 Per frame ``t`` and method: ``mean_error`` (pixels, over the surviving tracks whose true position is
 inside frame ``t``), ``within_1px`` (share of those within 1 px), ``survival`` (surviving tracks / tracks in
-frame 0), and ``visible`` (share of the frame-0 points still inside frame ``t``: the most any method can
+frame 0; a track that is missing in frame ``t``, :attr:`~kornia_selc.tracker.TrackerConfig.max_missing`,
+does not count there), and ``visible`` (share of the frame-0 points still inside frame ``t``: the most any method can
 keep). Tracks are pooled over the sequences.
 """
 

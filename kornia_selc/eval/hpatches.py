@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from .._checks import check_positive
+from ..config import MatchConfig
 from ..errors import ValueRangeError
 from .methods import REFINED_SUFFIX, FastConfig, build_methods
 from .metrics import DEFAULT_THRESHOLDS, MatchingAccuracy, points_in_image
@@ -76,6 +77,12 @@ def _split_of(name: str) -> str:
     return prefix if prefix in SPLIT_NAMES else "other"
 
 
+def _config_of(module: nn.Module) -> dict[str, Any]:
+    """``{"config": ...}`` of a method that matches with a :class:`~kornia_selc.config.MatchConfig`."""
+    config = getattr(module, "config", None)
+    return {"config": config.to_dict()} if isinstance(config, MatchConfig) else {}
+
+
 def evaluate_hpatches(
     root: PathLike,
     methods: Union[Sequence[str], Mapping[str, nn.Module]] = DEFAULT_METHODS,
@@ -86,15 +93,13 @@ def evaluate_hpatches(
     exclude_oversize: bool = False,
     fast_min_distance: float = 10.0,
     fast_threshold: int = 20,
-    patch_size: int = 32,
-    window_size: int = 256,
+    config: Union[MatchConfig, str, None] = None,
     lk_fb_threshold: float = 1.0,
     kornia_weights: Optional[PathLike] = None,
     max_sequences: Optional[int] = None,
     device: Union[str, torch.device] = "cpu",
     descriptor_source: Optional[str] = None,
     progress: Optional[Callable[[str], None]] = None,
-    min_confidence: float = 0.8,
     max_features: int = 1000,
 ) -> dict[str, Any]:
     """Evaluate matching methods on an HPatches folder (real or synthetic) with the "FAST + X" protocol.
@@ -112,8 +117,8 @@ def evaluate_hpatches(
         exclude_oversize: drop the eight over-size sequences of the D2-Net protocol.
         fast_min_distance: smallest distance between two FAST keypoints in pixels.
         fast_threshold: FAST threshold on the 0..255 scale.
-        patch_size: SELC patch side.
-        window_size: coarse window of the SELC pyramid (256 px covers HPatches-style motion at 480x640).
+        config: settings of the SELC methods (:func:`~kornia_selc.eval.methods.build_methods`; default the
+            ``"wide"`` preset, whose 256 px window covers HPatches-style motion at 480x640).
         lk_fb_threshold: forward-backward threshold of the LK baseline in pixels.
         kornia_weights: extra folder where kornia weights may be (see
             :func:`~kornia_selc.eval.methods.find_kornia_weights`); absent weights skip the method.
@@ -121,13 +126,13 @@ def evaluate_hpatches(
         device: where the images go before the methods run (the OpenCV methods work on CPU copies).
         descriptor_source: how the descriptor was obtained, for the report (e.g. ``"weights selc.pt"``).
         progress: called with a short message after each sequence (e.g. ``print`` or a tqdm ``write``).
-        min_confidence: SELC returns a match only when its peak similarity is above this.
         max_features: keypoints per image of the matchers with their own keypoints (``kornia-sift``, ...).
 
     Returns:
         dict with ``benchmark``, ``root``, ``protocol`` (settings), ``descriptor`` (description),
         ``splits`` (the evaluated split keys, plus ``"all"``), ``num_sequences`` per split, ``methods``
-        (name -> ``label``, ``keypoints`` (``"FAST (protocol)"`` or ``"own matches"``), ``ms_per_pair`` and
+        (name -> ``label``, ``keypoints`` (``"FAST (protocol)"`` or ``"own matches"``), ``ms_per_pair``, the
+        SELC methods' ``config`` and
         ``splits``: split -> the :meth:`MatchingAccuracy.compute`
         summary with ``mma`` and ``recall`` at each threshold) and ``skipped`` (name -> reason).
 
@@ -160,11 +165,9 @@ def evaluate_hpatches(
             list(methods),
             descriptor,
             fast=fast,
-            patch_size=patch_size,
-            window_size=window_size,
+            config=config,
             lk_fb_threshold=lk_fb_threshold,
             kornia_weights=kornia_weights,
-            min_confidence=min_confidence,
             max_features=max_features,
         )
         users = [m for n, m in runners.items() if _uses_selc(n)]
@@ -235,6 +238,7 @@ def evaluate_hpatches(
                 "label": str(getattr(module, "label", name)),
                 "keypoints": "own matches" if getattr(module, "own_keypoints", False) else "FAST (protocol)",
                 "ms_per_pair": 1000.0 * seconds[name] / max(num_pairs, 1),
+                **_config_of(module),
                 "splits": {key: acc.compute() for key, acc in accs[name].items()},
             }
             for name, module in runners.items()

@@ -406,12 +406,10 @@ def build_methods(
     names: Sequence[str],
     descriptor: Optional[nn.Module] = None,
     fast: Optional[FastConfig] = None,
-    patch_size: int = 32,
-    window_size: int = 256,
+    config: Union[MatchConfig, str, None] = None,
     lk_fb_threshold: float = 1.0,
     kornia_weights: Optional[PathLike] = None,
     descriptor_factory: Optional[Callable[[], nn.Module]] = None,
-    min_confidence: float = 0.8,
     max_features: int = 1000,
     refiner_config: Union[MatchConfig, str, None] = None,
 ) -> tuple[dict[str, nn.Module], dict[str, str]]:
@@ -423,11 +421,9 @@ def build_methods(
             (default :meth:`~kornia_selc.SELCDescriptor.from_pretrained`, which raises a
             :class:`~kornia_selc.WeightsError` naming the missing file).
         fast: FAST settings of the descriptor methods.
-        patch_size: SELC patch side.
-        window_size: coarse window of ``"selc-pyramid"`` (256 px covers the motion of HPatches-style pairs
-            at 480x640).
-        min_confidence: SELC returns a match only when its peak similarity is above this (0.8, as
-            :class:`~kornia_selc.SELCTracker`).
+        config: settings of the SELC methods (a :class:`~kornia_selc.config.MatchConfig` or preset name);
+            default ``"wide"`` (a 256 px coarse window covers the motion of HPatches-style pairs at 480x640).
+            ``"selc"`` runs its fine level only (``levels=1``), ``"selc-pyramid"`` all its levels.
         lk_fb_threshold: forward-backward threshold of ``"lk"``.
         kornia_weights: extra folder to look for kornia weights in (see :func:`find_kornia_weights`).
         descriptor_factory: how to make the descriptor when ``descriptor`` is ``None``.
@@ -456,23 +452,14 @@ def build_methods(
             descriptor = SELCDescriptor.from_pretrained()
         else:
             descriptor = descriptor_factory()
+    settings = merge_config(MatchConfig, "wide" if config is None else config)
     methods: dict[str, nn.Module] = {}
     skipped: dict[str, str] = {}
     for name in names:
         if name == "selc":
-            methods[name] = SELCMethod(
-                descriptor,  # type: ignore[arg-type]
-                patch_size=patch_size,
-                levels=1,
-                min_confidence=min_confidence,
-            )
+            methods[name] = SELCMethod(descriptor, settings.replace(levels=1))
         elif name == "selc-pyramid":
-            methods[name] = SELCMethod(
-                descriptor,  # type: ignore[arg-type]
-                patch_size=patch_size,
-                window_size=window_size,
-                min_confidence=min_confidence,
-            )
+            methods[name] = SELCMethod(descriptor, settings)
         elif name == "lk":
             methods[name] = LKMethod(fb_threshold=lk_fb_threshold)
         elif name in ("orb", "sift"):

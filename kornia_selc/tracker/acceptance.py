@@ -52,7 +52,9 @@ class FrameMatches:
         anchor: the tracks' anchor descriptors :math:`(K,D)`.
         level: the fine search level.
         image_size: ``(height, width)``.
-        velocity: the tracks' last displacement :math:`(K,2)`.
+        velocity: the tracks' last displacement :math:`(K,2)` (pixels per frame).
+        gap: frames between ``previous`` and this frame :math:`(K,)` (1, or more for a track that was
+            missing); ``None``: 1 for every row.
         scores: per-row diagnostics the parts add (name -> :math:`(K,)`).
     """
 
@@ -67,7 +69,13 @@ class FrameMatches:
     level: SearchLevel
     image_size: tuple[int, int]
     velocity: torch.Tensor
+    gap: Optional[torch.Tensor] = None
     scores: dict[str, torch.Tensor] = field(default_factory=dict)
+
+    def motion(self) -> torch.Tensor:
+        """Displacement per frame of each row's match from its previous position :math:`(K,2)`."""
+        moved = self.positions - self.previous
+        return moved if self.gap is None else moved / self.gap[:, None]
 
 
 class AcceptanceCheck(Protocol):
@@ -79,15 +87,15 @@ class AcceptanceCheck(Protocol):
 
 
 def geometric_threshold(config: TrackerConfig, image_size: tuple[int, int]) -> float:
-    """The geometric check's threshold in pixels: the config's, or 0.2 % of the image diagonal (>= 1 px).
+    """The geometric check's threshold in pixels: the config's, or 0.25 % of the image diagonal (>= 1 px).
 
     Example:
         >>> geometric_threshold(TrackerConfig(), (480, 640))
-        1.6
+        2.0
     """
     if config.geometric_threshold is not None:
         return float(config.geometric_threshold)
-    return max(1.0, round(0.002 * math.hypot(*image_size), 2))
+    return max(1.0, round(0.0025 * math.hypot(*image_size), 2))
 
 
 class JumpCheck:
@@ -104,11 +112,14 @@ class JumpCheck:
         self.factor, self.margin = float(factor), float(margin)
 
     def __call__(self, matches: FrameMatches) -> torch.Tensor:
+        gap = torch.ones_like(matches.confidence) if matches.gap is None else matches.gap
         jump = (matches.positions - matches.previous).norm(dim=-1)
-        expected = torch.maximum((matches.predicted - matches.previous).norm(dim=-1), matches.velocity.norm(dim=-1))
-        moved = (matches.positions - matches.previous)[matches.ok]
+        expected = torch.maximum(
+            (matches.predicted - matches.previous).norm(dim=-1), matches.velocity.norm(dim=-1) * gap
+        )
+        moved = matches.motion()[matches.ok]
         if moved.shape[0] > 0:
-            expected = expected.clamp(min=float(moved.median(dim=0).values.norm()))
+            expected = torch.maximum(expected, float(moved.median(dim=0).values.norm()) * gap)
         allowed = self.factor * expected + self.margin
         matches.scores["jump"] = jump
         return jump > allowed
@@ -164,7 +175,10 @@ class LocalMotionCheck:
     wrong match agrees with none. Neighbours are the ``neighbours`` nearest tracks (in the previous frame)
     within ``radius`` pixels (default half the image's short side). Two motions agree when they differ
     by at most ``threshold + relative * |motion|`` pixels (rotation and scale change make neighbours' motions
-    differ in proportion to the motion). A track with at least ``min_neighbours`` accepted neighbours needs
+    differ in proportion to the motion); on noisy footage the threshold grows to ``adaptive`` times the
+    frame's median disagreement, at most ``max_growth`` times ``threshold`` (a frame of garbage matches, whose
+    disagreements are large everywhere, must not widen it without bound); ``adaptive=0`` keeps it fixed.
+    A track with at least ``min_neighbours`` accepted neighbours needs
     ``min_agree`` of them to agree. A track with ``min_neighbours`` neighbours of which fewer were accepted
     (most of its surroundings failed: a scene cut, a noise frame, a flash) has no support and is rejected too;
     an isolated track, with fewer neighbours than that, is kept.
@@ -180,8 +194,12 @@ class LocalMotionCheck:
         min_agree: int = 2,
         radius: Optional[float] = None,
         relative: float = 0.1,
+        adaptive: float = 3.0,
+        max_growth: float = 2.0,
     ) -> None:
         self.threshold = float(threshold)
+        self.adaptive = float(adaptive)
+        self.max_growth = float(max_growth)
         self.neighbours = int(neighbours)
         self.min_neighbours = int(min_neighbours)
         self.min_agree = int(min_agree)
@@ -195,7 +213,7 @@ class LocalMotionCheck:
         if k_rows <= self.min_neighbours:
             return torch.zeros_like(matches.ok)
         prev = matches.previous
-        motion = matches.positions - prev
+        motion = matches.motion()
         radius = self.radius if self.radius is not None else min(matches.image_size) / 2.0
         dist = torch.cdist(prev, prev)
         dist.fill_diagonal_(float("inf"))
@@ -205,15 +223,20 @@ class LocalMotionCheck:
         n_close, n_ok = close.sum(dim=1), accepted.sum(dim=1)
         other = motion[idx]  # (K,k,2)
         diff = (motion[:, None] - other).norm(dim=-1)
-        allowed = self.threshold + self.relative * torch.maximum(motion.norm(dim=-1)[:, None], other.norm(dim=-1))
-        agree = (accepted & (diff <= allowed)).sum(dim=1)
         judged = n_ok >= self.min_neighbours
-        disagree = judged & (agree < self.min_agree)
-        unsupported = ~judged & (n_close >= self.min_neighbours)
-        # diagnostics: the disagreement with the min_agree-th closest accepted motion
+        # each track's disagreement with its min_agree-th closest accepted neighbour motion
         ranked = torch.where(accepted, diff, torch.full_like(diff, float("inf"))).sort(dim=1).values
         kth = ranked[:, min(self.min_agree, ranked.shape[1]) - 1]
         residual.copy_(torch.where(judged, kth, torch.full_like(kth, float("nan"))))
+        threshold = self.threshold
+        if self.adaptive > 0 and bool((judged & matches.ok).any()):
+            noise = self.adaptive * float(kth[judged & matches.ok].median())
+            threshold = min(max(threshold, noise), self.max_growth * self.threshold)
+        matches.scores["motion_threshold"] = torch.full_like(residual, threshold)
+        allowed = threshold + self.relative * torch.maximum(motion.norm(dim=-1)[:, None], other.norm(dim=-1))
+        agree = (accepted & (diff <= allowed)).sum(dim=1)
+        disagree = judged & (agree < self.min_agree)
+        unsupported = ~judged & (n_close >= self.min_neighbours)
         return disagree | unsupported
 
 

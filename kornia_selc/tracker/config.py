@@ -7,13 +7,12 @@ from typing import Any, ClassVar, Optional
 
 from .._checks import check_choice, check_positive, check_range
 from ..backends import BACKENDS
-from ..config import MatchConfig
+from ..config import COARSE_MODES, MatchConfig
 from ..errors import DTypeError
 from ..frames import COLOR_ORDERS
 
 __all__ = ["ANCHOR_MODES", "COARSE_MODES", "GEOMETRIC_CHECKS", "MOTION_MODELS", "TrackerConfig"]
 
-COARSE_MODES = ("auto", "always")
 ANCHOR_MODES = ("correct", "check", "off")
 MOTION_MODELS = ("constant_velocity", "none")
 GEOMETRIC_CHECKS = (None, "local", "fundamental", "homography")
@@ -26,13 +25,16 @@ class TrackerConfig(MatchConfig):
     ``SELCTracker`` and a ``--flag`` of ``kornia-selc track``.
 
     Args:
+        coarse: as in :class:`~kornia_selc.config.MatchConfig`, but ``"auto"`` by default: the fine level
+            matches around the motion prediction and only the tracks whose fine match fails are re-acquired
+            through the coarse levels (the jump, anchor and geometric checks guard what the fine level
+            accepts); ``"always"`` runs every level for every track.
         max_points: number of tracks kept (refilled by FAST re-detection).
-        coarse: ``"auto"``: the coarse levels run only for the tracks whose fine match fails (re-acquisition);
-            ``"always"``: every track runs every level (the paper's scheme, Sec. VI-D).
         min_distance: smallest distance between a new corner and any track, pixels; ``None``: 1/24 of the
             short side, at least 8 (:func:`default_min_distance`).
         fast_threshold: FAST threshold (0..255 scale).
-        border: tracks closer than this to the image edge are dropped and no corner is detected there (pixels).
+        border: tracks closer than this to the image edge are dropped and no corner is detected there (pixels);
+            0 (default): a track ends when its match leaves the image (patches repeat the border pixels).
         min_texture: smallest standard deviation of a patch's intensities (images in [0, 1]) that is matched;
             flatter patches (a black or saturated frame) end the track as ``TEXTURELESS``.
         anchor: ``"correct"`` (the descriptor of the track's first frame, its *anchor*, is found in every new
@@ -40,7 +42,8 @@ class TrackerConfig(MatchConfig):
             accumulate; when it is found far away the track has drifted and ends), ``"check"`` (drift ends the
             track, no correction) or ``"off"``.
         anchor_threshold: largest distance in pixels between the anchor's peak and the track.
-        anchor_min_similarity: anchor peak similarity from which the anchor is trusted.
+        anchor_min_similarity: anchor peak similarity from which the anchor is trusted (both defaults from
+            the per-step curves of ``benchmarks/calibrate.py``).
         motion_model: ``"constant_velocity"`` (search around position + last displacement; a new track starts
             with the median displacement of the live tracks) or ``"none"``.
         jump_factor: a match may move at most ``jump_factor * |expected motion| + jump_margin`` pixels from
@@ -51,8 +54,15 @@ class TrackerConfig(MatchConfig):
             neighbours, so independently moving objects keep their tracks), ``"fundamental"`` /
             ``"homography"`` (RANSAC between the previous and new positions of the tracked points, OpenCV;
             only the outliers end) or ``None``.
-        geometric_threshold: largest disagreement in pixels; ``None``: 0.2 % of the image diagonal, at least
-            1 px.
+        geometric_threshold: largest disagreement in pixels; ``None``: 0.25 % of the image diagonal (2 px at
+            640x480), at least 1 px (``benchmarks/calibrate.py``: the disagreement that keeps 97 % of right
+            tracks); the local check widens it on noisy frames
+            (:class:`~kornia_selc.tracker.acceptance.LocalMotionCheck`).
+        max_missing: frames a track may go unmatched before it ends. A missing track is not reported (no row
+            in the output: the tracker never reports a track it cannot see) but is searched again in the next
+            frames around its extrapolated position, from its last maps, so a noisy, blurred or occluded frame
+            does not end it; when it is found it is reported again under its id. Tracks that leave the image or
+            drift from their anchor end at once. 0 ends every track at its first failure.
         redetect: refill to ``max_points`` with FAST corners every frame.
         redetect_cells: rows of the re-detection grid: only cells short of their share of tracks are searched
             (:class:`~kornia_selc.tracker.redetect.Redetector`); 0 searches the whole image every frame.
@@ -61,20 +71,21 @@ class TrackerConfig(MatchConfig):
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
     """
 
+    coarse: str = "auto"  # the coarse levels re-acquire the tracks whose fine match fails
     max_points: int = 500
-    coarse: str = "auto"
     min_distance: Optional[float] = None
     fast_threshold: int = 20
-    border: int = 4
+    border: int = 0
     min_texture: float = 0.01
     anchor: str = "correct"
-    anchor_threshold: float = 2.0
-    anchor_min_similarity: float = 0.8
+    anchor_threshold: float = 3.0
+    anchor_min_similarity: float = 0.885
     motion_model: str = "constant_velocity"
     jump_factor: float = 3.0
     jump_margin: float = 8.0
     geometric_check: Optional[str] = "local"
     geometric_threshold: Optional[float] = None
+    max_missing: int = 2
     redetect: bool = True
     redetect_cells: int = 8
     color_order: str = "rgb"
@@ -83,7 +94,7 @@ class TrackerConfig(MatchConfig):
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},
-        "fast": {"patch_size": (16, 32)},
+        "fast": MatchConfig.presets["fast"],
         "accurate": {"patch_size": 32, "iterations": 2},
         # the paper's pyramid for every point, no anchor and no geometric check
         "paper": {"coarse": "always", "anchor": "off", "geometric_check": None},
@@ -92,7 +103,6 @@ class TrackerConfig(MatchConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_positive(self.max_points, "max_points", integer=True)
-        check_choice(self.coarse, "coarse", COARSE_MODES)
         if self.min_distance is not None:
             check_positive(self.min_distance, "min_distance", allow_zero=True)
         check_positive(self.fast_threshold, "fast_threshold", integer=True)
@@ -112,5 +122,6 @@ class TrackerConfig(MatchConfig):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
         check_positive(self.redetect_cells, "redetect_cells", integer=True, allow_zero=True)
+        check_positive(self.max_missing, "max_missing", integer=True, allow_zero=True)
         check_choice(self.color_order, "color_order", COLOR_ORDERS)
         check_choice(self.backend, "backend", BACKENDS)

@@ -25,6 +25,8 @@ class TrackTable:
         positions: last position in image pixels :math:`(S,2)`.
         velocity: last displacement :math:`(S,2)` (pixels per frame).
         age: frames since detection :math:`(S,)` int64.
+        missing: consecutive frames the track was not matched in :math:`(S,)` int64 (0: seen in the last
+            frame); a missing track keeps its last position, velocity, maps and centres.
         anchor: descriptor at detection :math:`(S,D)` (``None`` before the first track).
         template: intensity window at detection :math:`(S,W,W)` for the photometric step (``None`` without).
         maps: the fine descriptor maps of the last frame's patches, the source of the next match.
@@ -36,6 +38,7 @@ class TrackTable:
         self.positions = torch.zeros(0, 2, device=device, dtype=dtype)
         self.velocity = torch.zeros(0, 2, device=device, dtype=dtype)
         self.age = torch.zeros(0, dtype=torch.long, device=device)
+        self.missing = torch.zeros(0, dtype=torch.long, device=device)
         self.centres = torch.zeros(0, 2, device=device, dtype=dtype)
         self.anchor: Optional[torch.Tensor] = None
         self.template: Optional[torch.Tensor] = None
@@ -48,8 +51,13 @@ class TrackTable:
 
     @property
     def live(self) -> torch.Tensor:
-        """Boolean mask of the slots that hold a track."""
+        """Boolean mask of the slots that hold a track (seen in the last frame or missing)."""
         return self.ids >= 0
+
+    @property
+    def seen(self) -> torch.Tensor:
+        """Boolean mask of the slots whose track was matched in (or started on) the last frame."""
+        return (self.ids >= 0) & (self.missing == 0)
 
     def __len__(self) -> int:
         """Number of live tracks."""
@@ -85,6 +93,7 @@ class TrackTable:
         self.positions[target] = positions
         self.velocity[target] = velocity
         self.age[target] = 0
+        self.missing[target] = 0
         self.centres[target] = positions
         self.anchor[target] = anchor.to(self.anchor.dtype)
         self.maps.assign(target, maps)
@@ -97,12 +106,28 @@ class TrackTable:
         self.positions = torch.cat([self.positions, self.positions.new_zeros((n, 2))])
         self.velocity = torch.cat([self.velocity, self.velocity.new_zeros((n, 2))])
         self.age = torch.cat([self.age, self.age.new_zeros((n,))])
+        self.missing = torch.cat([self.missing, self.missing.new_zeros((n,))])
         self.centres = torch.cat([self.centres, self.centres.new_zeros((n, 2))])
         if self.anchor is not None and self.maps is not None:
             self.anchor = torch.cat([self.anchor, self.anchor.new_zeros((n, self.anchor.shape[1]))])
             self.maps = type(self.maps).cat([self.maps, self.maps.empty_like(n)])
         if self.template is not None:
             self.template = torch.cat([self.template, self.template.new_zeros((n, *self.template.shape[1:]))])
+
+    def maps_of(self, rows: torch.Tensor) -> DescriptorMaps:
+        """The maps of the slots ``rows`` (sorted indices); no copy when they are all the slots."""
+        if self.maps is None:
+            raise RuntimeError("the table holds no maps before its first track")
+        return self.maps if int(rows.numel()) == self.slots else self.maps.select(rows)
+
+    def set_maps(self, rows: torch.Tensor, maps: DescriptorMaps) -> None:
+        """Store ``maps`` for the slots ``rows`` (sorted indices); taken by reference when they are all the slots."""
+        if self.maps is None:
+            raise RuntimeError("the table holds no maps before its first track")
+        if int(rows.numel()) == self.slots:
+            self.maps = maps
+        else:
+            self.maps.assign(rows, maps)
 
     def release(self, rows: torch.Tensor) -> None:
         """Free the slots ``rows`` (boolean mask or indices)."""
@@ -123,7 +148,7 @@ class TrackTable:
             return None
         keep = live.nonzero().squeeze(1)
         self.ids, self.positions, self.velocity = self.ids[keep], self.positions[keep], self.velocity[keep]
-        self.age, self.centres = self.age[keep], self.centres[keep]
+        self.age, self.missing, self.centres = self.age[keep], self.missing[keep], self.centres[keep]
         if self.anchor is not None and self.maps is not None:
             self.anchor, self.maps = self.anchor[keep], self.maps.select(keep)
         if self.template is not None:

@@ -126,7 +126,8 @@ class SELCTracker:
         if redetector is None:
             redetector = Redetector(cfg.fast_threshold, cfg.border, cfg.min_distance, cfg.redetect_cells)
         self.redetector = redetector
-        #: counts of the last update: ``tracked``, ``new``, ``lost``, ``coarse`` (tracks that ran the coarse
+        #: counts of the last update: ``tracked``, ``missing`` (live tracks not matched in this frame, not
+        #: reported), ``new``, ``lost``, ``coarse`` (tracks that ran the coarse
         #: levels), ``reacquired`` (of those, tracks kept), ``described`` (patches through the descriptor) and
         #: ``lost_reasons`` (:class:`LossReason` name -> count).
         self.stats: dict[str, Any] = {}
@@ -149,17 +150,21 @@ class SELCTracker:
 
     @property
     def ids(self) -> torch.Tensor:
-        """Ids of the live tracks :math:`(K,)`, the row order that ``predicted`` of :meth:`update` follows."""
+        """Ids of the live tracks :math:`(K,)`, the row order that ``predicted`` of :meth:`update` follows.
+
+        The live tracks are those reported in the last output and those missing (``max_missing``), which the
+        next update searches too."""
         return self._table.ids[self._table.live]
 
     @property
     def positions(self) -> torch.Tensor:
-        """Positions of the live tracks in the last frame :math:`(K,2)`, in the order of :attr:`ids`."""
+        """Last known positions of the live tracks :math:`(K,2)`, in the order of :attr:`ids` (a missing track's
+        from the last frame it was seen in)."""
         return self._table.positions[self._table.live]
 
     @property
     def num_tracks(self) -> int:
-        """Number of live tracks."""
+        """Number of live tracks (reported and missing)."""
         return len(self._table)
 
     @property
@@ -209,11 +214,13 @@ class SELCTracker:
         pred = None if predicted is None else self._check_predicted(predicted, int(rows.numel()))
         self._conf = torch.ones(table.slots, device=table.ids.device, dtype=table.positions.dtype)
         # 3.-7. follow the live tracks (prediction, fine match, re-acquisition, acceptance, state update)
-        lost, scores, tracked, coarse, reacquired = None, None, 0, 0, 0
+        lost, scores, tracked, missing, coarse, reacquired = None, None, 0, 0, 0, 0
         motion = torch.zeros(2, device=table.ids.device, dtype=table.positions.dtype)
         if rows.numel() > 0 and self._previous is not None:
             lost, scores, motion, coarse, reacquired = self._track(frame, self._previous, rows, pred)
-            tracked = int(rows.numel()) - int(lost["ids"].numel())
+            alive = table.ids[rows] >= 0
+            tracked = int((alive & (table.missing[rows] == 0)).sum())
+            missing = int((alive & (table.missing[rows] > 0)).sum())
         # 8. refill with new corners
         new = self._birth(frame, motion) if (cfg.redetect or self._previous is None) else None
         self._previous = frame
@@ -230,6 +237,7 @@ class SELCTracker:
         out = self._output(new, lost, scores)
         self.stats = {
             "tracked": tracked,
+            "missing": missing,
             "new": 0 if new is None else int(new.sum()),
             "lost": 0 if lost is None else int(lost["ids"].numel()),
             "coarse": coarse,
@@ -348,13 +356,14 @@ class SELCTracker:
     ) -> tuple[dict[str, torch.Tensor], Optional[dict[str, dict[str, torch.Tensor]]], torch.Tensor, int, int]:
         cfg, table, level = self.config, self._table, self._fine_level
         pyramid = self._levels
-        # 3. predict: constant velocity (or the caller's positions)
+        # 3. predict: constant velocity (or the caller's positions); a missing track is extrapolated further
         last = table.positions[rows]
         velocity = table.velocity[rows]
-        predicted = last + velocity if cfg.motion_model == "constant_velocity" else last.clone()
+        gap = (table.missing[rows] + 1).to(last.dtype)
+        predicted = last + velocity * gap[:, None] if cfg.motion_model == "constant_velocity" else last.clone()
         if pred is not None:
             predicted = torch.where(torch.isfinite(pred), pred, predicted)
-        source = table.maps.select(rows)  # type: ignore[union-attr]
+        source = table.maps_of(rows)
         points0 = level.to_patch(last, table.centres[rows])
         # 4. fine match around the prediction ("always": every track runs the coarse levels first)
         centres = predicted
@@ -365,7 +374,6 @@ class SELCTracker:
         fine = self._fine(frame, centres.round(), source, points0, 0 if cfg.coarse == "always" else len(pyramid) - 1)
         reason = self._verdict(fine)
         h, w = self._size  # type: ignore[misc]
-        reason[~inside_image(predicted, h, w, float(cfg.border))] = int(LossReason.BORDER)  # leaving the view
         # 5. re-acquire failed tracks through the coarse levels, then through their anchor
         retry = _is_retry(reason)
         reacquired = 0
@@ -384,6 +392,8 @@ class SELCTracker:
             reacquired = int(passed.sum())
         if cfg.anchor != "off":
             reacquired += self._anchor_reacquire(fine, reason, table.anchor[rows])  # type: ignore[index]
+        # a track that could not be matched while its prediction left the image has left the view
+        reason[(reason != 0) & ~inside_image(predicted, h, w, float(cfg.border))] = int(LossReason.BORDER)
         # 6. acceptance parts: jump bound, anchor drift, geometry
         matches = FrameMatches(
             previous=last,
@@ -397,6 +407,7 @@ class SELCTracker:
             level=level,
             image_size=self._size,  # type: ignore[arg-type]
             velocity=velocity,
+            gap=gap,
         )
         run_acceptance(self._parts, matches, reason)
         if cfg.photometric_window is not None and table.template is not None:
@@ -404,25 +415,34 @@ class SELCTracker:
         outside = (reason == 0) & ~inside_image(matches.positions, h, w, float(cfg.border))
         reason[outside] = int(LossReason.BORDER)
         ok = reason == 0
-        # 7. update the state; the lost tracks are reported once, with their last reliable position
+        # 7. update the state: a failed track goes missing (keeping its last maps) or ends; the lost tracks
+        # are reported once, with their last reliable position
+        missing = ~ok & (table.missing[rows] < cfg.max_missing) & ~_ends_now(reason)
+        ends = ~ok & ~missing
         kept = rows[ok]
-        moved = matches.positions[ok] - last[ok]
-        table.velocity[kept] = moved
+        table.velocity[kept] = (matches.positions[ok] - last[ok]) / gap[ok, None]
         table.positions[kept] = matches.positions[ok]
-        table.age[kept] += 1
+        table.age[rows[ok | missing]] += 1
+        table.missing[kept] = 0
+        table.missing[rows[missing]] += 1
+        if bool(missing.any()):  # a missing track is searched again from the maps it was last seen in
+            idx = missing.nonzero().squeeze(1)
+            fine.maps.assign(idx, source.select(idx))
+            fine.centres[idx] = table.centres[rows[idx]]
         table.centres[rows] = fine.centres
-        table.maps.assign(rows, fine.maps)  # type: ignore[union-attr]
+        table.set_maps(rows, fine.maps)
         self._conf[rows] = fine.confidence
-        gone = rows[~ok]
+        gone = rows[ends]
         lost = {
             "ids": table.ids[gone].clone(),
-            "positions": last[~ok],
-            "confidence": fine.confidence[~ok],
+            "positions": last[ends],
+            "confidence": fine.confidence[ends],
             "age": table.age[gone].clone(),
-            "reason": reason[~ok],
+            "reason": reason[ends],
         }
         table.release(gone)
-        scores = self._scores(rows, fine, matches, ~ok) if cfg.diagnostics else None
+        scores = self._scores(rows, fine, matches, ends) if cfg.diagnostics else None
+        moved = table.velocity[kept]
         motion = moved.median(dim=0).values if moved.shape[0] > 0 else torch.zeros_like(last[0])
         return lost, scores, motion, coarse_rows, reacquired
 
@@ -438,6 +458,7 @@ class SELCTracker:
                 template[idx][None],
                 cfg.photometric_iterations,
                 cfg.photometric_min_ncc,
+                cfg.photometric_max_shift,
             )
             matches.positions[idx] = out["points"][0]
             ncc[idx] = out["ncc"][0]
@@ -515,9 +536,10 @@ class SELCTracker:
         lost: Optional[dict[str, torch.Tensor]],
         scores: Optional[dict[str, dict[str, torch.Tensor]]],
     ) -> TrackerOutput:
-        """Live slots in slot order (``NEW`` where ``new``, else ``TRACKED``), then the tracks lost now."""
+        """Seen slots in slot order (``NEW`` where ``new``, else ``TRACKED``), then the tracks lost now; the
+        missing tracks are not reported."""
         table = self._table
-        live = table.live
+        live = table.seen
         if new is None:
             new = torch.zeros_like(live)
         status = torch.where(new, int(TrackStatus.NEW), int(TrackStatus.TRACKED)).to(torch.uint8)[live]
@@ -553,6 +575,18 @@ class SELCTracker:
 
 #: Smallest margin (peak minus second peak) of an anchor match that re-acquires a track.
 _ANCHOR_MARGIN = 0.1
+
+
+#: Reasons that end a track at once instead of letting it go missing: it left the image, or its anchor says
+#: that its past positions drifted.
+_ENDS_NOW = (LossReason.BORDER, LossReason.ANCHOR_DRIFT)
+
+
+def _ends_now(reason: torch.Tensor) -> torch.Tensor:
+    out = torch.zeros_like(reason, dtype=torch.bool)
+    for code in _ENDS_NOW:
+        out |= reason == int(code)
+    return out
 
 
 def _is_retry(reason: torch.Tensor) -> torch.Tensor:
