@@ -40,6 +40,22 @@ def _check_archive(path: Path) -> None:
         raise WeightsError(f"weights file {path} is corrupt: {broken} fails its CRC check")
 
 
+def _half(x: torch.Tensor) -> torch.Tensor:
+    """``F.avg_pool2d(x, 2)`` as the mean of four strided views: the same values, about three times faster in
+    eager mode on CPU for these small maps (a compiled or exported graph keeps the pooling, which its own
+    kernels run faster)."""
+    if _in_graph():
+        return F.avg_pool2d(x, 2)
+    h, w = (x.shape[-2] // 2) * 2, (x.shape[-1] // 2) * 2
+    return (x[..., 0:h:2, 0:w:2] + x[..., 1:h:2, 0:w:2] + x[..., 0:h:2, 1:w:2] + x[..., 1:h:2, 1:w:2]) * 0.25
+
+
+def _in_graph() -> bool:
+    """Whether ``torch.compile`` or ``torch.export`` (the ONNX exporter) is tracing the code."""
+    compiler = getattr(torch, "compiler", None)
+    return any(bool(getattr(compiler, name, lambda: False)()) for name in ("is_compiling", "is_exporting"))
+
+
 class _ConvBlock(nn.Module):
     def __init__(self, cin: int, cout: int) -> None:
         super().__init__()
@@ -188,14 +204,17 @@ class SELCDescriptor(nn.Module):
             x = (x - mean) * torch.rsqrt(var + 1e-4)
         feats = [self.blocks[0](x)]
         for block in self.blocks[1:]:
-            feats.append(block(F.avg_pool2d(feats[-1], 2)))
+            feats.append(block(_half(feats[-1])))
         weights = self.scale_weights.sqrt()
         out = []
         for i, (feat, head) in enumerate(zip(feats, self.heads)):
-            # a 1x1 convolution as a channel product: several times faster on CPU for so few channels
+            # a 1x1 convolution as one batched product with the bias fused in: several times faster on CPU
+            # than a convolution or an einsum for so few channels
             conv = cast(nn.Conv2d, head)
-            bias = cast(torch.Tensor, conv.bias)[:, None, None]
-            h = torch.einsum("mchw,dc->mdhw", feat, conv.weight[:, :, 0, 0]) + bias
+            m, c, hh, ww = feat.shape
+            weight = conv.weight[:, :, 0, 0]
+            bias = cast(torch.Tensor, conv.bias)[None, :, None].expand(m, -1, hh * ww)
+            h = torch.baddbmm(bias, weight.expand(m, -1, -1), feat.reshape(m, c, hh * ww)).view(m, -1, hh, ww)
             out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
         return tuple(out)
 

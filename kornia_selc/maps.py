@@ -87,7 +87,21 @@ def similarity_map(dense: torch.Tensor, descriptors: torch.Tensor) -> torch.Tens
         raise ShapeError(
             f"descriptors must have shape {tuple(dense.shape[:2])} to match dense, got {tuple(descriptors.shape)}"
         )
-    return torch.einsum("mdhw,md->mhw", dense, descriptors)
+    return _correlate(dense, descriptors)
+
+
+def _correlate(dense: torch.Tensor, descriptors: torch.Tensor) -> torch.Tensor:
+    """:math:`(M,D,H,W)` maps times one :math:`(M,D)` descriptor each -> :math:`(M,H,W)`, with no input check.
+
+    One batched row-times-matrix product on the maps' own layout (an ``einsum`` would move the channels
+    last first, about three times slower on CPU).
+
+    Example:
+        >>> _correlate(torch.ones(2, 3, 4, 5), torch.ones(2, 3)).shape
+        torch.Size([2, 4, 5])
+    """
+    m, d, h, w = dense.shape
+    return torch.bmm(descriptors.to(dense.dtype)[:, None, :], dense.reshape(m, d, h * w)).view(m, h, w)
 
 
 def _pixel_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
@@ -405,7 +419,7 @@ class MultiScaleMaps(DescriptorMaps):
         descriptors = self._check_rows_of(descriptors, "descriptors", (self.dim,))
         total: Optional[torch.Tensor] = None
         for level, query in zip(self.levels, descriptors.split(self.dims, dim=1)):
-            sim = self._up(torch.einsum("mdhw,md->mhw", level, query))
+            sim = self._up(_correlate(level, query))
             total = sim if total is None else total.add_(sim)
         return total * self.inverse_norm[:, 0]  # type: ignore[operator]
 

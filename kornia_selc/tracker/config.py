@@ -61,8 +61,8 @@ class TrackerConfig(MatchConfig):
         max_missing: frames a track may go unmatched before it ends. A missing track is not reported (no row
             in the output: the tracker never reports a track it cannot see) but is searched again in the next
             frames around its extrapolated position, from its last maps, so a noisy, blurred or occluded frame
-            does not end it; when it is found it is reported again under its id. Tracks that leave the image or
-            drift from their anchor end at once. 0 ends every track at its first failure.
+            does not end it; when it is found it is reported again under its id. Tracks that leave the image end
+            at once. 0 ends every track at its first failure.
         redetect: refill to ``max_points`` with FAST corners every frame.
         redetect_cells: rows of the re-detection grid: only cells short of their share of tracks are searched
             (:class:`~kornia_selc.tracker.redetect.Redetector`); 0 searches the whole image every frame.

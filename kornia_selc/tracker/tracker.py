@@ -577,9 +577,10 @@ class SELCTracker:
 _ANCHOR_MARGIN = 0.1
 
 
-#: Reasons that end a track at once instead of letting it go missing: it left the image, or its anchor says
-#: that its past positions drifted.
-_ENDS_NOW = (LossReason.BORDER, LossReason.ANCHOR_DRIFT)
+#: Reasons that end a track at once instead of letting it go missing: it left the image. (A track whose anchor
+#: disagrees with its match goes missing like any other failure: it keeps its last accepted position, so no
+#: drift is taken on, and one degraded frame does not end it.)
+_ENDS_NOW = (LossReason.BORDER,)
 
 
 def _ends_now(reason: torch.Tensor) -> torch.Tensor:
