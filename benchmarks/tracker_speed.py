@@ -281,6 +281,47 @@ def profile_frames(frames: list[np.ndarray], descriptor: torch.nn.Module, points
     ]
 
 
+def rst_table(payload: dict[str, Any]) -> str:
+    """The docs' tables of a run: every row, then the drop-in against LK, as RST list-tables."""
+    cfg = payload["config"]
+    head = (
+        f"{cfg['points']} points, {cfg['threads']} thread(s), {payload['descriptor']}; 2048x2048 float32 matmul "
+        f"{payload['matmul_gflops']:.1f} GFLOP/s in the same run; times in ms per frame.\n\n"
+    )
+    columns = [
+        "resolution", "preset", "backend", "SELC", "of which descriptor", "LK flow", "LK front end",
+        "SELC / LK flow", "SELC / LK front end", "GFLOP / frame", "GFLOP/s",
+    ]  # fmt: skip
+    lines = [".. list-table::", "   :header-rows: 1", ""]
+    cells = [columns] + [
+        [
+            r["resolution"],
+            r["preset"],
+            r["backend"],
+            f"{r['selc_ms']:.1f}",
+            f"{r['descriptor_ms']:.1f}",
+            f"{r['lk_ms']:.1f}",
+            f"{r['lk_front_end_ms']:.1f}",
+            f"{r['ratio_selc_over_lk']:.2f}",
+            f"{r['ratio_selc_over_lk_front_end']:.2f}",
+            f"{r['gflop_per_frame']:.3f}",
+            f"{r['gflops_achieved']:.1f}",
+        ]  # fmt: skip
+        for r in payload["rows"]
+    ]
+    for row in cells:
+        lines += [f"   * - {row[0]}"] + [f"     - {c}" for c in row[1:]]
+    lines += ["", "``calc_optical_flow`` on one pair against ``cv2.calcOpticalFlowPyrLK`` forward and backward:", ""]
+    lines += [".. list-table::", "   :header-rows: 1", ""]
+    drop = [["resolution", "calc_optical_flow ms", "LK forward + backward ms", "ratio"]] + [
+        [name, f"{d['drop_in_ms']:.1f}", f"{d['lk_ms']:.1f}", f"{d['ratio']:.2f}"]
+        for name, d in payload["drop_in"].items()
+    ]
+    for row in drop:
+        lines += [f"   * - {row[0]}"] + [f"     - {c}" for c in row[1:]]
+    return head + "\n".join(lines) + "\n"
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=30, help="frames per resolution (first one untimed)")
@@ -417,7 +458,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     from kornia_selc._io import atomic_write_text
 
     atomic_write_text(out, json.dumps(payload, indent=2))
-    print(f"wrote {out}")
+    table = out.with_name(out.stem + "_table.rst")
+    atomic_write_text(table, rst_table(payload))
+    print(f"wrote {out} and {table}")
     return 0
 
 

@@ -14,11 +14,15 @@ attribute, 1 when absent, says what it takes), or an object that already follows
 - ``"eager"``: plain PyTorch. For :class:`~kornia_selc.SELCDescriptor` the batch normalisations are folded
   into the convolutions first (:func:`torch.nn.utils.fusion.fuse_conv_bn_eval`; same values to rounding).
 - ``"compile"``: :func:`torch.compile` (inductor, dynamic shapes). It generates C++ on the first call of a
-  shape family, which needs a C++ compiler; seconds to a minute of warm-up, cached on disk by torch.
+  shape family, which needs a C++ compiler; seconds to a minute of warm-up (25 s for a fresh tracker on the
+  2-core CPU of ``benchmarks/tracker_speed.py``), cached on disk by torch.
 - ``"onnxruntime"``: the network exported to ONNX once per patch size and channel count (dynamic batch),
-  run by ONNX Runtime on the CPU. Needs the optional extra: ``pip install kornia-selc[onnx]``.
-- ``"auto"`` (default): ``"eager"``; the environment variable ``KORNIA_SELC_BACKEND`` changes the default
-  for a whole program (e.g. ``compile`` in a long-running front end).
+  run by ONNX Runtime on the CPU (3.7 s of export there). Needs the optional extra:
+  ``pip install kornia-selc[onnx]``.
+- ``"auto"`` (default): ``"eager"``, which needs nothing beyond the package's dependencies and no warm-up,
+  and whose frame time the other two do not beat by more than the machine's noise in the tracker (the
+  descriptor is a third of a frame; :doc:`/benchmarks`); the environment variable ``KORNIA_SELC_BACKEND``
+  changes the default for a whole program (e.g. ``compile`` in a long-running front end).
 
 All backends agree with eager to 1e-4 (tested). Each backend describes patches with the descriptor's
 dtype and on its device; patches are cast to that dtype.

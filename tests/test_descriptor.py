@@ -118,3 +118,28 @@ def test_corrupt_or_non_finite_weights_are_refused(tmp_path) -> None:
     net.save(tmp_path / "nan.pt")
     with pytest.raises(WeightsError, match="nan.pt.*heads.1.weight"):
         SELCDescriptor.from_file(tmp_path / "nan.pt")
+
+
+def test_scale_maps_follow_the_layers_as_written() -> None:
+    # the fast forms (fused head products, pooling by strided views) against the plain layers they replace
+    torch.manual_seed(0)
+    net = SELCDescriptor().eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(torch.randn_like(p) * 0.1)  # non-zero biases
+    patches = torch.rand(3, 1, 32, 32)
+    with torch.no_grad():
+        x = patches - patches.mean(dim=(1, 2, 3), keepdim=True)
+        x = x * torch.rsqrt(x.pow(2).mean(dim=(1, 2, 3), keepdim=True) + 1e-4)
+        feats = [net.blocks[0](x)]
+        for block in net.blocks[1:]:
+            feats.append(block(torch.nn.functional.avg_pool2d(feats[-1], 2)))
+        weights = torch.softmax(net.scale_logits, dim=0)
+        want = [
+            torch.nn.functional.normalize(head(f), dim=1) * weights[i].sqrt()
+            for i, (f, head) in enumerate(zip(feats, net.heads))
+        ]
+        got = net.scale_maps(patches)
+    assert len(got) == len(want) == 4
+    for g, w in zip(got, want):
+        assert g.shape == w.shape and torch.allclose(g, w, atol=1e-5)

@@ -7,7 +7,7 @@ positions come from the ground-truth homographies ``H_1_k``. MMA and recall at 1
 viewpoint and, in the synthetic stand-in written by :func:`kornia_selc.data.write_hpatches`, ``l_`` low
 quality. The eight over-size sequences of the D2-Net protocol are dropped with ``exclude_oversize=True``.
 
-A matcher that detects its own keypoints (:class:`~kornia_selc.eval.methods.MatcherMethod`: kornia's SIFT or
+A matcher that detects its own keypoints (:class:`~kornia_selc.eval.matchers.MatcherMethod`: kornia's SIFT or
 LoFTR, OpenCV's ORB / SIFT, with or without SELC refinement) returns its own ``keypoints0`` with its matches;
 the true positions are then those of *its* keypoints, so its MMA is over all of its matches and its recall
 over those of its matches whose true position lies in the image (not comparable with the FAST methods'

@@ -1,0 +1,58 @@
+"""The README's figures are those of the benchmark results in the repository (``benchmarks/results``)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def _readme_line(start: str) -> str:
+    text = (ROOT / "README.md").read_text()
+    i = text.index(start)
+    return " ".join(text[i:].split("\n- ")[0].split())  # the bullet, on one line
+
+
+def _numbers(text: str) -> list[float]:
+    return [float(x) for x in re.findall(r"\d+\.\d+", text)]
+
+
+def _load(name: str) -> dict:
+    path = RESULTS / name
+    if not path.is_file():
+        pytest.skip(f"{path} is not in this checkout")
+    return json.loads(path.read_text())
+
+
+def test_pair_figures_match_pretrained_vs_lk() -> None:
+    rows = {r["target"].split(":")[0]: r for r in _load("pretrained_vs_lk.json")["targets"] if "recall" in r["target"]}
+    want = []
+    for split in ("illumination", "viewpoint", "low_quality"):
+        want += [round(rows[split]["selc"], 1), round(rows[split]["lk"], 1)]
+    assert _numbers(_readme_line("Pairs (held-out")) == want
+
+
+def test_tracking_figures_match_the_tracking_benchmark() -> None:
+    conditions = _load("tracking.json")["conditions"]
+    want = []
+    for condition in ("clean", "low_quality"):
+        ends = [conditions[condition]["truth"]["methods"][m]["metrics"]["end"] for m in ("selc", "lk")]
+        want += [round(100 * e["alive"], 1) for e in ends]
+    errors = []
+    for condition in ("clean", "low_quality"):
+        ends = [conditions[condition]["truth"]["methods"][m]["metrics"]["end"] for m in ("selc", "lk")]
+        errors += [round(e["median_error"], 2) for e in ends]
+    assert _numbers(_readme_line("Tracking (realistic")) == want + errors
+
+
+def test_drop_in_figures_match_the_optical_flow_benchmark() -> None:
+    res = _load("optical_flow.json")
+    view, shifts = res["recall@3"]["v"], res["pure_shifts"]
+    want = [round(view["calc_optical_flow"], 1), round(view["lk"], 1), round(view["lk-oneway"], 1)]
+    want += [round(shifts["selc"]["median_error"], 3), round(shifts["lk"]["median_error"], 3)]
+    assert _numbers(_readme_line("`calc_optical_flow` with OpenCV's default")) == want
