@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -195,9 +194,9 @@ def main() -> int:
         "recall@3": recall,
         "pure_shifts": shifts,
     }
-    tmp_out = args.out.with_name(args.out.name + ".tmp")
-    tmp_out.write_text(json.dumps(payload, indent=2, default=str))
-    os.replace(tmp_out, args.out)
+    from kornia_selc._io import atomic_write_text
+
+    atomic_write_text(args.out, json.dumps(payload, indent=2, default=str))
     print(f"wrote {args.out}")
     return 0
 

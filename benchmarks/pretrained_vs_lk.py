@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -97,9 +96,9 @@ def main() -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {"command": "python benchmarks/pretrained_vs_lk.py " + " ".join(sys.argv[1:]),
                "seconds": seconds, "targets": rows, "results": res}
-    tmp_out = args.out.with_name(args.out.name + ".tmp")
-    tmp_out.write_text(json.dumps(payload, indent=2, default=str))
-    os.replace(tmp_out, args.out)
+    from kornia_selc._io import atomic_write_text
+
+    atomic_write_text(args.out, json.dumps(payload, indent=2, default=str))
     print(f"wrote {args.out}")
     return 0
 
