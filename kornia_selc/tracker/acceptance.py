@@ -72,10 +72,13 @@ class FrameMatches:
     gap: Optional[torch.Tensor] = None
     scores: dict[str, torch.Tensor] = field(default_factory=dict)
 
+    def gaps(self) -> torch.Tensor:
+        """Frames between ``previous`` and this frame, per row :math:`(K,)` (``gap``, or ones)."""
+        return torch.ones_like(self.confidence) if self.gap is None else self.gap
+
     def motion(self) -> torch.Tensor:
         """Displacement per frame of each row's match from its previous position :math:`(K,2)`."""
-        moved = self.positions - self.previous
-        return moved if self.gap is None else moved / self.gap[:, None]
+        return (self.positions - self.previous) / self.gaps()[:, None]
 
 
 class AcceptanceCheck(Protocol):
@@ -112,7 +115,7 @@ class JumpCheck:
         self.factor, self.margin = float(factor), float(margin)
 
     def __call__(self, matches: FrameMatches) -> torch.Tensor:
-        gap = torch.ones_like(matches.confidence) if matches.gap is None else matches.gap
+        gap = matches.gaps()
         jump = (matches.positions - matches.previous).norm(dim=-1)
         expected = torch.maximum(
             (matches.predicted - matches.previous).norm(dim=-1), matches.velocity.norm(dim=-1) * gap

@@ -375,7 +375,7 @@ class SELCTracker:
         reason = self._verdict(fine)
         h, w = self._size  # type: ignore[misc]
         # 5. re-acquire failed tracks through the coarse levels, then through their anchor
-        retry = _is_retry(reason)
+        retry = _one_of(reason, _RETRY)
         reacquired = 0
         if cfg.coarse == "auto" and pyramid.coarse and bool(retry.any()):
             idx = retry.nonzero().squeeze(1)
@@ -417,10 +417,10 @@ class SELCTracker:
         ok = reason == 0
         # 7. update the state: a failed track goes missing (keeping its last maps) or ends; the lost tracks
         # are reported once, with their last reliable position
-        missing = ~ok & (table.missing[rows] < cfg.max_missing) & ~_ends_now(reason)
+        missing = ~ok & (table.missing[rows] < cfg.max_missing) & ~_one_of(reason, _ENDS_NOW)
         ends = ~ok & ~missing
         kept = rows[ok]
-        table.velocity[kept] = (matches.positions[ok] - last[ok]) / gap[ok, None]
+        table.velocity[kept] = matches.motion()[ok]
         table.positions[kept] = matches.positions[ok]
         table.age[rows[ok | missing]] += 1
         table.missing[kept] = 0
@@ -466,7 +466,7 @@ class SELCTracker:
 
     def _anchor_reacquire(self, fine: _Fine, reason: torch.Tensor, anchor: torch.Tensor) -> int:
         """Accept a failed match where the track's anchor is found, strongly and unambiguously, in its patch."""
-        retry = _is_retry(reason)
+        retry = _one_of(reason, _RETRY)
         if not bool(retry.any()):
             return 0
         idx = retry.nonzero().squeeze(1)
@@ -583,18 +583,12 @@ _ANCHOR_MARGIN = 0.1
 _ENDS_NOW = (LossReason.BORDER,)
 
 
-def _ends_now(reason: torch.Tensor) -> torch.Tensor:
+def _one_of(reason: torch.Tensor, codes: Sequence[LossReason]) -> torch.Tensor:
+    """The rows whose ``reason`` is one of ``codes``."""
     out = torch.zeros_like(reason, dtype=torch.bool)
-    for code in _ENDS_NOW:
+    for code in codes:
         out |= reason == int(code)
     return out
-
-
-def _is_retry(reason: torch.Tensor) -> torch.Tensor:
-    retry = torch.zeros_like(reason, dtype=torch.bool)
-    for code in _RETRY:
-        retry |= reason == int(code)
-    return retry
 
 
 def _select(fine: _Fine, rows: torch.Tensor) -> _Fine:
