@@ -69,12 +69,13 @@ def skip_torch_boilerplate(app: Any, what: str, name: str, obj: Any, skip: bool,
     return None
 
 
-_NOT_A_DOMAIN = re.compile(r"^mailto:[^@]+@[^.]*$")
+_NOT_A_DOMAIN = re.compile(r"^mailto:[^@]+@(?![\w.-]*\.[A-Za-z]{2,}$)")
 
 
 class UnlinkFalseEmails(SphinxTransform):
-    """docutils turns ``word@word`` into a mailto link (standalone e-mail recognition), so ``MMA@3`` and
-    ``err@10`` became links. Addresses whose domain has no dot are not e-mail addresses: keep them as text."""
+    """docutils turns ``word@word`` into a mailto link (standalone e-mail recognition), so ``MMA@3``,
+    ``err@10`` and ``prec@0.5`` became links. Addresses whose domain does not end in a dot and a name of
+    letters (``.org``) are not e-mail addresses: keep them as text."""
 
     default_priority = 500
 
@@ -84,6 +85,38 @@ class UnlinkFalseEmails(SphinxTransform):
                 ref.replace_self(nodes.Text(ref.astext()))
 
 
+_BACKLINK = re.compile(r'(<a class="viewcode-back" href=")([^"#]*)#([^"]+)(")')
+
+
+def fix_source_backlinks(app: Any, pagename: str, templatename: str, context: dict, doctree: Any) -> None:
+    """``html-page-context``: point each ``[docs]`` link of a ``_modules/`` source page at the entry that
+    documents the object.
+
+    viewcode builds every link of a module's page from the first name the module was met under, so a module
+    whose objects are documented under two names (``kornia_selc.LocalMatcher`` and
+    ``kornia_selc.matching.match_maps``) got links to anchors that do not exist.
+    """
+    if not pagename.startswith("_modules/") or "body" not in context:
+        return
+    objects = app.env.domains["py"].objects
+    module = pagename[len("_modules/") :].replace("/", ".")
+
+    def target(match: re.Match) -> str:
+        anchor = match.group(3)
+        # the anchor is "<the module's first name>.<qualified name>": try this module's own name first
+        prefixes = [m for m in sys.modules if anchor.startswith(m + ".")]
+        qualname = anchor[len(max(prefixes, key=len)) + 1 :] if prefixes else anchor
+        names = [anchor, f"{module}.{qualname}", *(n for n in objects if n.endswith("." + qualname))]
+        entry = next((objects[n] for n in names if n in objects), None)
+        if entry is None:
+            return match.group(0)
+        uri = app.builder.get_relative_uri(pagename, entry.docname)
+        return f"{match.group(1)}{uri}#{entry.node_id}{match.group(4)}"
+
+    context["body"] = _BACKLINK.sub(target, context["body"])
+
+
 def setup(app: Any) -> None:
     app.connect("autodoc-skip-member", skip_torch_boilerplate)
+    app.connect("html-page-context", fix_source_backlinks)
     app.add_transform(UnlinkFalseEmails)

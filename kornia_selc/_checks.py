@@ -4,25 +4,33 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
+import numpy as np
 import torch
 
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 
 __all__ = [
+    "check_bool",
     "check_choice",
     "check_descriptor_maps",
+    "check_device",
+    "check_finite",
     "check_floating",
     "check_image",
     "check_keypoints",
     "check_odd_positive",
     "check_number",
+    "check_path",
     "check_positive",
     "check_range",
     "check_same_device",
     "check_similarity_maps",
     "check_tensor",
+    "check_writable",
 ]
 
 
@@ -30,6 +38,8 @@ def check_tensor(x: object, name: str) -> torch.Tensor:
     """Check that ``x`` is a tensor."""
     if not isinstance(x, torch.Tensor):
         raise DTypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    if x.device.type == "meta":
+        raise DeviceError(f"{name} is on the 'meta' device, which holds no data; pass a tensor with values")
     return x
 
 
@@ -130,7 +140,7 @@ def check_range(value: object, name: str, low: float, high: float, integer: bool
 
 def check_choice(value: Any, name: str, choices: Sequence[Any]) -> None:
     """Check that ``value`` is one of ``choices``."""
-    if value not in tuple(choices):
+    if isinstance(value, (torch.Tensor, np.ndarray)) or value not in tuple(choices):
         options = ", ".join(repr(c) for c in choices)
         raise ValueRangeError(f"{name} must be one of {options}; got {value!r}")
 
@@ -140,3 +150,48 @@ def check_odd_positive(value: object, name: str) -> None:
     check_positive(value, name, integer=True)
     if int(value) % 2 != 1:  # type: ignore[call-overload]
         raise ValueRangeError(f"{name} must be odd, got {value}")
+
+
+def check_path(value: object, name: str) -> Path:
+    """Check a file system path (``str`` or :class:`os.PathLike`, not empty). Returns it as a :class:`Path`."""
+    if isinstance(value, bool) or not isinstance(value, (str, os.PathLike)):
+        raise DTypeError(f"{name} must be a path (str or os.PathLike), got {type(value).__name__}")
+    if not str(os.fspath(value)):
+        raise ValueRangeError(f"{name} must not be an empty path")
+    return Path(value)
+
+
+def check_device(device: object, name: str = "device") -> torch.device:
+    """Check a device that holds data and exists here ('meta' and an absent GPU are refused)."""
+    try:
+        dev = torch.device(device)  # type: ignore[call-overload]
+    except (RuntimeError, TypeError, ValueError) as exc:
+        raise DeviceError(f"{name} {device!r} is not a torch device: {exc}") from exc
+    if dev.type == "meta":
+        raise DeviceError(f"{name} 'meta' holds no data; pass 'cpu' or a GPU device")
+    try:
+        torch.empty(0, device=dev)
+    except (RuntimeError, TypeError, AssertionError) as exc:  # torch asserts when it was built without CUDA
+        raise DeviceError(f"{name} {device!r} is not available here: {exc}") from exc
+    return dev
+
+
+def check_writable(array: object, name: str) -> None:
+    """Check that a caller-provided numpy output array can be written in place."""
+    flags = getattr(array, "flags", None)
+    if flags is not None and not flags.writeable:
+        raise ValueRangeError(f"{name} is a read-only array; pass a writable one or None")
+
+
+def check_finite(x: torch.Tensor, name: str) -> None:
+    """Refuse a tensor holding NaN or infinite values."""
+    if x.numel() and not bool(torch.isfinite(x.detach()).all()):
+        bad = int((~torch.isfinite(x.detach())).sum())
+        raise ValueRangeError(f"{name} must be finite, got {bad} NaN or infinite values; drop or replace them first")
+
+
+def check_bool(value: object, name: str) -> bool:
+    """Check a ``True`` / ``False`` flag (numpy booleans too; a tensor or a number is refused)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise DTypeError(f"{name} must be True or False, got {type(value).__name__}")
+    return bool(value)

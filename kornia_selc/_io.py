@@ -13,7 +13,14 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Union
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "remove_stale_temps", "temp_pattern"]
+__all__ = [
+    "atomic_torch_save",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "remove_stale_temps",
+    "temp_pattern",
+]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -87,6 +94,28 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
 def atomic_write_bytes(path: PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_write`)."""
     return atomic_write(path, lambda tmp: tmp.write_bytes(data))
+
+
+def atomic_torch_save(path: PathLike, obj: object) -> Path:
+    """:func:`torch.save` ``obj`` to ``path`` atomically, the same bytes for the same ``obj``.
+
+    Saving to a file name would name the records inside the archive after the temporary file, so two saves
+    of one object would differ; an open file gives them a fixed prefix.
+
+    Example:
+        >>> import pathlib, tempfile, torch
+        >>> folder = pathlib.Path(tempfile.mkdtemp())
+        >>> a, b = (atomic_torch_save(folder / n, {"w": torch.ones(2)}) for n in ("a.pt", "b.pt"))
+        >>> a.read_bytes() == b.read_bytes()
+        True
+    """
+    import torch
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as handle:
+            torch.save(obj, handle)
+
+    return atomic_write(path, write)
 
 
 def remove_stale_temps(path: PathLike) -> list[Path]:

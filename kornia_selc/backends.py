@@ -34,6 +34,7 @@ import contextlib
 import copy
 import importlib.util
 import io
+import itertools
 import os
 import shutil
 import tempfile
@@ -90,11 +91,16 @@ class DenseDescriptor(Protocol):
     def describe(self, patches: torch.Tensor) -> DescriptorMaps: ...
 
 
-def _module_device_dtype(module: nn.Module) -> tuple[torch.device, torch.dtype]:
-    for t in list(module.parameters()) + list(module.buffers()):
+def _first_floating(module: nn.Module) -> Optional[torch.Tensor]:
+    """The module's first floating point parameter or buffer (``None`` when it has none).
+
+    ``module.to(...)`` moves a parameter in place (the object stays, its data changes), so the tensor found once
+    keeps telling the module's device and dtype without walking the module tree again on every call.
+    """
+    for t in itertools.chain(module.parameters(), module.buffers()):
         if t.is_floating_point():
-            return t.device, t.dtype
-    return torch.device("cpu"), torch.float32
+            return t
+    return None
 
 
 class ModuleDescriptor:
@@ -121,6 +127,7 @@ class ModuleDescriptor:
             raise ShapeError(f"descriptor.in_channels must be 1 or 3, got {self.in_channels}")
         self.run = run if run is not None else module
         self._dim: Optional[int] = getattr(module, "descriptor_dim", None)
+        self._probe = _first_floating(module)
 
     @property
     def descriptor_dim(self) -> int:
@@ -131,18 +138,26 @@ class ModuleDescriptor:
             try:
                 with torch.inference_mode():
                     probe = torch.zeros(1, self.in_channels, 16, 16, device=self.device, dtype=self.dtype)
-                    self._dim = int(_wrap(self.run(probe)).dim)
+                    output = self.run(probe)
+                if isinstance(output, torch.Tensor) and (output.dim() != 4 or output.shape[-2:] != probe.shape[-2:]):
+                    raise ShapeError(f"it returned shape {tuple(output.shape)} for patches {tuple(probe.shape)}")
+                self._dim = int(_wrap(output).dim)
+            except (RuntimeError, ValueError, TypeError, IndexError) as exc:
+                raise DTypeError(
+                    f"descriptor {type(self.module).__name__} does not map (M,{self.in_channels},P,P) patches to "
+                    f"(M,D,P,P) dense maps: {exc}"
+                ) from exc
             finally:
                 self.module.train(training)
         return self._dim
 
     @property
     def device(self) -> torch.device:
-        return _module_device_dtype(self.module)[0]
+        return self._probe.device if self._probe is not None else torch.device("cpu")
 
     @property
     def dtype(self) -> torch.dtype:
-        return _module_device_dtype(self.module)[1]
+        return self._probe.dtype if self._probe is not None else torch.float32
 
     def describe(self, patches: torch.Tensor) -> DescriptorMaps:
         patches = _check_patches(patches, self)
@@ -193,7 +208,9 @@ def as_descriptor(descriptor: object) -> DenseDescriptor:
     if isinstance(descriptor, DenseDescriptor):
         return descriptor
     if isinstance(descriptor, nn.Module):
-        return ModuleDescriptor(descriptor)
+        adapted = ModuleDescriptor(descriptor)
+        _ = adapted.descriptor_dim  # a module that is no dense descriptor fails here, with a typed error
+        return adapted
     raise DTypeError(
         "descriptor must be a torch.nn.Module mapping (M,C,P,P) patches to (M,D,P,P) maps, or an object with "
         f"in_channels, descriptor_dim, device, dtype and describe(patches); got {type(descriptor).__name__}"

@@ -65,6 +65,9 @@ class MatchConfig(PyramidConfig):
         min_confidence: smallest peak similarity of an accepted match (similarities lie in [-1, 1]). The
             defaults of these two maximise the F1 score of right against wrong matches on held-out pairs
             (``benchmarks/calibrate.py``, which prints the curves for other weights or footage).
+        min_texture: smallest standard deviation of the intensities (images in [0, 1]) of the keypoint's fine
+            patch and of the target patch of an accepted match (:func:`~kornia_selc.patches.patch_texture`):
+            a flat patch (sky, a wall, a black or saturated frame) matches anywhere with a high similarity.
         photometric_window: odd window side of the final photometric step
             (:func:`~kornia_selc.photometric.photometric_refine`: Gauss-Newton on normalised intensities, which
             takes the descriptor's few-tenths-of-a-pixel match to Lucas-Kanade's precision); ``None`` keeps the
@@ -87,6 +90,7 @@ class MatchConfig(PyramidConfig):
     mutual_check: bool = True
     mutual_threshold: float = 3.0
     min_confidence: float = 0.85
+    min_texture: float = 0.01
     photometric_window: Optional[int] = 13
     photometric_iterations: int = 5
     photometric_min_ncc: float = 0.8
@@ -117,6 +121,7 @@ class MatchConfig(PyramidConfig):
         check_positive(self.iterations, "iterations", integer=True)
         check_positive(self.mutual_threshold, "mutual_threshold")
         check_range(self.min_confidence, "min_confidence", -1.0, 1.0)
+        check_positive(self.min_texture, "min_texture", allow_zero=True)
         if self.photometric_window is not None:
             check_odd_positive(self.photometric_window, "photometric_window")
         check_positive(self.photometric_iterations, "photometric_iterations", integer=True)

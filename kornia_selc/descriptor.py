@@ -12,8 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_floating, check_positive, check_tensor
-from ._io import atomic_write
+from ._checks import check_bool, check_choice, check_floating, check_path, check_range, check_tensor
+from ._io import atomic_torch_save
 from .errors import DeviceError, ShapeError, ValueRangeError, WeightsError
 from .maps import MultiScaleMaps
 
@@ -21,9 +21,13 @@ __all__ = ["SELCDescriptor", "default_weights_path"]
 
 _DEFAULT_WEIGHTS = "selc.pt"
 
+#: Widest layer (descriptor channels, convolution channels) a descriptor is built with.
+_MAX_WIDTH = 4096
+
 
 def default_weights_path(name: str = _DEFAULT_WEIGHTS) -> Path:
     """Path of a weights file shipped in ``kornia_selc/weights/`` (the file may not exist)."""
+    check_path(name, "name")
     return Path(str(resources.files("kornia_selc") / "weights" / name))
 
 
@@ -120,21 +124,22 @@ class SELCDescriptor(nn.Module):
         standardize: bool = True,
     ) -> None:
         super().__init__()
-        if in_channels not in (1, 3):
-            raise ValueRangeError(f"in_channels must be 1 or 3, got {in_channels}")
-        check_positive(descriptor_dim, "descriptor_dim", integer=True)
+        check_choice(in_channels, "in_channels", (1, 3))
+        check_range(descriptor_dim, "descriptor_dim", 1, _MAX_WIDTH, integer=True)
         if descriptor_dim % self.num_scales != 0 or descriptor_dim < 2 * self.num_scales:
             raise ValueRangeError(
                 f"descriptor_dim must be a multiple of {self.num_scales} and at least {2 * self.num_scales} "
                 f"(two channels per scale, normalised per pixel), got {descriptor_dim}"
             )
+        if not isinstance(channels, (tuple, list)) or len(channels) != self.num_scales:
+            raise ValueRangeError(f"channels must be {self.num_scales} positive ints, got {channels!r}")
+        for c in channels:
+            check_range(c, "channels", 1, _MAX_WIDTH, integer=True)
         channels = tuple(int(c) for c in channels)
-        if len(channels) != self.num_scales or min(channels) < 1:
-            raise ValueRangeError(f"channels must be {self.num_scales} positive ints, got {channels}")
         self.in_channels = in_channels
         self.descriptor_dim = int(descriptor_dim)
         self.channels = channels
-        self.standardize = bool(standardize)
+        self.standardize = check_bool(standardize, "standardize")
         cins = (in_channels,) + channels[:-1]
         self.blocks = nn.ModuleList(_ConvBlock(ci, co) for ci, co in zip(cins, channels))
         per_scale = self.descriptor_dim // self.num_scales
@@ -214,7 +219,7 @@ class SELCDescriptor(nn.Module):
             m, c, hh, ww = feat.shape
             weight = conv.weight[:, :, 0, 0]
             bias = cast(torch.Tensor, conv.bias)[None, :, None].expand(m, -1, hh * ww)
-            h = torch.baddbmm(bias, weight.expand(m, -1, -1), feat.reshape(m, c, hh * ww)).view(m, -1, hh, ww)
+            h = torch.baddbmm(bias, weight.expand(m, -1, -1), feat.reshape(m, c, hh * ww)).view(m, len(weight), hh, ww)
             out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
         return tuple(out)
 
@@ -241,8 +246,9 @@ class SELCDescriptor(nn.Module):
     # ----------------------------------------------------------------------------------------- weights
     def save(self, path: Union[str, os.PathLike], **metadata: Any) -> None:
         """Write the weights and configuration to ``path`` atomically (temporary file, then rename)."""
+        path = check_path(path, "path")
         payload = {"config": self.config, "state_dict": self.state_dict(), "metadata": dict(metadata)}
-        atomic_write(path, lambda tmp: torch.save(payload, tmp))
+        atomic_torch_save(path, payload)
 
     @classmethod
     def from_file(cls, path: Union[str, os.PathLike], map_location: Union[str, torch.device] = "cpu") -> SELCDescriptor:
@@ -251,7 +257,7 @@ class SELCDescriptor(nn.Module):
         Raises:
             WeightsError: the file is missing, corrupt, or does not hold SELC descriptor weights.
         """
-        path = Path(path)
+        path = check_path(path, "path")
         if not path.is_file():
             raise WeightsError(f"weights file not found: {path}")
         _check_archive(path)
@@ -291,7 +297,7 @@ class SELCDescriptor(nn.Module):
         Raises:
             WeightsError: no weights are shipped under that name, or the file is corrupt.
         """
-        candidate = Path(name)
+        candidate = check_path(name, "name")
         path = candidate if candidate.is_file() else default_weights_path(name)
         if not path.is_file():
             raise WeightsError(

@@ -1,4 +1,5 @@
-"""FAST corners for front ends and training: OpenCV's segment test, strongest first, spread by a distance.
+"""Corners for front ends and training: FAST (OpenCV's segment test, with an adaptive threshold) or Shi-Tomasi
+(the smallest eigenvalue of the structure tensor), strongest first, spread by a distance.
 
 Detection runs in OpenCV on an 8-bit gray copy of each image made by :func:`kornia_selc.frames.gray_u8`,
 the package's one conversion: uint8 gray numpy images are used as they are, everything else becomes
@@ -6,8 +7,9 @@ ITU-R BT.601 luma (:math:`0.299 R + 0.587 G + 0.114 B`, :func:`kornia.color.rgb_
 255 and rounded. Colour numpy images are RGB unless ``color_order="bgr"`` says otherwise. The corners come
 back as tensors on the device and in the dtype of a tensor input (CPU ``float32`` for numpy input).
 
-The tracker re-detects with :func:`detect_fast` (``existing`` keeps new corners away from live tracks),
-and :mod:`kornia_selc.supervision` detects the corners its Lucas-Kanade pseudo ground truth follows.
+The tracker re-detects with :func:`detect_fast` or :func:`detect_shi_tomasi` (``existing`` keeps new corners
+away from live tracks; ``TrackerConfig.detector`` chooses), and :mod:`kornia_selc.supervision` detects the
+corners its Lucas-Kanade pseudo ground truth follows.
 :class:`FastFeatures` describes the corners with a kornia patch descriptor (SIFT by default), giving the
 input of kornia's LightGlue without any download.
 """
@@ -15,7 +17,7 @@ input of kornia's LightGlue without any download.
 from __future__ import annotations
 
 import math
-from typing import Optional, Union
+from typing import Any, Optional, Union
 
 import cv2
 import kornia.feature as KF
@@ -23,8 +25,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from ._checks import check_floating, check_positive
-from .errors import DTypeError, ShapeError
+from ._checks import check_bool, check_floating, check_positive, check_range
+from .errors import DTypeError, ShapeError, ValueRangeError
 from .frames import gray_u8
 
 __all__ = [
@@ -33,8 +35,11 @@ __all__ = [
     "FastFeatures",
     "ImageLike",
     "PointsLike",
+    "DETECTORS",
     "check_fast_args",
+    "check_quality",
     "detect_fast",
+    "detect_shi_tomasi",
     "gray_batch",
     "points_to_numpy",
     "result_device_dtype",
@@ -45,6 +50,9 @@ PointsLike = Union[torch.Tensor, np.ndarray]
 
 #: Largest stencil radius (pixels) of the keep-away test; larger distances use the pairwise test.
 _STENCIL_MAX_RADIUS = 64
+
+#: Corner detectors of the tracker's re-detection (``TrackerConfig.detector``).
+DETECTORS = ("fast", "shi-tomasi")
 
 
 # --------------------------------------------------------------------------------------------- helpers
@@ -97,6 +105,14 @@ def result_device_dtype(*candidates: object) -> tuple[torch.device, torch.dtype]
         if isinstance(c, torch.Tensor) and c.is_floating_point():
             return c.device, c.dtype
     return torch.device("cpu"), torch.float32
+
+
+def _check_regions(regions: object) -> None:
+    if regions is None:
+        return
+    boxes = regions if isinstance(regions, (list, tuple)) else None
+    if boxes is None or not all(isinstance(b, (list, tuple)) and len(b) == 4 for b in boxes):
+        raise DTypeError(f"regions must be a list of (x0, y0, x1, y1) boxes, got {regions!r}")
 
 
 def check_fast_args(max_points: object, min_distance: object, threshold: object) -> None:
@@ -189,24 +205,59 @@ def _fast_in(fast: cv2.FastFeatureDetector, gray: np.ndarray, regions: Optional[
     return found
 
 
-def _detect_one(
-    gray: np.ndarray,
-    max_points: int,
-    min_distance: float,
-    threshold: int,
-    nms: bool,
-    existing: Optional[np.ndarray],
-    regions: Optional[list[Box]] = None,
+def _fast_candidates(
+    gray: np.ndarray, threshold: int, nms: bool, regions: Optional[list[Box]]
 ) -> tuple[np.ndarray, np.ndarray]:
+    """FAST corners ``(M,2)`` and responses ``(M,)`` of ``gray`` (or of its ``regions``), in no order."""
     fast = cv2.FastFeatureDetector.create(threshold=int(threshold), nonmaxSuppression=bool(nms))
-    blockers = np.zeros((0, 2), np.int64)
-    if existing is not None:
-        blockers = np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64)
     kps = _fast_in(fast, gray, regions)
     if not kps:
         return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
     pts = np.asarray(cv2.KeyPoint.convert(kps), dtype=np.float32).reshape(-1, 2)
-    resp = np.array([k.response for k in kps], dtype=np.float32)
+    return pts, np.array([k.response for k in kps], dtype=np.float32)
+
+
+#: Pixels at the image edge where Shi-Tomasi finds no corner (as FAST, whose circle has radius 3).
+_EDGE = 3
+
+
+def _shi_tomasi_candidates(
+    gray: np.ndarray, quality: float, regions: Optional[list[Box]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Local maxima (3x3) of the smallest structure-tensor eigenvalue (3x3 blocks, 3x3 Sobel) of at least
+    ``quality`` times the image's largest, as ``cv2.goodFeaturesToTrack`` selects them; responses on the
+    0..255 intensity scale. The eigenvalues are computed on the whole image, so ``regions`` select the
+    candidates a search of the whole image finds."""
+    eig = np.asarray(cv2.cornerMinEigenVal(np.asarray(gray, np.uint8), 3, ksize=3))
+    peak = float(eig.max()) if eig.size else 0.0
+    if peak <= 0:
+        return np.zeros((0, 2), np.float32), np.zeros((0,), np.float32)
+    keep = (eig >= quality * peak) & (eig >= cv2.dilate(eig, np.ones((3, 3), np.uint8))) & (eig > 0)
+    inner = np.zeros_like(keep)
+    inner[_EDGE : keep.shape[0] - _EDGE, _EDGE : keep.shape[1] - _EDGE] = True
+    if regions is not None:
+        boxes = np.zeros_like(keep)
+        for y0, y1, x0, x1 in regions:
+            boxes[y0:y1, x0:x1] = True
+        inner &= boxes
+    ys, xs = np.nonzero(keep & inner)
+    return np.stack([xs, ys], axis=1).astype(np.float32), (eig[ys, xs] * 255.0).astype(np.float32)
+
+
+def _spread(
+    pts: np.ndarray,
+    resp: np.ndarray,
+    shape: tuple[int, int],
+    max_points: int,
+    min_distance: float,
+    existing: Optional[np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidates on integer pixels, strongest first, kept ``min_distance`` apart and from ``existing``."""
+    if pts.shape[0] == 0:
+        return pts, resp
+    blockers = np.zeros((0, 2), np.int64)
+    if existing is not None:
+        blockers = np.rint(existing[np.isfinite(existing).all(axis=1)]).astype(np.int64)
     order = np.lexsort((pts[:, 0], pts[:, 1], -resp))  # strongest first, ties in raster order
     pts, resp = pts[order], resp[order]
     if min_distance <= 0:
@@ -216,10 +267,58 @@ def _detect_one(
     # tests below are exact and give the same corners.
     ixy = np.rint(pts).astype(np.int64)
     if math.ceil(min_distance) - 1 <= _STENCIL_MAX_RADIUS:
-        keep = _spread_stencil(ixy, gray.shape, min_distance, max_points, blockers)
+        keep = _spread_stencil(ixy, shape, min_distance, max_points, blockers)
     else:
         keep = _spread_pairwise(ixy, min_distance, max_points, blockers)
     return pts[keep], resp[keep]
+
+
+def _detect_one(
+    gray: np.ndarray,
+    max_points: int,
+    min_distance: float,
+    threshold: int,
+    nms: bool,
+    existing: Optional[np.ndarray],
+    regions: Optional[list[Box]] = None,
+    min_threshold: Optional[int] = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    found = _spread(*_fast_candidates(gray, threshold, nms, regions), gray.shape, max_points, min_distance, existing)
+    if min_threshold is not None and min_threshold < threshold and found[0].shape[0] < max_points:
+        # A corner's FAST response does not depend on the threshold, so the corners of a lower threshold,
+        # strongest first, begin with those of the higher one: one search at the floor gives what lowering
+        # the threshold step by step gives.
+        candidates = _fast_candidates(gray, min_threshold, nms, regions)
+        found = _spread(*candidates, gray.shape, max_points, min_distance, existing)
+    return found
+
+
+def _detect_batch(
+    image: ImageLike,
+    existing: Optional[PointsLike],
+    color_order: str,
+    regions: Optional[list[Box]],
+    one: Any,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Run ``one(gray, existing)`` on each image of ``image``; the rows of a batch are padded with zeros."""
+    grays, batched = gray_batch(image, "image", color_order)
+    ex: list[Optional[np.ndarray]] = [None] * grays.shape[0]
+    if existing is not None:
+        ex = list(points_to_numpy(existing, "existing", grays.shape[0], batched))
+    if regions is not None and grays.shape[0] != 1:
+        raise ShapeError(f"regions apply to one image, got a batch of {grays.shape[0]}")
+    results = [one(g, e) for g, e in zip(grays, ex)]
+    device, dtype = result_device_dtype(image)
+    if not batched:
+        pts, resp = results[0]
+        return torch.from_numpy(pts).to(device, dtype), torch.from_numpy(resp).to(device, dtype)
+    n = max((len(p) for p, _ in results), default=0)  # an empty batch has no corners
+    kps = np.zeros((len(results), n, 2), np.float32)
+    resps = np.zeros((len(results), n), np.float32)
+    for b, (p, r) in enumerate(results):
+        kps[b, : len(p)] = p
+        resps[b, : len(r)] = r
+    return torch.from_numpy(kps).to(device, dtype), torch.from_numpy(resps).to(device, dtype)
 
 
 # ------------------------------------------------------------------------------------------------ API
@@ -232,6 +331,7 @@ def detect_fast(
     existing: Optional[PointsLike] = None,
     color_order: str = "rgb",
     regions: Optional[list[Box]] = None,
+    min_threshold: Optional[int] = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     r"""FAST corners (OpenCV ``cv2.FastFeatureDetector``, 9-16 segment test) with NMS, strongest first.
 
@@ -239,6 +339,10 @@ def detect_fast(
     (and no point of ``existing``) lies closer than ``min_distance`` pixels, until ``max_points`` are kept.
     This is how VINS-style front ends spread the points over the image and refill lost tracks. Any
     ``min_distance`` works: one larger than the image keeps just the strongest corner.
+
+    With ``min_threshold``, the threshold adapts to the image: when ``threshold`` gives fewer than
+    ``max_points`` corners, the weaker corners down to ``min_threshold`` fill up the count (the corners of
+    ``threshold`` come first, unchanged: the result of lowering the threshold step by step to the floor).
 
     Args:
         image: a ``(C,H,W)`` or ``(B,C,H,W)`` float tensor in [0, 1] (C = 1 or 3, RGB), or a numpy ``HxW`` /
@@ -254,6 +358,7 @@ def detect_fast(
         regions: search only these ``(y0, y1, x0, x1)`` boxes (pixel rows ``y0 <= y < y1``, columns
             ``x0 <= x < x1``) of a single image; a corner in a box is found exactly as a search of the whole
             image finds it, at a cost that follows the boxes' area. ``None``: the whole image.
+        min_threshold: floor of the adaptive threshold (``None``: no adaptation).
 
     Returns:
         ``(keypoints, responses)``: ``(N,2)`` (x, y) pixels and ``(N,)`` FAST responses for one image, or
@@ -269,28 +374,73 @@ def detect_fast(
         (torch.Size([100, 2]), True)
         >>> detect_fast(skimage.data.camera(), min_distance=1e6)[0].shape  # only the strongest corner
         torch.Size([1, 2])
+        >>> flat = skimage.data.camera() // 8 + 100  # low contrast: few corners at threshold 20
+        >>> len(detect_fast(flat, 300, 8.0)[0]), len(detect_fast(flat, 300, 8.0, min_threshold=3)[0])
+        (3, 300)
     """
     check_fast_args(max_points, min_distance, threshold)
-    grays, batched = gray_batch(image, "image", color_order)
-    ex: list[Optional[np.ndarray]] = [None] * grays.shape[0]
-    if existing is not None:
-        ex = list(points_to_numpy(existing, "existing", grays.shape[0], batched))
-    if regions is not None and grays.shape[0] != 1:
-        raise ShapeError(f"regions apply to one image, got a batch of {grays.shape[0]}")
-    results = [
-        _detect_one(g, int(max_points), float(min_distance), int(threshold), nms, e, regions) for g, e in zip(grays, ex)
-    ]
-    device, dtype = result_device_dtype(image)
-    if not batched:
-        pts, resp = results[0]
-        return torch.from_numpy(pts).to(device, dtype), torch.from_numpy(resp).to(device, dtype)
-    n = max(len(p) for p, _ in results)
-    kps = np.zeros((len(results), n, 2), np.float32)
-    resps = np.zeros((len(results), n), np.float32)
-    for b, (p, r) in enumerate(results):
-        kps[b, : len(p)] = p
-        resps[b, : len(r)] = r
-    return torch.from_numpy(kps).to(device, dtype), torch.from_numpy(resps).to(device, dtype)
+    check_bool(nms, "nms")
+    _check_regions(regions)
+    if min_threshold is not None:
+        check_positive(min_threshold, "min_threshold", integer=True)
+    low = None if min_threshold is None else int(min_threshold)
+    args = (int(max_points), float(min_distance), int(threshold), nms)
+    return _detect_batch(image, existing, color_order, regions, lambda g, e: _detect_one(g, *args, e, regions, low))
+
+
+def detect_shi_tomasi(
+    image: ImageLike,
+    max_points: int = 500,
+    min_distance: float = 10.0,
+    quality: float = 0.0003,
+    existing: Optional[PointsLike] = None,
+    color_order: str = "rgb",
+    regions: Optional[list[Box]] = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    r"""Shi-Tomasi corners ("good features to track"), strongest first, spread as :func:`detect_fast` does.
+
+    The response is the smallest eigenvalue of each pixel's structure tensor (OpenCV
+    ``cv2.cornerMinEigenVal``, 3x3 blocks), as in ``cv2.goodFeaturesToTrack``; candidates are its 3x3 local
+    maxima of at least ``quality`` times the image's largest, at least 3 pixels from the edge, taken greedily
+    strongest first with the keep-away test of :func:`detect_fast` (``min_distance``, ``existing``). It finds
+    corners where FAST's segment test finds few (low contrast, blur).
+
+    Args:
+        image: as for :func:`detect_fast`.
+        max_points: most corners returned per image.
+        min_distance: smallest distance in pixels between two returned corners (0 disables the test).
+        quality: smallest response, relative to the image's largest, in (0, 1].
+        existing: points that new corners keep ``min_distance`` away from (see :func:`detect_fast`).
+        color_order: channel order of a colour numpy image, ``"rgb"`` or ``"bgr"``.
+        regions: search only these ``(y0, y1, x0, x1)`` boxes of a single image (the responses are computed on
+            the whole image, so a corner in a box is the one a search of the whole image finds).
+
+    Returns:
+        ``(keypoints, responses)`` as :func:`detect_fast` returns them (responses on the 0..255 intensity
+        scale, positive for the real corners).
+
+    Example:
+        >>> import skimage.data
+        >>> kps, resp = detect_shi_tomasi(skimage.data.camera(), max_points=100, min_distance=8.0)
+        >>> kps.shape, bool((resp[:-1] >= resp[1:]).all()), bool((resp > 0).all())
+        (torch.Size([100, 2]), True, True)
+    """
+    check_positive(max_points, "max_points", integer=True)
+    check_positive(min_distance, "min_distance", allow_zero=True)
+    check_quality(quality)
+    n, distance, q = int(max_points), float(min_distance), float(quality)
+
+    def one(gray: np.ndarray, ex: Optional[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        return _spread(*_shi_tomasi_candidates(gray, q, regions), gray.shape, n, distance, ex)
+
+    return _detect_batch(image, existing, color_order, regions, one)
+
+
+def check_quality(quality: object, name: str = "quality") -> None:
+    """Check a Shi-Tomasi quality level: a number in (0, 1] (typed errors naming ``name``)."""
+    check_range(quality, name, 0.0, 1.0)
+    if float(quality) <= 0:  # type: ignore[arg-type]
+        raise ValueRangeError(f"{name} must be in (0, 1], got {quality}")
 
 
 class FastDetector(nn.Module):

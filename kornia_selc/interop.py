@@ -20,7 +20,7 @@ import torch
 from kornia.feature import laf_from_center_scale_ori
 from torch import nn
 
-from ._checks import check_image, check_keypoints, check_positive, check_same_device
+from ._checks import check_bool, check_image, check_keypoints, check_positive, check_same_device
 from .backends import DenseDescriptor, as_descriptor, make_backend
 from .config import MatchConfig, merge_config
 from .detection import detect_fast
@@ -99,7 +99,7 @@ class SELCMatcher(nn.Module):
         if descriptor is None:
             from .descriptor import SELCDescriptor
 
-            descriptor = SELCDescriptor.from_pretrained() if pretrained else SELCDescriptor()
+            descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
         self.descriptor = descriptor
         self.backend = backend
         self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
@@ -130,7 +130,7 @@ class SELCMatcher(nn.Module):
             kps = data["keypoints0"]
             if isinstance(kps, torch.Tensor) and kps.dim() == 2 and b == 1:
                 kps = kps[None]
-            kps = check_keypoints(kps, "keypoints0", batch=b).to(image0.dtype)
+            kps = check_keypoints(kps, "keypoints0", batch=b).to(torch.promote_types(image0.dtype, torch.float32))
             check_same_device(("image0", image0), ("keypoints0", kps))
             real = torch.ones(kps.shape[:2], dtype=torch.bool, device=kps.device)
         else:

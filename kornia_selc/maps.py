@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from ._checks import check_descriptor_maps, check_tensor
-from .errors import ShapeError
+from .errors import DTypeError, ShapeError
 
 __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_descriptors", "similarity_map"]
 
@@ -272,6 +272,20 @@ def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: tor
 
 
 @functools.lru_cache(maxsize=64)
+def _stacked_resize(out_size: int, in_sizes: tuple[int, ...], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """The resize matrices of :func:`_resize_matrix` from each of ``in_sizes`` side by side, ``(out, sum(in))``.
+
+    One product with it resizes and sums maps of several resolutions stacked along their first dimension.
+
+    Example:
+        >>> _stacked_resize(4, (4, 2), torch.device("cpu"), torch.float32).shape
+        torch.Size([4, 6])
+    """
+    with torch.inference_mode(False):  # cached: usable under autograd even when first made in inference mode
+        return torch.cat([_resize_matrix(out_size, n, device, dtype) for n in in_sizes], dim=1)
+
+
+@functools.lru_cache(maxsize=64)
 def _norm_weights(
     out_size: int, in_size: int, device: torch.device, dtype: torch.dtype
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -326,6 +340,8 @@ class MultiScaleMaps(DescriptorMaps):
         inverse_norm: Optional[torch.Tensor] = None,
         squared_norms: Optional[Sequence[Union[float, torch.Tensor, None]]] = None,
     ) -> None:
+        if not isinstance(levels, (tuple, list)):
+            raise DTypeError(f"levels must be a sequence of (M,D,H,W) tensors, got {type(levels).__name__}")
         if len(levels) == 0:
             raise ShapeError("levels must hold at least one map")
         self.levels = tuple(check_descriptor_maps(t, f"levels[{i}]") for i, t in enumerate(levels))
@@ -342,6 +358,21 @@ class MultiScaleMaps(DescriptorMaps):
         self._inv_norm: Optional[torch.Tensor] = None
         if inverse_norm is not None:
             self._inv_norm = inverse_norm
+
+    @classmethod
+    def _of(
+        cls,
+        levels: Sequence[torch.Tensor],
+        inverse_norm: Optional[torch.Tensor],
+        known: tuple[Union[float, torch.Tensor, None], ...],
+    ) -> MultiScaleMaps:
+        """Maps built from parts of maps already checked (rows, concatenations): no check again."""
+        maps = cls.__new__(cls)
+        maps.levels = tuple(levels)
+        maps.dims = tuple(int(t.shape[1]) for t in maps.levels)
+        maps._known = known
+        maps._inv_norm = inverse_norm
+        return maps
 
     @property
     def num(self) -> int:
@@ -393,13 +424,16 @@ class MultiScaleMaps(DescriptorMaps):
         def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
             return (a * b).sum(dim=1)
 
-        own = _constant(known, pad, (pad.shape[0], lh + 1, lw + 1)) if known is not None else dot(pad, pad)
         right = dot(pad[..., :, :-1], pad[..., :, 1:])
         down = dot(pad[..., :-1, :], pad[..., 1:, :])
         diagonals = dot(pad[..., :-1, :-1], pad[..., 1:, 1:]) + dot(pad[..., :-1, 1:], pad[..., 1:, :-1])
         col_own, col_cross = _norm_weights(w, lw, level.device, level.dtype)
         row_own, row_cross = _norm_weights(h, lh, level.device, level.dtype)
-        same_rows = own @ col_own.T + right @ col_cross.T  # (M,lh+1,W): pairs within one source row
+        same_rows = right @ col_cross.T  # (M,lh+1,W): pairs within one source row, and each pixel with itself:
+        if known is not None:  # the same known product everywhere, resized: the column sums of the weights
+            same_rows = same_rows + _constant(known, pad, ()) * col_own.sum(dim=1)
+        else:
+            same_rows = same_rows + dot(pad, pad) @ col_own.T
         two_rows = down @ col_own.T + diagonals @ (0.5 * col_cross).T  # (M,lh,W): pairs across two rows
         return (row_own @ same_rows + row_cross @ two_rows)[:, None]
 
@@ -417,10 +451,21 @@ class MultiScaleMaps(DescriptorMaps):
 
     def similarity(self, descriptors: torch.Tensor) -> torch.Tensor:
         descriptors = self._check_rows_of(descriptors, "descriptors", (self.dim,))
+        h, w = self.size
+        dev, dt = self.device, self.dtype
         total: Optional[torch.Tensor] = None
+        columns, heights = [], []
         for level, query in zip(self.levels, descriptors.split(self.dims, dim=1)):
-            sim = self._up(_correlate(level, query))
-            total = sim if total is None else total.add_(sim)
+            sim = _correlate(level, query)
+            lh, lw = int(sim.shape[-2]), int(sim.shape[-1])
+            if (lh, lw) == (h, w):
+                total = sim if total is None else total.add_(sim)
+            else:  # the columns of each coarser level resized first, (M,h_s,W) ...
+                columns.append(torch.matmul(sim, _resize_matrix(w, lw, dev, dt).T))
+                heights.append(lh)
+        if columns:  # ... then the rows of all of them, and their sum, in one product
+            up = torch.matmul(_stacked_resize(h, tuple(heights), dev, dt), torch.cat(columns, dim=1))
+            total = up if total is None else total.add_(up)
         return total * self.inverse_norm[:, 0]  # type: ignore[operator]
 
     def sample(self, points: torch.Tensor) -> torch.Tensor:
@@ -430,30 +475,43 @@ class MultiScaleMaps(DescriptorMaps):
             return points.new_zeros((0, self.dim))
         h, w = self.size
         # bilinear sampling of the full-resolution map with border padding: its four integer neighbours ...
-        x = points[:, 0].clamp(0, w - 1)
-        y = points[:, 1].clamp(0, h - 1)
-        x0, y0 = x.floor(), y.floor()
-        fx, fy = x - x0, y - y0
-        x1, y1 = (x0 + 1).clamp(max=w - 1), (y0 + 1).clamp(max=h - 1)
-        nx = torch.stack([x0, x1, x0, x1], dim=1)  # (M,4)
-        ny = torch.stack([y0, y0, y1, y1], dim=1)
-        weights = torch.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], dim=1)
-        flat = (ny * w + nx).long()  # each neighbour's value is divided by the norm map there
-        weights = weights * self.inverse_norm.flatten(1).gather(1, flat)
+        last = points.new_tensor([w - 1, h - 1])
+        xy = torch.minimum(points.clamp(min=0), last)
+        low = xy.floor()
+        frac = (xy - low)[:, None]  # (M,1,2)
+        step = _CORNERS.to(points.device, points.dtype)  # (4,2): (x0,y0), (x1,y0), (x0,y1), (x1,y1)
+        corner = torch.minimum(low[:, None] + step, last).long()  # (M,4,2)
+        nx, ny = corner[..., 0], corner[..., 1]
+        factors = torch.where(step > 0, frac, 1 - frac)  # (M,4,2): (1 - fx or fx, 1 - fy or fy)
+        weights = factors[..., 0] * factors[..., 1]
+        flat = ny * w + nx  # (M,4)
+        weights = weights * self.inverse_norm.flatten(1).gather(1, flat)  # each divided by the norm there
+        # ... whose upsampled value, on a coarser level, is row ``ny`` of the level's row resize times the level
+        # times column ``nx`` of its column resize (:func:`_resize_matrix`, the rule of torch's upsampling): one
+        # kernel (M, sum h_s, sum w_s) holds the weighted outer products of those rows and columns of all of them
+        coarse = [level for level in self.levels if tuple(level.shape[-2:]) != (h, w)]
+        kernel = None
+        if coarse:
+            heights = tuple(int(level.shape[-2]) for level in coarse)
+            widths = tuple(int(level.shape[-1]) for level in coarse)
+            rows = _stacked_resize(h, heights, self.device, self.dtype)[ny]  # (M,4,sum h_s)
+            cols = _stacked_resize(w, widths, self.device, self.dtype)[nx]  # (M,4,sum w_s)
+            kernel = torch.bmm((rows * weights[..., None]).transpose(1, 2), cols)
         parts = []
+        top = left = 0
         for level in self.levels:
-            lh, lw = level.shape[-2:]
-            # ... whose upsampled value is the bilinear value of the level at the source position of the
-            # resize (align_corners=False, negative positions clamped to 0, as torch's upsampling does).
-            sx = ((nx + 0.5) * (lw / w) - 0.5).clamp(min=0)
-            sy = ((ny + 0.5) * (lh / h) - 0.5).clamp(min=0)
-            grid = _pixel_grid(torch.stack([sx, sy], dim=-1).view(m, 1, 4, 2), lh, lw)
-            values = F.grid_sample(level, grid, mode="bilinear", padding_mode="border", align_corners=False)
-            parts.append((values.view(m, -1, 4) * weights[:, None]).sum(dim=-1))
+            lh, lw = int(level.shape[-2]), int(level.shape[-1])
+            if kernel is None or (lh, lw) == (h, w):  # a full-resolution level: the four neighbours themselves
+                values = level.flatten(2).gather(2, flat[:, None].expand(-1, level.shape[1], -1))  # (M,D_s,4)
+                parts.append((values * weights[:, None]).sum(dim=-1))
+            else:
+                block = kernel[:, None, top : top + lh, left : left + lw]  # the level's own block
+                parts.append((level * block).sum(dim=(-2, -1)))
+                top, left = top + lh, left + lw
         return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8)
 
     def select(self, rows: Rows) -> MultiScaleMaps:
-        return MultiScaleMaps([level[rows] for level in self.levels], self.inverse_norm[rows], self._known)
+        return MultiScaleMaps._of([level[rows] for level in self.levels], self.inverse_norm[rows], self._known)
 
     def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
         other = _same_kind(self, other)
@@ -466,15 +524,18 @@ class MultiScaleMaps(DescriptorMaps):
         kinds = [_of_kind(cls, m) for m in maps]
         levels = [torch.cat(scale) for scale in zip(*(m.levels for m in kinds))]
         known = [k if all(m._known[i] is k for m in kinds) else None for i, k in enumerate(kinds[0]._known)]
-        return MultiScaleMaps(levels, torch.cat([m.inverse_norm for m in kinds]), known)
+        return MultiScaleMaps._of(levels, torch.cat([m.inverse_norm for m in kinds]), tuple(known))
 
     def empty_like(self, num: int) -> MultiScaleMaps:
         levels = [level.new_zeros((num, *level.shape[1:])) for level in self.levels]
         inverse = self.inverse_norm.new_zeros((num, *self.inverse_norm.shape[1:]))
-        return MultiScaleMaps(levels, inverse, self._known)
+        return MultiScaleMaps._of(levels, inverse, self._known)
 
 
 _Maps = TypeVar("_Maps", bound=DescriptorMaps)
+
+#: The steps from a position's lower integer neighbour to its four bilinear neighbours, (x, y).
+_CORNERS = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
 
 
 def _constant(value: Union[float, torch.Tensor], like: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:

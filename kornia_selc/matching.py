@@ -9,18 +9,29 @@ tensors) and :func:`match_level` (one search level of :mod:`kornia_selc.pyramid`
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Any, Optional, Union
 
 import torch
 from torch import nn
 
-from ._checks import check_image, check_keypoints, check_positive, check_same_device, check_similarity_maps
+from ._checks import (
+    check_bool,
+    check_finite,
+    check_image,
+    check_keypoints,
+    check_positive,
+    check_same_device,
+    check_similarity_maps,
+)
 from .backends import DenseDescriptor, as_descriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
 from .frames import to_channels
 from .maps import DenseMaps, DescriptorMaps, sample_descriptors, similarity_map
+from .patches import patch_texture
 from .photometric import photometric_refine, sample_windows
 from .pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .refine import refine_peaks
@@ -59,17 +70,44 @@ def find_peaks(similarity: torch.Tensor, nms_radius: int = 2) -> tuple[torch.Ten
     similarity = check_similarity_maps(similarity)
     check_positive(nms_radius, "nms_radius", integer=True, allow_zero=True)
     m, h, w = similarity.shape
+    if h == 0 or w == 0:
+        raise ShapeError(f"similarity must have non-empty maps (H, W >= 1), got shape {tuple(similarity.shape)}")
     flat = similarity.reshape(m, h * w)
     if m == 0:
         empty = similarity.new_zeros((0,))
         return torch.zeros((0, 2), dtype=torch.long, device=similarity.device), empty, empty
     peak, idx = flat.max(dim=1)
     py, px = idx // w, idx % w
-    ys = torch.arange(h, device=similarity.device).view(1, h, 1)
-    xs = torch.arange(w, device=similarity.device).view(1, 1, w)
-    near = ((ys - py.view(m, 1, 1)).abs() <= nms_radius) & ((xs - px.view(m, 1, 1)).abs() <= nms_radius)
-    second = similarity.masked_fill(near, float("-inf")).reshape(m, h * w).amax(dim=1)
+    if h * w <= _NEAR_TABLE_CELLS:  # patch-sized maps: the neighbourhood of every cell, tabulated once
+        near = _within_radius(h, w, int(nms_radius), similarity.device)[idx]
+    else:
+        near = _near_cells(idx, h, w, int(nms_radius))
+    second = flat.masked_fill(near, float("-inf")).amax(dim=1)
     return torch.stack([px, py], dim=-1), peak, second
+
+
+#: Largest map (cells) whose neighbourhoods :func:`find_peaks` tabulates (48 x 48: a 5 MB table).
+_NEAR_TABLE_CELLS = 48 * 48
+
+
+def _near_cells(idx: torch.Tensor, height: int, width: int, radius: int) -> torch.Tensor:
+    """``(K, H*W)`` bool: the cells of an ``H x W`` map within Chebyshev ``radius`` of each flat index ``idx (K,)``."""
+    cells = torch.arange(height * width, device=idx.device)
+    rows, cols = idx[:, None] // width, idx[:, None] % width
+    return ((cells // width - rows).abs() <= radius) & ((cells % width - cols).abs() <= radius)
+
+
+@functools.lru_cache(maxsize=8)
+def _within_radius(height: int, width: int, radius: int, device: torch.device) -> torch.Tensor:
+    """:func:`_near_cells` of every cell, ``(H*W, H*W)`` (cached per map size and radius).
+
+    Example:
+        >>> _within_radius(2, 3, 1, torch.device("cpu"))[0].view(2, 3)
+        tensor([[ True,  True, False],
+                [ True,  True, False]])
+    """
+    with torch.inference_mode(False):  # cached: usable outside inference mode when first made inside it
+        return _near_cells(torch.arange(height * width, device=device), height, width, radius)
 
 
 def match_maps(
@@ -99,15 +137,21 @@ def match_maps(
         raise ShapeError(
             f"maps0 ({len(maps0)} maps, D={maps0.dim}) and maps1 ({len(maps1)} maps, D={maps1.dim}) must agree"
         )
-    sim = maps1.similarity(maps0.sample(points0))
+    sim = _at_least_float32(maps1.similarity(maps0.sample(points0)))
     _, peak, second = find_peaks(sim.detach(), cfg.nms_radius)
     points1 = refine_peaks(sim, cfg.subpixel, cfg.refine_window, cfg.temperature)
     margin = torch.where(torch.isfinite(second), peak - second, peak + 1.0)
     out = {"points1": points1, "similarity": sim, "confidence": peak, "margin": margin}
     if cfg.mutual_check if mutual is None else mutual:
-        back = maps0.similarity(maps1.sample(points1))
+        back = _at_least_float32(maps0.similarity(maps1.sample(points1.to(points0.dtype))))
         out["points0_back"] = refine_peaks(back, cfg.subpixel, cfg.refine_window, cfg.temperature)
     return out
+
+
+def _at_least_float32(similarity: torch.Tensor) -> torch.Tensor:
+    """Half-precision similarity maps in float32: their peak, sub-pixel offsets and margins need the bits (a
+    bfloat16 similarity has steps of 0.008 near 1, against a soft-argmax temperature of 0.02)."""
+    return similarity.float() if similarity.dtype in (torch.float16, torch.bfloat16) else similarity
 
 
 def match_dense(
@@ -160,6 +204,9 @@ class LevelMatch:
         keypoints0_back: the back-match in ``image0`` pixels :math:`(B,N,2)`, with the mutual check.
         maps0: the source maps (reusable by a later call on the same level and keypoints).
         maps1: the target maps.
+        texture: standard deviation of each target patch's intensities :math:`(B,N)` (:func:`patch_texture`).
+        consistent: every coarser level's back-match landed near the keypoint :math:`(B,N)`
+            (:func:`mutual_tolerance`); ``None`` before any coarse level ran.
     """
 
     keypoints1: torch.Tensor
@@ -169,6 +216,18 @@ class LevelMatch:
     keypoints0_back: Optional[torch.Tensor]
     maps0: DescriptorMaps
     maps1: DescriptorMaps
+    texture: Optional[torch.Tensor] = None
+    consistent: Optional[torch.Tensor] = None
+
+    def replace(self, **changes: Any) -> LevelMatch:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+def mutual_tolerance(level: SearchLevel, config: MatchConfig) -> float:
+    """Largest back-match error (image pixels) of a match on ``level``: ``mutual_threshold``, or half a patch
+    pixel on a coarse level whose pixels are larger (a back-match there cannot be more precise)."""
+    return max(float(config.mutual_threshold), 1.0 * level.scale)
 
 
 def match_level(
@@ -211,6 +270,7 @@ def match_level(
         keypoints0_back=back,
         maps0=maps0,
         maps1=maps1,
+        texture=patch_texture(patches1).view(b, n),
     )
 
 
@@ -223,6 +283,8 @@ def _check_pair(
         raise ShapeError(f"image0 {tuple(image0.shape)} and image1 {tuple(image1.shape)} must agree in B and C")
     keypoints0 = check_keypoints(keypoints0, "keypoints0", batch=image0.shape[0])
     check_same_device(("image0", image0), ("image1", image1), ("keypoints0", keypoints0))
+    check_finite(image0, "image0")
+    check_finite(image1, "image1")
     init = None
     if keypoints1_init is not None:
         init = check_keypoints(keypoints1_init, "keypoints1_init", batch=keypoints0.shape[0], num=keypoints0.shape[1])
@@ -284,7 +346,12 @@ def local_match(
     image0 = to_channels(image0, desc.in_channels, "image0")
     image1 = to_channels(image1, desc.in_channels, "image1")
     pyramid = build_pyramid((int(image1.shape[-2]), int(image1.shape[-1])), cfg)
-    return match_pyramid(pyramid, desc, image0, image1, keypoints0.to(image0.dtype), init, cfg)
+    # positions in at least float32 whatever the images' precision: a half-precision pixel position is off by up
+    # to a quarter pixel at x = 600 (float16) or two pixels (bfloat16); the outputs return to the inputs' dtypes
+    compute = torch.promote_types(keypoints0.dtype, torch.float32)
+    out = match_pyramid(pyramid, desc, image0, image1, keypoints0.to(compute), init, cfg)
+    out["keypoints1"] = out["keypoints1"].to(keypoints0.dtype)
+    return out
 
 
 def match_pyramid(
@@ -309,12 +376,13 @@ def match_pyramid(
             out["mutual_error"] = empty.clone()
         out["valid"] = torch.zeros((b, 0), dtype=torch.bool, device=image0.device)
         return out
-    centres = keypoints0.detach() if init is None else init.to(image0.dtype)
+    centres = keypoints0.detach() if init is None else init.to(keypoints0.dtype)
+    texture0 = patch_texture(pyramid.fine.extract(image0, keypoints0.detach()))
     fine_steps = [pyramid.fine] * cfg.iterations
     if cfg.coarse == "auto" and pyramid.coarse:
         # the fine level around the initial guesses first; the coarse levels only where it fails
         res = _run_levels(pyramid, fine_steps, descriptor, image0, image1, keypoints0, centres, cfg)
-        failed = ~_accepted(res, keypoints0, image0, image1, cfg)
+        failed = ~_accepted(res, keypoints0, texture0, image0, image1, cfg)
         for i in range(b):
             idx = failed[i].nonzero().squeeze(1)
             if idx.numel() == 0:
@@ -346,15 +414,15 @@ def match_pyramid(
             cfg.photometric_max_shift,
         )
         keypoints1 = refined["points"]
-        res = LevelMatch(keypoints1, res.confidence, res.margin, res.trusted, res.keypoints0_back, res.maps0, res.maps1)
+        res = res.replace(keypoints1=keypoints1)
     out = {
-        "keypoints1": keypoints1.to(image0.dtype),
+        "keypoints1": keypoints1.to(keypoints0.dtype),
         "confidence": res.confidence.to(image0.dtype),
         "margin": res.margin.to(image0.dtype),
     }
     if res.keypoints0_back is not None:
         out["mutual_error"] = _mutual_error(res, keypoints0).to(image0.dtype)
-    out["valid"] = _accepted(res, keypoints0, image0, image1, cfg)
+    out["valid"] = _accepted(res, keypoints0, texture0, image0, image1, cfg)
     return out
 
 
@@ -371,16 +439,24 @@ def _run_levels(
     """Run ``steps`` (levels of ``pyramid``) in order, each centred on the previous one's estimate."""
     caches: tuple[dict, dict] = ({}, {})
     fine_maps0: Optional[DescriptorMaps] = None
+    consistent: Optional[torch.Tensor] = None
     for i, level in enumerate(steps):
-        mutual = cfg.mutual_check and i == len(steps) - 1
+        last = i == len(steps) - 1
+        # the mutual check runs on every coarse level too: its back-match searches as far as the level reaches,
+        # so a match into an unrelated frame (a scene cut) fails there even when the fine back-match agrees
+        mutual = cfg.mutual_check and (last or level is not pyramid.fine)
         if level is pyramid.fine and fine_maps0 is None and i > 0:
             centres = centres.round()  # the first fine pass after a coarse level reads whole pixels
         reuse = fine_maps0 if level is pyramid.fine else None
         res = match_level(level, descriptor, image0, image1, keypoints0, centres, cfg, mutual, caches, reuse)
         if level is pyramid.fine:
             fine_maps0 = res.maps0
+        elif res.keypoints0_back is not None:
+            near = _mutual_error(res, keypoints0).detach() <= mutual_tolerance(level, cfg)
+            consistent = near if consistent is None else consistent & near
+            res = res.replace(keypoints0_back=None)
         centres = res.keypoints1.detach()
-    return res
+    return res.replace(consistent=consistent)
 
 
 def _mutual_error(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:
@@ -388,13 +464,23 @@ def _mutual_error(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:
 
 
 def _accepted(
-    res: LevelMatch, keypoints0: torch.Tensor, image0: torch.Tensor, image1: torch.Tensor, cfg: MatchConfig
+    res: LevelMatch,
+    keypoints0: torch.Tensor,
+    texture0: torch.Tensor,
+    image0: torch.Tensor,
+    image1: torch.Tensor,
+    cfg: MatchConfig,
 ) -> torch.Tensor:
-    """The acceptance of :func:`local_match`: inside both images, trusted peak, confidence, mutual check."""
+    """The acceptance of :func:`local_match`: inside both images, trusted peak, confidence, texture in both
+    patches, mutual check on every level."""
     h0, w0 = image0.shape[-2:]
     h1, w1 = image1.shape[-2:]
     ok = inside_image(keypoints0, h0, w0) & inside_image(res.keypoints1, h1, w1) & res.trusted
-    ok = ok & (res.confidence >= cfg.min_confidence)
+    ok = ok & (res.confidence >= cfg.min_confidence) & (texture0 >= cfg.min_texture)
+    if res.texture is not None:
+        ok = ok & (res.texture >= cfg.min_texture)
+    if res.consistent is not None:
+        ok = ok & res.consistent
     if res.keypoints0_back is not None:
         ok = ok & (_mutual_error(res, keypoints0) <= cfg.mutual_threshold)
     return ok
@@ -407,6 +493,13 @@ def _merge(res: LevelMatch, sub: LevelMatch, row: int, idx: torch.Tensor) -> Lev
     def put(full: torch.Tensor, part: torch.Tensor) -> torch.Tensor:
         return full.index_put((rows, idx), part[0])
 
+    def put_optional(full: Optional[torch.Tensor], part: Optional[torch.Tensor], fill: Any) -> Optional[torch.Tensor]:
+        if part is None:
+            return full
+        if full is None:
+            full = torch.full(res.confidence.shape, fill, dtype=part.dtype, device=part.device)
+        return put(full, part)
+
     back = None
     if res.keypoints0_back is not None and sub.keypoints0_back is not None:
         back = put(res.keypoints0_back, sub.keypoints0_back)
@@ -418,6 +511,8 @@ def _merge(res: LevelMatch, sub: LevelMatch, row: int, idx: torch.Tensor) -> Lev
         keypoints0_back=back,
         maps0=res.maps0,
         maps1=res.maps1,
+        texture=put_optional(res.texture, sub.texture, 0.0),
+        consistent=put_optional(res.consistent, sub.consistent, True),
     )
 
 
@@ -460,7 +555,7 @@ class LocalMatcher(nn.Module):
         if descriptor is None:
             from .descriptor import SELCDescriptor
 
-            descriptor = SELCDescriptor.from_pretrained() if pretrained else SELCDescriptor()
+            descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
         self.descriptor = descriptor
         self.backend = backend
         self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)

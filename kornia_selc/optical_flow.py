@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 import torch
 
-from ._checks import check_positive
+from ._checks import check_device, check_positive, check_writable
 from .backends import BACKENDS, DenseDescriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
@@ -81,12 +81,16 @@ def lk_search_pyramid(
         ([(32, 7.0), (32, 2.65), (16, 1.0)], True)
     """
     pyr = config
+    # levels past the image's size reach no farther (OpenCV stops its pyramid there too)
+    max_level = min(max_level, 64)
+    while max_level > 1 and lk_reach(win_size, max_level - 1) >= max(image_size):
+        max_level -= 1
     if max_level == 0:
         return build_pyramid(image_size, config.replace(levels=1))
     if config.window_size is not None:
         return build_pyramid(image_size, pyr)
     coarse = pyr.coarse_patch_size
-    per_scale_reach = coarse // 2 - pyr.margin
+    per_scale_reach = coarse // 2 - pyr.margin_for(coarse)
     scale = max(2.0, math.ceil(lk_reach(win_size, max_level) / per_scale_reach))
     levels = max(pyr.levels, 1 + math.ceil(math.log(scale) / math.log(_LEVEL_RATIO) - 1e-9))
     return build_pyramid(image_size, config.replace(window_size=int(scale * coarse), levels=levels))
@@ -98,13 +102,7 @@ def _device(device: Optional[Union[str, torch.device]], descriptor: Optional[tor
         own = next((t.device for t in list(descriptor.parameters()) + list(descriptor.buffers())), None)
     if device is None:
         return own if own is not None else torch.device("cpu")
-    try:
-        dev = torch.device(device)
-        torch.empty(0, device=dev)
-    except (RuntimeError, TypeError) as exc:
-        raise DeviceError(f"device {device!r} is not available here: {exc}") from exc
-    if dev.type == "meta":
-        raise DeviceError("device 'meta' holds no data; pass 'cpu' or a GPU device")
+    dev = check_device(device)
     if own is not None and own != dev:
         raise DeviceError(f"descriptor is on {own} but device is {dev}; move it or pass its device")
     return dev
@@ -204,7 +202,8 @@ def calc_optical_flow(
     least ``min_confidence``, peak inside its patch, mutual check (matching the found point back lands within
     ``mutual_threshold`` pixels of the source point), and both points inside their images. ``err`` is
     ``1 - peak similarity`` (similarities lie in [-1, 1], so ``err`` lies in ``[0, 2]``; 0 is a perfect match),
-    reported for every point as OpenCV reports its patch difference; it is not in pixels.
+    reported for every point as OpenCV reports its patch difference; it is not in pixels. A point that is
+    not finite gets status 0 and ``err`` infinity.
 
     The descriptor runs under :func:`torch.inference_mode` on ``backend`` (:mod:`kornia_selc.backends`); it
     (and the shipped descriptor) is prepared once per (descriptor, device, backend) and reused by later calls
@@ -244,6 +243,8 @@ def calc_optical_flow(
     """
     del criteria, minEigThreshold
     _check_lk_args(winSize, maxLevel, flags)
+    for name, array in (("next_pts", next_pts), ("status", status), ("err", err)):
+        check_writable(array, name)
     cfg = merge_config(MatchConfig, config, **overrides)
     if backend not in BACKENDS:
         raise ValueRangeError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -277,13 +278,14 @@ def calc_optical_flow(
         )
     size = (int(image0.shape[-2]), int(image0.shape[-1]))
     pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
-    kps0 = torch.from_numpy(points0).to(dev, run.dtype)[None]
-    init = None if guess is None else torch.from_numpy(guess).to(dev, run.dtype)[None]
+    kps0 = torch.from_numpy(points0).to(dev)[None]  # float32 positions whatever the descriptor's dtype
+    init = None if guess is None else torch.from_numpy(guess).to(dev)[None]
     with torch.inference_mode():
         out = match_pyramid(pyramid, run, image0, image1, kps0, init, cfg)
     p1 = out["keypoints1"][0].float().cpu().numpy().reshape(layout)
     st = out["valid"][0].cpu().numpy().astype(np.uint8).reshape(n, 1)
     e = (1.0 - out["confidence"][0].float()).cpu().numpy().astype(np.float32).reshape(n, 1)
+    e[~np.isfinite(points0).all(axis=1)] = np.inf  # no patch to compare: no error, as for a lost point
     if isinstance(next_pts, np.ndarray) and next_pts.shape == p1.shape and next_pts.dtype == np.float32:
         next_pts[...] = p1
         p1 = next_pts

@@ -10,14 +10,24 @@ the pyramid) the image is first box-filtered by ``floor(scale)`` so the resample
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Callable, Optional
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ._checks import check_choice, check_image, check_keypoints, check_positive, check_same_device
-from .errors import ShapeError
+from ._checks import (
+    check_bool,
+    check_choice,
+    check_floating,
+    check_image,
+    check_keypoints,
+    check_positive,
+    check_range,
+    check_same_device,
+    check_tensor,
+)
+from .errors import ShapeError, ValueRangeError
 
 __all__ = [
     "PADDING_MODES",
@@ -26,11 +36,15 @@ __all__ = [
     "extract_patches",
     "image_to_patch",
     "level_coordinates",
+    "patch_texture",
     "patch_to_image",
 ]
 
 #: How pixels outside the image read: the nearest border pixel, or zero.
 PADDING_MODES = ("border", "zeros")
+
+#: Largest patch side :func:`extract_patches` cuts.
+MAX_PATCH_SIZE = 4096
 
 
 def patch_to_image(points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0) -> torch.Tensor:
@@ -45,12 +59,41 @@ def patch_to_image(points: torch.Tensor, centers: torch.Tensor, patch_size: int,
     Returns:
         image pixel coordinates, same shape as ``points``.
 
+    Raises:
+        ValueRangeError: ``patch_size`` or ``scale`` is not a finite positive number.
+
     Example:
         >>> patch_to_image(torch.tensor([[16.0, 16.0]]), torch.tensor([[100.0, 50.0]]), 32)
         tensor([[100.,  50.]])
     """
-    half = float(patch_size // 2)
-    return centers + (points - half) * scale
+    _check_mapping(points, centers, patch_size, scale)
+    return _patch_to_image(points, centers, patch_size, scale)
+
+
+def _check_mapping(points: object, centers: object, patch_size: object, scale: object) -> None:
+    shapes = []
+    for name, value in (("points", points), ("centers", centers)):
+        tensor = check_tensor(value, name)
+        check_floating(tensor, name)
+        if tensor.shape[-1:] != (2,):
+            raise ShapeError(f"{name} must have shape (..., 2) (x, y), got {tuple(tensor.shape)}")
+        shapes.append(tensor.shape)
+    try:
+        torch.broadcast_shapes(*shapes)
+    except RuntimeError as exc:
+        raise ShapeError(f"centers {tuple(shapes[1])} must broadcast to points {tuple(shapes[0])}") from exc
+    check_positive(patch_size, "patch_size", integer=True)
+    check_positive(scale, "scale")
+
+
+def _patch_to_image(points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float) -> torch.Tensor:
+    """:func:`patch_to_image` on checked arguments (the search levels check theirs once, when made)."""
+    return centers + (points - float(patch_size // 2)) * scale
+
+
+def _image_to_patch(points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float) -> torch.Tensor:
+    """:func:`image_to_patch` on checked arguments."""
+    return (points - centers) / scale + float(patch_size // 2)
 
 
 def image_to_patch(points: torch.Tensor, centers: torch.Tensor, patch_size: int, scale: float = 1.0) -> torch.Tensor:
@@ -60,8 +103,20 @@ def image_to_patch(points: torch.Tensor, centers: torch.Tensor, patch_size: int,
         >>> image_to_patch(torch.tensor([[101.0, 50.5]]), torch.tensor([[100.0, 50.0]]), 32)
         tensor([[17.0000, 16.5000]])
     """
-    half = float(patch_size // 2)
-    return (points - centers) / scale + half
+    _check_mapping(points, centers, patch_size, scale)
+    return _image_to_patch(points, centers, patch_size, scale)
+
+
+def patch_texture(patches: torch.Tensor) -> torch.Tensor:
+    """How much texture each patch has: the standard deviation of its values, ``(..., C, P, P)`` -> ``(...)``.
+
+    A flat patch (sky, a wall, a black or saturated frame) has none, and any match of it is a guess.
+
+    Example:
+        >>> patch_texture(torch.stack([torch.zeros(1, 8, 8), torch.eye(8)[None]])).round(decimals=3)
+        tensor([0.0000, 0.3310])
+    """
+    return patches.flatten(-3).float().std(dim=-1).to(patches.dtype)
 
 
 def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tensor, int]:
@@ -73,6 +128,8 @@ def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tenso
     Returns:
         the filtered image ``(B,C,H//k,W//k)`` and ``k`` (``1`` returns the image itself).
     """
+    image = check_image(image)
+    check_positive(scale, "scale")
     k = max(1, int(math.floor(scale + 1e-6)))
     if k == 1 or image.shape[-1] < k or image.shape[-2] < k:
         return image, 1
@@ -159,8 +216,9 @@ def extract_patches(
     """
     image = check_image(image)
     keypoints = check_keypoints(keypoints, batch=image.shape[0])
-    check_positive(patch_size, "patch_size", integer=True)
+    check_range(patch_size, "patch_size", 1, MAX_PATCH_SIZE, integer=True)
     check_positive(scale, "scale")
+    check_bool(antialias, "antialias")
     check_choice(padding_mode, "padding_mode", PADDING_MODES)
     check_same_device(("image", image), ("keypoints", keypoints))
     centers = keypoints.to(torch.promote_types(image.dtype, torch.float32))
@@ -170,15 +228,41 @@ def extract_patches(
     b, n = centers.shape[:2]
     c = image.shape[1]
     p = int(patch_size)
+    if b * n * c * p * p > _MAX_OUTPUT:
+        raise ValueRangeError(
+            f"{b}x{n} patches of {c}x{patch_size}x{patch_size} pixels would hold more than {_MAX_OUTPUT:.1e} "
+            "values; use a smaller patch_size or fewer keypoints per call"
+        )
     if n == 0:
         return image.new_zeros((b, 0, c, p, p))
     if scale == 1.0 and not centers.requires_grad and bool((centers == centers.round()).all()):
-        return _gather_patches(image, centers.long(), p, padding_mode)  # whole pixels: a copy, no resampling
+        return _chunked(lambda part: _gather_patches(image, part.long(), p, padding_mode), centers, p)
     level, k = antialias_downsample(image, scale) if antialias else (image, 1)
-    centers = level_coordinates(centers, k)
-    step = scale / k
+    return _chunked(lambda part: _resample(level, level_coordinates(part, k), p, scale / k, padding_mode), centers, p)
+
+
+#: Most values one :func:`extract_patches` call returns (2**31: 8 GiB of float32).
+_MAX_OUTPUT = 2**31
+
+#: Patch pixels sampled at once: larger requests are cut into groups of keypoints of this size, so that the
+#: sampling grids and indices stay small next to the patches themselves.
+_CHUNK_PIXELS = 2**22
+
+
+def _chunked(extract: Callable[[torch.Tensor], torch.Tensor], centers: torch.Tensor, p: int) -> torch.Tensor:
+    """``extract(centers)`` on groups of keypoints of at most :data:`_CHUNK_PIXELS` pixels, concatenated."""
+    per_chunk = max(1, _CHUNK_PIXELS // (p * p))
+    if centers.shape[1] <= per_chunk:
+        return extract(centers)
+    return torch.cat([extract(part) for part in centers.split(per_chunk, dim=1)], dim=1)
+
+
+def _resample(level: torch.Tensor, centers: torch.Tensor, p: int, step: float, padding_mode: str) -> torch.Tensor:
+    """Bilinear patches ``(B,N,C,P,P)`` of ``level`` around ``centers`` (level pixels), ``step`` apart."""
+    b, n = centers.shape[:2]
+    c = level.shape[1]
     half = float(p // 2)
-    ramp = (torch.arange(p, device=image.device, dtype=centers.dtype) - half) * step
+    ramp = (torch.arange(p, device=level.device, dtype=centers.dtype) - half) * step
     xs = centers[..., 0, None, None] + ramp.view(1, 1, 1, p)  # (B,N,1,P)
     ys = centers[..., 1, None, None] + ramp.view(1, 1, p, 1)  # (B,N,P,1)
     xy = torch.stack(torch.broadcast_tensors(xs, ys), dim=-1)  # (B,N,P,P,2)
@@ -229,11 +313,11 @@ class PatchExtractor(nn.Module):
 
     def patch_to_image(self, points: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
         """Patch pixel -> image pixel, for patches of this extractor centred at ``centers``."""
-        return patch_to_image(points, centers, self.patch_size, self.scale)
+        return _patch_to_image(points, centers, self.patch_size, self.scale)
 
     def image_to_patch(self, points: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
         """Image pixel -> patch pixel, for patches of this extractor centred at ``centers``."""
-        return image_to_patch(points, centers, self.patch_size, self.scale)
+        return _image_to_patch(points, centers, self.patch_size, self.scale)
 
     def forward(
         self, image: torch.Tensor, keypoints: torch.Tensor, offsets: Optional[torch.Tensor] = None

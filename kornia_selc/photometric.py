@@ -21,6 +21,8 @@ Example:
 
 from __future__ import annotations
 
+import functools
+
 import torch
 import torch.nn.functional as F
 
@@ -42,14 +44,20 @@ def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torc
     """
     b, n = points.shape[:2]
     h, w = image.shape[-2:]
-    r = torch.arange(size, device=points.device, dtype=points.dtype) - (size - 1) / 2.0
-    xs = points[..., 0, None, None] + r.view(1, 1, 1, size)
-    ys = points[..., 1, None, None] + r.view(1, 1, size, 1)
-    gx = (2.0 * xs + 1.0) / w - 1.0
-    gy = (2.0 * ys + 1.0) / h - 1.0
+    # the window's x and y positions (B,N,S,2), then both axes to the normalised grid of grid_sample at once
+    xy = points[..., None, :] + _ramp(int(size), points.device, points.dtype)
+    g = (2.0 * xy + 1.0) / points.new_tensor([float(w), float(h)]) - 1.0
+    gx, gy = g[..., None, :, 0], g[..., :, None, 1]  # (B,N,1,S) and (B,N,S,1)
     grid = torch.stack(torch.broadcast_tensors(gx, gy), dim=-1).reshape(b, n * size, size, 2)
     out = F.grid_sample(image, grid.to(image.dtype), mode="bilinear", padding_mode="border", align_corners=False)
     return out.reshape(b, n, size, size)
+
+
+@functools.lru_cache(maxsize=16)
+def _ramp(size: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """Offsets ``(size, 1)`` of a window's pixels from its centre (``-(size - 1) / 2 .. (size - 1) / 2``)."""
+    with torch.inference_mode(False):  # cached: usable outside inference mode when first made inside it
+        return (torch.arange(size, device=device, dtype=dtype) - (size - 1) / 2.0)[:, None]
 
 
 def _normalise(window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

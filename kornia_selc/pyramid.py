@@ -30,14 +30,14 @@ from typing import Any, Optional, Union
 import torch
 
 from ._checks import check_choice, check_positive
-from .errors import ValueRangeError
+from .errors import DTypeError, ShapeError, ValueRangeError
 from .patches import (
     PADDING_MODES,
+    _image_to_patch,
+    _patch_to_image,
     antialias_downsample,
     extract_patches,
-    image_to_patch,
     level_coordinates,
-    patch_to_image,
 )
 
 __all__ = [
@@ -118,11 +118,11 @@ class SearchLevel:
 
     def to_image(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
         """Patch pixels -> image pixels for patches centred at ``centres``."""
-        return patch_to_image(points, centres, self.patch_size, self.scale)
+        return _patch_to_image(points, centres, self.patch_size, self.scale)
 
     def to_patch(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
         """Image pixels -> patch pixels for patches centred at ``centres``."""
-        return image_to_patch(points, centres, self.patch_size, self.scale)
+        return _image_to_patch(points, centres, self.patch_size, self.scale)
 
     def peak_offset(self, points: torch.Tensor) -> torch.Tensor:
         """Chebyshev distance (patch pixels) of patch positions ``(...,2)`` from the patch centre."""
@@ -175,6 +175,8 @@ class SearchPyramid:
     levels: tuple[SearchLevel, ...]
 
     def __post_init__(self) -> None:
+        if not isinstance(self.levels, tuple) or not all(isinstance(lv, SearchLevel) for lv in self.levels):
+            raise DTypeError(f"levels must be a tuple of SearchLevel, got {type(self.levels).__name__}")
         if not self.levels:
             raise ValueRangeError("a search pyramid needs at least one level")
 
@@ -255,6 +257,11 @@ class PyramidConfig:
     def coarse_patch_size(self) -> int:
         return self._sizes[1]
 
+    def margin_for(self, patch_size: int) -> int:
+        """The untrusted border of a level with ``patch_size`` patches: ``margin``, less for small patches so
+        that they keep a trusted centre."""
+        return min(self.margin, patch_size // 2 - 1)
+
 
 def build_pyramid(image_size: tuple[int, int], config: PyramidConfig) -> SearchPyramid:
     """The search levels of ``config`` for images of ``image_size`` ``(height, width)``.
@@ -267,11 +274,16 @@ def build_pyramid(image_size: tuple[int, int], config: PyramidConfig) -> SearchP
         >>> [lv.scale for lv in build_pyramid((1080, 1920), PyramidConfig(levels=3, window_size=256)).levels]
         [8.0, 2.8284271247461903, 1.0]
     """
+    if not isinstance(config, PyramidConfig):
+        raise DTypeError(f"config must be a PyramidConfig (or MatchConfig), got {type(config).__name__}")
+    if not isinstance(image_size, (tuple, list)) or len(image_size) != 2:
+        raise ShapeError(f"image_size must be (height, width), got {image_size!r}")
+    for name, side in zip(("image_size height", "image_size width"), image_size):
+        check_positive(side, name, integer=True)
     fine_p, coarse_p = config.fine_patch_size, config.coarse_patch_size
 
     def level(patch_size: int, scale: float) -> SearchLevel:
-        margin = min(config.margin, patch_size // 2 - 1)  # small patches keep a trusted centre
-        return SearchLevel(patch_size, scale, margin, config.antialias, config.padding_mode)
+        return SearchLevel(patch_size, scale, config.margin_for(patch_size), config.antialias, config.padding_mode)
 
     fine = level(fine_p, 1.0)
     if config.levels == 1:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Optional, Union, cast
 
 import torch
 from torch import nn
 
-from ._checks import check_choice, check_odd_positive, check_positive, check_similarity_maps
+from ._checks import check_bool, check_choice, check_odd_positive, check_positive, check_similarity_maps
 
 __all__ = ["SUBPIXEL_METHODS", "SoftArgmaxRefine", "quadratic_refine", "refine_peaks", "soft_argmax_refine"]
 
@@ -49,6 +50,7 @@ def soft_argmax_refine(
     if window is not None:
         check_odd_positive(window, "window")
     check_positive(temperature, "temperature")
+    check_bool(return_spread, "return_spread")
     m, h, w = similarity.shape
     dev, dt = similarity.device, similarity.dtype
     if m == 0 or h == 0 or w == 0:
@@ -66,17 +68,15 @@ def soft_argmax_refine(
     else:
         idx = flat.detach().argmax(dim=1)
         ay, ax = idx // w, idx % w
-        r = window // 2
-        d = torch.arange(-r, r + 1, device=dev)
-        dy, dx = torch.meshgrid(d, d, indexing="ij")
-        iy = ay[:, None] + dy.reshape(1, -1)
-        ix = ax[:, None] + dx.reshape(1, -1)
+        dy, dx = _window_offsets(int(window), dev)
+        iy = ay[:, None] + dy
+        ix = ax[:, None] + dx
         inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
         gather = (iy.clamp(0, h - 1) * w + ix.clamp(0, w - 1)).long()
         values = torch.gather(flat, 1, gather)
         cand_x, cand_y = ix.to(dt), iy.to(dt)
-    peak = values.masked_fill(~inside, float("-inf")).amax(dim=1, keepdim=True).detach()
-    logits = ((values - peak) / temperature).masked_fill(~inside, float("-inf"))
+    masked = values.masked_fill(~inside, float("-inf"))  # (-inf - peak) / t stays -inf: zero weight outside
+    logits = (masked - masked.detach().amax(dim=1, keepdim=True)) / temperature
     weights = torch.softmax(logits, dim=1)
     px = (weights * cand_x).sum(dim=1)
     py = (weights * cand_y).sum(dim=1)
@@ -85,6 +85,21 @@ def soft_argmax_refine(
         return pos
     var = (weights * ((cand_x - px[:, None]) ** 2 + (cand_y - py[:, None]) ** 2)).sum(dim=1)
     return pos, torch.sqrt(var + torch.finfo(dt).eps)
+
+
+@functools.lru_cache(maxsize=16)
+def _window_offsets(window: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """Row and column offsets ``(1, window**2)`` of the cells of a ``window x window`` window, row-major.
+
+    Example:
+        >>> _window_offsets(3, torch.device("cpu"))[1]
+        tensor([[-1,  0,  1, -1,  0,  1, -1,  0,  1]])
+    """
+    with torch.inference_mode(False):  # cached: usable outside inference mode when first made inside it
+        r = window // 2
+        d = torch.arange(-r, r + 1, device=device)
+        dy, dx = torch.meshgrid(d, d, indexing="ij")
+        return dy.reshape(1, -1), dx.reshape(1, -1)
 
 
 class SoftArgmaxRefine(nn.Module):

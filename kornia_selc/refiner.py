@@ -39,7 +39,7 @@ import torch
 from kornia.feature import extract_patches_from_pyramid
 from torch import nn
 
-from ._checks import check_image, check_same_device, check_tensor
+from ._checks import check_bool, check_image, check_same_device, check_tensor
 from .backends import DenseDescriptor, as_descriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
@@ -111,7 +111,8 @@ def laf_frames(lafs0: torch.Tensor, lafs1: torch.Tensor) -> torch.Tensor:
         tensor([[[2., 0.],
                  [0., 2.]]])
     """
-    a0, a1 = lafs0[0, :, :, :2], lafs1[0, :, :, :2]
+    compute = torch.promote_types(lafs0.dtype, torch.float32)  # no half-precision determinant / inverse
+    a0, a1 = lafs0[0, :, :, :2].to(compute), lafs1[0, :, :, :2].to(compute)
     for name, lafs in (("lafs0", lafs0), ("lafs1", lafs1)):
         if not bool(torch.isfinite(lafs).all()):
             raise ValueRangeError(f"{name} must be finite")
@@ -121,7 +122,7 @@ def laf_frames(lafs0: torch.Tensor, lafs1: torch.Tensor) -> torch.Tensor:
     if bool(singular.any()):
         index = int(singular.nonzero()[0, 0])
         raise ValueRangeError(f"lafs0 must have invertible shapes; the one of match {index} is singular")
-    return a1 @ torch.linalg.inv(a0)
+    return (a1 @ torch.linalg.inv(a0)).to(lafs0.dtype)
 
 
 def _check_matches(matches: object, batch: int, device: torch.device) -> dict[str, torch.Tensor]:
@@ -393,7 +394,7 @@ class SELCRefiner(nn.Module):
         if descriptor is None:
             from .descriptor import SELCDescriptor
 
-            descriptor = SELCDescriptor.from_pretrained() if pretrained else SELCDescriptor()
+            descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
         self.descriptor = descriptor
         self.backend = backend
         self.use_lafs = use_lafs

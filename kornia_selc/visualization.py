@@ -48,11 +48,18 @@ class TrackHistory:
         ...     history.add(tracker.update(np.roll(image, shift, axis=1)))
         >>> history.num_frames, sorted(history.arrays())
         (3, ['age', 'confidence', 'frame', 'id', 'status', 'x', 'y'])
+
+    Args:
+        rows: keep the rows (``False``: only the trails, for drawing a long run in bounded memory).
+        trail: keep only the last ``trail`` positions of each track (``None``: all).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, rows: bool = True, trail: Optional[int] = None) -> None:
+        if trail is not None:
+            check_positive(trail, "trail", integer=True)
         self._chunks: list[dict[str, np.ndarray]] = []
         self._paths: dict[int, list[tuple[float, float]]] = {}
+        self._rows, self._trail = bool(rows), trail
         self.num_frames = 0
 
     def add(self, output: TrackerOutput, frame: Optional[int] = None) -> None:
@@ -60,22 +67,26 @@ class TrackHistory:
         arr = output.numpy()
         n = int(arr["ids"].shape[0])
         index = output.frame_index if frame is None else int(frame)
-        self._chunks.append(
-            {
-                "frame": np.full(n, index, np.int64),
-                "id": arr["ids"].astype(np.int64),
-                "x": arr["positions"][:, 0].astype(np.float32),
-                "y": arr["positions"][:, 1].astype(np.float32),
-                "status": arr["status"].astype(np.uint8),
-                "confidence": arr["confidence"].astype(np.float32),
-                "age": arr["age"].astype(np.int64),
-            }
-        )
+        if self._rows:
+            self._chunks.append(
+                {
+                    "frame": np.full(n, index, np.int64),
+                    "id": arr["ids"].astype(np.int64),
+                    "x": arr["positions"][:, 0].astype(np.float32),
+                    "y": arr["positions"][:, 1].astype(np.float32),
+                    "status": arr["status"].astype(np.uint8),
+                    "confidence": arr["confidence"].astype(np.float32),
+                    "age": arr["age"].astype(np.int64),
+                }
+            )
         for i, (x, y), s in zip(arr["ids"], arr["positions"], arr["status"]):
             if s == TrackStatus.LOST:
                 self._paths.pop(int(i), None)
-            else:
-                self._paths.setdefault(int(i), []).append((float(x), float(y)))
+            elif s != TrackStatus.MISSING:  # a missing track's row is where it is searched for, not a sighting
+                path = self._paths.setdefault(int(i), [])
+                path.append((float(x), float(y)))
+                if self._trail is not None and len(path) > self._trail:
+                    del path[0]
         self.num_frames += 1
 
     def paths(self, tail: Optional[int] = None) -> dict[int, np.ndarray]:
@@ -181,7 +192,8 @@ def draw_tracks(
     radius: int = 2,
 ) -> np.ndarray:
     """Draw one frame's tracks: a fading trail of the last ``tail`` positions of each live track (from
-    ``history``), a dot at its position (colour per id), new tracks as green rings, lost ones as red crosses.
+    ``history``), a dot at its position (colour per id), new tracks as green rings, lost ones as red crosses,
+    missing ones (searched for, not seen) as open rings in their colour.
 
     Colour frames stay in colour; gray frames are drawn on in colour.
 
@@ -223,6 +235,8 @@ def draw_tracks(
             cv2.drawMarker(canvas, centre, LOST_BGR, cv2.MARKER_TILTED_CROSS, 2 * radius + 4, 1, cv2.LINE_AA)
         elif s == TrackStatus.NEW:
             cv2.circle(canvas, centre, radius + 2, NEW_BGR, 1, cv2.LINE_AA)
+        elif s == TrackStatus.MISSING:  # searched for there, not seen: an open ring in the track's colour
+            cv2.circle(canvas, centre, radius + 1, track_color(int(i)), 1, cv2.LINE_AA)
         else:
             cv2.circle(canvas, centre, radius, track_color(int(i)), -1, cv2.LINE_AA)
     return canvas
@@ -253,8 +267,14 @@ def add_caption(image: np.ndarray, title: str, lines: Sequence[str] = (), legend
     width = image.shape[1]
     font = cv2.FONT_HERSHEY_SIMPLEX
     texts = [title, *lines]
-    legend_items = (("tracked", "dot"), ("new", "ring"), ("lost", "cross"), ("recent path", "trail"))
-    legend_text = "    ".join(f"   {name}" for name, _ in legend_items)
+    legend_items = (
+        ("tracked", "dots"),
+        ("new", "ring"),
+        ("missing", "open"),
+        ("lost", "cross"),
+        ("recent path", "trail"),
+    )
+    legend_text = "    ".join(("      " if glyph == "dots" else "   ") + name for name, glyph in legend_items)
     widest = max(cv2.getTextSize(t, font, 1.0, 2)[0][0] for t in [*texts, legend_text] if t)
     scale = float(np.clip((width - 12) / max(widest, 1), 0.3, 0.6))
     line_h = int(np.ceil(32 * scale)) + 4
@@ -270,10 +290,14 @@ def add_caption(image: np.ndarray, title: str, lines: Sequence[str] = (), legend
         white = (235, 235, 235)
         for name, glyph in legend_items:
             cx, cy = x + r, y - r
-            if glyph == "dot":
-                cv2.circle(band, (cx, cy), r, track_color(1), -1, cv2.LINE_AA)
+            if glyph == "dots":  # a colour per track, as draw_tracks gives them
+                for k in range(3):
+                    cv2.circle(band, (cx + 3 * r * k, cy), r, track_color(k + 1), -1, cv2.LINE_AA)
+                x += 6 * r
             elif glyph == "ring":
                 cv2.circle(band, (cx, cy), r + 1, NEW_BGR, 1, cv2.LINE_AA)
+            elif glyph == "open":
+                cv2.circle(band, (cx, cy), r + 1, track_color(1), 1, cv2.LINE_AA)
             elif glyph == "cross":
                 cv2.drawMarker(band, (cx, cy), LOST_BGR, cv2.MARKER_TILTED_CROSS, 2 * r + 2, 1, cv2.LINE_AA)
             else:

@@ -101,3 +101,14 @@ def test_module_descriptor_leaves_the_training_mode_alone() -> None:
     net = SELCDescriptor().train()
     as_descriptor(torch.nn.Sequential(net))
     assert net.training
+
+
+def test_device_and_dtype_follow_the_module_after_wrapping() -> None:
+    net = SELCDescriptor()
+    desc = as_descriptor(net)
+    assert desc.dtype == torch.float32
+    net.double()  # moved in place after wrapping: the descriptor follows
+    assert desc.dtype == torch.float64 and desc.device == torch.device("cpu")
+    maps = desc.describe(torch.rand(2, 1, 16, 16, dtype=torch.float64))
+    assert maps.dtype == torch.float64
+    assert ModuleDescriptor(torch.nn.Identity()).dtype == torch.float32  # no parameters: the defaults

@@ -125,6 +125,35 @@ def test_demo_and_eval_usage_errors(capsys) -> None:
     assert rc == 2 and "argument --max-points: must be >= 1" in _one_line(err)
 
 
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--photo", "nosuch"], "argument --photo: 'nosuch' is neither an image file nor a photo name (astronaut,"),
+        (["--motion", "bad"], "argument --motion: invalid choice: 'bad'"),
+        (["--out", "x.xyz"], "argument --out: the picture's format follows its name: give one ending in .png"),
+        (["--threads", "1000000"], "argument --threads: must be at most "),
+    ],
+)
+def test_demo_arguments_fail_before_any_work(argv: list[str], says: str, capsys) -> None:
+    rc, err = _run(["demo", "--frames", "2", "--size", "64x64", "--quiet", *argv], capsys)
+    assert rc == 2 and says in _one_line(err)
+
+
+def test_missing_weights_file_does_not_suggest_overwriting_the_shipped_one(capsys) -> None:
+    rc, err = _run(["demo", "--weights", "nosuch.pt", "--frames", "2"], capsys)
+    line = _one_line(err)
+    assert rc == 1 and "the --weights file nosuch.pt does not exist" in line and "leave out --weights" in line
+    assert "kornia_selc/weights" not in line and "copy" not in line
+
+
+def test_drift_says_why_summaries_are_missing(tmp_path: Path, capsys) -> None:
+    argv = ["eval", "drift", "--methods", "lk", "--photos", "camera", "--frames", "12", "--max-points", "10"]
+    argv += ["--image-size", "64", "96", "--summary-frames", "10", "50", "100", "--out", str(tmp_path), "--quiet"]
+    assert main(argv) == 0
+    says = "no summary at frame 50, 100: the sequences have frames 0 to 11; give --frames 101 or more"
+    assert says in capsys.readouterr().out and says in (tmp_path / "drift.md").read_text()
+
+
 TRAIN_FAST = ["--stage1-steps", "1", "--progress", "false"]
 
 
@@ -142,6 +171,7 @@ TRAIN_FAST = ["--stage1-steps", "1", "--progress", "false"]
         (["--seed", "1.5"], "seed must be a whole number, got '1.5'"),
         (["--device", "bogus"], "device 'bogus' is not a torch device"),
         (["--config", "no_such_recipe"], "config file not found: no_such_recipe; give a TOML file or the name"),
+        (["--threads", "1000000"], "threads must be in [1, "),
     ],
 )
 def test_train_setting_errors(argv: list[str], says: str, tmp_path: Path, capsys) -> None:
@@ -217,3 +247,28 @@ def test_ctrl_c_during_track_writes_what_was_tracked(folder: Path, weights: Path
         count += 1
     assert count == 4  # the video was closed properly: every written frame decodes
     assert not [p.name for p in tmp_path.iterdir() if ".tmp" in p.name]
+
+
+def test_commands_run_one_thread_unless_told_and_the_count_is_bounded(monkeypatch) -> None:
+    from kornia_selc._threads import default_threads, max_threads, set_threads
+    from kornia_selc.commands._common import apply_threads
+    from kornia_selc.errors import DTypeError, ValueRangeError
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    assert default_threads() == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", str(max_threads()))
+    assert default_threads() == max_threads()
+    monkeypatch.setenv("OMP_NUM_THREADS", str(max_threads() + 1))  # more than the CPUs: ignored
+    assert default_threads() == 1
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(max_threads())
+        apply_threads(None)  # a command without --threads
+        assert torch.get_num_threads() == 1 and cv2.getNumThreads() == 1
+        with pytest.raises(ValueRangeError, match=rf"--threads must be in \[1, {max_threads()}\], got 1000000"):
+            set_threads(1000000, "--threads")
+        with pytest.raises(DTypeError, match="threads must be an int"):
+            set_threads(1.5)  # type: ignore[arg-type]
+    finally:
+        torch.set_num_threads(before)

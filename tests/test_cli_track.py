@@ -15,7 +15,8 @@ from kornia_selc import descriptor as descriptor_module
 from kornia_selc.cli import main
 
 _CAMERA = skimage.data.camera()
-COLUMNS = ["frame", "id", "x", "y", "status", "confidence", "age"]
+COLUMNS = ["frame", "id", "x", "y", "status", "confidence", "age", "reason"]
+STATUS_NAMES = ["tracked", "new", "lost", "missing"]
 
 
 def _frames(n: int = 6) -> list[np.ndarray]:
@@ -74,15 +75,32 @@ def test_track_video_writes_npz_csv_and_video(video: Path, weights: Path, tmp_pa
         ]
     )
     assert rc == 0
-    line = capsys.readouterr().out.strip().splitlines()[-1]
+    captured = capsys.readouterr()
+    note, line = captured.out.strip().splitlines()[-2:]
     assert line.startswith("frames=6 ") and "ms_per_frame=" in line
+    assert "ms_per_frame leaves out the first frame (warm-up)" in note
+    fields = dict(item.split("=", 1) for item in line.split())
+    assert float(fields["first_frame_ms"]) > 0 and float(fields["ms_per_frame"]) > 0
     data = np.load(prefix.with_suffix(".npz"))
-    assert sorted(data.files) == sorted(COLUMNS)
+    assert sorted(data.files) == sorted([*COLUMNS, "status_names", "reason_names"])
+    assert data["status_names"].tolist() == STATUS_NAMES and data["reason_names"][2] == "low_confidence"
     assert set(data["frame"].tolist()) == set(range(6))
-    assert data["x"].dtype == np.float32 and data["id"].dtype == np.int64
+    assert data["x"].dtype == np.float32 and data["id"].dtype == np.int64 and data["reason"].dtype == np.uint8
     rows = _read_csv(prefix.with_suffix(".csv"))
     assert list(rows[0]) == COLUMNS and len(rows) == len(data["id"])
-    assert {r["status"] for r in rows} <= {"tracked", "new", "lost"} and rows[0]["status"] == "new"
+    assert {r["status"] for r in rows} <= set(STATUS_NAMES) and rows[0]["status"] == "new"
+    # names in the CSV, codes in the npz, the same rows; live rows have no reason, lost rows have one
+    assert [r["status"] for r in rows] == data["status_names"][data["status"]].tolist()
+    assert [r["reason"] for r in rows] == data["reason_names"][data["reason"]].tolist()
+    live = np.isin(data["status"], [0, 1])
+    assert (data["reason"][live] == 0).all() and (data["reason"][data["status"] == 2] > 0).all()
+    # the summary counts the rows written
+    assert int(fields["rows"]) == len(rows) and int(fields["tracks"]) == len(np.unique(data["id"]))
+    for code, name in enumerate(STATUS_NAMES):
+        assert int(fields[f"{name}_rows"]) == int((data["status"] == code).sum())
+    # the progress bar's last count is the last frame's rows
+    last = data["frame"] == 5
+    assert f"rows={len(rows)}" in captured.err and f"tracked={int((data['status'][last] == 0).sum())}" in captured.err
     capture = cv2.VideoCapture(str(annotated))
     count = 0
     while True:
@@ -133,6 +151,8 @@ def test_track_folder_with_options(folder: Path, weights: Path, tmp_path: Path, 
             "cpu",
             "--max-frames",
             "3",
+            "--detector",
+            "shi-tomasi",
             "--quiet",
         ]
     )
@@ -201,3 +221,38 @@ def test_demo_runs_once_weights_exist(tmp_path: Path, weights: Path, monkeypatch
     out = tmp_path / "sub" / "demo.png"
     assert main(["demo", "--frames", "3", "--size", "64x80", "--max-points", "5", "--out", str(out)]) == 0
     assert cv2.imread(str(out)).shape[1:] == (80, 3)
+
+
+def test_track_streams_rows_to_disk_as_it_goes(tmp_path: Path) -> None:
+    import torch
+
+    from kornia_selc.commands.track import _TrackFiles
+    from kornia_selc.tracker import TrackerOutput
+
+    def output(t: int) -> TrackerOutput:
+        return TrackerOutput(
+            ids=torch.arange(3) + t,
+            positions=torch.full((3, 2), float(t)),
+            status=torch.tensor([0, 3, 2], dtype=torch.uint8),
+            confidence=torch.tensor([0.9, float("nan"), 0.5]),
+            age=torch.full((3,), t, dtype=torch.long),
+            frame_index=t,
+            reason=torch.tensor([0, 2, 6], dtype=torch.uint8),
+        )
+
+    files = _TrackFiles(tmp_path / "run")
+    for t in range(4):
+        files.add(output(t), t)
+        # each frame's rows are on disk once added (not held until the end)
+        assert (files._tmp / "frame.bin").stat().st_size == 8 * 3 * (t + 1)
+    assert not (tmp_path / "run.npz").exists()
+    npz, csv_path = files.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.npz"]  # no temporary file left
+    data = np.load(npz)
+    assert data["frame"].tolist() == [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3]
+    assert data["status"][:3].tolist() == [0, 3, 2] and data["reason"][:3].tolist() == [0, 2, 6]
+    rows = _read_csv(csv_path)
+    assert [r["status"] for r in rows[:3]] == ["tracked", "missing", "lost"]
+    assert [r["reason"] for r in rows[:3]] == ["none", "low_confidence", "anchor_drift"]
+    assert rows[1]["confidence"] == "nan" and files.rows == 12 and files.counts["missing"] == 4
+    assert files.tracks == 6

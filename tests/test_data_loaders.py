@@ -11,6 +11,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
+from kornia_selc import DTypeError
 from kornia_selc.data import (
     OVERSIZE_SEQUENCES,
     ClipDataset,
@@ -422,3 +423,20 @@ def test_clip_dataset_and_iter_clips(tmp_path: Path) -> None:
     cv2.imwrite(str(mixed / "1.png"), gray_frame(1, size=(30, 32)))
     with pytest.raises(ShapeError, match="1.png"):
         ClipDataset(ImageFolderDataset(mixed), clip_length=2)[0]
+
+
+def test_truncated_jpeg_is_refused_with_its_name(tmp_path: Path) -> None:
+    from kornia_selc.data import read_image
+
+    path = tmp_path / "cut.jpg"
+    rng = np.random.default_rng(0)
+    cv2.imwrite(str(path), (rng.random((120, 160, 3)) * 255).astype(np.uint8))
+    whole = path.read_bytes()
+    assert read_image(path).shape == (120, 160)
+    path.write_bytes(whole[: len(whole) * 2 // 3])  # OpenCV decodes this with grey for the lost part
+    with pytest.raises(DataFormatError, match="cut.jpg.*truncated"):
+        read_image(path)
+    path.write_bytes(whole + b"appended after the end marker")  # still a whole image
+    assert read_image(path, color=True).shape == (120, 160, 3)
+    with pytest.raises(DTypeError, match="path"):
+        read_image(3)  # type: ignore[arg-type]

@@ -143,3 +143,18 @@ def test_scale_maps_follow_the_layers_as_written() -> None:
     assert len(got) == len(want) == 4
     for g, w in zip(got, want):
         assert g.shape == w.shape and torch.allclose(g, w, atol=1e-5)
+
+
+def test_empty_batch_gives_empty_maps() -> None:
+    for net in (SELCDescriptor(), SELCDescriptor().eval()):
+        assert net(torch.rand(0, 1, 16, 16)).shape == (0, 32, 16, 16)
+        assert len(net.describe(torch.rand(0, 1, 16, 16))) == 0
+
+
+def test_paths_that_are_not_paths_are_typed_errors() -> None:
+    with pytest.raises(DTypeError, match="path"):
+        SELCDescriptor.from_file(3)  # type: ignore[arg-type]
+    with pytest.raises(DTypeError, match="path"):
+        SELCDescriptor().save(None)  # type: ignore[arg-type]
+    with pytest.raises(DTypeError, match="name"):
+        SELCDescriptor.from_pretrained(3)  # type: ignore[arg-type]

@@ -5,8 +5,16 @@ import skimage.data
 import torch
 
 from kornia_selc import DTypeError, ShapeError, ValueRangeError
-from kornia_selc.detection import FastDetector, detect_fast, gray_batch, points_to_numpy, result_device_dtype
+from kornia_selc.detection import (
+    FastDetector,
+    detect_fast,
+    detect_shi_tomasi,
+    gray_batch,
+    points_to_numpy,
+    result_device_dtype,
+)
 from kornia_selc.frames import gray_u8
+from kornia_selc.tracker import Redetector
 
 
 @pytest.fixture(scope="module")
@@ -205,3 +213,68 @@ def test_fast_features_are_lightglue_input(camera: np.ndarray) -> None:
         FastFeatures()(torch.rand(2, 1, 64, 64))
     with pytest.raises(ValueRangeError):
         FastFeatures(scale=0.0)
+
+
+def test_adaptive_fast_threshold_keeps_the_strong_corners_first_and_fills_the_count() -> None:
+    flat = skimage.data.camera() // 8 + 100  # low contrast: FAST 20 finds 3 corners
+    strong, strong_resp = detect_fast(flat, 300, 8.0, threshold=20)
+    adaptive, resp = detect_fast(flat, 300, 8.0, threshold=20, min_threshold=3)
+    floor, _ = detect_fast(flat, 300, 8.0, threshold=3)
+    assert strong.shape[0] == 3 and adaptive.shape[0] == 300
+    # the corners of the higher threshold come first, unchanged; the rest are those of the floor
+    assert torch.equal(adaptive[:3], strong) and bool((resp[:3] >= 20).all()) and bool((resp[3:] < 20).all())
+    assert torch.equal(adaptive, floor)
+    # enough corners at the threshold: the floor is never used
+    image = skimage.data.camera()
+    assert torch.equal(detect_fast(image, 50, 8.0, min_threshold=3)[0], detect_fast(image, 50, 8.0)[0])
+    with pytest.raises(ValueRangeError, match="min_threshold"):
+        detect_fast(image, 50, 8.0, min_threshold=0)
+
+
+def test_shi_tomasi_matches_opencv_good_features_to_track() -> None:
+    gray = skimage.data.camera()[100:300, 100:350]
+    ours, resp = detect_shi_tomasi(gray, 100000, 0.0, quality=0.01)
+    theirs = cv2.goodFeaturesToTrack(gray, 0, 0.01, 0).reshape(-1, 2)
+    h, w = gray.shape
+    inner = (theirs[:, 0] >= 3) & (theirs[:, 0] < w - 3) & (theirs[:, 1] >= 3) & (theirs[:, 1] < h - 3)
+    assert {tuple(p) for p in ours.tolist()} == {tuple(p) for p in theirs[inner].tolist()} and len(ours) > 400
+    assert bool((resp[:-1] >= resp[1:]).all()) and bool((resp > 0).all())
+    # spread and kept away from existing points as FAST corners are; regions as a whole-image search finds
+    spread, _ = detect_shi_tomasi(gray, 60, 12.0, existing=np.array([[125.0, 100.0]]))
+    d = torch.cdist(spread, spread) + torch.eye(len(spread)) * 1e9
+    assert len(spread) == 60 and float(d.min()) >= 12.0
+    assert float((spread - torch.tensor([125.0, 100.0])).norm(dim=1).min()) >= 12.0
+    box = [(20, 120, 30, 200)]
+    inside, _ = detect_shi_tomasi(gray, 500, 0.0, regions=box)
+    every, _ = detect_shi_tomasi(gray, 100000, 0.0)
+    x, y = every[:, 0], every[:, 1]
+    expected = every[(y >= 20) & (y < 120) & (x >= 30) & (x < 200)]
+    assert {tuple(p) for p in inside.tolist()} == {tuple(p) for p in expected.tolist()[:500]}
+    # batches, flat images and checks
+    kps, r = detect_shi_tomasi(torch.stack([torch.from_numpy(gray).float()[None] / 255, torch.zeros(1, 200, 250)]), 20)
+    assert kps.shape == (2, 20, 2) and int((r[1] > 0).sum()) == 0
+    for bad, match in [(0.0, "quality"), (1.5, "quality"), (float("nan"), "quality")]:
+        with pytest.raises(ValueRangeError, match=match):
+            detect_shi_tomasi(gray, 10, quality=bad)
+
+
+def test_redetector_detectors_reach_the_count_on_a_low_contrast_frame() -> None:
+    from kornia_selc.frames import Frame
+    from kornia_selc.tracker import TrackerConfig
+
+    frame = Frame.from_input(skimage.data.camera() // 8 + 100, 1, None, torch.float32)
+    counts = {
+        name: int(Redetector.from_config(TrackerConfig(min_distance=8.0, **kw))(frame, None, 300).shape[0])
+        for name, kw in {
+            "fast 20": {"min_fast_threshold": 20},
+            "adaptive": {"min_fast_threshold": 3},
+            "shi-tomasi": {"detector": "shi-tomasi"},
+        }.items()
+    }
+    assert counts == {"fast 20": 3, "adaptive": 300, "shi-tomasi": 300}
+    with pytest.raises(ValueRangeError, match="detector"):
+        TrackerConfig(detector="harris")
+    with pytest.raises(ValueRangeError, match="min_fast_threshold"):
+        TrackerConfig(min_fast_threshold=30)  # above fast_threshold
+    with pytest.raises(DTypeError, match="threshold"):
+        Redetector(None, 4)  # type: ignore[arg-type]

@@ -1,11 +1,14 @@
 """The docs' code runs as written: every ``.. code-block:: python`` of a page is executed in order in one
 namespace (as a reader pastes them into one session), and every ``kornia-selc`` command line of a bash block
-parses and names a shipped recipe."""
+parses and names a shipped recipe. The built HTML (``tools/test.sh`` builds it before the tests) has no
+link to a missing page or anchor, and no text turned into a mail link."""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import shlex
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -14,7 +17,9 @@ from kornia_selc.cli import build_parser
 from kornia_selc.train.config import load_config
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
-PYTHON_PAGES = ["getting_started", "tutorial_opencv", "tutorial_kornia", "evaluation", "tracking", "architecture"]
+BUILT = DOCS / "_build" / "html"
+#: Every page with a python block.
+PYTHON_PAGES = sorted(p.stem for p in DOCS.glob("*.rst") if ".. code-block:: python" in p.read_text())
 COMMAND_PAGES = ["getting_started", "training", "evaluation", "tutorial_opencv", "conventions"]
 
 
@@ -99,3 +104,75 @@ def test_command_lines_parse_and_recipes_exist() -> None:
                 load_config(args.config)  # a shipped recipe or a file: must load
             seen += 1
     assert seen >= 10
+
+
+class _Links(HTMLParser):
+    """The ``id`` attributes and the link targets of one HTML page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.ids: set[str] = set()
+        self.hrefs: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        values = dict(attrs)
+        if values.get("id"):
+            self.ids.add(str(values["id"]))
+        if tag == "a" and values.get("href"):
+            self.hrefs.append(str(values["href"]))
+
+
+def broken_links(root: Path) -> list[str]:
+    """``page -> link`` for every relative link of the HTML pages under ``root`` to a missing file or anchor,
+    and every ``mailto:`` link (the docs have no e-mail address: such a link is text docutils took for one)."""
+    pages = {}
+    for path in root.rglob("*.html"):
+        parser = _Links()
+        parser.feed(path.read_text(errors="replace"))
+        pages[path.resolve()] = parser
+    broken = []
+    for path, parser in pages.items():
+        for href in parser.hrefs:
+            if href.startswith("mailto:"):
+                broken.append(f"{path.relative_to(root.resolve())} -> {href}")
+            if re.match(r"^[a-z][a-z0-9+.-]*:", href):
+                continue
+            file, _, anchor = href.partition("#")
+            target = (path.parent / file).resolve() if file else path
+            if target.suffix == ".html":
+                ok = target in pages and (not anchor or anchor in pages[target].ids)
+            else:
+                ok = target.exists()
+            if not ok:
+                broken.append(f"{path.relative_to(root.resolve())} -> {href}")
+    return broken
+
+
+@pytest.mark.skipif(not (BUILT / "index.html").is_file(), reason="docs not built (tools/test.sh builds them first)")
+def test_built_docs_have_no_broken_links() -> None:
+    assert broken_links(BUILT) == []
+
+
+def test_only_real_addresses_become_mail_links() -> None:
+    spec = importlib.util.spec_from_file_location("docs_conf", DOCS / "conf.py")
+    conf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conf)
+    for text in ("MMA@3", "err@10", "prec@0.5", "rec@0.5"):
+        assert conf._NOT_A_DOMAIN.match(f"mailto:{text}"), text
+    for address in ("someone@example.org", "a.b@kornia.github.io"):
+        assert not conf._NOT_A_DOMAIN.match(f"mailto:{address}"), address
+
+
+def test_numbers_in_the_text_are_those_of_the_code() -> None:
+    from kornia_selc import MatchConfig, SELCDescriptor
+    from kornia_selc.optical_flow import lk_search_pyramid
+
+    params = sum(p.numel() for p in SELCDescriptor.from_pretrained().parameters())
+    for path in (DOCS / "index.rst", DOCS.parent / "README.md"):
+        assert f"{params:,}-parameter" in " ".join(path.read_text().split()), path
+    tutorial = " ".join((DOCS / "tutorial_opencv.rst").read_text().split())
+    config = MatchConfig()
+    assert f"``mutual_threshold`` pixels ({config.mutual_threshold:g} px by default)" in tutorial
+    assert f"``min_confidence`` ({config.min_confidence:g})" in tutorial
+    reach = [lk_search_pyramid((480, 640), config, w, 3).reach for w in (5, 21, 41)]
+    assert f"``maxLevel=3``, {' / '.join(f'{r:g}' for r in reach)} px for a 5x5 / 21x21 / 41x41" in tutorial

@@ -187,6 +187,46 @@ def test_round_trip_metrics_by_hand() -> None:
     assert m["alive"] == pytest.approx(2 / 3) and m["recall@1"] == pytest.approx(1 / 3)
     assert m["recall@3"] == pytest.approx(2 / 3) and m["median_error"] == pytest.approx(1.5)
     assert m["survival"] == [1.0, 1.0, pytest.approx(2 / 3)]
+    assert m["alive_every_frame"] == m["alive"] and m["came_back"] == 0.0
+
+
+class MissingTracker:
+    """Two tracks: id 0 seen in every frame, id 1 MISSING in frames 1-2 (at a far-off prediction), back in 3."""
+
+    def __init__(self) -> None:
+        self.t = -1
+
+    def update(self, frame: object) -> TrackerOutput:
+        self.t += 1
+        t = self.t
+        status = [int(TrackStatus.NEW)] * 2 if t == 0 else [int(TrackStatus.TRACKED)] * 2
+        if t in (1, 2):
+            status[1] = int(TrackStatus.MISSING)
+        positions = torch.tensor([[10.0, 20.0], [30.0 + (50.0 if t in (1, 2) else 0.0), 40.0]])
+        return TrackerOutput(
+            ids=torch.tensor([0, 1]),
+            positions=positions,
+            status=torch.tensor(status, dtype=torch.uint8),
+            confidence=torch.tensor([0.9, math.nan if t in (1, 2) else 0.9]),
+            age=torch.full((2,), t),
+            frame_index=t,
+        )
+
+
+def test_missing_rows_are_not_alive_and_a_track_that_came_back_is_counted_apart() -> None:
+    run = run_tracker(MissingTracker(), [None] * 4)
+    assert run.alive.tolist() == [[True, True], [True, False], [True, False], [True, True]]
+    assert math.isnan(float(run.positions[1, 1, 0])) and run.end_frame.tolist() == [-1, -1]
+    assert int((run.rows["status"] == int(TrackStatus.MISSING)).sum()) == 2  # the rows are kept
+    m = round_trip_metrics(run)
+    assert m["alive"] == 1.0 and m["alive_every_frame"] == 0.5 and m["came_back"] == 0.5
+    assert m["recall@1"] == 1.0 and m["recall@1_every_frame"] == 0.5
+    assert m["survival"] == [1.0, 0.5, 0.5, 1.0]
+    truth = run.points0[None].expand(4, -1, -1)
+    per_frame = truth_metrics(run, truth, torch.ones(4, 2, dtype=torch.bool))["per_frame"]
+    assert per_frame["alive"] == [1.0, 0.5, 0.5, 1.0]
+    assert per_frame["alive_every_frame"] == [1.0, 0.5, 0.5, 0.5] and per_frame["came_back"] == [0.0, 0.0, 0.0, 0.5]
+    assert per_frame["recall@1"] == [1.0, 0.5, 0.5, 1.0]  # the MISSING rows' far-off prediction is not scored
 
 
 def test_track_rows_errors_from_each_tracks_start() -> None:

@@ -587,3 +587,11 @@ def test_modules_keep_their_settings() -> None:
         MultiHeatmapConsistencyLoss(mse_th=-1.0)
     with pytest.raises(ValueRangeError):
         SelfSupervisedLoss(reduction="none")
+
+
+def test_every_supervised_loss_refuses_meta_tensors() -> None:
+    dense = torch.zeros(2, 8, P, P, device="meta")
+    pts = torch.zeros(2, 2, device="meta")
+    for fn in SUPERVISED.values():
+        with pytest.raises(DeviceError, match="meta"):
+            fn(dense, dense, pts, pts)

@@ -113,3 +113,30 @@ def test_known_level_norms_keep_the_scale_weights_gradient() -> None:
     MultiScaleMaps(net.scale_maps(patches)).similarity(q).square().sum().backward()
     torch.testing.assert_close(via_known, net.scale_logits.grad, atol=1e-5, rtol=1e-4)
     assert float(via_known.abs().sum()) > 0
+
+
+def _interpolated_dense(levels: tuple) -> torch.Tensor:
+    """The dense map the levels stand for, made the plain way: torch's bilinear upsampling, concatenation,
+    per-pixel normalisation."""
+    size = levels[0].shape[-2:]
+    up = [torch.nn.functional.interpolate(t, size=size, mode="bilinear", align_corners=False) for t in levels]
+    return torch.nn.functional.normalize(torch.cat(up, dim=1), dim=1, eps=1e-8)
+
+
+@pytest.mark.parametrize("size", [16, 24, 32])
+def test_sample_and_similarity_equal_the_interpolated_dense_map(size: int) -> None:
+    torch.manual_seed(size)
+    net = SELCDescriptor().eval()
+    with torch.no_grad():
+        net.scale_logits.copy_(torch.tensor([0.3, -0.2, 0.1, 0.5]))
+        levels = net.scale_maps(torch.rand(9, 1, size, size))
+    maps = MultiScaleMaps(levels, squared_norms=net.level_squared_norms)
+    reference = _interpolated_dense(levels)
+    corners = [[0.0, 0.0], [size - 1.0, size - 1.0], [-3.0, 2.5], [size + 2.0, 0.4], [size - 1.3, 0.7]]
+    points = torch.cat([torch.tensor(corners), torch.rand(4, 2) * (size - 1)])
+    torch.testing.assert_close(maps.sample(points), sample_descriptors(reference, points), atol=1e-5, rtol=0)
+    q = torch.nn.functional.normalize(torch.randn(9, 32), dim=1)
+    expected = torch.einsum("mdhw,md->mhw", reference, q)
+    torch.testing.assert_close(maps.similarity(q), expected, atol=1e-5, rtol=0)
+    rows = maps.select(torch.tensor([8, 2]))  # rows of checked maps: the same values
+    torch.testing.assert_close(rows.similarity(q[[8, 2]]), expected[[8, 2]], atol=1e-5, rtol=0)

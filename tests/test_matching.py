@@ -7,6 +7,7 @@ import torch
 from _handmade import FilterBankDescriptor
 
 from kornia_selc import (
+    DTypeError,
     LocalMatcher,
     SELCDescriptor,
     ShapeError,
@@ -292,3 +293,36 @@ def test_other_image_dtypes_are_matched_and_kept(dtype: torch.dtype) -> None:
     out = local_match(img, img, torch.tensor([[[20.0, 30.0]]], dtype=dtype), SELCDescriptor())
     assert out["keypoints1"].dtype == out["confidence"].dtype == dtype
     assert bool(torch.isfinite(out["keypoints1"].float()).all())
+
+
+def test_non_finite_images_and_empty_maps_are_typed_errors() -> None:
+    nan = torch.full((1, 1, 64, 64), float("nan"))
+    with pytest.raises(ValueRangeError, match="image0 must be finite"):
+        LocalMatcher(SELCDescriptor().eval())(nan, torch.rand(1, 1, 64, 64), torch.tensor([[[20.0, 30.0]]]))
+    with pytest.raises(ShapeError, match="non-empty"):
+        find_peaks(torch.zeros(2, 0, 0))
+    with pytest.raises(DTypeError, match="does not map"):
+        LocalMatcher(torch.nn.Linear(2, 2))
+
+
+def test_flat_patches_are_not_accepted(astronaut: np.ndarray) -> None:
+    img = astronaut.copy()
+    img[:, :200] = 0.5 + 0.002 * np.random.default_rng(0).standard_normal((img.shape[0], 200))  # flat sky
+    kps = torch.tensor([[[100.0, 200.0], [100.0, 300.0], [300.0, 250.0]]])
+    out = local_match(_t(img), _t(_shift(img, 3.0, 0.0)), kps, FilterBankDescriptor(7, 2, 1.5))
+    assert out["valid"][0].tolist() == [False, False, True]
+    out = local_match(_t(img), _t(_shift(img, 3.0, 0.0)), kps, FilterBankDescriptor(7, 2, 1.5), min_texture=0.0)
+    assert bool(out["valid"][0, 0])  # what the texture check refuses: a guess the other checks let through
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+def test_half_precision_agrees_with_float32(astronaut: np.ndarray, dtype: torch.dtype) -> None:
+    kps = _corners(astronaut)[:, :30]
+    net = SELCDescriptor.from_pretrained()  # random weights give ties between peaks that rounding decides
+    image0, image1 = _t(astronaut), _t(_shift(astronaut, 2.0, 1.0))
+    ref = local_match(image0, image1, kps, net)
+    out = local_match(image0.to(dtype), image1.to(dtype), kps, net.to(dtype))
+    assert out["keypoints1"].dtype == torch.float32  # the keypoints' dtype
+    both = ref["valid"][0] & out["valid"][0]
+    diff = (out["keypoints1"] - ref["keypoints1"]).norm(dim=-1)[0][both]
+    assert both.sum() >= 10 and float(diff.max()) < 0.05

@@ -201,3 +201,64 @@ def test_shipped_weights_on_a_low_quality_pair() -> None:
     assert ok.mean() >= 0.9
     err = np.linalg.norm(p1[ok, 0] - truth[1, ok].numpy(), axis=1)
     assert (err <= 1.0).mean() >= 0.95
+
+
+def test_absent_gpu_is_a_device_error(points: np.ndarray, net) -> None:
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    with pytest.raises(DeviceError, match="cuda"):
+        calc_optical_flow(view(), view(1), points, None, descriptor=net, device="cuda")
+
+
+def test_module_that_is_no_descriptor_is_refused(points: np.ndarray) -> None:
+    with pytest.raises(DTypeError, match="does not map"):
+        calc_optical_flow(view(), view(1), points, None, descriptor=torch.nn.Linear(2, 2))
+
+
+def test_huge_max_level_and_tiny_patches(points: np.ndarray, net) -> None:
+    p1, st, _ = calc_optical_flow(view(), view(2), points, None, maxLevel=2000, descriptor=net)
+    assert np.isfinite(p1).all() and st.mean() > 0.8
+    # 8 px coarse patches: the untrusted border is clamped as in build_pyramid, no division by zero
+    pyramid = optical_flow.lk_search_pyramid((240, 320), MatchConfig(patch_size=(8, 8)), (21, 21), 3)
+    assert pyramid.reach >= 84
+    _, st, _ = calc_optical_flow(view(), view(1), points, None, descriptor=net, patch_size=(8, 8))
+    assert st.shape == (len(points), 1)
+
+
+def test_read_only_outputs_are_refused(points: np.ndarray, net) -> None:
+    status = np.zeros((len(points), 1), np.uint8)
+    status.setflags(write=False)
+    with pytest.raises(ValueRangeError, match="status is a read-only"):
+        calc_optical_flow(view(), view(1), points, None, status, descriptor=net)
+
+
+def test_non_finite_point_has_status_0_and_infinite_error(points: np.ndarray, net) -> None:
+    pts = points.copy()
+    pts[0, 0, 0] = np.nan
+    pts[1, 0, 1] = np.inf
+    _, st, err = calc_optical_flow(view(), view(1), pts, None, descriptor=net)
+    assert st[:2, 0].tolist() == [0, 0] and np.isinf(err[:2, 0]).all()
+    assert np.isfinite(err[2:]).all()
+
+
+def _fast_points(image: np.ndarray, count: int = 60) -> np.ndarray:
+    kps = sorted(cv2.FastFeatureDetector.create(20).detect(image, None), key=lambda k: -k.response)[:count]
+    return np.array([[k.pt] for k in kps], np.float32)
+
+
+@pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
+def test_unrelated_frames_give_status_0() -> None:
+    def gray(photo: np.ndarray) -> np.ndarray:
+        return cv2.resize(cv2.cvtColor(photo, cv2.COLOR_RGB2GRAY), (320, 240))
+
+    prev = gray(skimage.data.astronaut())
+    pts = _fast_points(prev)
+    noise = (np.random.default_rng(0).random(prev.shape) * 255).astype(np.uint8)
+    # before the mutual check on every level: 8 / 16 / 6 of these 60 points had status 1
+    for nxt in (gray(skimage.data.coffee()), prev[:, ::-1].copy(), noise):
+        _, st, _ = calc_optical_flow(prev, nxt, pts)
+        assert st.sum() <= 4
+    p1, st, _ = calc_optical_flow(prev, np.roll(prev, (2, 3), (0, 1)), pts)
+    ok = st[:, 0] == 1
+    err = np.linalg.norm(p1[ok, 0] - pts[ok, 0] - [3, 2], axis=1)
+    assert ok.mean() >= 0.9 and (err < 1.0).mean() >= 0.95

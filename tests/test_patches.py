@@ -163,3 +163,54 @@ def test_whole_pixel_patches_equal_bilinear_sampling(mode: str) -> None:
     copied = extract_patches(img, kps, 8, padding_mode=mode)  # whole-pixel centres: copied
     sampled = extract_patches(img, kps.clone().requires_grad_(), 8, padding_mode=mode)  # differentiable: sampled
     torch.testing.assert_close(copied, sampled.detach(), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("scale", [0.0, -1.0, float("nan"), float("inf")])
+def test_patch_mapping_refuses_a_bad_scale(scale: float) -> None:
+    pts = torch.zeros(1, 2, 2)
+    for fn in (patch_to_image, image_to_patch):
+        with pytest.raises(ValueRangeError, match="scale"):
+            fn(pts, pts, 32, scale)
+    with pytest.raises(DTypeError, match="points"):
+        patch_to_image([[0.0, 0.0]], pts, 32)  # type: ignore[arg-type]
+
+
+def test_antialias_downsample_checks_its_input() -> None:
+    with pytest.raises(DTypeError, match="floating"):
+        antialias_downsample(torch.zeros(1, 1, 8, 8, dtype=torch.uint8), 2.0)
+    with pytest.raises(ValueRangeError, match="scale"):
+        antialias_downsample(torch.zeros(1, 1, 8, 8), float("nan"))
+
+
+def test_huge_patch_size_is_refused_before_allocating() -> None:
+    with pytest.raises(ValueRangeError, match="patch_size"):
+        extract_patches(torch.rand(1, 1, 32, 32), torch.rand(1, 2, 2) * 30, 10**9)
+
+
+@pytest.mark.parametrize("integer", [True, False])
+def test_many_points_are_cut_in_chunks_with_the_same_result(monkeypatch: pytest.MonkeyPatch, integer: bool) -> None:
+    import kornia_selc.patches as patches
+
+    image = torch.rand(1, 1, 40, 50)
+    kps = torch.rand(1, 37, 2) * 40
+    kps = kps.round() if integer else kps
+    whole = extract_patches(image, kps, 8, scale=1.0 if integer else 2.5)
+    calls = []
+    original = patches._gather_patches if integer else patches._resample
+    monkeypatch.setattr(patches, "_CHUNK_PIXELS", 8 * 8 * 5)  # five patches at once
+    monkeypatch.setattr(
+        patches, "_gather_patches" if integer else "_resample", lambda *a: calls.append(1) or original(*a)
+    )
+    chunked = extract_patches(image, kps, 8, scale=1.0 if integer else 2.5)
+    assert len(calls) == 8 and torch.equal(whole, chunked)
+
+
+def test_pyramid_checks_its_arguments() -> None:
+    from kornia_selc import PyramidConfig, build_pyramid
+
+    with pytest.raises(DTypeError, match="PyramidConfig"):
+        build_pyramid((120, 160), None)  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match="height"):
+        build_pyramid((0, 160), PyramidConfig())
+    with pytest.raises(ShapeError, match="image_size"):
+        build_pyramid(120, PyramidConfig())  # type: ignore[arg-type]

@@ -110,3 +110,17 @@ def test_fast_preset_lets_the_photometric_step_undo_the_small_patch_bias() -> No
         assert ok.mean() > 0.7
         errors[shift] = float(np.mean(np.linalg.norm(p1[ok, 0] - truth[ok], axis=1) > 1.0))
     assert errors[3.0] < 0.1 < errors[1.0]
+
+
+def test_sample_windows_equal_grid_sample_at_each_pixel() -> None:
+    torch.manual_seed(0)
+    image = torch.rand(2, 1, 30, 41)
+    points = torch.tensor([[[3.3, 4.7], [-2.0, 29.5]], [[40.0, 0.0], [20.25, 15.5]]])
+    size = 5
+    r = torch.arange(size, dtype=torch.float32) - (size - 1) / 2.0
+    ys, xs = torch.meshgrid(r, r, indexing="ij")
+    x = points[..., 0, None, None] + xs  # (B,N,S,S)
+    y = points[..., 1, None, None] + ys
+    grid = torch.stack([(2 * x + 1) / 41 - 1, (2 * y + 1) / 30 - 1], dim=-1).reshape(2, 2 * size, size, 2)
+    expected = torch.nn.functional.grid_sample(image, grid, padding_mode="border", align_corners=False)
+    torch.testing.assert_close(sample_windows(image, points, size), expected.reshape(2, 2, size, size))

@@ -15,7 +15,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 def _readme_line(start: str) -> str:
     text = (ROOT / "README.md").read_text()
     i = text.index(start)
-    return " ".join(text[i:].split("\n- ")[0].split())  # the bullet, on one line
+    return " ".join(text[i:].split("\n\n")[0].split("\n- ")[0].split())  # the bullet, on one line
 
 
 def _numbers(text: str) -> list[float]:
@@ -56,3 +56,16 @@ def test_drop_in_figures_match_the_optical_flow_benchmark() -> None:
     want = [round(view["calc_optical_flow"], 1), round(view["lk"], 1), round(view["lk-oneway"], 1)]
     want += [round(shifts["selc"]["median_error"], 3), round(shifts["lk"]["median_error"], 3)]
     assert _numbers(_readme_line("`calc_optical_flow` with OpenCV's default")) == want
+
+
+def test_speed_figures_match_the_tracker_speed_benchmark() -> None:
+    res = _load("tracker_speed.json")
+    eager = {p: [r for r in res["rows"] if r["preset"] == p and r["backend"] == "eager"] for p in ("default", "fast")}
+    want = [round(r["selc_ms"], 1) for r in eager["default"]] + [round(r["lk_ms"], 1) for r in eager["default"]]
+    for preset in ("default", "fast"):
+        ratios = [r["ratio_selc_over_lk"] for r in eager[preset]]
+        want += [round(min(ratios), 1), round(max(ratios), 1)]
+    drop_in = list(res["drop_in"].values())
+    want += [round(r["drop_in_ms"], 1) for r in drop_in] + [round(r["lk_ms"], 1) for r in drop_in]
+    assert _numbers(_readme_line("Speed (500 points")) == want
+    assert "SPEED_LINE" not in (ROOT / "README.md").read_text()

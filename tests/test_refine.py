@@ -6,6 +6,7 @@ from kornia_selc import (
     ShapeError,
     SoftArgmaxRefine,
     ValueRangeError,
+    find_peaks,
     quadratic_refine,
     soft_argmax_refine,
 )
@@ -81,3 +82,52 @@ def test_bad_inputs() -> None:
         soft_argmax_refine(torch.rand(1, 8, 8), window=4)
     with pytest.raises(ValueRangeError, match="temperature"):
         SoftArgmaxRefine(temperature=0.0)
+
+
+def _soft_argmax_by_loops(sim: torch.Tensor, window: int, temperature: float) -> torch.Tensor:
+    """The soft-argmax written cell by cell: the window around the arg-max, inside the map."""
+    out = []
+    for s in sim:
+        h, w = s.shape
+        ay, ax = divmod(int(s.flatten().argmax()), w)
+        r = window // 2
+        cells = [
+            (y, x) for y in range(ay - r, ay + r + 1) for x in range(ax - r, ax + r + 1) if 0 <= y < h and 0 <= x < w
+        ]
+        values = torch.stack([s[y, x] for y, x in cells])
+        weights = torch.softmax((values - values.max()) / temperature, dim=0)
+        out.append(torch.stack([(weights * torch.tensor([float(x) for _, x in cells])).sum(),
+                                (weights * torch.tensor([float(y) for y, _ in cells])).sum()]))  # fmt: skip
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("window", [3, 5, 7])
+def test_soft_argmax_equals_the_cell_by_cell_reference(window: int) -> None:
+    torch.manual_seed(window)
+    sim = torch.rand(6, 11, 13)
+    sim[0, 0, 0] = sim[1, 10, 12] = sim[2, 0, 7] = sim[3, 5, 12] = 2.0  # peaks on the border and in corners
+    got = soft_argmax_refine(sim, window, 0.05)
+    torch.testing.assert_close(got, _soft_argmax_by_loops(sim, window, 0.05), atol=1e-5, rtol=0)
+
+
+def _peaks_by_loops(sim: torch.Tensor, radius: int) -> tuple[torch.Tensor, torch.Tensor]:
+    peaks, seconds = [], []
+    for s in sim:
+        w = s.shape[1]
+        py, px = divmod(int(s.flatten().argmax()), w)
+        rest = [float(s[y, x]) for y in range(s.shape[0]) for x in range(w) if max(abs(y - py), abs(x - px)) > radius]
+        peaks.append([px, py])
+        seconds.append(max(rest) if rest else float("-inf"))
+    return torch.tensor(peaks), torch.tensor(seconds)
+
+
+@pytest.mark.parametrize("shape,radius", [((9, 7), 0), ((9, 7), 2), ((16, 16), 3), ((3, 3), 2), ((60, 50), 2)])
+def test_find_peaks_equals_the_cell_by_cell_reference(shape: tuple, radius: int) -> None:
+    torch.manual_seed(radius)
+    sim = torch.rand(5, *shape)
+    sim[0, 0, 0] = sim[1, -1, -1] = 3.0
+    xy, peak, second = find_peaks(sim, radius)
+    ref_xy, ref_second = _peaks_by_loops(sim, radius)
+    assert torch.equal(xy, ref_xy)
+    torch.testing.assert_close(peak, sim.flatten(1).amax(dim=1))
+    torch.testing.assert_close(second, ref_second)

@@ -365,3 +365,20 @@ def test_a_coarse_level_reaches_matches_further_off(with_lafs: bool) -> None:
     assert fine["refined"].float().mean() < 0.3
     assert coarse["refined"].float().mean() > 0.8
     assert error[coarse["refined"]].median() < 0.25
+
+
+def test_half_precision_lafs() -> None:
+    xy = torch.tensor([[[20.0, 30.0], [40.0, 25.0]]])
+    lafs = KF.laf_from_center_scale_ori(xy, torch.full((1, 2, 1, 1), 4.0)).half()
+    frames = laf_frames(lafs, lafs)
+    assert frames.dtype == torch.float16 and torch.allclose(frames.float(), torch.eye(2).expand(2, 2, 2))
+    image = torch.rand(1, 1, 64, 64).half()
+    matches = {
+        "keypoints0": xy[0].half(),
+        "keypoints1": xy[0].half(),
+        "batch_indexes": torch.zeros(2, dtype=torch.long),
+        "lafs0": lafs,
+        "lafs1": lafs,
+    }
+    out = refine_matches(matches, image, image, SELCDescriptor().eval().half())
+    assert out["keypoints1"].shape == (2, 2) and bool(torch.isfinite(out["keypoints1"].float()).all())

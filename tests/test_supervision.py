@@ -407,3 +407,18 @@ def test_pipeline_on_real_pair_gives_consistent_samples(camera: np.ndarray) -> N
     corr = torch.nn.functional.cosine_similarity(wa - wa.mean(1, keepdim=True), wb - wb.mean(1, keepdim=True))
     assert int(valid.sum()) >= 50
     assert float(corr.median()) > 0.95
+
+
+def test_lk_match_targets_in_half_precision() -> None:
+    img0, img1 = _shifted_pair()
+    kps0, _ = detect_fast(img0, 50, 10.0)
+    kps1, _ = detect_fast(img1, 50, 10.0)
+    ref = lk_match_targets(img0, img1, kps0[None], kps1[None])
+    half = lk_match_targets(img0, img1, kps0[None].half(), kps1[None].half())
+    assert half["keypoints0_to_1"].dtype == torch.float16
+    assert (half["matches0"] == ref["matches0"]).float().mean() > 0.95
+
+
+def test_bidirectional_lk_refuses_two_image_sizes() -> None:
+    with pytest.raises(ShapeError, match="one size"):
+        bidirectional_lk(torch.rand(1, 1, 64, 64), torch.rand(1, 1, 48, 80), torch.rand(1, 5, 2) * 40)

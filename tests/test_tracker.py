@@ -366,9 +366,9 @@ def test_input_errors(camera: np.ndarray) -> None:
 
 
 def test_device_mismatch(camera: np.ndarray) -> None:
-    tracker = SELCTracker(FilterBankDescriptor().to("meta"), max_points=5)
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=5)
     with pytest.raises(DeviceError, match="frame"):
-        tracker.update(torch.rand(1, 1, 64, 64))
+        tracker.update(torch.rand(1, 1, 64, 64, device="meta"))
 
 
 def test_config_presets_and_sixteen_pixel_fine_patches(camera: np.ndarray) -> None:

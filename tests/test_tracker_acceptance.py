@@ -49,8 +49,9 @@ def test_missing_tracks_come_back_after_a_black_frame_or_end_after_max_missing()
     tracker = SELCTracker(FilterBankDescriptor(), max_points=40)  # max_missing=2
     before = _follow(tracker, [view(), view(1)])[-1]
     black = tracker.update(np.zeros_like(view()))
-    # not one track is reported in the black frame, none ends, none is born
-    assert len(black) == 0 and tracker.stats["missing"] >= 35 and tracker.num_tracks == 40
+    # not one track is seen in the black frame (each is a MISSING row), none ends, none is born
+    assert int(black.alive.sum()) == 0 and int(black.lost.sum()) == 0 and len(black) == tracker.num_tracks == 40
+    assert tracker.stats["missing"] == int(black.missing.sum()) >= 35
     back = tracker.update(view(3))  # the scene returns, moved on by 2 px
     start = dict(zip(before.ids.tolist(), before.positions.numpy()))
     err = [
@@ -61,7 +62,7 @@ def test_missing_tracks_come_back_after_a_black_frame_or_end_after_max_missing()
     assert len(err) >= 30 and max(err) < 0.5  # the same ids, at the right place
     # three black frames in a row: the tracks end in the third, with the reason of their last failure
     outs = _follow(tracker, [np.zeros_like(view())] * 3)
-    assert [len(o) for o in outs[:2]] == [0, 0] and int(outs[2].tracked.sum()) == 0
+    assert [int(o.alive.sum()) for o in outs[:2]] == [0, 0] and int(outs[2].tracked.sum()) == 0
     assert _reasons(outs[2]) == {"TEXTURELESS": int(outs[2].lost.sum())} and int(outs[2].lost.sum()) >= 30
     assert tracker.num_tracks == 0
 

@@ -97,3 +97,10 @@ def test_csv_logger_resume_adds_new_columns(tmp_path) -> None:
     resumed.log({"step": 3, "lr": 0.001, "loss": 0.5})
     lines = (tmp_path / "log.csv").read_text().strip().splitlines()
     assert lines == ["step,loss,lr", "1,1.0,", "2,1.0,", "3,0.5,0.001"]
+
+
+def test_values_no_training_can_use_are_refused() -> None:
+    with pytest.raises(ValueRangeError, match=r"lr must be <= 1.0, got 10000.0"):
+        load_config(None, lr="1e4")
+    with pytest.raises(ValueRangeError, match="descriptor_dim must be a multiple of 4"):
+        load_config(None, descriptor_dim=6)

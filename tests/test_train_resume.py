@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import errno
+import random
 import shutil
 from pathlib import Path
 
@@ -106,9 +107,8 @@ def _filling_disk(after_bytes: int):
     """A torch.save that writes ``after_bytes`` bytes and then fails as a full disk does."""
 
     def save(obj, f, *args, **kwargs) -> None:
-        with open(f, "wb") as fh:
-            fh.write(b"\0" * after_bytes)
-        raise OSError(errno.ENOSPC, "No space left on device", str(f))
+        f.write(b"\0" * after_bytes)  # the writers hand torch.save an open file
+        raise OSError(errno.ENOSPC, "No space left on device", f.name)
 
     return save
 
@@ -183,3 +183,71 @@ def test_resuming_a_finished_run_rewrites_nothing(run4: Path, capsys) -> None:
         k: v for k, v in before.items() if k != "weights.pt"
     }
     assert latest_checkpoint(run4).name == "checkpoint_0000004.pt"
+
+
+def test_resume_reads_the_runs_own_config(run4: Path, capsys) -> None:
+    # no recipe, no flags: the run's config.toml (which names the folder the run was copied from)
+    assert main(["train", "--out-dir", str(run4), "--resume"]) == 0
+    assert "already finished at step 4 of 4" in capsys.readouterr().err
+    with pytest.raises(ResumeError, match=f"--resume --out-dir {run4}` without --config reads its config.toml"):
+        train(_cfg(run4, seed=3, stage1_steps=6), resume=True)
+
+
+def test_two_identical_runs_write_identical_files(tmp_path: Path) -> None:
+    threads = torch.get_num_threads()
+    try:
+        runs = []
+        for name in ("a", "b"):
+            random.random()  # whatever the process drew before does not reach the checkpoints
+            runs.append(train(_cfg(tmp_path / name, threads=1)).out_dir)
+    finally:
+        torch.set_num_threads(threads)
+    names = ["checkpoint_0000002.pt", "checkpoint_0000004.pt", "weights.pt"]
+    for name in names:
+        assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
+    assert load_checkpoint(runs[0] / names[0])["format_version"] == 1
+
+
+def test_checkpoint_format_version(run4: Path) -> None:
+    path = run4 / "checkpoint_0000004.pt"
+    payload = torch.load(path, weights_only=True)
+    del payload["format_version"]  # written before the version existed: read as version 1
+    torch.save(payload, path)
+    assert load_checkpoint(path)["step"] == 4
+    torch.save({**payload, "format_version": 2}, path)
+    with pytest.raises(WeightsError, match="checkpoint_0000004.pt has format version 2; .* reads versions 1 to 1"):
+        train(_cfg(run4), resume=True)
+
+
+def test_a_kill_before_the_plot_leaves_no_weights_and_resume_writes_both(tmp_path: Path, monkeypatch, capsys) -> None:
+    import kornia_selc.train.trainer as trainer_module
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(trainer_module, "plot_loss_curve", killed)
+    with pytest.raises(KeyboardInterrupt):
+        train(_cfg(out))
+    assert not (out / "weights.pt").exists() and not (out / "loss_curve.png").exists()
+    monkeypatch.undo()
+    result = train(_cfg(out), resume=True)
+    assert result.already_finished and (out / "weights.pt").is_file() and (out / "loss_curve.png").is_file()
+    assert "wrote the missing loss_curve.png from log.csv" in result.notes
+    (out / "loss_curve.png").unlink()  # and a kill after weights.pt (as earlier versions wrote them)
+    result = train(_cfg(out), resume=True)
+    assert (out / "loss_curve.png").is_file() and "wrote the missing loss_curve.png from log.csv" in result.notes
+
+
+def test_checkpoint_with_a_bad_step_or_nan_weights_is_refused(tmp_path: Path) -> None:
+    net = SELCDescriptor()
+    model = {"config": net.config, "state_dict": net.state_dict()}
+    path = save_checkpoint(tmp_path / "step.pt", {"model": model, "step": -5})
+    with pytest.raises(WeightsError, match="step.pt.*step -5"):
+        load_checkpoint(path)
+    with torch.no_grad():
+        net.heads[0].weight[0, 0] = float("nan")
+    model = {"config": net.config, "state_dict": net.state_dict()}
+    path = save_checkpoint(tmp_path / "nan.pt", {"model": model, "step": 3})
+    with pytest.raises(WeightsError, match="nan.pt.*NaN or infinite weights in heads.0.weight"):
+        load_checkpoint(path)

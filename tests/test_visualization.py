@@ -83,3 +83,35 @@ def test_track_files_are_written_atomically(tmp_path) -> None:
         rows = list(csv.DictReader(fh))
     assert [r["status"] for r in rows] == ["new", "tracked", "tracked"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.data"]
+
+
+def test_drift_plot_colours_follow_the_method_not_its_position(tmp_path, monkeypatch) -> None:
+    from matplotlib.axes import Axes
+
+    from kornia_selc.eval import plot_drift
+
+    drawn: list[tuple[str, str]] = []
+    real_plot = Axes.plot
+
+    def spy(self, *args, **kwargs):
+        drawn.append((kwargs.get("label"), kwargs.get("color")))
+        return real_plot(self, *args, **kwargs)
+
+    monkeypatch.setattr(Axes, "plot", spy)
+    per_frame = {"mean_error": [0.0, 0.5], "survival": [1.0, 0.9]}
+    colours = []
+    for methods in (["selc", "lk"], ["lk"]):
+        drawn.clear()
+        results = {"methods": {m: {"label": m, "per_frame": per_frame} for m in methods}}
+        plot_drift(results, tmp_path / "drift.png")
+        colours.append(dict(drawn))
+    assert colours[0]["lk"] == colours[1]["lk"] != colours[0]["selc"]
+
+
+def test_the_legend_shows_what_draw_tracks_draws() -> None:
+    from kornia_selc.visualization import track_color
+
+    picture = np.zeros((60, 640, 3), np.uint8)
+    band = add_caption(picture, "SELC tracker")[: -picture.shape[0]]
+    for k in (1, 2, 3):  # tracked points get a colour per track: the legend shows several
+        assert np.all(band == track_color(k), axis=-1).any(), k

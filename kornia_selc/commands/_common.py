@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence, Union
 
-import cv2
 import torch
 from torch import nn
 
+from .._threads import max_threads, set_threads
 from ..errors import DeviceError, WeightsError
 
 __all__ = [
@@ -30,12 +30,14 @@ __all__ = [
     "csv_list",
     "int_at_least",
     "load_descriptor",
+    "output_file",
     "parse_device",
     "positive_float",
     "positive_int",
     "progress_printer",
     "resolve_device",
     "selc_descriptor",
+    "thread_count",
     "write_report",
 ]
 
@@ -77,6 +79,30 @@ def positive_float(text: str) -> float:
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
+
+
+def output_file(kind: str, suffixes: Sequence[str]) -> Callable[[str], Path]:
+    """An argparse type for a file the command writes, whose format follows the name: ``suffixes`` lists the
+    endings it can write, so a wrong name fails before any work.
+
+    Example:
+        >>> output_file("video", (".avi", ".mp4"))("out.mp4").name
+        'out.mp4'
+    """
+    endings = " or ".join(suffixes)
+
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if not text.strip() or path.suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(
+                f"the {kind}'s format follows its name: give one ending in {endings}, got {text!r}"
+            )
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a folder; give the {kind} file to write")
+        return path
+
+    parse.__name__ = f"{kind}_file"
+    return parse
 
 
 def csv_list(text: str) -> list[str]:
@@ -165,10 +191,11 @@ def add_descriptor_arguments(parser: argparse.ArgumentParser, random_init: bool 
         )
     parser.add_argument(
         "--threads",
-        type=positive_int,
+        type=thread_count,
         default=None,
         metavar="N",
-        help="torch and OpenCV CPU threads (default: leave them as they are)",
+        help=f"torch and OpenCV CPU threads, 1 to {max_threads()} (default: OMP_NUM_THREADS, else 1: "
+        "more threads lose time when other work shares the cores)",
     )
 
 
@@ -204,22 +231,37 @@ def load_descriptor(
     shipped = default_weights_path()
     path = Path(weights) if weights is not None else shipped
     if not path.is_file():
-        where = "--weights file" if weights is not None else "shipped weights file"
         other = ", or --random-init to check the pipeline with an untrained descriptor" if random_init is False else ""
+        if weights is None:
+            raise WeightsError(
+                f"the shipped weights file {shipped} is missing: reinstall kornia-selc (`pip install -e .` in a "
+                f"clone), or pass weights you trained with --weights PATH{other}"
+            )
         raise WeightsError(
-            f"the {where} {path} does not exist. Train a descriptor with `kornia-selc train --out-dir runs/selc` "
-            f"(it writes runs/selc/weights.pt), then pass --weights PATH, e.g. "
-            f"`kornia-selc {command} --weights runs/selc/weights.pt`, or copy it to {shipped}{other}"
+            f"the --weights file {path} does not exist. Give a file written by `kornia-selc train` (its weights.pt "
+            f"or a checkpoint_*.pt, e.g. `kornia-selc {command} --weights runs/selc/weights.pt`), or leave out "
+            f"--weights to use the shipped weights{other}"
         )
     source = f"weights {weights}" if weights is not None else f"shipped weights {shipped.name}"
     return SELCDescriptor.from_file(path), source
 
 
+def thread_count(text: str) -> int:
+    """argparse type for ``--threads``: a whole number in ``[1, max_threads()]``.
+
+    Example:
+        >>> thread_count("1")
+        1
+    """
+    value = positive_int(text)
+    if value > max_threads():
+        raise argparse.ArgumentTypeError(f"must be at most {max_threads()}, the CPUs this process may use; got {value}")
+    return value
+
+
 def apply_threads(threads: Optional[int]) -> None:
-    """Set torch's and OpenCV's CPU thread counts (``None`` leaves them as they are)."""
-    if threads is not None:
-        torch.set_num_threads(int(threads))
-        cv2.setNumThreads(int(threads))
+    """Set torch's and OpenCV's CPU thread counts (``None``: :func:`kornia_selc._threads.default_threads`)."""
+    set_threads(threads, "--threads")
 
 
 def progress_printer(quiet: bool) -> Optional[Callable[[str], None]]:

@@ -6,11 +6,14 @@ known. The demo tracks with :class:`~kornia_selc.SELCTracker` (a progress bar on
 the last frame into a PNG with a title, the metrics and a legend (``selc_outputs/selc_demo.png`` by
 default), and prints one line::
 
-    frames=60 tracks=612 mean_error_px=0.41 within_1px=0.93 ms_per_frame=180.2 out=selc_outputs/selc_demo.png
+    frames=60 tracks=644 mean_error_px=0.619 within_1px=0.946 ms_per_frame=387.1 out=selc_outputs/selc_demo.png
 
-``tracks`` counts the distinct tracks, ``mean_error_px`` and ``within_1px`` are over every (frame, track)
-with status tracked (distance to the true position of the track's first detection, carried by the exact
-homographies), and ``ms_per_frame`` is the mean time of :meth:`SELCTracker.update` after the first frame.
+(one run on a shared 2-core CPU). The tracker keeps up to ``max_points`` (500) tracks at a time and replaces
+lost ones with new corners; ``tracks`` counts the distinct tracks, ``mean_error_px`` and ``within_1px`` are
+over every (frame, track) with status tracked (distance to the true position of the track's first
+detection, carried by the exact homographies), and ``ms_per_frame`` is the mean time of
+:meth:`SELCTracker.update` after the first frame. It runs one thread unless ``--threads`` or
+``OMP_NUM_THREADS`` says otherwise.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 
 from .._io import atomic_write
 from ..config import add_config_arguments, config_from_args
+from ..data import PHOTO_NAMES, SEQUENCE_DEGRADATIONS, TRAJECTORY_PRESETS
 from ..errors import SELCError
 from ..tracker.config import TrackerConfig
 from ._common import (
@@ -36,6 +40,7 @@ from ._common import (
     apply_threads,
     int_at_least,
     load_descriptor,
+    output_file,
     parse_device,
 )
 
@@ -49,6 +54,10 @@ DETAILS = (
 )
 
 
+#: Picture formats of ``--out`` (OpenCV chooses the format from the name).
+_PICTURES = (".png", ".jpg", ".jpeg")
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         h, w = (int(v) for v in text.lower().split("x"))
@@ -59,18 +68,34 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
+def _photo(text: str) -> str:
+    """argparse type for ``--photo``: a shipped photo's name or an image file."""
+    if text in PHOTO_NAMES or Path(text).is_file():
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r} is neither an image file nor a photo name ({', '.join(PHOTO_NAMES)})")
+
+
 def register(subparsers: Any) -> None:
     """Add the ``demo`` sub-command."""
     parser = add_command(subparsers, "demo", run, SUMMARY, DETAILS)
     default_out = OUTPUT_ROOT / "selc_demo.png"
-    parser.add_argument("--out", type=Path, default=default_out, help=f"PNG to write (default {default_out})")
+    parser.add_argument(
+        "--out",
+        type=output_file("picture", _PICTURES),
+        default=default_out,
+        help=f"PNG to write (default {default_out})",
+    )
     parser.add_argument("--frames", type=int_at_least(2), default=60, help="sequence length (default 60)")
     parser.add_argument("--size", type=_size, default=(480, 640), help="HEIGHTxWIDTH (default 480x640)")
     parser.add_argument(
-        "--photo", default="chelsea", help="scikit-image photo name (default chelsea, an evaluation photo)"
+        "--photo",
+        type=_photo,
+        default="chelsea",
+        help="scikit-image photo name or an image file (default chelsea, an evaluation photo)",
     )
-    parser.add_argument("--motion", default="moderate", help="slow, moderate, fast or mixed (default moderate)")
-    parser.add_argument("--degrade", default="mild", help="none, mild or low_quality (default mild)")
+    motions = (*TRAJECTORY_PRESETS, "mixed")
+    parser.add_argument("--motion", choices=motions, default="moderate", help="camera motion (default moderate)")
+    parser.add_argument("--degrade", choices=tuple(SEQUENCE_DEGRADATIONS), default="mild", help="(default mild)")
     parser.add_argument("--seed", type=int, default=0, help="sequence seed (default 0)")
     parser.add_argument("--device", type=parse_device, default="cpu", help="torch device (default cpu)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -143,5 +143,12 @@ def run_drift(args: argparse.Namespace) -> int:
         f"descriptor: {results['descriptor']}"
     )
     plot = ("drift.png", partial(plot_drift, results, title=head))
-    write_report(Path(args.out), "drift", head, drift_table(results), results, plot)
+    dropped = [f for f in args.summary_frames if f not in results["summary_frames"]]
+    notes = ""
+    if dropped:
+        notes = (
+            f"\n- no summary at frame {', '.join(map(str, dropped))}: the sequences have frames 0 to "
+            f"{st['num_frames'] - 1}; give --frames {max(dropped) + 1} or more to report them"
+        )
+    write_report(Path(args.out), "drift", head, drift_table(results), results, plot, notes)
     return 0

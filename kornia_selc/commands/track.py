@@ -1,26 +1,37 @@
 """``kornia-selc track VIDEO_OR_FOLDER``: track keypoints through a video file or a folder of frames.
 
-Writes every (frame, track) row to ``PREFIX.npz`` (one array per column) and ``PREFIX.csv`` (columns
-``frame, id, x, y, status, confidence, age``), and optionally an annotated video (``--video-out``) drawn on
-the frames in their own colours. ``PREFIX`` defaults to ``selc_outputs/<input name>_tracks``. Ctrl-C stops
-the run after the current frame: what was tracked so far is written and the command exits with code 130.
+Writes every (frame, track) row to ``PREFIX.npz`` (one array per column of :data:`COLUMNS`, status and
+reason as codes, with ``status_names`` / ``reason_names``: the name of each code) and ``PREFIX.csv`` (the same
+columns, status and reason by name: ``tracked``, ``new``, ``missing``, ``lost``; ``none``,
+``low_confidence``, ...), and optionally an annotated video (``--video-out``) drawn on the frames in their own
+colours. The rows are streamed to disk as the frames are tracked (memory does not grow with the video's
+length); the files appear under their names at the end. ``PREFIX`` defaults to
+``selc_outputs/<input name>_tracks``. Ctrl-C stops the run after the current frame: what was tracked so far
+is written and the command exits with code 130. ``ms_per_frame`` is the mean time of an update after the first
+frame (the first, a warm-up that may load or compile the backend, is reported apart).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import IO, Any, Optional, TextIO
 
 import cv2
 import numpy as np
 
+from .._io import atomic_write
 from ..config import add_config_arguments, config_from_args
 from ..errors import SELCError
 from ..tracker.config import TrackerConfig
+from ..tracker.output import LossReason, TrackerOutput, TrackStatus
+from ..visualization import TRACK_COLUMNS
 from ._common import (
     OUTPUT_ROOT,
     add_command,
@@ -31,14 +42,19 @@ from ._common import (
     positive_int,
 )
 
-__all__ = ["open_frames", "register", "run"]
+__all__ = ["COLUMNS", "open_frames", "register", "run"]
+
+#: Columns of the files ``track`` writes: one row per frame and reported track.
+COLUMNS = (*TRACK_COLUMNS, "reason")
+_DTYPES = {"frame": np.int64, "id": np.int64, "status": np.uint8, "reason": np.uint8, "age": np.int64}
 
 #: The command's line in ``kornia-selc --help`` and its own help text.
 SUMMARY = "track keypoints through a video or a folder of frames, write .npz/.csv (and a video)"
 DETAILS = (
-    "Track FAST keypoints through a video file or a folder of frames with SELCTracker. Writes "
-    "PREFIX.npz and PREFIX.csv with one row per frame and track (frame, id, x, y, status, "
-    "confidence, age) and, with --video-out, an annotated video. Ctrl-C writes what was tracked so far."
+    "Track keypoints through a video file or a folder of frames with SELCTracker. Streams one row per "
+    "frame and track (frame, id, x, y, status, confidence, age, reason; status tracked / new / missing / "
+    "lost, reason the check that lost it) to PREFIX.npz and PREFIX.csv and, with --video-out, writes an "
+    "annotated video. ms_per_frame leaves out the first frame (warm-up). Ctrl-C writes what was tracked so far."
 )
 
 
@@ -90,6 +106,87 @@ class _VideoOut:
             self.writer = None
 
 
+class _TrackFiles:
+    """The rows, streamed to disk frame by frame: CSV lines and each column's raw values go to temporary
+    files beside ``PREFIX``; :meth:`close` packs the columns into ``PREFIX.npz`` and moves the CSV in place."""
+
+    def __init__(self, prefix: Path) -> None:
+        self.npz_path = prefix.with_name(prefix.name + ".npz")
+        self.csv_path = prefix.with_name(prefix.name + ".csv")
+        self.csv_path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = Path(tempfile.mkdtemp(dir=self.csv_path.parent, prefix=f".{prefix.name}.rows."))
+        self._csv: TextIO = open(self._tmp / "rows.csv", "w", newline="")
+        self._writer = csv.writer(self._csv)
+        self._writer.writerow(COLUMNS)
+        self._columns = {c: open(self._tmp / f"{c}.bin", "wb") for c in COLUMNS}
+        self.rows = 0
+        self.counts = {s.name.lower(): 0 for s in TrackStatus}
+        self.tracks = 0
+
+    def add(self, out: TrackerOutput, frame: int) -> None:
+        arr = out.numpy()
+        n = int(arr["ids"].shape[0])
+        values = {
+            "frame": np.full(n, frame),
+            "id": arr["ids"],
+            "x": arr["positions"][:, 0],
+            "y": arr["positions"][:, 1],
+            "status": arr["status"],
+            "confidence": arr["confidence"],
+            "age": arr["age"],
+            "reason": arr["reason"],
+        }
+        for c in COLUMNS:
+            values[c].astype(_DTYPES.get(c, np.float32)).tofile(self._columns[c])
+        status, reason = _STATUS_NAMES[arr["status"]], _REASON_NAMES[arr["reason"]]
+        rows = zip(arr["ids"], arr["positions"], status, arr["confidence"], arr["age"], reason)
+        self._writer.writerows(
+            (frame, int(i), f"{x:.3f}", f"{y:.3f}", st, f"{cf:.4f}", int(a), rs) for i, (x, y), st, cf, a, rs in rows
+        )
+        self.rows += n
+        for s in TrackStatus:
+            self.counts[s.name.lower()] += int((arr["status"] == int(s)).sum())
+        if n:
+            self.tracks = max(self.tracks, int(arr["ids"].max()) + 1)  # ids count from 0, one per started track
+
+    def _handles(self) -> list[IO[Any]]:
+        return [self._csv, *self._columns.values()]
+
+    def close(self) -> tuple[Path, Path]:
+        """Write ``PREFIX.npz`` and ``PREFIX.csv`` (atomically) and remove the temporary files."""
+        try:
+            for f in self._handles():
+                f.close()
+            arrays: dict[str, Any] = {  # mapped, not read: numpy packs them in chunks
+                c: np.memmap(self._tmp / f"{c}.bin", _DTYPES.get(c, np.float32), "r")
+                if self.rows
+                else np.zeros(0, _DTYPES.get(c, np.float32))
+                for c in COLUMNS
+            }
+            arrays["status_names"], arrays["reason_names"] = _STATUS_NAMES, _REASON_NAMES
+
+            def write(tmp: Path) -> None:
+                with open(tmp, "wb") as handle:  # a file object: numpy adds no ".npz" to the name
+                    np.savez_compressed(handle, **arrays)
+
+            atomic_write(self.npz_path, write)
+            atomic_write(self.csv_path, lambda tmp: os.replace(self._tmp / "rows.csv", tmp))
+        finally:
+            self.abort()
+        return self.npz_path, self.csv_path
+
+    def abort(self) -> None:
+        """Remove the temporary files (after an error: no outputs)."""
+        for f in self._handles():
+            f.close()
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+
+#: Name of each :class:`TrackStatus` / :class:`LossReason` code (index = code), as the files write them.
+_STATUS_NAMES = np.array([s.name.lower() for s in sorted(TrackStatus)])
+_REASON_NAMES = np.array([r.name.lower() for r in sorted(LossReason)])
+
+
 def register(subparsers: Any) -> None:
     """Add the ``track`` sub-command."""
     parser = add_command(subparsers, "track", run, SUMMARY, DETAILS)
@@ -126,10 +223,10 @@ def run(args: argparse.Namespace) -> int:
     tracker = SELCTracker(descriptor.to(args.device), config_from_args(TrackerConfig, args))
     total = len(frames) if args.max_frames is None else min(len(frames), args.max_frames)
     prefix = Path(args.out) if args.out is not None else OUTPUT_ROOT / f"{Path(args.input).stem}_tracks"
-    history = TrackHistory()
+    history = TrackHistory(rows=False, trail=args.trail)  # the video's trails only: the rows go to disk
     video = _VideoOut(args.video_out, float(getattr(frames, "fps", 0.0) or 30.0))
-    seconds = 0.0
-    done = 0
+    files = _TrackFiles(prefix)
+    seconds: list[float] = []
     interrupted = False
     try:
         with tqdm(total=total, unit="frame", disable=args.quiet, file=sys.stderr) as bar:
@@ -138,19 +235,22 @@ def run(args: argparse.Namespace) -> int:
                 image = item["image"].to(args.device)
                 t0 = time.perf_counter()
                 out = tracker.update(image)
-                seconds += time.perf_counter() - t0
-                history.add(out, frame=int(item.get("index", k)))
+                seconds.append(time.perf_counter() - t0)
+                files.add(out, int(item.get("index", k)))
                 if video.path is not None:
+                    history.add(out)
                     video.write(draw_tracks(image, out, history, tail=args.trail))
-                done += 1
-                bar.set_postfix(tracks=tracker.num_tracks)
+                bar.set_postfix(rows=files.rows, tracked=int(out.tracked.sum()), missing=int(out.missing.sum()))
                 bar.update(1)
     except KeyboardInterrupt:
         interrupted = True
+    except BaseException:
+        files.abort()
+        raise
     finally:
         video.close()
-    npz = history.save_npz(prefix.with_name(prefix.name + ".npz"))
-    csv_path = history.save_csv(prefix.with_name(prefix.name + ".csv"))
+    npz, csv_path = files.close()
+    done = len(seconds)
     written = f"npz={os.fspath(npz)} csv={os.fspath(csv_path)}"
     if video.path is not None and video.frames:
         written += f" video={os.fspath(video.path)}"
@@ -158,10 +258,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"kornia-selc track: interrupted after {done} of {total} frames; wrote {written}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if not args.quiet:
-        rows = history.arrays()
-        ms = 1000.0 * seconds / max(done, 1)
-        tracked = int((rows["status"] == 0).sum())
+        ms = 1000.0 * sum(seconds[1:]) / (done - 1) if done > 1 else float("nan")
+        first = 1000.0 * seconds[0] if seconds else float("nan")
+        counts = " ".join(f"{name}_rows={n}" for name, n in files.counts.items())
+        print(f"ms_per_frame leaves out the first frame (warm-up), which took {first:.1f} ms")
         print(
-            f"frames={done} tracks={len(np.unique(rows['id']))} tracked_rows={tracked} ms_per_frame={ms:.1f} {written}"
+            f"frames={done} tracks={files.tracks} rows={files.rows} {counts} ms_per_frame={ms:.1f} "
+            f"first_frame_ms={first:.1f} {written}"
         )
     return 0

@@ -3,6 +3,8 @@
 - Real datasets, read from their official layouts: :class:`HPatchesDataset`, :class:`EuRoCDataset`,
   :class:`KITTIOdometryDataset`, plus :class:`ImageFolderDataset` and :class:`VideoDataset` for any frames,
   and :class:`ClipDataset` / :func:`iter_clips` for clips of consecutive frames.
+- Real footage (:data:`FOOTAGE`: real clips with source, licence and a training / held-out split,
+  :func:`read_footage`) and a real video codec for training (:func:`reencode_video`).
 - A real pair with truth: :func:`stereo_motorcycle` (scikit-image's rectified stereo pair and its disparity).
 - Synthetic data with exact ground truth, made from real photos (scikit-image's bundled photos,
   :data:`TRAIN_PHOTOS` / :data:`EVAL_PHOTOS`, or a folder of your own): :class:`SyntheticPairs` (splits
@@ -98,6 +100,16 @@ from .realistic import (
     RealisticSequence,
     RealisticSequences,
 )
+from .footage import (
+    FOOTAGE,
+    FOOTAGE_SPLITS,
+    FootageClip,
+    available_footage,
+    footage_dir,
+    footage_path,
+    read_footage,
+    reencode_video,
+)
 from .round_trip import ROUND_TRIP_CAMERAS, RoundTrip, round_trip_clip, round_trip_order
 from .sequences import (
     ClipDataset,
@@ -122,6 +134,14 @@ from .synthetic import (
 from .views import PhotoBank, Photos, RenderedSequence, make_base, random_placement, render_view
 
 __all__ = [
+    "FOOTAGE",
+    "FOOTAGE_SPLITS",
+    "FootageClip",
+    "available_footage",
+    "footage_dir",
+    "footage_path",
+    "read_footage",
+    "reencode_video",
     "adjust_brightness",
     "adjust_gamma",
     "chain_homographies",

@@ -258,6 +258,10 @@ def exposure_drift(
 # ----------------------------------------------------------------------------------------------- blur
 
 
+#: Longest blur (pixels) a kernel is built for: longer ones would cover any frame several times over.
+_MAX_KERNEL = 1000.0
+
+
 def motion_blur_kernel(length: float, angle: float) -> np.ndarray:
     """A centred linear motion-blur kernel: a segment of ``length`` pixels along ``angle`` degrees.
 
@@ -270,7 +274,7 @@ def motion_blur_kernel(length: float, angle: float) -> np.ndarray:
         >>> k.shape, round(float(k.sum()), 6), bool(k[k.shape[0] // 2].sum() > 0.99)
         ((7, 7), 1.0, True)
     """
-    check_scalar(length, "length", 0.0)
+    check_scalar(length, "length", 0.0, _MAX_KERNEL)
     half = length / 2.0
     size = 2 * int(math.ceil(half + 1.0)) + 1
     c = size // 2
@@ -316,7 +320,7 @@ def defocus_kernel(radius: float) -> np.ndarray:
         >>> k.shape, round(float(k.sum()), 6), bool(k[2, 2] > k[0, 0])
         ((5, 5), 1.0, True)
     """
-    check_scalar(radius, "radius", 0.0)
+    check_scalar(radius, "radius", 0.0, _MAX_KERNEL)
     r = int(math.ceil(radius - 0.5)) if radius > 0.5 else 0
     size = 2 * r + 1
     sub = 8

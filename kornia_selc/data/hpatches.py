@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .._checks import check_path
 from .._io import atomic_write_bytes
 from ..errors import DTypeError, ValueRangeError
 from .common import check_size, item_rngs
@@ -124,7 +125,7 @@ def write_hpatches(
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueRangeError(f"seed must be a non-negative int, got {seed!r}")
     bank = PhotoBank(photos, color, size, margin=0.5, cache=2)
-    out_root = Path(root)
+    out_root = check_path(root, "root")
     out_root.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     factors = np.linspace(0.4, 1.0, num_images - 1).tolist() if num_images > 2 else [1.0]
@@ -165,7 +166,7 @@ def read_homography(path: Union[str, os.PathLike[str]]) -> np.ndarray:
         >>> read_homography(path)[0]
         array([1., 0., 5.])
     """
-    file = Path(path)
+    file = check_path(path, "path")
     if not file.is_file():
         raise DatasetNotFoundError(f"homography file not found: {file}")
     try:
@@ -243,7 +244,7 @@ class HPatchesDataset(Dataset):
             raise ValueRangeError(f"split must be 'all', 'i', 'v' or 'l', got {split!r}")
         if not isinstance(exclude_oversize, bool):
             raise DTypeError(f"exclude_oversize must be a bool, got {type(exclude_oversize).__name__}")
-        folder = Path(root)
+        folder = check_path(root, "root")
         if not folder.is_dir():
             raise DatasetNotFoundError(f"HPatches root not found: {folder} ({_LAYOUT})")
         if (folder / "hpatches-sequences-release").is_dir():

@@ -13,6 +13,7 @@ corrupt files with a warning when they are built.
 from __future__ import annotations
 
 import functools
+import io
 import os
 import re
 import warnings
@@ -23,6 +24,7 @@ import cv2
 import numpy as np
 import torch
 
+from .._checks import check_bool, check_path
 from ..errors import DTypeError, SELCError, ShapeError, ValueRangeError
 
 __all__ = [
@@ -140,6 +142,11 @@ def _load_uint8(name: str) -> np.ndarray:
     return image
 
 
+def _check_array(image: object, name: str) -> None:
+    if not isinstance(image, np.ndarray):
+        raise DTypeError(f"{name} must be a numpy array, got {type(image).__name__}")
+
+
 def to_gray(image: np.ndarray) -> np.ndarray:
     """Convert an ``(H,W,3)`` RGB (or ``(H,W,4)`` RGBA) image to ``(H,W)``; ``(H,W)`` passes through.
 
@@ -155,6 +162,7 @@ def to_gray(image: np.ndarray) -> np.ndarray:
         >>> to_gray(np.ones((2, 3, 3), np.float32)).shape
         (2, 3)
     """
+    _check_array(image, "image")
     if image.ndim == 2:
         return image
     if image.ndim == 3 and image.shape[2] == 1:
@@ -192,6 +200,8 @@ def convert_image(image: np.ndarray, color: bool = False) -> np.ndarray:
         >>> convert_image(np.full((2, 2), 255, np.uint8), color=True).shape
         (2, 2, 3)
     """
+    _check_array(image, "image")
+    check_bool(color, "color")
     image = _to_float(image)
     if color:
         if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1):
@@ -233,6 +243,8 @@ def natural_sort_key(text: str) -> tuple:
         >>> sorted(["frame10.png", "frame2.png", "Frame1.png"], key=natural_sort_key)
         ['Frame1.png', 'frame2.png', 'frame10.png']
     """
+    if not isinstance(text, str):
+        raise DTypeError(f"text must be a str, got {type(text).__name__}")
     parts = re.split(r"(\d+)", text)
     return tuple((0, int(p), p) if p.isdigit() else (1, p.lower(), p) for p in parts if p)
 
@@ -256,7 +268,7 @@ def list_images(root: PathLike, extensions: Sequence[str] = IMAGE_EXTENSIONS) ->
         ...     [p.name for p in list_images(d)]
         ['b2.png', 'b10.png']
     """
-    folder = Path(root)
+    folder = check_path(root, "root")
     if not folder.is_dir():
         raise DatasetNotFoundError(f"image folder not found: {folder} (expected a folder of image files)")
     ext = tuple(e.lower() for e in extensions)
@@ -313,7 +325,7 @@ def image_file_problem(path: PathLike) -> Optional[str]:
         'not a PNG file (bad signature)'
         >>> os.remove(f.name)
     """
-    file = Path(path)
+    file = check_path(path, "path")
     try:
         size = file.stat().st_size
         with open(file, "rb") as handle:
@@ -359,6 +371,23 @@ def image_file_problem(path: PathLike) -> Optional[str]:
     return None
 
 
+def _check_complete_jpeg(file: Path, data: bytes) -> None:
+    """Refuse a truncated JPEG, which OpenCV decodes with grey in place of the missing part.
+
+    A JPEG ends with its end-of-image marker; when it does not (some cameras append data after the marker),
+    the file is decoded fully by Pillow, which reports a truncated one.
+    """
+    if data[:2] != b"\xff\xd8" or data.rstrip(b"\x00")[-2:] == b"\xff\xd9":
+        return
+    from PIL import Image
+
+    try:
+        with Image.open(io.BytesIO(data)) as decoded:
+            decoded.load()
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise DataFormatError(f"image file {file} is truncated or corrupt: {exc}") from exc
+
+
 def read_image(path: PathLike, color: bool = False) -> np.ndarray:
     """Decode an image file with OpenCV to float32 in [0, 1] (8- and 16-bit files).
 
@@ -368,7 +397,7 @@ def read_image(path: PathLike, color: bool = False) -> np.ndarray:
 
     Raises:
         DatasetNotFoundError: the file does not exist.
-        DataFormatError: OpenCV cannot decode it.
+        DataFormatError: OpenCV cannot decode it, or it is a truncated JPEG.
 
     Example:
         >>> import tempfile, os, cv2, numpy as np
@@ -379,11 +408,14 @@ def read_image(path: PathLike, color: bool = False) -> np.ndarray:
         >>> image.shape, image.dtype, float(image.max())
         ((4, 6), dtype('float32'), 1.0)
     """
-    file = Path(path)
+    file = check_path(path, "path")
+    check_bool(color, "color")
     if not file.is_file():
         raise DatasetNotFoundError(f"image file not found: {file}")
+    data = file.read_bytes()
+    _check_complete_jpeg(file, data)
     flags = cv2.IMREAD_ANYDEPTH | (cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
-    image = cv2.imread(str(file), flags)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), flags) if data else None
     if image is None:
         raise DataFormatError(f"cannot decode image file {file}")
     if color:
@@ -547,5 +579,8 @@ def to_tensor(image: np.ndarray) -> torch.Tensor:
         >>> to_tensor(np.zeros((4, 5, 3), np.float32)).shape
         torch.Size([3, 4, 5])
     """
+    _check_array(image, "image")
+    if image.ndim not in (2, 3):
+        raise ShapeError(f"image must be an HxW or HxWxC array, got shape {image.shape}")
     array = image[None] if image.ndim == 2 else np.moveaxis(image, -1, 0)
     return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))

@@ -16,6 +16,7 @@ from typing import Any, Optional, Sequence, Union
 import numpy as np
 import torch
 
+from .._checks import check_range
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from .camera import SequenceCamera, SequenceDegradation, resolve_sequence_degradation
 from .common import check_count, check_seed, item_rngs
@@ -65,6 +66,7 @@ def round_trip_order(length: int) -> tuple[np.ndarray, np.ndarray]:
         >>> [a.tolist() for a in round_trip_order(2)]
         [[0, 1, 2, 1, 0], [0, 0, 0, 1, 1]]
     """
+    check_range(length, "length", 0, 10**6, integer=True)
     times = np.concatenate([np.arange(length + 1), np.arange(length - 1, -1, -1)])
     visits = np.concatenate([np.zeros(length + 1, np.int64), np.ones(length, np.int64)])
     return times, visits

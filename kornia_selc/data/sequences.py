@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .._checks import check_path
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from .common import check_index
 from .photos import (
@@ -214,7 +215,7 @@ class EuRoCDataset(FrameFolderDataset):
     """
 
     def __init__(self, root: PathLike, camera: str = "cam0", color: bool = False, validate: str = "header") -> None:
-        folder = _find_euroc(Path(root), camera)
+        folder = _find_euroc(check_path(root, "root"), camera)
         csv = folder / "data.csv"
         records: list[dict[str, Any]] = []
         row = 0
@@ -283,7 +284,7 @@ class KITTIOdometryDataset(FrameFolderDataset):
         validate: str = "header",
     ) -> None:
         name = f"{sequence:02d}" if isinstance(sequence, int) else str(sequence)
-        base = Path(root)
+        base = check_path(root, "root")
         folder = base / "sequences" / name
         if not (folder / camera).is_dir() and (base / camera).is_dir():
             folder = base
@@ -357,7 +358,7 @@ class ImageFolderDataset(FrameFolderDataset):
         extensions: Sequence[str] = IMAGE_EXTENSIONS,
         validate: str = "header",
     ) -> None:
-        folder = Path(root)
+        folder = check_path(root, "root")
         if not folder.is_dir():
             raise DatasetNotFoundError(
                 f"frame folder not found: {folder} (expected a folder of image files {tuple(extensions)})"
@@ -407,7 +408,7 @@ class VideoDataset(Dataset):
     """
 
     def __init__(self, path: PathLike, color: bool = False, exact_length: bool = False) -> None:
-        file = Path(path)
+        file = check_path(path, "path")
         if not file.is_file():
             raise DatasetNotFoundError(f"video file not found: {file} (expected a video file OpenCV can read)")
         self.path = file

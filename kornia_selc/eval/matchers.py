@@ -43,8 +43,24 @@ KORNIA_FEATURES: dict[str, str] = {
 #: Weight files looked for on disk (never downloaded): the kornia features and LoFTR's outdoor model.
 KORNIA_WEIGHT_FILES: dict[str, str] = {**KORNIA_FEATURES, "loftr": "loftr_outdoor.ckpt"}
 
-#: Matchers with their own keypoints (:class:`MatcherMethod`), each also with ``+selc`` (refined).
-MATCHER_NAMES: tuple[str, ...] = ("kornia-sift", "loftr", "opencv-orb", "opencv-sift")
+#: Matchers with their own keypoints (:class:`MatcherMethod`), each also with ``+selc`` (refined); the last
+#: three are the pretrained peers of :mod:`kornia_selc.peers` (weights from installed wheels).
+MATCHER_NAMES: tuple[str, ...] = (
+    "kornia-sift",
+    "loftr",
+    "opencv-orb",
+    "opencv-sift",
+    "disk-lightglue",
+    "xfeat-mnn",
+    "xfeat-lighterglue",
+)
+
+#: Labels of the pretrained peers in tables.
+_PEER_LABELS = {
+    "disk-lightglue": "DISK + LightGlue",
+    "xfeat-mnn": "XFeat + MNN",
+    "xfeat-lighterglue": "XFeat + LighterGlue",
+}
 
 #: Suffix of a matcher name whose matches :class:`~kornia_selc.SELCRefiner` refines.
 REFINED_SUFFIX = "+selc"
@@ -324,9 +340,11 @@ def build_matcher(
     - ``"kornia-sift"``: ``LocalFeatureMatcher(SIFTFeature(max_features), DescriptorMatcher("snn", 0.9))``.
     - ``"loftr"``: kornia's outdoor LoFTR, weights from disk only (:func:`load_loftr`).
     - ``"opencv-orb"`` / ``"opencv-sift"``: :class:`OpenCVMatcher`.
+    - ``"disk-lightglue"``, ``"xfeat-mnn"``, ``"xfeat-lighterglue"``: the pretrained peers
+      (:meth:`kornia_selc.peers.PeerMatcher.from_pretrained`, ``max_features`` keypoints per image).
 
     Raises:
-        WeightsError: ``"loftr"`` without its weights on disk.
+        WeightsError: ``"loftr"`` without its weights on disk, or a peer whose wheel is not installed.
 
     Example:
         >>> build_matcher("opencv-sift").label
@@ -343,6 +361,11 @@ def build_matcher(
         label = f"kornia SIFT({max_features}) + SNN 0.9"
     elif name == "loftr":
         matcher, label = load_loftr(kornia_weights), "kornia LoFTR (outdoor)"
+    elif name in _PEER_LABELS:
+        from ..peers import PeerMatcher
+
+        matcher = PeerMatcher.from_pretrained(name, num_features=max_features)
+        label = f"{_PEER_LABELS[name]} ({max_features})"
     else:
         kind = name.split("-", 1)[1]
         matcher = OpenCVMatcher(kind, max_features)

@@ -18,6 +18,7 @@ __all__ = [
     "drift_table",
     "efficiency_table",
     "hpatches_table",
+    "markdown_table",
     "plot_drift",
     "plot_hpatches",
     "rst_table",
@@ -84,6 +85,18 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], align: Optional
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A markdown table: first column left-aligned, the others right-aligned (:func:`rst_table` converts it).
+
+    Example:
+        >>> print(markdown_table(["method", "ms"], [["lk", "2.0"]]))
+        | method | ms |
+        |---|---:|
+        | lk | 2.0 |
+    """
+    return _table(header, rows)
 
 
 def hpatches_table(
@@ -274,11 +287,14 @@ def drift_table(results: dict[str, Any], frames: Optional[Sequence[int]] = None)
 
 
 def plot_drift(results: dict[str, Any], path: PathLike, title: Optional[str] = None) -> Path:
-    """Mean error of the surviving tracks and the share of surviving tracks against the frame index (PNG)."""
+    """Mean error of the surviving tracks and the share of surviving tracks against the frame index (PNG); each
+    method keeps its colour whichever methods are shown."""
+    from .drift import DRIFT_METHODS
+
     plt = _pyplot()
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 3.6))
-    for k, res in enumerate(results["methods"].values()):
-        color = f"C{k % 10}"
+    for name, res in results["methods"].items():
+        color = f"C{DRIFT_METHODS.index(name) % 10}" if name in DRIFT_METHODS else "0.3"
         err = [float("nan") if v is None else v for v in res["per_frame"]["mean_error"]]
         alive = [float("nan") if v is None else 100 * v for v in res["per_frame"]["survival"]]
         ax0.plot(range(len(err)), err, color=color, lw=1.2, label=res["label"])

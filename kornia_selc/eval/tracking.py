@@ -17,6 +17,9 @@ reference every table compares against, started from the same points on the same
   0`` with fresh noise per visit, :func:`~kornia_selc.data.round_trip_clip`): alive at the end, round-trip
   recall@t (alive and back within ``t`` px of the start, over all started tracks) and the survivors'
   median round-trip error.
+- In both, a track counts as alive in a frame where it is reported ``TRACKED`` (``MISSING`` rows, tracks being
+  searched for, are not alive), and the tracks seen in every frame so far (``alive_every_frame``) are counted
+  apart from those that went missing and came back under their id (``came_back``).
 - :func:`track_rows`: every row a tracker reported, with its true error, confidence and any other per-row
   score the output carries, to draw curves of true against false tracks and calibrate acceptance.
 
@@ -128,7 +131,7 @@ class TrackRun:
         ids0: ``(N,)`` ids of the tracks alive in the first frame.
         points0: ``(N,2)`` float64 their positions in the first frame.
         positions: ``(T,N,2)`` float64 their positions in every frame, NaN where the track is not alive.
-        alive: ``(T,N)`` bool (status ``TRACKED``, or ``NEW`` in the first frame).
+        alive: ``(T,N)`` bool (status ``TRACKED``, or ``NEW`` in the first frame; not ``MISSING``).
         confidence: ``(T,N)`` float64, NaN where not alive.
         end_frame: ``(N,)`` int64, the frame a track was reported lost in (-1: alive to the end).
         end_reason: ``(N,)`` int64 reason code of that loss (-1 without a ``reason`` in the output).
@@ -212,7 +215,7 @@ def run_tracker(tracker: Tracker, frames: Union[torch.Tensor, Iterable[Any]]) ->
     if not steps:
         raise ValueRangeError("frames must hold at least one frame")
     first = steps[0]
-    start_rows = first["status"] != int(TrackStatus.LOST)
+    start_rows = (first["status"] == int(TrackStatus.NEW)) | (first["status"] == int(TrackStatus.TRACKED))
     ids0 = first["ids"][start_rows]
     n, t_total = int(ids0.numel()), len(steps)
     run = TrackRun(
@@ -231,9 +234,9 @@ def run_tracker(tracker: Tracker, frames: Union[torch.Tensor, Iterable[Any]]) ->
     for t, step in enumerate(steps):
         cols = torch.tensor([column.get(int(i), -1) for i in step["ids"].tolist()], dtype=torch.long)
         ours = cols >= 0
-        live = ours & (step["status"] != int(TrackStatus.LOST))
-        if t > 0:
-            live &= step["status"] == int(TrackStatus.TRACKED)
+        live = ours & (step["status"] == int(TrackStatus.TRACKED))  # MISSING rows are not alive
+        if t == 0:
+            live |= ours & (step["status"] == int(TrackStatus.NEW))
         run.positions[t, cols[live]] = step["positions"][live]
         run.confidence[t, cols[live]] = step["confidence"][live]
         run.alive[t, cols[live]] = True
@@ -249,6 +252,11 @@ def run_tracker(tracker: Tracker, frames: Union[torch.Tensor, Iterable[Any]]) ->
 def _ratio(a: np.ndarray, b: Union[np.ndarray, float]) -> list[float]:
     b = np.broadcast_to(np.asarray(b, dtype=np.float64), np.shape(a))
     return [float(x / y) if y > 0 else math.nan for x, y in zip(np.asarray(a, np.float64), b)]
+
+
+def _every_frame(mask: torch.Tensor) -> torch.Tensor:
+    """``(T,N)`` bool: ``mask`` held in every frame up to and including each frame."""
+    return torch.cummin(mask.to(torch.uint8), dim=0).values.bool()
 
 
 def _masked_stat(values: torch.Tensor, mask: torch.Tensor, how: str) -> list[float]:
@@ -279,7 +287,8 @@ def truth_metrics(
         thresholds: pixel thresholds of recall and precision.
 
     Returns:
-        dict with ``num_tracks``, ``per_frame`` (lists over frames: ``alive``, ``visible``, ``trackable``
+        dict with ``num_tracks``, ``per_frame`` (lists over frames: ``alive``, ``alive_every_frame`` (alive in
+        every frame so far), ``came_back`` (alive, but missing in an earlier frame), ``visible``, ``trackable``
         (visible in every frame so far: the most a tracker can keep, as a lost track never comes back),
         ``recall@t``, ``precision@t``, ``median_error``, ``mean_error``, ``alive_hidden`` (share of the
         alive tracks whose point is hidden or out of view)), ``end`` (the same at the last frame),
@@ -307,10 +316,13 @@ def truth_metrics(
     err = (run.positions - positions).norm(dim=-1)  # NaN where not alive
     scored = run.alive & visible
     alive_sum = run.alive.sum(dim=1).numpy()
+    every = _every_frame(run.alive)
     per_frame: dict[str, list[float]] = {
         "alive": _ratio(alive_sum, float(n)),
+        "alive_every_frame": _ratio(every.sum(dim=1).numpy(), float(n)),
+        "came_back": _ratio((run.alive & ~every).sum(dim=1).numpy(), float(n)),
         "visible": _ratio(visible.sum(dim=1).numpy(), float(n)),
-        "trackable": _ratio(torch.cummin(visible.to(torch.uint8), dim=0).values.sum(dim=1).numpy(), float(n)),
+        "trackable": _ratio(_every_frame(visible).sum(dim=1).numpy(), float(n)),
     }
     for t in thresholds:
         hits = (scored & (err <= t)).sum(dim=1).numpy()
@@ -348,30 +360,37 @@ def round_trip_metrics(run: TrackRun, thresholds: Sequence[float] = THRESHOLDS) 
     """Round-trip figures of a run over a clip played ``0 .. K .. 0``: where the tracks came back to.
 
     Returns:
-        dict with ``num_tracks``, ``alive`` (share alive at the end), ``recall@t`` (alive at the end and
-        within ``t`` px of the start, over all started tracks), ``median_error`` (of the survivors),
-        ``survival`` (share alive per clip frame) and ``errors`` (the survivors' round-trip errors).
+        dict with ``num_tracks``, ``alive`` (share alive at the end, the tracks that came back included),
+        ``alive_every_frame`` (share alive in every frame), ``came_back`` (share alive at the end after missing
+        frames: ``alive - alive_every_frame``), ``recall@t`` (alive at the end and within ``t`` px of the start,
+        over all started tracks), ``recall@t_every_frame`` (the same for the tracks alive in every frame),
+        ``median_error`` (of the survivors), ``survival`` (share alive per clip frame) and ``errors`` (the
+        survivors' round-trip errors).
 
     Example:
         >>> import skimage.data
         >>> image = skimage.data.camera()[:120, :160]
         >>> m = round_trip_metrics(run_tracker(LKTracker(max_points=20), [image, image, image]))
-        >>> m["alive"], m["recall@1"], m["median_error"]
-        (1.0, 1.0, 0.0)
+        >>> m["alive"], m["alive_every_frame"], m["came_back"], m["recall@1"], m["median_error"]
+        (1.0, 1.0, 0.0, 1.0, 0.0)
     """
     n = run.num_tracks
     final = run.alive[-1]
+    every = _every_frame(run.alive)[-1] if run.alive.shape[0] else final
     err = (run.positions[-1] - run.points0).norm(dim=-1)
     survivors = err[final]
     out: dict[str, Any] = {
         "num_tracks": n,
         "alive": _ratio(np.array([int(final.sum())]), float(n))[0],
+        "alive_every_frame": _ratio(np.array([int(every.sum())]), float(n))[0],
+        "came_back": _ratio(np.array([int((final & ~every).sum())]), float(n))[0],
         "median_error": float(np.median(survivors.numpy())) if survivors.numel() else math.nan,
         "survival": _ratio(run.alive.sum(dim=1).numpy(), float(n)),
         "errors": survivors.tolist(),
     }
     for t in thresholds:
         out[f"recall@{t:g}"] = _ratio(np.array([int((final & (err <= t)).sum())]), float(n))[0]
+        out[f"recall@{t:g}_every_frame"] = _ratio(np.array([int((every & (err <= t)).sum())]), float(n))[0]
     return out
 
 

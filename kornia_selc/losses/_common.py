@@ -10,6 +10,7 @@ from torch import nn
 
 from .._checks import (
     check_descriptor_maps,
+    check_finite,
     check_floating,
     check_odd_positive,
     check_positive,
@@ -72,13 +73,6 @@ def distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def locate(similarity: torch.Tensor, window: Optional[int], temperature: float) -> torch.Tensor:
     """Differentiable peak position of each map (:func:`~kornia_selc.soft_argmax_refine`)."""
     return cast(torch.Tensor, soft_argmax_refine(similarity, window, temperature))
-
-
-def check_finite(x: torch.Tensor, name: str) -> None:
-    """Refuse NaN and infinite values (positions index the maps, so they must be real pixels)."""
-    if x.numel() and not bool(torch.isfinite(x.detach()).all()):
-        bad = int((~torch.isfinite(x.detach())).sum())
-        raise ValueRangeError(f"{name} must be finite, got {bad} NaN or infinite values; drop those points first")
 
 
 def check_points(points: object, name: str, num: int) -> torch.Tensor:

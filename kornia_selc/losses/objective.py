@@ -101,7 +101,7 @@ class SELCLoss(nn.Module):
 
     def __init__(self, stage: int = 1, **settings: Any) -> None:
         super().__init__()
-        if stage not in (1, 2):
+        if isinstance(stage, bool) or not isinstance(stage, int) or stage not in (1, 2):
             raise ValueRangeError(f"stage must be 1 (Eq. 14) or 2 (Eq. 14 + 18), got {stage!r}")
         outputs = ("reduction", "return_terms")
         sup_names = set(bind_settings(supervised_loss, {}, outputs))

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_floating, check_positive, check_same_device
+from .._checks import check_floating, check_positive, check_same_device, check_tensor
 from ..detection import (
     FastDetector,
     ImageLike,
@@ -180,12 +180,20 @@ def bidirectional_lk(
         (True, True)
     """
     cfg = _LKConfig(win_size, levels, fb_threshold, max_iterations, epsilon, min_ncc).check()
+    for name, value in (("image0", image0), ("image1", image1), ("points0", points0), ("points1_init", points1_init)):
+        if isinstance(value, torch.Tensor):
+            check_tensor(value, name)  # refuses 'meta' tensors, which hold no pixels
     gray0, batched = gray_batch(image0, "image0")
     gray1, batched1 = gray_batch(image1, "image1")
     if batched != batched1 or gray0.shape[0] != gray1.shape[0]:
         raise ShapeError(
             f"image0 and image1 must both be single images or batches of one size, got "
             f"{tuple(getattr(image0, 'shape', ()))} and {tuple(getattr(image1, 'shape', ()))}"
+        )
+    if gray0.shape != gray1.shape:
+        raise ShapeError(
+            f"image0 and image1 must have one size (Lucas-Kanade tracks between equal frames), got "
+            f"{gray0.shape[-2:]} and {gray1.shape[-2:]}"
         )
     if isinstance(image0, torch.Tensor) and isinstance(image1, torch.Tensor):
         check_same_device(("image0", image0), ("image1", image1))

@@ -247,6 +247,8 @@ def concat_samples(samples: Sequence[dict[str, torch.Tensor]]) -> dict[str, torc
         >>> concat_samples([one, one])["patches_a"].shape
         torch.Size([2, 2, 1, 16, 16])
     """
+    if not isinstance(samples, (list, tuple)) or not all(isinstance(s, dict) for s in samples):
+        raise DTypeError(f"samples must be a list of sample dicts, got {type(samples).__name__}")
     if not samples:
         raise ValueRangeError("samples must hold at least one dict")
     keys = set(samples[0])

@@ -109,7 +109,8 @@ def lk_match_targets(
     keypoints0 = check_keypoints(keypoints0, "keypoints0", batch=b)
     keypoints1 = check_keypoints(keypoints1, "keypoints1", batch=b)
     check_same_device(("keypoints0", keypoints0), ("keypoints1", keypoints1))
-    kp0, kp1 = keypoints0.detach(), keypoints1.detach().to(keypoints0.dtype)
+    compute = torch.promote_types(keypoints0.dtype, torch.float32)  # distances in at least float32
+    kp0, kp1 = keypoints0.detach().to(compute), keypoints1.detach().to(compute)
     tracks = [(lk(g0, g1, p0), lk(g1, g0, p1)) for g0, g1, p0, p1 in zip(gray0, gray1, kp0, kp1)]
     to1 = torch.stack([f[0] for f, _ in tracks]).to(kp0)  # (B,M,2)
     to0 = torch.stack([r[0] for _, r in tracks]).to(kp0)  # (B,N,2)
@@ -133,9 +134,9 @@ def lk_match_targets(
         "matches0": matches0,
         "matches1": matches1,
         "assignment": assignment,
-        "keypoints0_to_1": to1,
+        "keypoints0_to_1": to1.to(keypoints0.dtype),
         "valid0": valid0,
-        "keypoints1_to_0": to0,
+        "keypoints1_to_0": to0.to(keypoints0.dtype),
         "valid1": valid1,
     }
 

@@ -8,10 +8,11 @@ from typing import Any, ClassVar, Optional
 from .._checks import check_choice, check_positive, check_range
 from ..backends import BACKENDS
 from ..config import COARSE_MODES, MatchConfig
+from ..detection import DETECTORS, check_quality
 from ..errors import DTypeError
 from ..frames import COLOR_ORDERS
 
-__all__ = ["ANCHOR_MODES", "COARSE_MODES", "GEOMETRIC_CHECKS", "MOTION_MODELS", "TrackerConfig"]
+__all__ = ["ANCHOR_MODES", "COARSE_MODES", "DETECTORS", "GEOMETRIC_CHECKS", "MOTION_MODELS", "TrackerConfig"]
 
 ANCHOR_MODES = ("correct", "check", "off")
 MOTION_MODELS = ("constant_velocity", "none")
@@ -29,10 +30,17 @@ class TrackerConfig(MatchConfig):
             matches around the motion prediction and only the tracks whose fine match fails are re-acquired
             through the coarse levels (the jump, anchor and geometric checks guard what the fine level
             accepts); ``"always"`` runs every level for every track.
-        max_points: number of tracks kept (refilled by FAST re-detection).
+        max_points: number of tracks kept (refilled by re-detection).
         min_distance: smallest distance between a new corner and any track, pixels; ``None``: 1/24 of the
             short side, at least 8 (:func:`default_min_distance`).
-        fast_threshold: FAST threshold (0..255 scale).
+        detector: corners of the re-detection, ``"fast"`` (FAST with an adaptive threshold,
+            :func:`~kornia_selc.detection.detect_fast`) or ``"shi-tomasi"``
+            (:func:`~kornia_selc.detection.detect_shi_tomasi`).
+        fast_threshold: FAST threshold (0..255 scale): the corners above it come first.
+        min_fast_threshold: floor of the adaptive FAST threshold: when ``fast_threshold`` gives too few
+            corners (low contrast, blur; 27 of 500 on the first frame of a real street clip), weaker ones down
+            to this floor fill the count. Equal to ``fast_threshold``: no adaptation.
+        shi_tomasi_quality: smallest Shi-Tomasi response relative to the frame's largest, in (0, 1].
         border: tracks closer than this to the image edge are dropped and no corner is detected there (pixels);
             0 (default): a track ends when its match leaves the image (patches repeat the border pixels).
         min_texture: smallest standard deviation of a patch's intensities (images in [0, 1]) that is matched;
@@ -74,9 +82,11 @@ class TrackerConfig(MatchConfig):
     coarse: str = "auto"  # the coarse levels re-acquire the tracks whose fine match fails
     max_points: int = 500
     min_distance: Optional[float] = None
+    detector: str = "fast"
     fast_threshold: int = 20
+    min_fast_threshold: int = 5
+    shi_tomasi_quality: float = 0.0003
     border: int = 0
-    min_texture: float = 0.01
     anchor: str = "correct"
     anchor_threshold: float = 3.0
     anchor_min_similarity: float = 0.885
@@ -107,8 +117,10 @@ class TrackerConfig(MatchConfig):
             check_positive(self.min_distance, "min_distance", allow_zero=True)
         check_positive(self.fast_threshold, "fast_threshold", integer=True)
         check_range(self.fast_threshold, "fast_threshold", 1, 255, integer=True)
+        check_choice(self.detector, "detector", DETECTORS)
+        check_range(self.min_fast_threshold, "min_fast_threshold", 1, self.fast_threshold, integer=True)
+        check_quality(self.shi_tomasi_quality, "shi_tomasi_quality")
         check_positive(self.border, "border", integer=True, allow_zero=True)
-        check_positive(self.min_texture, "min_texture", allow_zero=True)
         check_choice(self.anchor, "anchor", ANCHOR_MODES)
         check_positive(self.anchor_threshold, "anchor_threshold")
         check_range(self.anchor_min_similarity, "anchor_min_similarity", -1.0, 1.0)

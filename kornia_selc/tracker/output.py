@@ -21,10 +21,15 @@ class TrackStatus(enum.IntEnum):
     NEW = 1
     #: lost in this frame; reported once with its last reliable position, then dropped.
     LOST = 2
+    #: live but not matched in this frame (``max_missing``): searched for again in the next frames. Its
+    #: position is where it was searched for (its prediction), its confidence NaN, its ``reason`` the check
+    #: that failed; it is not alive in this frame (:attr:`TrackerOutput.alive`).
+    MISSING = 3
 
 
 class LossReason(enum.IntEnum):
-    """Why a track ended (:attr:`TrackerOutput.reason` of its ``LOST`` row); ``NONE`` for live rows.
+    """Why a track ended (:attr:`TrackerOutput.reason` of its ``LOST`` row) or went missing (its ``MISSING``
+    row); ``NONE`` for the ``TRACKED`` and ``NEW`` rows.
 
     The first failing check names the reason, in the order of :meth:`SELCTracker.update
     <kornia_selc.SELCTracker.update>`.
@@ -54,24 +59,27 @@ class LossReason(enum.IntEnum):
 class TrackerOutput:
     """What :meth:`SELCTracker.update <kornia_selc.SELCTracker.update>` returns for one frame.
 
-    The rows are the live tracks (status ``TRACKED`` or ``NEW``), in the order of
-    :attr:`SELCTracker.ids <kornia_selc.SELCTracker.ids>` after the call, followed by the tracks lost in this
-    frame (status ``LOST``).
+    The rows are every live track, in the order of :attr:`SELCTracker.ids <kornia_selc.SELCTracker.ids>`
+    after the call (status ``TRACKED``, ``NEW`` or ``MISSING``: a track being searched for but not matched in
+    this frame), followed by the tracks lost in this frame (status ``LOST``). Only ``TRACKED`` and ``NEW`` rows
+    are :attr:`alive`: the tracker never reports a track it cannot see as tracked.
 
     Attributes:
         ids: track ids :math:`(N,)` int64, unique over the tracker's life (until ``reset()``).
         positions: (x, y) pixels in this frame :math:`(N,2)`; for lost tracks the last reliable position
-            (in the previous frame).
+            (in the previous frame); for missing tracks where they were searched for (the prediction).
         status: :class:`TrackStatus` values :math:`(N,)` uint8.
-        confidence: fine-level peak similarity of the match :math:`(N,)` (at most 1); 1 for new tracks.
+        confidence: fine-level peak similarity of the match :math:`(N,)` (at most 1); 1 for new tracks, NaN
+            for missing tracks.
         age: frames since the track was detected :math:`(N,)` int64 (0 for new tracks).
         frame_index: index of the frame since the last reset (0 for the first).
-        reason: :class:`LossReason` values :math:`(N,)` uint8: why each ``LOST`` row ended, ``NONE`` for the
-            others.
-        diagnostics: with ``TrackerConfig(diagnostics=True)``, per-row scores of the tracked and lost rows
-            (``confidence``, ``mutual_error``, ``anchor_similarity``, ``anchor_distance``, ``texture``,
-            ``jump``, ``motion_residual``, ``level``: the search level that matched), ``(N,)`` each, NaN for
-            new rows; ``None`` otherwise. They are what the acceptance thresholds are calibrated on.
+        reason: :class:`LossReason` values :math:`(N,)` uint8: why each ``LOST`` row ended and why each
+            ``MISSING`` row was not matched, ``NONE`` for the others.
+        diagnostics: with ``TrackerConfig(diagnostics=True)``, per-row scores of the tracked, missing and lost
+            rows (``confidence``, ``mutual_error``, ``anchor_similarity``, ``anchor_distance``, ``texture``,
+            ``jump``, ``motion_residual``, ``level``: the search level that matched; for a missing row those of
+            its failed match), ``(N,)`` each, NaN for new rows; ``None`` otherwise. They are what the acceptance
+            thresholds are calibrated on.
     """
 
     ids: torch.Tensor
@@ -103,26 +111,33 @@ class TrackerOutput:
         return self.status == int(TrackStatus.LOST)
 
     @property
-    def alive(self) -> torch.Tensor:
-        """Boolean mask of the live rows (``TRACKED`` or ``NEW``)."""
-        return self.status != int(TrackStatus.LOST)
+    def missing(self) -> torch.Tensor:
+        """Boolean mask of the rows with status ``MISSING``."""
+        return self.status == int(TrackStatus.MISSING)
 
-    def reason_counts(self) -> dict[str, int]:
-        """How many rows ended for each :class:`LossReason` (only reasons that occur).
+    @property
+    def alive(self) -> torch.Tensor:
+        """Boolean mask of the rows seen in this frame (``TRACKED`` or ``NEW``; not ``MISSING`` or ``LOST``)."""
+        return self.tracked | self.new
+
+    def reason_counts(self, status: TrackStatus = TrackStatus.LOST) -> dict[str, int]:
+        """How many rows of ``status`` (``LOST``: ended; ``MISSING``: not matched) have each :class:`LossReason`
+        (only reasons that occur).
 
         Example:
             >>> out = TrackerOutput(
-            ...     ids=torch.arange(3), positions=torch.zeros(3, 2), status=torch.tensor([0, 2, 2]).byte(),
-            ...     confidence=torch.ones(3), age=torch.zeros(3, dtype=torch.long), frame_index=1,
-            ...     reason=torch.tensor([0, 2, 2]).byte())
-            >>> out.reason_counts()
-            {'LOW_CONFIDENCE': 2}
+            ...     ids=torch.arange(4), positions=torch.zeros(4, 2), status=torch.tensor([0, 2, 2, 3]).byte(),
+            ...     confidence=torch.ones(4), age=torch.zeros(4, dtype=torch.long), frame_index=1,
+            ...     reason=torch.tensor([0, 2, 2, 3]).byte())
+            >>> out.reason_counts(), out.reason_counts(TrackStatus.MISSING)
+            ({'LOW_CONFIDENCE': 2}, {'MUTUAL_CHECK': 1})
         """
-        values, counts = torch.unique(self.reason[self.lost], return_counts=True)
+        values, counts = torch.unique(self.reason[self.status == int(status)], return_counts=True)
         return {LossReason(int(v)).name: int(c) for v, c in zip(values, counts)}
 
     def numpy(self) -> dict[str, np.ndarray]:
-        """The fields as numpy arrays (``ids``, ``positions``, ``status``, ``confidence``, ``age``, ``reason``)."""
+        """The fields as numpy arrays (``ids``, ``positions``, ``status``, ``confidence``, ``age``, ``reason``),
+        every row included (``MISSING`` ones too: select with ``status``)."""
         return {
             "ids": self.ids.cpu().numpy(),
             "positions": self.positions.float().cpu().numpy(),

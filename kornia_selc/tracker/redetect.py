@@ -1,15 +1,19 @@
-"""Re-detection: new FAST corners that refill the tracker to ``max_points``, away from the live tracks."""
+"""Re-detection: new corners (adaptive FAST or Shi-Tomasi) that refill the tracker to ``max_points``, away from
+the live tracks."""
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 import torch
 
-from .._checks import check_positive
-from ..detection import Box, detect_fast
+from .._checks import check_choice, check_positive
+from ..detection import DETECTORS, Box, check_quality, detect_fast, detect_shi_tomasi
 from ..frames import Frame
+
+if TYPE_CHECKING:
+    from .config import TrackerConfig
 
 __all__ = ["Redetector", "default_min_distance"]
 
@@ -29,9 +33,10 @@ def default_min_distance(height: int, width: int) -> float:
 
 
 class Redetector:
-    """FAST corners (OpenCV, with NMS, :func:`kornia_selc.detection.detect_fast`), strongest first, at least
-    ``min_distance`` pixels from each other and from the live tracks, and ``border`` pixels inside the image,
-    as VINS front ends refill their tracks.
+    """Corners, strongest first, at least ``min_distance`` pixels from each other and from the live tracks,
+    and ``border`` pixels inside the image, as VINS front ends refill their tracks: FAST (OpenCV, with NMS,
+    :func:`kornia_selc.detection.detect_fast`) whose threshold falls to ``min_threshold`` when the frame gives
+    too few corners, or Shi-Tomasi (:func:`kornia_selc.detection.detect_shi_tomasi`).
 
     With ``cells > 0`` the image is divided into a grid (``cells`` rows of square cells) and only the cells
     holding fewer tracks than their share (``max_points / number of cells``) are searched, as ORB-SLAM
@@ -48,6 +53,9 @@ class Redetector:
         min_distance: smallest distance in pixels; ``None``: :func:`default_min_distance` of the frame.
         cells: rows of the search grid (0: no grid).
         cooldown: calls for which a cell that gave no corner is not searched again.
+        detector: ``"fast"`` or ``"shi-tomasi"``.
+        min_threshold: floor of the adaptive FAST threshold (``None``: ``threshold``, no adaptation).
+        quality: Shi-Tomasi quality level (relative to the frame's largest response).
 
     Example:
         >>> import numpy as np, skimage.data
@@ -55,19 +63,73 @@ class Redetector:
         >>> frame = Frame.from_input(skimage.data.camera(), 1, None, torch.float32)
         >>> Redetector(20, 4)(frame, None, 10).shape
         torch.Size([10, 2])
+        >>> Redetector(20, 4, detector="shi-tomasi")(frame, None, 10).shape
+        torch.Size([10, 2])
     """
 
     def __init__(
-        self, threshold: int, border: int, min_distance: Optional[float] = None, cells: int = 8, cooldown: int = 10
+        self,
+        threshold: int,
+        border: int,
+        min_distance: Optional[float] = None,
+        cells: int = 8,
+        cooldown: int = 10,
+        detector: str = "fast",
+        min_threshold: Optional[int] = None,
+        quality: float = 0.0003,
     ) -> None:
+        check_positive(threshold, "threshold", integer=True)
+        check_positive(border, "border", integer=True, allow_zero=True)
+        if min_distance is not None:
+            check_positive(min_distance, "min_distance", allow_zero=True)
         check_positive(cells, "cells", integer=True, allow_zero=True)
         check_positive(cooldown, "cooldown", integer=True, allow_zero=True)
+        check_choice(detector, "detector", DETECTORS)
+        if min_threshold is not None:
+            check_positive(min_threshold, "min_threshold", integer=True)
+        check_quality(quality)
+        self.detector = detector
+        self.min_threshold = None if min_threshold is None else int(min_threshold)
+        self.quality = float(quality)
         self.threshold = int(threshold)
         self.border = int(border)
         self.min_distance = min_distance
         self.cells = int(cells)
         self.cooldown = int(cooldown)
         self.reset()
+
+    @classmethod
+    def from_config(cls, config: TrackerConfig) -> Redetector:
+        """The re-detection of a :class:`~kornia_selc.tracker.TrackerConfig` (what the tracker builds).
+
+        Example:
+            >>> from kornia_selc.tracker import TrackerConfig
+            >>> r = Redetector.from_config(TrackerConfig(detector="shi-tomasi"))
+            >>> r.detector, r.threshold, r.min_threshold
+            ('shi-tomasi', 20, 5)
+        """
+        return cls(
+            config.fast_threshold,
+            config.border,
+            config.min_distance,
+            config.redetect_cells,
+            detector=config.detector,
+            min_threshold=config.min_fast_threshold,
+            quality=config.shi_tomasi_quality,
+        )
+
+    def _detect(
+        self,
+        gray: np.ndarray,
+        count: int,
+        spacing: float,
+        near: Optional[np.ndarray],
+        boxes: Optional[list[Box]],
+    ) -> torch.Tensor:
+        if self.detector == "shi-tomasi":
+            return detect_shi_tomasi(gray, count, spacing, self.quality, existing=near, regions=boxes)[0]
+        low = self.min_threshold
+        return detect_fast(gray, count, spacing, self.threshold, existing=near, regions=boxes, min_threshold=low)[0]
 
     def reset(self) -> None:
         """Forget which cells gave no corner (a new sequence)."""
@@ -119,10 +181,10 @@ class Redetector:
         spacing = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
         shifted = None if existing is None or existing.numel() == 0 else existing - b
         boxes = self.regions(gray.shape, shifted, count)
-        points, _ = detect_fast(gray, count, spacing, self.threshold, nms=True, existing=near, regions=boxes)
+        points = self._detect(gray, count, spacing, near, boxes)
         self._rest_cells(gray.shape, boxes, points.numpy())
         if boxes is not None and points.shape[0] < count:  # the short cells were not enough: the whole image
-            points, _ = detect_fast(gray, count, spacing, self.threshold, nms=True, existing=near)
+            points = self._detect(gray, count, spacing, near, None)
         return points.to(image.device, image.dtype) + b
 
     def _rest_cells(self, size: tuple[int, int], boxes: Optional[list[Box]], found: np.ndarray) -> None:

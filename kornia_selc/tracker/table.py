@@ -31,6 +31,9 @@ class TrackTable:
         template: intensity window at detection :math:`(S,W,W)` for the photometric step (``None`` without).
         maps: the fine descriptor maps of the last frame's patches, the source of the next match.
         centres: centres of those patches :math:`(S,2)` (integer pixels).
+        searched: where a missing track was searched for in the last frame :math:`(S,2)` (its prediction).
+        reason: why a missing track was not matched in the last frame :math:`(S,)` uint8
+            (:class:`~kornia_selc.tracker.LossReason` values, 0 for a track that was matched).
     """
 
     def __init__(self, device: torch.device, dtype: torch.dtype) -> None:
@@ -40,6 +43,8 @@ class TrackTable:
         self.age = torch.zeros(0, dtype=torch.long, device=device)
         self.missing = torch.zeros(0, dtype=torch.long, device=device)
         self.centres = torch.zeros(0, 2, device=device, dtype=dtype)
+        self.searched = torch.zeros(0, 2, device=device, dtype=dtype)
+        self.reason = torch.zeros(0, dtype=torch.uint8, device=device)
         self.anchor: Optional[torch.Tensor] = None
         self.template: Optional[torch.Tensor] = None
         self.maps: Optional[DescriptorMaps] = None
@@ -95,6 +100,8 @@ class TrackTable:
         self.age[target] = 0
         self.missing[target] = 0
         self.centres[target] = positions
+        self.searched[target] = positions
+        self.reason[target] = 0
         self.anchor[target] = anchor.to(self.anchor.dtype)
         self.maps.assign(target, maps)
         if self.template is not None and template is not None:
@@ -108,6 +115,8 @@ class TrackTable:
         self.age = torch.cat([self.age, self.age.new_zeros((n,))])
         self.missing = torch.cat([self.missing, self.missing.new_zeros((n,))])
         self.centres = torch.cat([self.centres, self.centres.new_zeros((n, 2))])
+        self.searched = torch.cat([self.searched, self.searched.new_zeros((n, 2))])
+        self.reason = torch.cat([self.reason, self.reason.new_zeros((n,))])
         if self.anchor is not None and self.maps is not None:
             self.anchor = torch.cat([self.anchor, self.anchor.new_zeros((n, self.anchor.shape[1]))])
             self.maps = type(self.maps).cat([self.maps, self.maps.empty_like(n)])
@@ -149,6 +158,7 @@ class TrackTable:
         keep = live.nonzero().squeeze(1)
         self.ids, self.positions, self.velocity = self.ids[keep], self.positions[keep], self.velocity[keep]
         self.age, self.missing, self.centres = self.age[keep], self.missing[keep], self.centres[keep]
+        self.searched, self.reason = self.searched[keep], self.reason[keep]
         if self.anchor is not None and self.maps is not None:
             self.anchor, self.maps = self.anchor[keep], self.maps.select(keep)
         if self.template is not None:

@@ -17,8 +17,13 @@ numbered steps):
   patch's trusted area, and to stay ``border`` pixels inside the image; then the acceptance parts
   (:mod:`~kornia_selc.tracker.acceptance`: jump bound, anchor drift check and correction, the geometric
   check) run in order. Each lost track is reported once with the :class:`LossReason` that ended it.
-* **Track management.** FAST corners refill the set to ``max_points``, at least ``min_distance`` pixels
-  from the live tracks (:class:`~kornia_selc.tracker.redetect.Redetector`), as VINS front ends do.
+* **Track management.** A track that fails goes *missing* (reported as a ``MISSING`` row at its prediction)
+  for up to ``max_missing`` frames before it ends. Corners (adaptive FAST or Shi-Tomasi, ``detector``) refill
+  the set to ``max_points``, at least ``min_distance`` pixels from the live tracks
+  (:class:`~kornia_selc.tracker.redetect.Redetector`), as VINS front ends do; the caller's own points
+  (``points=``) start tracks beside them or, with ``redetect=False``, instead of them.
+* **Threads.** :meth:`SELCTracker.update` holds a lock: one tracker updated from several threads handles one
+  frame at a time, so ids stay unique and the count stays within ``max_points``.
 
 The tracker runs under :func:`torch.inference_mode` through an inference backend
 (:mod:`kornia_selc.backends`): it is the deployment API, not the differentiable one (use
@@ -27,6 +32,7 @@ The tracker runs under :func:`torch.inference_mode` through an inference backend
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence, Union
 
@@ -36,7 +42,7 @@ import torch
 from .._checks import check_floating, check_tensor
 from ..backends import DenseDescriptor, make_backend
 from ..config import merge_config
-from ..errors import DeviceError, DTypeError, ShapeError
+from ..errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
 from ..matching import inside_image, match_level, match_maps
@@ -124,18 +130,24 @@ class SELCTracker:
         cfg = self.config
         self._acceptance = None if acceptance is None else list(acceptance)
         if redetector is None:
-            redetector = Redetector(cfg.fast_threshold, cfg.border, cfg.min_distance, cfg.redetect_cells)
+            redetector = Redetector.from_config(cfg)
         self.redetector = redetector
-        #: counts of the last update: ``tracked``, ``missing`` (live tracks not matched in this frame, not
-        #: reported), ``new``, ``lost``, ``coarse`` (tracks that ran the coarse
-        #: levels), ``reacquired`` (of those, tracks kept), ``described`` (patches through the descriptor) and
-        #: ``lost_reasons`` (:class:`LossReason` name -> count).
+        #: counts of the last update: ``tracked``, ``missing`` (live tracks not matched in this frame: the
+        #: ``MISSING`` rows), ``new`` (of which ``new_points`` from ``points=``), ``lost``, ``coarse`` (tracks
+        #: that ran the coarse levels), ``reacquired`` (of those, tracks kept), ``described`` (patches through
+        #: the descriptor), ``lost_reasons`` and ``missing_reasons`` (:class:`LossReason` name -> count).
         self.stats: dict[str, Any] = {}
+        self._lock = threading.Lock()
         self.reset()
 
     # ------------------------------------------------------------------------------------------- state
     def reset(self) -> None:
         """Forget every track and the previous frame; the next :meth:`update` starts afresh (ids from 0)."""
+        with self._lock:
+            self._reset()
+
+    def _reset(self) -> None:
+        self._point_ids = torch.zeros(0, dtype=torch.long, device=self._desc.device)
         self._previous: Optional[Frame] = None
         self._size: Optional[tuple[int, int]] = None
         self._pyramid: Optional[SearchPyramid] = None
@@ -152,8 +164,8 @@ class SELCTracker:
     def ids(self) -> torch.Tensor:
         """Ids of the live tracks :math:`(K,)`, the row order that ``predicted`` of :meth:`update` follows.
 
-        The live tracks are those reported in the last output and those missing (``max_missing``), which the
-        next update searches too."""
+        The live tracks are the last output's rows that are not ``LOST``: ``TRACKED``, ``NEW`` and ``MISSING``
+        (``max_missing``), which the next update searches too."""
         return self._table.ids[self._table.live]
 
     @property
@@ -161,6 +173,12 @@ class SELCTracker:
         """Last known positions of the live tracks :math:`(K,2)`, in the order of :attr:`ids` (a missing track's
         from the last frame it was seen in)."""
         return self._table.positions[self._table.live]
+
+    @property
+    def point_ids(self) -> torch.Tensor:
+        """Ids given to the ``points`` of the last :meth:`update` :math:`(N,)` int64, in their order; ``-1`` for
+        a point that was not started (outside the image or within ``border`` pixels of its edge)."""
+        return self._point_ids
 
     @property
     def num_tracks(self) -> int:
@@ -178,11 +196,23 @@ class SELCTracker:
         return self._pyramid
 
     # ------------------------------------------------------------------------------------------ update
-    def __call__(self, frame: FrameLike, predicted: Optional[Union[torch.Tensor, np.ndarray]] = None) -> TrackerOutput:
-        return self.update(frame, predicted)
+    def __call__(
+        self,
+        frame: FrameLike,
+        predicted: Optional[Union[torch.Tensor, np.ndarray]] = None,
+        points: Optional[Union[torch.Tensor, np.ndarray]] = None,
+    ) -> TrackerOutput:
+        return self.update(frame, predicted, points)
 
-    def update(self, frame: FrameLike, predicted: Optional[Union[torch.Tensor, np.ndarray]] = None) -> TrackerOutput:
+    def update(
+        self,
+        frame: FrameLike,
+        predicted: Optional[Union[torch.Tensor, np.ndarray]] = None,
+        points: Optional[Union[torch.Tensor, np.ndarray]] = None,
+    ) -> TrackerOutput:
         """Track the live points into ``frame``, drop the lost ones and refill with new corners.
+
+        Safe to call from several threads: calls run one at a time.
 
         Args:
             frame: a ``(C,H,W)`` or ``(1,C,H,W)`` float tensor in [0, 1] (C = 1 or 3, RGB), or a numpy ``HxW``
@@ -190,25 +220,48 @@ class SELCTracker:
                 sequence has the same size.
             predicted: optional search centres in this frame for the live tracks, :math:`(K,2)` in the order
                 of :attr:`ids` (e.g. from an IMU); rows with NaN fall back to the motion model.
+            points: optional positions in this frame where tracks start, the caller's own corners:
+                :math:`(N,2)` or :math:`(1,N,2)` (x, y) pixels, a floating point tensor (on the descriptor's
+                device) or numpy array, finite. They are reported as ``NEW`` rows with new ids
+                (:attr:`point_ids` maps each point to its id), beside the tracker's own corners, which keep
+                ``min_distance`` away from them and fill up to ``max_points`` (with ``redetect=False`` the
+                tracker adds no corners of its own, not even on the first frame). Every point inside the image
+                and at least ``border`` pixels from its edge is started, also closer than ``min_distance`` to a
+                track and beyond ``max_points``; a point outside is not started (its :attr:`point_ids` entry is
+                ``-1``). ``N = 0`` starts none.
 
         Returns:
             :class:`TrackerOutput` of this frame.
-        """
-        with torch.inference_mode():
-            return self._update(frame, predicted)
 
-    def _update(self, frame_in: FrameLike, predicted: Optional[Union[torch.Tensor, np.ndarray]]) -> TrackerOutput:
+        Example:
+            >>> import skimage.data
+            >>> tracker = SELCTracker(SELCDescriptor(), max_points=10, redetect=False)
+            >>> image = skimage.data.camera()[:240, :320]
+            >>> out = tracker.update(image, points=np.array([[100.0, 80.0], [-5.0, 10.0]]))
+            >>> tracker.point_ids.tolist(), out.ids.tolist(), out.new.tolist()
+            ([0, -1], [0], [True])
+        """
+        with self._lock, torch.inference_mode():
+            return self._update(frame, predicted, points)
+
+    def _update(
+        self,
+        frame_in: FrameLike,
+        predicted: Optional[Union[torch.Tensor, np.ndarray]],
+        points_in: Optional[Union[torch.Tensor, np.ndarray]],
+    ) -> TrackerOutput:
         cfg, table = self.config, self._table
         self._described = 0
-        # 1. the frame, in the descriptor's channels, device and dtype
+        # 1. the frame, in the descriptor's channels, device and dtype, and the caller's points
         frame = self._frame(frame_in)
-        # 2. the first frame of a sequence fixes its size and search levels
-        if self._size is None:
-            self._start(frame)
-        elif self._size != frame.size:
+        if self._size is not None and self._size != frame.size:
             raise ShapeError(
                 f"frame has size {frame.size} but the sequence started at {self._size}; call reset() for a new sequence"
             )
+        points = None if points_in is None else self._check_points(points_in)
+        # 2. the first frame of a sequence fixes its size and search levels
+        if self._size is None:
+            self._start(frame)
         self._frame_index += 1
         rows = table.live.nonzero().squeeze(1)
         pred = None if predicted is None else self._check_predicted(predicted, int(rows.numel()))
@@ -221,8 +274,9 @@ class SELCTracker:
             alive = table.ids[rows] >= 0
             tracked = int((alive & (table.missing[rows] == 0)).sum())
             missing = int((alive & (table.missing[rows] > 0)).sum())
-        # 8. refill with new corners
-        new = self._birth(frame, motion) if (cfg.redetect or self._previous is None) else None
+        # 8. start the caller's points and refill with new corners
+        detect = cfg.redetect or (self._previous is None and points is None)
+        new, started = self._birth(frame, motion, points, detect)
         self._previous = frame
         # 9. compact the table when many slots are free, then report
         if scores is not None:  # per-slot scores cover the slots of before the birth: pad the new ones
@@ -239,11 +293,13 @@ class SELCTracker:
             "tracked": tracked,
             "missing": missing,
             "new": 0 if new is None else int(new.sum()),
+            "new_points": started,
             "lost": 0 if lost is None else int(lost["ids"].numel()),
             "coarse": coarse,
             "reacquired": reacquired,
             "described": self._described,
             "lost_reasons": out.reason_counts(),
+            "missing_reasons": out.reason_counts(TrackStatus.MISSING),
         }
         return out
 
@@ -264,22 +320,39 @@ class SELCTracker:
         parts = self._acceptance if self._acceptance is not None else default_acceptance(self.config, frame.size)
         self._parts = list(parts)
 
+    def _floating_tensor(self, value: object, name: str) -> torch.Tensor:
+        """``value`` (a float tensor on the tracks' device, or a float numpy array) as a tensor there."""
+        device = self._table.ids.device
+        if isinstance(value, np.ndarray):
+            if not np.issubdtype(value.dtype, np.floating):
+                raise DTypeError(f"{name} must be a floating point array, got dtype {value.dtype}")
+            value = torch.from_numpy(np.ascontiguousarray(value)).to(device)
+        value = check_tensor(value, name)
+        check_floating(value, name)
+        if value.device != device:
+            raise DeviceError(f"{name} is on {value.device} but the tracks are on {device}")
+        return value
+
     def _check_predicted(self, predicted: object, k: int) -> torch.Tensor:
-        table = self._table
-        if isinstance(predicted, np.ndarray):
-            if not np.issubdtype(predicted.dtype, np.floating):
-                raise DTypeError(f"predicted must be a floating point array, got dtype {predicted.dtype}")
-            predicted = torch.from_numpy(np.ascontiguousarray(predicted)).to(table.ids.device)
-        predicted = check_tensor(predicted, "predicted")
-        check_floating(predicted, "predicted")
+        predicted = self._floating_tensor(predicted, "predicted")
         if predicted.shape != (k, 2):
             raise ShapeError(
                 f"predicted must have shape ({k},2), one row per live track in the order of tracker.ids, "
                 f"got {tuple(predicted.shape)}"
             )
-        if predicted.device != table.ids.device:
-            raise DeviceError(f"predicted is on {predicted.device} but the tracks are on {table.ids.device}")
-        return predicted.to(table.positions.dtype)
+        return predicted.to(self._table.positions.dtype)
+
+    def _check_points(self, points: object) -> torch.Tensor:
+        """The caller's start points as an :math:`(N,2)` tensor in the tracks' device and dtype."""
+        points = self._floating_tensor(points, "points")
+        if points.dim() == 3 and points.shape[0] == 1:
+            points = points[0]
+        if points.dim() != 2 or points.shape[-1] != 2:
+            raise ShapeError(f"points must have shape (N,2) or (1,N,2) (x, y), got {tuple(points.shape)}")
+        if not bool(torch.isfinite(points).all()):
+            row = int((~torch.isfinite(points).all(dim=1)).nonzero()[0, 0])
+            raise ValueRangeError(f"points must be finite, row {row} is {points[row].tolist()}")
+        return points.to(self._table.positions.dtype)
 
     def _describe(self, patches: torch.Tensor) -> DescriptorMaps:
         self._described += int(patches.shape[0])
@@ -425,13 +498,15 @@ class SELCTracker:
         table.age[rows[ok | missing]] += 1
         table.missing[kept] = 0
         table.missing[rows[missing]] += 1
+        table.searched[rows[missing]] = predicted[missing]  # a MISSING row reports where it was searched for
+        table.reason[rows] = torch.where(missing, reason, torch.zeros_like(reason))
         if bool(missing.any()):  # a missing track is searched again from the maps it was last seen in
             idx = missing.nonzero().squeeze(1)
             fine.maps.assign(idx, source.select(idx))
             fine.centres[idx] = table.centres[rows[idx]]
         table.centres[rows] = fine.centres
         table.set_maps(rows, fine.maps)
-        self._conf[rows] = fine.confidence
+        self._conf[rows] = torch.where(missing, torch.full_like(fine.confidence, float("nan")), fine.confidence)
         gone = rows[ends]
         lost = {
             "ids": table.ids[gone].clone(),
@@ -501,16 +576,32 @@ class SELCTracker:
             per_slot[name], per_lost[name] = full, v[lost].float()
         return {"slots": per_slot, "lost": per_lost}
 
-    def _birth(self, frame: Frame, motion: torch.Tensor) -> Optional[torch.Tensor]:
-        """Detect corners away from the live tracks and start tracks on them; returns the mask of new slots."""
+    def _birth(
+        self, frame: Frame, motion: torch.Tensor, given: Optional[torch.Tensor], detect: bool
+    ) -> tuple[Optional[torch.Tensor], int]:
+        """Start tracks on the caller's points ``given`` (those inside the image), then on corners detected
+        away from the live tracks and from them (with ``detect``). Returns the mask of the new slots (``None``
+        when none) and the number of the caller's points started."""
         cfg, table = self.config, self._table
-        missing = cfg.max_points - len(table)
-        live = table.live
-        existing = table.positions[live] if bool(live.any()) else None
-        points = self.redetector(frame, existing, missing)
+        h, w = frame.size
+        points = torch.zeros(0, 2, device=table.ids.device, dtype=table.positions.dtype)
+        self._point_ids = torch.zeros(0, dtype=torch.long, device=table.ids.device)
+        if given is not None:
+            inside = inside_image(given, h, w, float(cfg.border))
+            points = given[inside]
+            self._point_ids = torch.full(inside.shape, -1, dtype=torch.long, device=table.ids.device)
+            self._point_ids[inside] = torch.arange(
+                self._next_id, self._next_id + int(points.shape[0]), device=table.ids.device
+            )
+        started = int(points.shape[0])
+        if detect:
+            live = table.live
+            existing = torch.cat([table.positions[live], points]) if bool(live.any()) or started else None
+            room = cfg.max_points - len(table) - started
+            points = torch.cat([points, self.redetector(frame, existing, room).to(points.dtype)])
         q = int(points.shape[0])
         if q == 0:
-            return None
+            return None, started
         level = self._fine_level
         patches = level.extract(frame.image, points[None], frame.cache)[0]
         maps = self._describe(patches)
@@ -528,7 +619,7 @@ class SELCTracker:
         self._conf[slots] = 1.0
         mask = torch.zeros(table.slots, dtype=torch.bool, device=table.ids.device)
         mask[slots] = True
-        return mask
+        return mask, started
 
     def _output(
         self,
@@ -536,15 +627,18 @@ class SELCTracker:
         lost: Optional[dict[str, torch.Tensor]],
         scores: Optional[dict[str, dict[str, torch.Tensor]]],
     ) -> TrackerOutput:
-        """Seen slots in slot order (``NEW`` where ``new``, else ``TRACKED``), then the tracks lost now; the
-        missing tracks are not reported."""
+        """Live slots in slot order (``NEW`` where ``new``, ``MISSING`` where not matched, else ``TRACKED``),
+        then the tracks lost now."""
         table = self._table
-        live = table.seen
+        live = table.live
         if new is None:
             new = torch.zeros_like(live)
-        status = torch.where(new, int(TrackStatus.NEW), int(TrackStatus.TRACKED)).to(torch.uint8)[live]
-        ids, pos, age, conf = table.ids[live], table.positions[live], table.age[live], self._conf[live]
-        reason = torch.zeros_like(status)
+        gone = table.missing > 0
+        status = torch.where(gone, int(TrackStatus.MISSING), int(TrackStatus.TRACKED))
+        status = torch.where(new, int(TrackStatus.NEW), status).to(torch.uint8)[live]
+        ids, age, conf = table.ids[live], table.age[live], self._conf[live]
+        pos = torch.where(gone[:, None], table.searched, table.positions)[live]
+        reason = table.reason[live].clone()
         diagnostics = None
         if scores is not None:
             diagnostics = {k: torch.cat([v[live], scores["lost"][k]]) for k, v in scores["slots"].items()}

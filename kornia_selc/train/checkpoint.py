@@ -1,4 +1,8 @@
-"""Atomic training checkpoints: model, optimiser, step and random states, loaded with ``weights_only=True``."""
+"""Atomic training checkpoints: model, optimiser, step and random states, loaded with ``weights_only=True``.
+
+A checkpoint is a dict with a ``format_version`` entry (:data:`CHECKPOINT_FORMAT`; files written before the
+entry existed read as version 1). Two runs with the same configuration write byte-identical checkpoints.
+"""
 
 from __future__ import annotations
 
@@ -11,10 +15,11 @@ from typing import Any, Optional, Union
 
 import torch
 
-from .._io import atomic_write, remove_stale_temps
+from .._io import atomic_torch_save, remove_stale_temps
 from ..errors import SELCError, WeightsError
 
 __all__ = [
+    "CHECKPOINT_FORMAT",
     "CheckpointWriteError",
     "capture_rng_state",
     "latest_checkpoint",
@@ -24,6 +29,8 @@ __all__ = [
     "save_checkpoint",
 ]
 
+#: Format version written into every checkpoint; :func:`load_checkpoint` refuses newer ones.
+CHECKPOINT_FORMAT = 1
 #: The files a run writes into its folder (``checkpoint_*.pt`` stands for every numbered checkpoint).
 RUN_FILES = ("checkpoint_*.pt", "config.toml", "log.csv", "weights.pt", "loss_curve.png")
 #: Temporary files that earlier versions of the writers left behind when a run was killed.
@@ -53,7 +60,7 @@ def restore_rng_state(state: dict[str, Any]) -> None:
 
 
 def save_checkpoint(path: Union[str, os.PathLike], payload: dict[str, Any]) -> Path:
-    """Write ``payload`` to ``path`` atomically (:func:`kornia_selc._io.atomic_write`).
+    """Write ``payload`` with its ``format_version`` to ``path`` atomically, the same bytes for the same payload.
 
     Raises:
         CheckpointWriteError: the write failed (e.g. the disk is full); no partial file is left and an older
@@ -61,7 +68,7 @@ def save_checkpoint(path: Union[str, os.PathLike], payload: dict[str, Any]) -> P
     """
     path = Path(path)
     try:
-        return atomic_write(path, lambda tmp: torch.save(payload, tmp))
+        return atomic_torch_save(path, {"format_version": CHECKPOINT_FORMAT, **payload})
     except (OSError, RuntimeError) as exc:  # torch reports a short write as RuntimeError("unexpected pos ...")
         try:
             free = f"{shutil.disk_usage(path.parent).free / 2**20:.1f} MiB free"
@@ -94,7 +101,8 @@ def load_checkpoint(path: Union[str, os.PathLike], map_location: Union[str, torc
     """Read a checkpoint written by :func:`save_checkpoint`.
 
     Raises:
-        WeightsError: the file is missing, truncated or not a checkpoint; the message names the file.
+        WeightsError: the file is missing, truncated, not a checkpoint, or of a newer format version than
+            :data:`CHECKPOINT_FORMAT`; the message names the file.
     """
     path = Path(path)
     if not path.is_file():
@@ -105,6 +113,21 @@ def load_checkpoint(path: Union[str, os.PathLike], map_location: Union[str, torc
         raise WeightsError(f"checkpoint {path} is corrupt or unreadable: {exc}") from exc
     if not isinstance(payload, dict) or "model" not in payload or "step" not in payload:
         raise WeightsError(f"checkpoint {path} lacks the 'model' / 'step' entries of a training checkpoint")
+    version = payload.get("format_version", 1)
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= CHECKPOINT_FORMAT:
+        raise WeightsError(
+            f"checkpoint {path} has format version {version!r}; this kornia-selc reads versions 1 to "
+            f"{CHECKPOINT_FORMAT}: resume it with the kornia-selc version that wrote it, or a newer one"
+        )
+    step = payload["step"]
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise WeightsError(f"checkpoint {path} has step {step!r}; a training step is a whole number >= 0")
+    model = payload["model"]
+    state = model.get("state_dict", model) if isinstance(model, dict) else {}
+    floats = {k: t for k, t in state.items() if isinstance(t, torch.Tensor) and t.is_floating_point()}
+    bad = [k for k, t in floats.items() if not bool(t.isfinite().all())]
+    if bad:
+        raise WeightsError(f"checkpoint {path} holds NaN or infinite weights in {', '.join(bad)}; resume from another")
     return payload
 
 

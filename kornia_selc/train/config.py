@@ -18,7 +18,7 @@ from typing import Any, Optional, Sequence, Union
 
 import torch
 
-from .._checks import check_choice, check_number, check_odd_positive
+from .._checks import check_choice, check_number, check_odd_positive, check_path
 from .._io import atomic_write_text
 from ..errors import DTypeError, ValueRangeError
 
@@ -62,7 +62,7 @@ class TrainConfig:
     out_dir: str = "runs/selc"
     seed: int = 0
     device: str = "cpu"
-    threads: int = 0  # torch intra-op threads per process; 0 keeps torch's default
+    threads: int = 0  # torch intra-op threads per process; 0: OMP_NUM_THREADS, else 1 (kornia_selc._threads)
     # data
     data: str = "synthetic"  # "synthetic", a folder of frames, a video file, or "euroc:PATH" / "kitti:PATH[:SEQ]"
     image_height: int = 240
@@ -72,6 +72,7 @@ class TrainConfig:
     clip_length: int = 10  # frames per stage-2 group (paper: 10)
     pair_gap_max: int = 3  # stage-1 pairs are frames t and t + k, 1 <= k <= pair_gap_max
     photometric_augment: bool = True  # re-degrade frames after the LK supervision (geometry unchanged)
+    codec_augment: float = 0.0  # share of samples whose frames then pass through a real video codec (MPEG-4)
     num_workers: int = 0
     # supervision
     max_points: int = 64  # FAST points per sample
@@ -125,7 +126,14 @@ class TrainConfig:
             check_number(getattr(self, name), name)
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name, high in _AT_MOST.items():
+            if getattr(self, name) > high:
+                raise ConfigError(f"{name} must be <= {high}, got {getattr(self, name)}")
+        if self.descriptor_dim % 4 or self.descriptor_dim < 8:
+            raise ConfigError(f"descriptor_dim must be a multiple of 4 and at least 8, got {self.descriptor_dim}")
         check_choice(self.in_channels, "in_channels", (1, 3))
+        if self.codec_augment > 1.0:
+            raise ConfigError(f"codec_augment must be in [0, 1] (a share of the samples), got {self.codec_augment}")
         check_odd_positive(self.refine_window, "refine_window")
         if self.fast_threshold > 255:
             raise ConfigError(f"fast_threshold must be in [0, 255], got {self.fast_threshold}")
@@ -156,13 +164,15 @@ _DEFAULTS = {
 #: Lower bounds (inclusive) of the numeric settings; the ones in ``_POSITIVE`` must be > 0.
 _AT_LEAST: dict[str, float] = {
     "seed": 0, "threads": 0, "image_height": 32, "image_width": 32, "num_sequences": 1, "sequence_length": 2,
-    "clip_length": 2, "pair_gap_max": 1, "num_workers": 0, "max_points": 1, "min_distance": 0,
+    "clip_length": 2, "pair_gap_max": 1, "codec_augment": 0, "num_workers": 0, "max_points": 1, "min_distance": 0,
     "fast_threshold": 0, "min_track_length": 2, "patch_size": 8, "num_offsets": 1, "max_offset": 0,
     "num_frames": 2, "descriptor_dim": 1, "weight_decay": 0, "batch_size": 1, "stage1_steps": 0,
     "stage2_steps": 0, "grad_clip": 0, "alpha": 0, "beta": 0, "gamma": 0, "delta": 0, "epsilon": 0, "zeta": 0,
     "eta": 0, "log_every": 1, "checkpoint_every": 1, "keep_checkpoints": 1,
 }  # fmt: skip
 _POSITIVE = ("fb_threshold", "lr", "temperature", "consistency_threshold")
+#: Upper bounds (inclusive): a learning rate above 1 makes Adam's steps larger than the weights themselves.
+_AT_MOST: dict[str, float] = {"lr": 1.0, "temperature": 10.0, "grad_clip": 1e6, "max_offset": 1e4}
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 _KINDS = {
     bool: "true or false",
@@ -242,7 +252,7 @@ def recipe_path(config: Union[str, os.PathLike]) -> Path:
         >>> recipe_path("tiny").name, recipe_path("configs/tiny.toml") == recipe_path("tiny")
         ('tiny.toml', True)
     """
-    path = Path(config)
+    path = check_path(config, "config")
     if path.is_file():
         return path
     name = path.name[: -len(".toml")] if path.name.endswith(".toml") else path.name

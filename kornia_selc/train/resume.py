@@ -86,9 +86,10 @@ def resume_changes(
             refused["stage2_steps"] = (saved.get("stage2_steps"), config.stage2_steps)
     if reasons:
         raise ResumeError(
-            f"cannot resume from {checkpoint}: {'; '.join(reasons)}. A resume may change only "
-            f"{', '.join(HONOURED)}; resume with the checkpoint's values, or start a new run with another "
-            "--out-dir",
+            f"cannot resume from {checkpoint}: {'; '.join(reasons)}. Resume with the run's own settings "
+            f"(`kornia-selc train --resume --out-dir {checkpoint.parent}` without --config reads its config.toml; "
+            "add only flags for the learning rate, the step counts or the bookkeeping), or start a new run with "
+            "another --out-dir",
             checkpoint,
             refused,
         )

@@ -5,7 +5,10 @@ The supervision never uses synthetic ground truth. For every clip:
 1. FAST corners and bidirectional LK (:mod:`kornia_selc.supervision`) run on the frames as given (for the
    synthetic source: the clean renders of a camera moving over a training photo);
 2. with ``photometric_augment`` every frame is then re-degraded independently (light changes, blur, noise,
-   JPEG from :mod:`kornia_selc.data.degradations`); geometry is untouched, so the LK tracks stay valid;
+   JPEG from :mod:`kornia_selc.data.degradations`); geometry is untouched, so the LK tracks stay valid; a
+   share ``codec_augment`` of the samples then passes through a real video codec
+   (:func:`~kornia_selc.data.reencode_video`, encoded at :data:`CODEC_SCALES` of the frame size, as a
+   low-bitrate stream);
 3. patches around the tracked points are cut from the augmented frames with random offsets
    (:func:`~kornia_selc.supervision.make_pair_samples`, :func:`~kornia_selc.supervision.make_sequence_samples`).
 
@@ -22,6 +25,7 @@ import torch
 from torch.utils.data import Dataset
 
 from ..data.degradations import degradation_preset
+from ..data.footage import reencode_video
 from ..supervision import (
     bidirectional_lk,
     concat_samples,
@@ -42,6 +46,10 @@ AUGMENTATIONS: tuple[tuple[str, float], ...] = (
     ("illumination", 0.35),
     ("low_quality", 0.35),
 )
+
+#: Range of the encoding size (relative to the frame) of the codec augmentation: 1 is a good stream, 0.35
+#: about as degraded as a heavily compressed clip (``carphone_distorted`` of :data:`~kornia_selc.data.FOOTAGE`).
+CODEC_SCALES: tuple[float, float] = (0.35, 1.0)
 
 
 class TrainingSamples(Dataset):
@@ -92,7 +100,12 @@ class TrainingSamples(Dataset):
             clean[a], max_points=cfg.max_points, min_distance=cfg.min_distance, threshold=cfg.fast_threshold
         )
         pts_b, ok, _ = bidirectional_lk(clean[a], clean[b], pts, fb_threshold=cfg.fb_threshold)
-        frames = {i: self._to_tensor([self._augment(f, rng)])[0] for i, f in clean.items()}
+        degraded = {i: self._augment(f, rng) for i, f in clean.items()}
+        if cfg.codec_augment > 0 and rng.random() < cfg.codec_augment:
+            order = sorted(degraded)
+            scale = float(rng.uniform(*CODEC_SCALES))
+            degraded = dict(zip(order, reencode_video([degraded[i] for i in order], scale=scale)))
+        frames = {i: self._to_tensor([f])[0] for i, f in degraded.items()}
         pairs = make_pair_samples(
             frames[a],
             frames[b],

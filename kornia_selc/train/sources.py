@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any, Optional, Protocol, Sequence
 
@@ -12,7 +13,7 @@ import torch
 from ..errors import ValueRangeError
 from .config import TrainConfig
 
-__all__ = ["ClipSource", "DatasetClips", "SyntheticClips", "build_source"]
+__all__ = ["ClipSource", "DatasetClips", "FootageClips", "SyntheticClips", "build_source"]
 
 
 class ClipSource(Protocol):
@@ -97,17 +98,99 @@ class DatasetClips:
         return frames
 
 
+class FootageClips:
+    """Clips of the real footage of :data:`~kornia_selc.data.FOOTAGE` (the training split by default).
+
+    Each source clip is kept at its native resolution, halved while it is more than twice the training size
+    (so the motion per frame stays what a camera of about that size sees), and cut into windows of
+    ``clip_length`` consecutive frames (a new window every ``clip_length // 2`` frames) and into crops of the
+    training size laid on a grid over the frame. A clip whose files are not on the machine is skipped with a
+    warning that names it and says how to get it.
+
+    Args:
+        config: the training configuration (``image_height``, ``image_width``, ``clip_length``, ``in_channels``).
+        names: clips of :data:`~kornia_selc.data.FOOTAGE`; ``None``: every clip of the ``"train"`` split.
+
+    Raises:
+        DatasetNotFoundError: none of the clips is on this machine.
+        ValueRangeError: a named clip is not a training clip (held-out footage never trains).
+    """
+
+    def __init__(self, config: TrainConfig, names: Optional[Sequence[str]] = None) -> None:
+        from ..data import FOOTAGE, DatasetNotFoundError, footage_path, read_footage
+
+        self.clip_length = config.clip_length
+        size = (config.image_height, config.image_width)
+        chosen = [n for n, c in FOOTAGE.items() if c.split == "train"] if names is None else list(names)
+        self.frames: list[torch.Tensor] = []
+        self.windows: list[tuple[int, int, int, int]] = []  # (source, start, y, x)
+        self.names: list[str] = []
+        for name in chosen:
+            if name not in FOOTAGE:
+                raise ValueRangeError(f"footage {name!r} is not in FOOTAGE ({sorted(FOOTAGE)})")
+            if FOOTAGE[name].split != "train":
+                raise ValueRangeError(f"footage {name!r} is {FOOTAGE[name].split!r} footage and never trains")
+            try:
+                footage_path(name)
+            except DatasetNotFoundError as exc:
+                warnings.warn(f"training footage skipped: {exc}", RuntimeWarning, stacklevel=2)
+                continue
+            clip = FOOTAGE[name]
+            h, w = clip.size
+            while h >= 2 * size[0] and w >= 2 * size[1]:
+                h, w = h // 2, w // 2
+            h, w = max(h, size[0]), max(w, size[1])
+            frames = read_footage(name, color=config.in_channels == 3, size=(h, w))
+            if frames.shape[0] < self.clip_length:
+                continue
+            k = len(self.frames)
+            self.frames.append(frames)
+            self.names.append(name)
+            step = max(1, self.clip_length // 2)
+            ys = _grid_starts(h, size[0])
+            xs = _grid_starts(w, size[1])
+            for start in range(0, frames.shape[0] - self.clip_length + 1, step):
+                self.windows += [(k, start, y, x) for y in ys for x in xs]
+        if not self.windows:
+            raise DatasetNotFoundError(
+                f"no training footage on this machine (looked for {chosen}); see kornia_selc.data.FOOTAGE"
+            )
+        self.size = size
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def clip(self, index: int, which: Optional[Sequence[int]] = None) -> list[np.ndarray]:
+        k, start, y, x = self.windows[index]
+        which = range(self.clip_length) if which is None else which
+        h, w = self.size
+        return [_to_numpy(self.frames[k][start + int(t), :, y : y + h, x : x + w]) for t in which]
+
+
+def _grid_starts(length: int, crop: int) -> list[int]:
+    """Starts of crops of ``crop`` pixels over ``length``: as many as fit side by side, spread evenly."""
+    count = max(1, round(length / crop))
+    if count == 1:
+        return [(length - crop) // 2]
+    return [round(i * (length - crop) / (count - 1)) for i in range(count)]
+
+
 def build_source(config: TrainConfig) -> ClipSource:
     """The clip source named by ``config.data``.
 
-    ``"synthetic"``; a folder of frames; a video file; ``"euroc:ROOT"`` (ASL layout); ``"kitti:ROOT[:SEQ]"``
-    (odometry layout, sequence ``00`` by default). Real frames are resized to the configured training size.
+    ``"synthetic"``; ``"footage"`` (the real training clips of :data:`~kornia_selc.data.FOOTAGE`) or
+    ``"footage:NAME,NAME"``; a folder of frames; a video file; ``"euroc:ROOT"`` (ASL layout);
+    ``"kitti:ROOT[:SEQ]"`` (odometry layout, sequence ``00`` by default). Frames of folders, videos and datasets
+    are resized to the configured training size.
     """
     spec = config.data
     color = config.in_channels == 3
     size = (config.image_height, config.image_width)
     if spec == "synthetic":
         return SyntheticClips(config)
+    if spec == "footage" or spec.startswith("footage:"):
+        names = [n for n in spec[len("footage:") :].split(",") if n] if ":" in spec else None
+        return FootageClips(config, names)
     from .. import data
 
     if spec.startswith("euroc:"):
@@ -121,7 +204,7 @@ def build_source(config: TrainConfig) -> ClipSource:
         dataset = data.VideoDataset(spec, color=color)
     else:
         raise FileNotFoundError(
-            f"training data {spec!r} not found: give 'synthetic', a folder of frames, a video file, "
+            f"training data {spec!r} not found: give 'synthetic', 'footage', a folder of frames, a video file, "
             "'euroc:ROOT' or 'kitti:ROOT[:SEQ]'"
         )
     return DatasetClips(dataset, config.clip_length, size)

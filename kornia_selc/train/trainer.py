@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +21,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
+from .._threads import set_threads
 from ..descriptor import SELCDescriptor
 from ..errors import WeightsError
 from ..losses import SELCLoss
@@ -165,9 +167,9 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         removed = remove_run_temps(out_dir)
         if removed:
             notes.append(f"removed {len(removed)} temporary file(s) of an interrupted run: {removed[0].name}, ...")
-    if config.threads > 0:
-        torch.set_num_threads(config.threads)
+    set_threads(config.threads or None, "threads")  # 0: the default (see kornia_selc._threads)
     torch.manual_seed(config.seed)
+    random.seed(config.seed)  # its state goes into the checkpoints: the same run writes the same bytes
     if config.init_from:
         model = SELCDescriptor.from_file(config.init_from).train().to(device)
     else:
@@ -242,10 +244,9 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     if progress is not None:
         progress.close()
     weights = None
-    if main:
+    if main:  # the plot first: a resume of a finished run writes whichever of the two is missing
+        _plot(out_dir)
         weights = _save_weights(model, step, config, out_dir, device)
-        if (out_dir / "log.csv").exists():
-            plot_loss_curve(out_dir / "log.csv", out_dir / "loss_curve.png")
     if dist.is_initialized():
         dist.barrier()
     return TrainResult(
@@ -280,6 +281,13 @@ def _save_weights(model: SELCDescriptor, step: int, config: TrainConfig, out_dir
     return weights
 
 
+def _plot(out_dir: Path) -> Optional[Path]:
+    """Write ``loss_curve.png`` from ``log.csv`` (``None`` when the run logged nothing)."""
+    if not (out_dir / "log.csv").exists():
+        return None
+    return plot_loss_curve(out_dir / "log.csv", out_dir / "loss_curve.png")
+
+
 def _finished(
     model: SELCDescriptor,
     step: int,
@@ -291,11 +299,13 @@ def _finished(
     notes: list[str],
     t0: float,
 ) -> TrainResult:
-    """A resume of a run that already reached its last step: nothing is rewritten (``weights.pt`` is written
-    only when it is missing, from the checkpoint)."""
+    """A resume of a run that already reached its last step: nothing is rewritten (``weights.pt`` and
+    ``loss_curve.png`` are written only when missing, from the checkpoint and ``log.csv``)."""
     weights = None
     if main:
         weights = out_dir / "weights.pt"
+        if not (out_dir / "loss_curve.png").is_file() and _plot(out_dir) is not None:
+            notes.append("wrote the missing loss_curve.png from log.csv")
         if not weights.is_file():
             _save_weights(model, step, config, out_dir, torch.device("cpu"))
             notes.append(f"wrote the missing {weights.name} from {checkpoint.name}")
@@ -352,7 +362,8 @@ def _checkpoint(
         "optimizer": optimizer.state_dict(),
         "step": step,
         "rng": capture_rng_state(),
-        "train_config": config.to_dict(),
+        # without out_dir: the same run in another folder writes the same bytes (a resume may move it anyway)
+        "train_config": {k: v for k, v in config.to_dict().items() if k != "out_dir"},
         "history": list(history),
     }
     path = save_checkpoint(out_dir / f"checkpoint_{step:07d}.pt", payload)

@@ -1,0 +1,407 @@
+"""Where a frame of SELCTracker goes: per-stage time on real footage, against an LK front end in the same run.
+
+Sizes (real clips of :mod:`kornia_selc.data.footage`):
+
+- ``176x144``: ``carphone_pristine`` at its own size;
+- ``640x480``: ``tum_desk`` when the footage folder holds it (``KORNIA_SELC_FOOTAGE``), else ``bikes_4``
+  resized to 640x480;
+- ``1296x720``: ``bigbuckbunny`` resized to 1296x720;
+- ``1920x1080``: ``bigbuckbunny`` upscaled to 1920x1080.
+
+Per size, the tracker finds its own corners on the first frame (``--points`` of them at most) and follows them
+through ``--frames`` frames; :class:`~kornia_selc.eval.tracking.LKTracker` (OpenCV pyramidal LK, 21x21, 3
+levels, forward-backward check, FAST refill to the same count) starts from the same points on the same uint8
+frames, in the same process, right after. The first frame (detection only) is not timed.
+
+The stages are timed from outside, without editing the tracker: the benchmark wraps the callables the tracker
+calls (its descriptor backend's ``describe``, the maps' ``sample`` / ``similarity``, the peak and sub-pixel
+functions, the acceptance parts, the photometric step, the coarse levels and anchor re-acquisition, the
+re-detector, patch extraction and the frame conversion) with timers. Each stage gets its *own* time, the
+time of the stages called inside it removed, so the stages add up to the frame: ``bookkeeping`` is what is
+left (prediction, the track table, the output, the small tensors between the steps). ``re-acquisition``
+is the coarse levels' and the anchor's own glue; ``re-acq. incl.`` is their whole time (the descriptor,
+similarity and peaks they run included), not added to the sum. The Python function calls per frame are
+counted with :mod:`cProfile` on a separate pass, and the FLOPs of one frame with
+:class:`torch.utils.flop_counter.FlopCounterMode`; their rate is printed beside a 2048x2048 float32 matmul's
+from the same run.
+
+With one thread the times are the process's CPU time (``--clock``), which leaves out what other processes
+of a busy machine take; they still vary with its load (caches, memory bandwidth): compare the stages and
+the SELC / LK ratio within one run (the load average is recorded).
+
+Run::
+
+    python benchmarks/tracker_stages.py                          # 1 thread, 20 frames, all sizes
+    python benchmarks/tracker_stages.py --threads 2 --frames 40 --sizes 176x144,640x480
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import cProfile
+import json
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterator, Optional
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from kornia_selc import SELCDescriptor, SELCTracker
+from kornia_selc.data import available_footage, read_footage
+from kornia_selc.eval.tracking import LKTracker
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from tracker_speed import matmul_gflops  # noqa: E402  (the same matmul reference as the speed benchmark)
+
+#: Sizes (W x H) and the clip each reads: (name, clip, resized).
+SIZES = {
+    "176x144": ("carphone_pristine", None),
+    "640x480": ("tum_desk", "bikes_4"),
+    "1296x720": ("bigbuckbunny", None),
+    "1920x1080": ("bigbuckbunny", None),
+}
+
+#: The clocks of ``--clock``.
+CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
+
+#: Stages in table order; ``bookkeeping`` is the rest of the frame.
+STAGES = (
+    "frame",
+    "detect",
+    "patches",
+    "describe",
+    "similarity",
+    "peaks",
+    "refine",
+    "acceptance",
+    "photometric",
+    "re-acquisition",
+    "bookkeeping",
+)
+
+
+class StageTimer:
+    """Own time per stage of nested timed calls (a stage called inside another is not counted twice).
+
+    Args:
+        clock: the clock in seconds (:func:`time.process_time` or :func:`time.perf_counter`).
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
+        self.own: dict[str, float] = {}
+        self.inclusive: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self._stack: list[list[Any]] = []
+
+    def reset(self) -> None:
+        self.own, self.inclusive, self.calls = {}, {}, {}
+
+    def wrap(self, stage: str, fn: Callable[..., Any], inclusive: Optional[str] = None) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            entry: list[Any] = [stage, self.clock(), 0.0]
+            self._stack.append(entry)
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self._stack.pop()
+                elapsed = self.clock() - entry[1]
+                self.own[stage] = self.own.get(stage, 0.0) + elapsed - entry[2]
+                self.calls[stage] = self.calls.get(stage, 0) + 1
+                if inclusive is not None and not any(e[0] == stage for e in self._stack):
+                    self.inclusive[inclusive] = self.inclusive.get(inclusive, 0.0) + elapsed
+                if self._stack:
+                    self._stack[-1][2] += elapsed
+
+        return timed
+
+
+class _Proxy:
+    """Times ``__call__`` of an object (the re-detector) and forwards everything else to it."""
+
+    def __init__(self, inner: Any, call: Callable[..., Any]) -> None:
+        self._inner, self._call = inner, call
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self._call(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+
+@contextlib.contextmanager
+def instrument(tracker: SELCTracker, timer: StageTimer) -> Iterator[list[str]]:
+    """Wrap the tracker's internal callables with ``timer``; yields the names that were not found."""
+    import kornia_selc.maps as maps_mod
+    import kornia_selc.matching as matching_mod
+    import kornia_selc.pyramid as pyramid_mod
+    import kornia_selc.tracker.acceptance as acceptance_mod
+    import kornia_selc.tracker.tracker as tracker_mod
+
+    undo: list[Callable[[], None]] = []
+    missing: list[str] = []
+
+    def patch(owner: Any, name: str, stage: str, label: str, inclusive: Optional[str] = None) -> None:
+        if not hasattr(owner, name):
+            missing.append(label)
+            return
+        old = owner.__dict__.get(name, None) if hasattr(owner, "__dict__") else None
+        setattr(owner, name, timer.wrap(stage, getattr(owner, name), inclusive))
+        if old is None:
+            undo.append(lambda: delattr(owner, name))
+        else:
+            undo.append(lambda: setattr(owner, name, old))
+
+    # instance methods (the tracker's own steps and its descriptor backend)
+    patch(tracker, "_frame", "frame", "SELCTracker._frame")
+    patch(tracker, "_coarse", "re-acquisition", "SELCTracker._coarse", "re-acq. incl.")
+    patch(tracker, "_anchor_reacquire", "re-acquisition", "SELCTracker._anchor_reacquire", "re-acq. incl.")
+    patch(tracker, "_verdict", "acceptance", "SELCTracker._verdict")
+    patch(tracker, "_photometric", "photometric", "SELCTracker._photometric")
+    patch(tracker._desc, "describe", "describe", "backend.describe")  # noqa: SLF001
+    # class methods of the maps and the search levels
+    for cls in (maps_mod.MultiScaleMaps, maps_mod.DenseMaps):
+        patch(cls, "sample", "similarity", f"{cls.__name__}.sample")
+        patch(cls, "similarity", "similarity", f"{cls.__name__}.similarity")
+    patch(pyramid_mod.SearchLevel, "extract", "patches", "SearchLevel.extract")
+    # module-level functions, where the tracker's modules look them up
+    for mod in (matching_mod, acceptance_mod):
+        patch(mod, "find_peaks", "peaks", f"{mod.__name__}.find_peaks")
+        patch(mod, "refine_peaks", "refine", f"{mod.__name__}.refine_peaks")
+    patch(tracker_mod, "run_acceptance", "acceptance", "tracker.run_acceptance")
+    patch(tracker_mod, "sample_windows", "photometric", "tracker.sample_windows")
+    redetector = tracker.redetector
+    tracker.redetector = _Proxy(redetector, timer.wrap("detect", redetector))  # type: ignore[assignment]
+    undo.append(lambda: setattr(tracker, "redetector", redetector))
+    try:
+        yield missing
+    finally:
+        for step in reversed(undo):
+            step()
+
+
+def load_frames(size: str, count: int) -> tuple[list[np.ndarray], str]:
+    """``count`` uint8 gray frames of the clip of ``size`` (``WxH``), and what they are."""
+    w, h = (int(v) for v in size.split("x"))
+    clip, fallback = SIZES[size]
+    here = set(available_footage())
+    if clip not in here:
+        if fallback is None or fallback not in here:
+            raise SystemExit(f"clip {clip!r} for {size} is not on this machine (see kornia_selc.data.footage)")
+        clip = fallback
+    full = read_footage(clip, frames=(0, 1))
+    native = (int(full.shape[-2]), int(full.shape[-1]))
+    total = _clip_length(clip)
+    video = read_footage(clip, size=None if native == (h, w) else (h, w), frames=(0, min(count, total)))
+    frames = [(f[0].numpy() * 255.0).round().astype(np.uint8) for f in video]
+    note = clip if native == (h, w) else f"{clip} resized from {native[1]}x{native[0]}"
+    return frames, note
+
+
+def _clip_length(name: str) -> int:
+    from kornia_selc.data.footage import FOOTAGE
+
+    start, stop = FOOTAGE[name].frames
+    return int(stop - start)
+
+
+def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
+    frames, note = load_frames(size, args.frames)
+    tracker = SELCTracker(descriptor, max_points=args.points)
+    for frame in frames[:3]:  # warm-up: first-call allocations and caches
+        tracker.update(frame)
+    tracker.reset()
+    clock = CLOCKS[args.clock]
+    timer = StageTimer(clock)
+    totals: list[float] = []
+    stages_per_frame: list[dict[str, float]] = []
+    reacq: list[float] = []
+    tracked: list[int] = []
+    with instrument(tracker, timer) as missing:
+        first = tracker.update(frames[0])
+        start = first.positions[first.new].clone()
+        for frame in frames[1:]:
+            timer.reset()
+            t0 = clock()
+            out = tracker.update(frame)
+            total = clock() - t0
+            totals.append(total * 1000)
+            own = {k: timer.own.get(k, 0.0) * 1000 for k in STAGES if k != "bookkeeping"}
+            own["bookkeeping"] = total * 1000 - sum(own.values())
+            stages_per_frame.append(own)
+            reacq.append(timer.inclusive.get("re-acq. incl.", 0.0) * 1000)
+            tracked.append(int(out.tracked.sum()))
+    # the LK front end on the same frames, from the same points, refilled to the same count
+    lk = LKTracker(max_points=args.points, points=start)
+    lk.update(frames[0])
+    lk_times = []
+    for frame in frames[1:]:
+        t0 = clock()
+        lk.update(frame)
+        lk_times.append((clock() - t0) * 1000)
+    # Python calls per frame (a separate pass: cProfile slows everything down)
+    tracker.reset()
+    tracker.update(frames[0])
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for frame in frames[1:]:
+        tracker.update(frame)
+    profiler.disable()
+    calls = pstats.Stats(profiler).total_calls / max(1, len(frames) - 1)  # type: ignore[attr-defined]
+    # FLOPs of one frame (the last pair again)
+    tracker.reset()
+    tracker.update(frames[-2])
+    with FlopCounterMode(display=False) as counter:
+        tracker.update(frames[-1])
+    flops = float(counter.get_total_flops())
+    mean = statistics.fmean
+    stage_ms = {k: mean(s[k] for s in stages_per_frame) for k in STAGES}
+    selc_mean, lk_mean = mean(totals), mean(lk_times)
+    return {
+        "size": size,
+        "clip": note,
+        "points": int(start.shape[0]),
+        "timed_frames": len(totals),
+        "tracked_per_frame": mean(tracked),
+        "selc_ms": selc_mean,
+        "selc_ms_median": statistics.median(totals),
+        "lk_ms": lk_mean,
+        "lk_ms_median": statistics.median(lk_times),
+        "ratio_selc_over_lk": selc_mean / lk_mean,
+        "stage_ms": stage_ms,
+        "stage_share": {k: v / selc_mean for k, v in stage_ms.items()},
+        "reacquisition_inclusive_ms": mean(reacq),
+        "stage_calls_last_frame": dict(timer.calls),
+        "python_calls_per_frame": calls,
+        "gflop_per_frame": flops / 1e9,
+        "gflops_achieved": flops / 1e9 / (selc_mean / 1000.0),
+        "not_wrapped": missing,
+    }
+
+
+def rst_table(payload: dict[str, Any]) -> str:
+    """The docs' table of a run (stages as rows, sizes as columns), as an RST list-table."""
+    rows = payload["rows"]
+    cfg = payload["config"]
+    head = (
+        f"Up to {cfg['points']} points (the tracker's own corners), {cfg['threads']} thread(s), "
+        f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
+        "time; 2048x2048 float32 "
+        f"matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run; 1-min load average "
+        f"{payload['load_average_1min_at_start']:.1f} at the start.\n\n"
+    )
+    lines = [".. list-table::", "   :header-rows: 1", "", "   * - stage"]
+    lines += [f"     - {r['size']}" for r in rows]
+
+    def add(label: str, cells: list[str]) -> None:
+        lines.append(f"   * - {label}")
+        lines.extend(f"     - {c}" for c in cells)
+
+    add("clip", [r["clip"] for r in rows])
+    add("points", [str(r["points"]) for r in rows])
+    for stage in STAGES:
+        add(stage, [f"{r['stage_ms'][stage]:.1f} ({100 * r['stage_share'][stage]:.0f} %)" for r in rows])
+    add("re-acq. incl.", [f"{r['reacquisition_inclusive_ms']:.1f}" for r in rows])
+    add("**SELCTracker**", [f"**{r['selc_ms']:.1f}**" for r in rows])
+    add("**LK front end**", [f"**{r['lk_ms']:.1f}**" for r in rows])
+    add("**SELC / LK**", [f"**{r['ratio_selc_over_lk']:.1f}x**" for r in rows])
+    add("Python calls / frame", [f"{r['python_calls_per_frame']:.0f}" for r in rows])
+    add("GFLOP / frame", [f"{r['gflop_per_frame']:.3f}" for r in rows])
+    add("GFLOP/s", [f"{r['gflops_achieved']:.1f}" for r in rows])
+    return head + "\n".join(lines) + "\n"
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads")
+    parser.add_argument("--frames", type=int, default=20, help="frames per size (the first one untimed)")
+    parser.add_argument("--points", type=int, default=300, help="most tracked points")
+    parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
+    parser.add_argument(
+        "--clock",
+        choices=("auto", "cpu", "wall"),
+        default="auto",
+        help="cpu: this process's CPU time (what other processes of a busy machine take is left out; every thread "
+        "counted); wall: elapsed time; auto: cpu with one thread, else wall",
+    )
+    parser.add_argument("--out", default="benchmarks/results/tracker_stages.json", help="JSON output path")
+    args = parser.parse_args(argv)
+    if args.clock == "auto":
+        args.clock = "cpu" if args.threads == 1 else "wall"
+    sizes = [s.strip() for s in args.sizes.split(",") if s.strip()]
+    for size in sizes:
+        if size not in SIZES:
+            parser.error(f"unknown size {size!r}; choose from {', '.join(SIZES)}")
+    if args.frames < 3:
+        parser.error("--frames must be at least 3")
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    load_before = os.getloadavg()[0]
+    gflops_mm = matmul_gflops()
+    descriptor = SELCDescriptor.from_pretrained()
+    rows = []
+    for size in sizes:
+        row = run_size(size, args, descriptor)
+        rows.append(row)
+        print(
+            f"# {size} ({row['clip']}, {row['points']} points): SELC {row['selc_ms']:.1f} ms, "
+            f"LK {row['lk_ms']:.1f} ms, {row['ratio_selc_over_lk']:.1f}x",
+            file=sys.stderr,
+        )
+    print(
+        f"\nSELCTracker stages vs LK front end, {args.threads} thread(s), {args.clock} time; "
+        f"matmul {gflops_mm:.1f} GFLOP/s; "
+        f"load {load_before:.1f} -> {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)\n"
+    )
+    print("| stage | " + " | ".join(r["size"] for r in rows) + " |")
+    print("|---" * (len(rows) + 1) + "|")
+    for stage in STAGES:
+        cells = [f"{r['stage_ms'][stage]:.1f} ({100 * r['stage_share'][stage]:.0f}%)" for r in rows]
+        print(f"| {stage} | " + " | ".join(cells) + " |")
+    extra = [
+        ("re-acq. incl.", lambda r: f"{r['reacquisition_inclusive_ms']:.1f}"),
+        ("SELCTracker ms", lambda r: f"{r['selc_ms']:.1f}"),
+        ("LK front end ms", lambda r: f"{r['lk_ms']:.1f}"),
+        ("SELC / LK", lambda r: f"{r['ratio_selc_over_lk']:.1f}x"),
+        ("Python calls / frame", lambda r: f"{r['python_calls_per_frame']:.0f}"),
+        ("GFLOP / frame", lambda r: f"{r['gflop_per_frame']:.3f}"),
+        ("GFLOP/s", lambda r: f"{r['gflops_achieved']:.1f}"),
+    ]
+    for label, cell in extra:
+        print(f"| {label} | " + " | ".join(cell(r) for r in rows) + " |")
+    unwrapped = sorted({name for r in rows for name in r["not_wrapped"]})
+    if unwrapped:
+        print(f"\nnot found (their time is in bookkeeping): {', '.join(unwrapped)}")
+    payload = {
+        "config": vars(args),
+        "load_average_1min_at_start": load_before,
+        "load_average_1_5_15_at_end": list(os.getloadavg()),
+        "matmul_gflops": gflops_mm,
+        "rows": rows,
+        "torch": torch.__version__,
+        "opencv": cv2.__version__,
+        "machine": platform.platform(),
+        "cpu_count": os.cpu_count(),
+    }
+    from kornia_selc._io import atomic_write_text
+
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(payload, indent=2))
+    table = out.with_name(out.stem + "_table.rst")
+    atomic_write_text(table, rst_table(payload))
+    print(f"wrote {out} and {table}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
