@@ -319,11 +319,11 @@ def finetune_pretrained(args: argparse.Namespace) -> None:
     for k in eval_sets:
         rows.append({"pairs": k, "model": "pretrained", **before[k]})
         rows.append({"pairs": k, "model": f"fine-tuned ({args.steps} steps)", **after[k]})
-    gain = 100 * (after["low_quality"]["recall"] - before["low_quality"]["recall"])
-    change = 100 * (after["clean"]["recall"] - before["clean"]["recall"])
+    gain = float(100 * (after["low_quality"]["recall"] - before["low_quality"]["recall"]))
+    change = float(100 * (after["clean"]["recall"] - before["clean"]["recall"]))
     verdicts = [
-        {"target": "low-quality pairs: recall@3 up by at least 5 points", "value": gain, "passed": gain >= 5.0},
-        {"target": "clean pairs: recall@3 within 1 point", "value": change, "passed": abs(change) <= 1.0 or change > 0},
+        {"target": "low-quality pairs: recall@3 up by at least 5 points", "value": gain, "passed": bool(gain >= 5.0)},
+        {"target": "clean pairs: recall@3 within 1 point", "value": change, "passed": bool(change >= -1.0)},
     ]
     head = ("pairs", "LightGlue", "precision", "recall", "matches / pair", "prec@0.5", "rec@0.5", "nll (truth)")
     lines = [

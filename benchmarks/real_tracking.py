@@ -2,8 +2,10 @@
 
 The held-out clips of ``kornia_selc.data.FOOTAGE`` (``bikes_4`` / ``bikes_5``: two street shots, ``carphone_pristine`` /
 ``carphone_distorted``: a hand-held clip in a car, clean and heavily compressed; with ``--local``, also the
-fetched clips of the ``"eval"`` split, e.g. KITTI frames), both trackers started from the same points (the
-SELC tracker's corners of the first frame, given to LK) on the same frames:
+fetched clips of the ``"eval"`` split, e.g. KITTI frames), both trackers started from the same points on the
+same frames: with ``--start tracker`` (default) the SELC tracker's own corners of the first frame, given to
+LK; with ``--start user`` the corners a user of OpenCV brings (``cv2.goodFeaturesToTrack``, quality 0.01,
+7 px apart, as OpenCV's ``lk_track.py`` sample finds them), given to both, neither re-detecting:
 
 - round trips ``0 .. K .. 0`` over windows of ``K + 1`` frames, each visit with fresh noise, ``clean`` and
   ``low_quality`` (darkened, defocused, noisy, JPEG 40): alive at the end, back within 1 / 3 px of the
@@ -27,6 +29,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 import cv2
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -34,6 +37,27 @@ from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
 from tracking import _tracker_kwargs  # noqa: E402
 
 CAMERAS = ("clean", "low_quality")
+
+
+def user_corners(frame: torch.Tensor, count: int) -> np.ndarray:
+    """``(N,2)`` float32 corners of a ``(C,H,W)`` frame as an OpenCV user finds them (``goodFeaturesToTrack``)."""
+    from kornia_selc.frames import gray_u8
+
+    pts = cv2.goodFeaturesToTrack(gray_u8(frame)[0], maxCorners=count, qualityLevel=0.01, minDistance=7, blockSize=7)
+    return np.zeros((0, 2), np.float32) if pts is None else pts.reshape(-1, 2).astype(np.float32)
+
+
+class StartAtUserCorners:
+    """A tracker whose first frame starts tracks at :func:`user_corners` (``update(frame, points=...)``)."""
+
+    def __init__(self, tracker: Any, count: int) -> None:
+        self.tracker, self.count, self.first = tracker, count, True
+
+    def update(self, frame: Any) -> Any:
+        if not self.first:
+            return self.tracker.update(frame)
+        self.first = False
+        return self.tracker.update(frame, points=user_corners(frame, self.count))
 
 
 def _pct(value: float) -> str:
@@ -73,6 +97,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--windows", type=int, default=2, help="round-trip windows per clip (at most)")
     parser.add_argument("--max-points", type=int, default=300)
     parser.add_argument("--tracker", nargs="*", default=[], metavar="KEY=VALUE", help="SELCTracker arguments")
+    parser.add_argument("--start", choices=["tracker", "user"], default="tracker", help="start points (see above)")
     parser.add_argument("--local", action="store_true", help="also the fetched 'eval' clips on this machine")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
@@ -96,7 +121,17 @@ def main(argv: Optional[list[str]] = None) -> int:
     clips = held + (available_footage("eval") if args.local else [])
     descriptor, source = choose_descriptor(args.descriptor, args.weights)
     kwargs = _tracker_kwargs(args.tracker)
-    trackers = default_trackers(descriptor, max_points=args.max_points, tracker_kwargs=kwargs)
+    if args.start == "user":
+        kwargs.setdefault("redetect", False)
+    trackers = default_trackers(
+        descriptor,
+        max_points=args.max_points,
+        tracker_kwargs=kwargs,
+        lk_kwargs={"redetect": kwargs.get("redetect", True)},
+    )
+    if args.start == "user":
+        make_selc = trackers["selc"]
+        trackers["selc"] = lambda start: StartAtUserCorners(make_selc(start), args.max_points)
 
     def progress(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
@@ -127,6 +162,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         "length": args.length,
         "windows": args.windows,
         "max_points": args.max_points,
+        "start": args.start,
         "seed": args.seed,
         "tracker_kwargs": {k: repr(v) for k, v in kwargs.items()},
         "footage": {n: {"source": FOOTAGE[n].source, "licence": FOOTAGE[n].licence} for n in clips},
@@ -137,7 +173,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     rows = table(report)
     head = (
         f"Held-out real clips ({', '.join(clips)}), round trips 0..{args.length}..0 ({args.windows} windows per "
-        f"clip), up to {args.max_points} points of the first frame (the SELC tracker's, shared with LK); "
+        f"clip), up to {args.max_points} points of the first frame ("
+        + ("the SELC tracker's, shared with LK" if args.start == "tracker" else "goodFeaturesToTrack's, given to both")
+        + "); "
         f"descriptor: {report['descriptor']}" + (f"; SELC tracker arguments {kwargs}" if kwargs else "")
     )
     md = markdown_table(rows[0], rows[1:])

@@ -290,8 +290,9 @@ def peer_targets(rows: list[dict]) -> list[dict]:
         return []
     after1, change3 = row["mma@1 selc"], row["mma@3 selc"] - row["mma@3"]
     return [
-        {"target": "DISK + LightGlue, viewpoint: MMA@1 at least 93.5", "value": after1, "passed": after1 >= 93.5},
-        {"target": "DISK + LightGlue, viewpoint: MMA@3 not lower by more than 0.5 point", "value": change3,
+        {"target": "DISK + LightGlue, viewpoint: MMA@1 after SELC at least 93.5 (%)", "value": after1,
+         "passed": after1 >= 93.5},
+        {"target": "DISK + LightGlue, viewpoint: MMA@3 change not below -0.5 (points)", "value": change3,
          "passed": change3 >= -0.5},
     ]  # fmt: skip
 
@@ -330,7 +331,7 @@ def run_peers(descriptor: nn.Module, args: argparse.Namespace) -> int:
     verdicts = peer_targets(rows)
     table = peer_markdown(rows)
     lines = ["| target | value | passed |", "|---|---:|---|"]
-    lines += [f"| {v['target']} | {v['value']:+.2f} | {'yes' if v['passed'] else 'NO'} |" for v in verdicts]
+    lines += [f"| {v['target']} | {v['value']:.2f} | {'yes' if v['passed'] else 'NO'} |" for v in verdicts]
     print(table, "\n\n" + "\n".join(lines))
     out = args.out.with_name("refine_matches_peers.json")
     payload = {

@@ -203,7 +203,7 @@ class SELCDescriptor(nn.Module):
         :math:`(M,D/4,P/2^s,P/2^s)`. No input check: :meth:`describe` and :meth:`forward` check.
         """
         x = patches
-        if self.standardize:
+        if self.standardize and x.shape[0] > 0:  # (an empty batch has no statistics to take)
             mean = x.mean(dim=(1, 2, 3), keepdim=True)
             var = x.var(dim=(1, 2, 3), keepdim=True, unbiased=False)
             x = (x - mean) * torch.rsqrt(var + 1e-4)

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ._checks import check_bool, check_floating, check_positive, check_range
+from ._checks import check_bool, check_floating, check_positive, check_range, check_tensor
 from .errors import DTypeError, ShapeError, ValueRangeError
 from .frames import gray_u8
 
@@ -78,7 +78,7 @@ def points_to_numpy(points: object, name: str, batch: int, batched: bool) -> lis
         [(5, 2), (5, 2)]
     """
     if isinstance(points, torch.Tensor):
-        check_floating(points, name)
+        check_floating(check_tensor(points, name), name)
         arr = points.detach().to("cpu", torch.float32).numpy()
     elif isinstance(points, np.ndarray):
         if not np.issubdtype(points.dtype, np.floating):

@@ -114,7 +114,7 @@ def patch_texture(patches: torch.Tensor) -> torch.Tensor:
 
     Example:
         >>> patch_texture(torch.stack([torch.zeros(1, 8, 8), torch.eye(8)[None]])).round(decimals=3)
-        tensor([0.0000, 0.3310])
+        tensor([0.0000, 0.3330])
     """
     return patches.flatten(-3).float().std(dim=-1).to(patches.dtype)
 

@@ -91,3 +91,12 @@ def test_evaluate_drift_argument_errors() -> None:
         evaluate_drift(methods=["lk"], num_frames=1)
     with pytest.raises(ValueRangeError):
         evaluate_drift(methods=["lk"], seeds=())
+
+
+def test_summary_settings_are_checked_before_the_run() -> None:
+    from kornia_selc import DTypeError
+
+    with pytest.raises(DTypeError, match="summary_frames"):
+        evaluate_drift(methods=("lk",), summary_frames=5)  # type: ignore[arg-type]
+    with pytest.raises(ValueRangeError, match="lk_fb_threshold"):
+        evaluate_drift(methods=("lk",), lk_fb_threshold=float("nan"))

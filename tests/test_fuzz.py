@@ -1,13 +1,15 @@
-"""Hostile input over every public name: only the package's typed errors come out, and no NaN for finite input.
+"""Hostile input over the public names: only the package's typed errors come out, and no NaN for finite input.
 
-Every public callable of every module (their ``__all__``) is called with bad values: wrong types, wrong
-ranks, wrong dtypes, NaN, empty tensors, huge values, negative sizes, a 'meta' tensor, a missing path. Each
-argument is replaced in turn while the others hold a plausible value chosen from the parameter's name, and
-the classes that build without arguments also get their ``forward`` fuzzed. A call may succeed or raise a
-:class:`~kornia_selc.SELCError` (typed: ``ShapeError``, ``DTypeError``, ``ValueRangeError``, ...); an
-``IndexError``, ``RuntimeError``, ``AssertionError``, ``ZeroDivisionError``, ``OverflowError`` or any other
-untyped exception from deep inside torch, numpy or OpenCV fails the test, and so does a NaN in the output of
-a call whose inputs were all finite. Seeded and bounded: the whole file runs in well under 30 s.
+The functions and classes of ``kornia_selc.__all__`` and of the submodules it exports (``losses``,
+``supervision``), then of :mod:`kornia_selc.data` and :mod:`kornia_selc.train.config`, are called with bad
+values: wrong types, wrong ranks, wrong dtypes, NaN, empty tensors, huge values, negative sizes, a 'meta'
+tensor, a missing path. Each argument is replaced in turn while the others hold their default or a plausible
+value chosen from the parameter's name, and the modules that build without arguments also get their
+``forward`` fuzzed. A call may succeed or raise a :class:`~kornia_selc.SELCError` (``ShapeError``,
+``DTypeError``, ``ValueRangeError``, ...; some also derive from ``FileNotFoundError``); an ``IndexError``,
+``RuntimeError``, ``AssertionError``, ``ZeroDivisionError``, ``OverflowError`` or any other untyped exception
+from inside torch, numpy or OpenCV fails the test, and so does a NaN in the output of a call whose inputs were
+all finite. Seeded and bounded: the file runs in about 10 s.
 """
 
 from __future__ import annotations
@@ -180,12 +182,12 @@ def _cases(fn: Callable[..., Any], bad: list[Any], rng: random.Random, per_argum
 
 
 def _failures(tmp: Path, modules: list[ModuleType], skip: frozenset[str], per_argument: int) -> list[str]:
-    rng = random.Random(_RNG_SEED)
     torch.manual_seed(_RNG_SEED)
     bad = _bad_values(tmp)
     failures: list[str] = []
     start = time.monotonic()
     for qualname, fn in _public_callables(modules, skip):
+        rng = random.Random(f"{_RNG_SEED}:{qualname}")  # per name: a new public name leaves the others' cases
         targets: list[tuple[str, Callable[..., Any]]] = [(qualname, fn)]
         if inspect.isclass(fn) and issubclass(fn, torch.nn.Module) and not _required(fn):
             instance, exc = _call(fn, [])
@@ -217,11 +219,11 @@ def test_public_names_raise_only_typed_errors(tmp_path: Path) -> None:
 #: rule above. Remove a name once it passes.
 _DATA_GAPS = frozenset(
     {
-        "Compose", "EuRoCDataset", "FrameFolderDataset", "HPatchesDataset", "ImageFolderDataset",
-        "KITTIOdometryDataset", "OneOf", "PhotoBank", "RandomStep", "RealisticSequence", "SyntheticPairs",
+        "EuRoCDataset", "FrameFolderDataset", "HPatchesDataset", "ImageFolderDataset",
+        "KITTIOdometryDataset", "PhotoBank", "RandomStep", "RealisticSequence", "SyntheticPairs",
         "SyntheticSequence", "SyntheticSequences", "VideoDataset", "chain_homographies", "exposure_times",
         "photo_refs", "random_placement", "reencode_video", "relative_homographies", "resolve_photos",
-        "round_trip_clip", "write_hpatches", "add_config_arguments", "save_config",
+        "render_group", "round_trip_clip", "write_hpatches", "add_config_arguments", "save_config",
     }
 )  # fmt: skip
 

@@ -235,7 +235,8 @@ def load_descriptor(
         if weights is None:
             raise WeightsError(
                 f"the shipped weights file {shipped} is missing: reinstall kornia-selc (`pip install -e .` in a "
-                f"clone), or pass weights you trained with --weights PATH{other}"
+                f"clone), or train your own without labels (`kornia-selc train --config selc_synthetic`) and pass them "
+                f"with --weights PATH{other}"
             )
         raise WeightsError(
             f"the --weights file {path} does not exist. Give a file written by `kornia-selc train` (its weights.pt "

@@ -49,6 +49,16 @@ from .degradations import (
     uneven_shading,
     vignetting,
 )
+from .footage import (
+    FOOTAGE,
+    FOOTAGE_SPLITS,
+    FootageClip,
+    available_footage,
+    footage_dir,
+    footage_path,
+    read_footage,
+    reencode_video,
+)
 from .homographies import (
     HOMOGRAPHY_PRESETS,
     TRAJECTORY_PRESETS,
@@ -99,16 +109,6 @@ from .realistic import (
     PointTruth,
     RealisticSequence,
     RealisticSequences,
-)
-from .footage import (
-    FOOTAGE,
-    FOOTAGE_SPLITS,
-    FootageClip,
-    available_footage,
-    footage_dir,
-    footage_path,
-    read_footage,
-    reencode_video,
 )
 from .round_trip import ROUND_TRIP_CAMERAS, RoundTrip, round_trip_clip, round_trip_order
 from .sequences import (

@@ -13,7 +13,7 @@ from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from ..errors import ValueRangeError
+from ..errors import DTypeError, ValueRangeError
 from . import effects
 from .common import check_float_image, check_scalar
 from .effects import *  # noqa: F403 - the effects stay importable from this module
@@ -106,6 +106,13 @@ class RandomStep(Degradation):
         return f"RandomStep({getattr(self.op, '__name__', self.op)}, p={self.p}, {self.ranges})"
 
 
+def _check_steps(steps: object) -> tuple[Any, ...]:
+    """The degradation steps as a tuple; anything but a sequence of callables is refused."""
+    if not isinstance(steps, (list, tuple)) or not all(callable(step) for step in steps):
+        raise DTypeError(f"steps must be a list of degradations (callables), got {steps!r}")
+    return tuple(steps)
+
+
 class Compose(Degradation):
     """Apply degradations one after the other, each with its own probability.
 
@@ -118,7 +125,7 @@ class Compose(Degradation):
     """
 
     def __init__(self, steps: Sequence[Degradation]) -> None:
-        self.steps = tuple(steps)
+        self.steps = _check_steps(steps)
 
     def __call__(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         image = check_float_image(image)
@@ -143,10 +150,13 @@ class OneOf(Degradation):
     """
 
     def __init__(self, steps: Sequence[Degradation], weights: Optional[Sequence[float]] = None, p: float = 1.0):
-        if not steps:
+        if not _check_steps(steps):
             raise ValueRangeError("steps must hold at least one degradation")
         check_scalar(p, "p", 0.0, 1.0)
-        w = np.ones(len(steps)) if weights is None else np.asarray(weights, np.float64)
+        try:
+            w = np.ones(len(steps)) if weights is None else np.asarray(weights, np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueRangeError(f"weights must be {len(steps)} non-negative numbers, got {weights!r}") from exc
         if w.shape != (len(steps),) or (w < 0).any() or w.sum() <= 0:
             raise ValueRangeError(f"weights must be {len(steps)} non-negative numbers, got {weights}")
         self.steps = tuple(steps)
@@ -279,6 +289,6 @@ def degradation_preset(name: str) -> Degradation:
         >>> out.shape, out.dtype, bool(0.0 <= out.min() and out.max() <= 1.0)
         ((120, 160), dtype('float32'), True)
     """
-    if name not in _PRESETS:
+    if not isinstance(name, str) or name not in _PRESETS:
         raise ValueRangeError(f"name must be one of {DEGRADATION_PRESETS}, got {name!r}")
     return _PRESETS[name]()

@@ -275,6 +275,7 @@ def motion_blur_kernel(length: float, angle: float) -> np.ndarray:
         ((7, 7), 1.0, True)
     """
     check_scalar(length, "length", 0.0, _MAX_KERNEL)
+    check_scalar(angle, "angle")
     half = length / 2.0
     size = 2 * int(math.ceil(half + 1.0)) + 1
     c = size // 2

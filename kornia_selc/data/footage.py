@@ -317,7 +317,7 @@ def reencode_video(frames: Sequence[np.ndarray], scale: float = 1.0, fps: float 
     as_u8 = [_to_u8(f) for f in frames]
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "clip.mp4")
-        writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (ew, eh))
+        writer = cv2.VideoWriter(path, cv2.VideoWriter.fourcc(*"mp4v"), float(fps), (ew, eh))
         decoded: list[np.ndarray] = []
         if writer.isOpened():
             for f in as_u8:
@@ -351,5 +351,6 @@ def _to_u8(frame: np.ndarray) -> np.ndarray:
 def _jpeg_bgr(frame: np.ndarray, quality: int) -> np.ndarray:
     bgr = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR) if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
     ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, quality])
-    return cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else bgr
+    decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
+    return np.asarray(decoded if decoded is not None else bgr)
 

@@ -46,7 +46,12 @@ Size = tuple[int, int]
 
 
 def _check_homography(homography: object, name: str = "homography") -> np.ndarray:
-    array = np.asarray(homography, dtype=np.float64)
+    if isinstance(homography, torch.Tensor):
+        homography = check_tensor(homography, name).detach().cpu().numpy()
+    try:
+        array = np.asarray(homography, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DTypeError(f"{name} must be a (3,3) array of numbers, got {type(homography).__name__}") from exc
     if array.shape != (3, 3):
         raise ShapeError(f"{name} must have shape (3,3), got {array.shape}")
     if not np.isfinite(array).all():

@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from .._checks import check_positive
-from ..errors import ValueRangeError
+from ..errors import DTypeError, ValueRangeError
 from .hpatches import describe_descriptor
 from .tracking import LKTracker, TrackRun, run_tracker
 
@@ -177,6 +177,12 @@ def evaluate_drift(
     check_positive(max_points, "max_points", integer=True)
     if not seeds:
         raise ValueRangeError("seeds must hold at least one seed")
+    # checked before the (minutes-long) run, not when the summary is written
+    if not isinstance(summary_frames, (list, tuple)):
+        raise DTypeError(f"summary_frames must be a list of frame numbers, got {type(summary_frames).__name__}")
+    for frame in summary_frames:
+        check_positive(frame, "summary_frames", integer=True, allow_zero=True)
+    check_positive(lk_fb_threshold, "lk_fb_threshold")
     names = list(EVAL_PHOTOS) if photos == "eval" else ([photos] if isinstance(photos, str) else list(photos))
     selc = [m for m in methods if m.startswith("selc")]
     from ..descriptor import SELCDescriptor

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_floating, check_positive, check_same_device, check_tensor
+from .._checks import check_floating, check_positive, check_range, check_same_device, check_tensor
 from ..detection import (
     FastDetector,
     ImageLike,
@@ -39,10 +39,8 @@ class _LKConfig(NamedTuple):
     min_ncc: Optional[float] = None
 
     def check(self) -> _LKConfig:
-        check_positive(self.win_size, "win_size", integer=True)
-        if self.win_size < 3:
-            raise ValueRangeError(f"win_size must be >= 3, got {self.win_size}")
-        check_positive(self.levels, "levels", integer=True)
+        check_range(self.win_size, "win_size", 3, 1001, integer=True)
+        check_range(self.levels, "levels", 1, 16, integer=True)
         check_positive(self.fb_threshold, "fb_threshold")
         check_positive(self.max_iterations, "max_iterations", integer=True)
         check_positive(self.epsilon, "epsilon")

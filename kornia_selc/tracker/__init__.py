@@ -5,7 +5,8 @@
 - :mod:`~kornia_selc.tracker.table`: :class:`TrackTable`, the per-track state.
 - :mod:`~kornia_selc.tracker.acceptance`: the acceptance parts (:class:`~.acceptance.JumpCheck`,
   :class:`~.acceptance.AnchorCheck`, :class:`~.acceptance.LocalMotionCheck`, :class:`~.acceptance.RansacCheck`).
-- :mod:`~kornia_selc.tracker.redetect`: :class:`Redetector` (FAST refill), :func:`default_min_distance`.
+- :mod:`~kornia_selc.tracker.redetect`: :class:`Redetector` (adaptive FAST or Shi-Tomasi refill),
+  :func:`default_min_distance`.
 - :mod:`~kornia_selc.tracker.tracker`: :class:`SELCTracker`.
 """
 

@@ -31,6 +31,7 @@ __all__ = [
     "FrameMatches",
     "JumpCheck",
     "LocalMotionCheck",
+    "MIN_GEOMETRIC_THRESHOLD",
     "RansacCheck",
     "default_acceptance",
     "geometric_threshold",
@@ -89,16 +90,23 @@ class AcceptanceCheck(Protocol):
     def __call__(self, matches: FrameMatches) -> torch.Tensor: ...
 
 
+#: Smallest default threshold of the geometric check, pixels: the motion residual that best separates right
+#: from wrong steps on real footage (1.9 px, ``benchmarks/calibrate.py --footage``) and on the synthetic
+#: sequences at 640x480 (1.74 px, ``benchmarks/calibrate.py``), rounded up.
+MIN_GEOMETRIC_THRESHOLD = 2.0
+
+
 def geometric_threshold(config: TrackerConfig, image_size: tuple[int, int]) -> float:
-    """The geometric check's threshold in pixels: the config's, or 0.25 % of the image diagonal (>= 1 px).
+    """The geometric check's threshold in pixels: the config's, or 0.25 % of the image diagonal, at least
+    :data:`MIN_GEOMETRIC_THRESHOLD` (a match's error is in pixels whatever the frame's size).
 
     Example:
-        >>> geometric_threshold(TrackerConfig(), (480, 640))
-        2.0
+        >>> geometric_threshold(TrackerConfig(), (480, 640)), geometric_threshold(TrackerConfig(), (144, 176))
+        (2.0, 2.0)
     """
     if config.geometric_threshold is not None:
         return float(config.geometric_threshold)
-    return max(1.0, round(0.0025 * math.hypot(*image_size), 2))
+    return max(MIN_GEOMETRIC_THRESHOLD, round(0.0025 * math.hypot(*image_size), 2))
 
 
 class JumpCheck:

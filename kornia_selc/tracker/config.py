@@ -63,15 +63,19 @@ class TrackerConfig(MatchConfig):
             ``"homography"`` (RANSAC between the previous and new positions of the tracked points, OpenCV;
             only the outliers end) or ``None``.
         geometric_threshold: largest disagreement in pixels; ``None``: 0.25 % of the image diagonal (2 px at
-            640x480), at least 1 px (``benchmarks/calibrate.py``: the disagreement that keeps 97 % of right
-            tracks); the local check widens it on noisy frames
+            640x480), at least 2 px (``benchmarks/calibrate.py``, synthetic and ``--footage`` real: the
+            disagreement that best separates right from wrong steps is 1.7-1.9 px, in pixels whatever the
+            frame's size); the local check widens it on noisy frames
             (:class:`~kornia_selc.tracker.acceptance.LocalMotionCheck`).
-        max_missing: frames a track may go unmatched before it ends. A missing track is not reported (no row
-            in the output: the tracker never reports a track it cannot see) but is searched again in the next
-            frames around its extrapolated position, from its last maps, so a noisy, blurred or occluded frame
-            does not end it; when it is found it is reported again under its id. Tracks that leave the image end
-            at once. 0 ends every track at its first failure.
-        redetect: refill to ``max_points`` with FAST corners every frame.
+        max_missing: frames a track may go unmatched before it ends. A missing track is reported as a
+            ``MISSING`` row at its prediction (never as tracked: the tracker never reports a track it cannot see
+            as tracked) and searched again in the next frames around its extrapolated position, from its last
+            maps, so a noisy, blurred or occluded frame does not end it; when it is found it is reported
+            ``TRACKED`` again under its id. Tracks that leave the image end at once. 0 ends every track at its
+            first failure.
+        redetect: refill to ``max_points`` with new corners every frame (``False``: the tracker starts only the
+            ``points`` given to :meth:`~kornia_selc.SELCTracker.update`, and its own corners only on a first
+            frame passed without ``points``).
         redetect_cells: rows of the re-detection grid: only cells short of their share of tracks are searched
             (:class:`~kornia_selc.tracker.redetect.Redetector`); 0 searches the whole image every frame.
         color_order: channel order of ``HxWx3`` numpy frames, ``"rgb"`` (default) or ``"bgr"`` (OpenCV).

@@ -46,6 +46,7 @@ from ..errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
 from ..matching import inside_image, match_level, match_maps
+from ..patches import patch_texture
 from ..photometric import photometric_refine, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
@@ -373,7 +374,7 @@ class SELCTracker:
             confidence=res["confidence"],
             mutual_error=back,
             trusted=level.trusted(res["points1"]),
-            texture=patches.flatten(1).std(dim=1),
+            texture=patch_texture(patches),
             maps=maps,
             centres=centres,
             level=torch.full_like(res["confidence"], float(level_index)),

@@ -20,7 +20,7 @@ import torch
 
 from .._checks import check_choice, check_number, check_odd_positive, check_path
 from .._io import atomic_write_text
-from ..errors import DTypeError, ValueRangeError
+from ..errors import DTypeError, SELCError, ValueRangeError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -31,6 +31,7 @@ __all__ = [
     "RECIPES",
     "RECIPE_DIR",
     "ConfigError",
+    "RecipeNotFoundError",
     "TrainConfig",
     "add_config_arguments",
     "config_from_args",
@@ -47,6 +48,10 @@ RECIPES = tuple(sorted(p.stem for p in RECIPE_DIR.glob("*.toml")))
 
 class ConfigError(ValueRangeError):
     """A training configuration is malformed or has a value out of range; the message names the setting."""
+
+
+class RecipeNotFoundError(SELCError, FileNotFoundError):
+    """No TOML file and no shipped recipe has the name given; the message lists the recipes."""
 
 
 @dataclass
@@ -246,7 +251,8 @@ def recipe_path(config: Union[str, os.PathLike]) -> Path:
     name shipped in ``kornia_selc/configs/``, so the same command works in a clone and from an installed wheel.
 
     Raises:
-        FileNotFoundError: no such file and no shipped recipe of that name (the message lists them).
+        RecipeNotFoundError: no such file and no shipped recipe of that name (the message lists them); a
+            ``FileNotFoundError``.
 
     Example:
         >>> recipe_path("tiny").name, recipe_path("configs/tiny.toml") == recipe_path("tiny")
@@ -258,7 +264,7 @@ def recipe_path(config: Union[str, os.PathLike]) -> Path:
     name = path.name[: -len(".toml")] if path.name.endswith(".toml") else path.name
     if path.parent.name in ("", "configs") and name in RECIPES:
         return RECIPE_DIR / f"{name}.toml"
-    raise FileNotFoundError(
+    raise RecipeNotFoundError(
         f"config file not found: {path}; give a TOML file or the name of a shipped recipe: {', '.join(RECIPES)}"
     )
 
