@@ -133,6 +133,38 @@ def pair_curves(rec: dict[str, np.ndarray], threshold_px: float = 3.0) -> list[d
     return rows
 
 
+def record_steps(
+    tracker: SELCTracker,
+    frames: Any,
+    step_truth: Any,
+    out: dict[str, list[Any]],
+    preset: str,
+) -> None:
+    """Track ``frames`` and append, per tracked step, the diagnostics (:data:`SCORES`) and the step error.
+
+    ``step_truth(t, before)`` gives, for the ``(K,2)`` positions ``before`` of frame ``t - 1``, the expected
+    positions in frame ``t`` ``(K,2)`` and which of them are known ``(K,)``; the others are not counted.
+    """
+    previous: dict[int, np.ndarray] = {}
+    for t in range(len(frames)):
+        res = tracker.update(frames[t])
+        pos = res.positions.numpy().astype(np.float64)
+        ids = res.ids.tolist()
+        rows = [k for k, s in enumerate(res.tracked.tolist()) if s and ids[k] in previous]
+        if rows and t > 0:
+            expected, known = step_truth(t, np.stack([previous[ids[k]] for k in rows]))
+            step = np.linalg.norm(pos[rows] - expected, axis=1)
+            d = res.diagnostics or {}
+            for j, k in enumerate(rows):
+                if not known[j]:
+                    continue
+                for key in SCORES:
+                    out[key].append(float(d[key][k]) if key in d else float("nan"))
+                out["step_error"].append(float(step[j]))
+                out["preset"].append(preset)
+        previous = {i: p for i, p, s in zip(ids, pos, res.alive.tolist()) if s}
+
+
 def track_records(
     descriptor: torch.nn.Module, size: tuple[int, int], frames: int, seeds: list[int]
 ) -> dict[str, np.ndarray]:
@@ -144,27 +176,12 @@ def track_records(
             photo = TRAIN_PHOTOS[(i + (preset == "low_quality")) % len(TRAIN_PHOTOS)]
             seq = RealisticSequence(photo, num_frames=frames, image_size=size, seed=seed, preset=preset)
             tracker = SELCTracker(descriptor, max_points=300, **OPEN_CHECKS)
-            previous: dict[int, np.ndarray] = {}
-            for t in range(frames):
-                res = tracker.update(seq.frames[t])
-                pos = res.positions.numpy().astype(np.float64)
-                ids = res.ids.tolist()
-                rows = [k for k, s in enumerate(res.tracked.tolist()) if s and ids[k] in previous]
-                if rows and t > 0:
-                    before = np.stack([previous[ids[k]] for k in rows])
-                    truth = seq.truth(torch.from_numpy(before), frame=t - 1)
-                    moved = truth.positions[t].numpy() - before
-                    seen = truth.visible[t].numpy()
-                    step = np.linalg.norm((pos[rows] - before) - moved, axis=1)
-                    d = res.diagnostics or {}
-                    for j, k in enumerate(rows):
-                        if not seen[j]:
-                            continue
-                        for key in keys:
-                            out[key].append(float(d[key][k]) if key in d else float("nan"))
-                        out["step_error"].append(float(step[j]))
-                        out["preset"].append(preset)
-                previous = {i: p for i, p, s in zip(ids, pos, res.alive.tolist()) if s}
+
+            def truth_step(t: int, before: np.ndarray, seq: Any = seq) -> tuple[np.ndarray, np.ndarray]:
+                truth = seq.truth(torch.from_numpy(before), frame=t - 1)
+                return truth.positions[t].numpy(), truth.visible[t].numpy()
+
+            record_steps(tracker, seq.frames, truth_step, out, preset)
     return {k: np.asarray(v) for k, v in out.items()}
 
 
@@ -209,25 +226,14 @@ def footage_track_records(
             for preset in ("clean", "low_quality"):
                 seen = round_trip_clip(clean, length - 1, preset, seed=seed + 97 * c + start).frames[:length]
                 tracker = SELCTracker(descriptor, max_points=300, **OPEN_CHECKS)
-                previous: dict[int, np.ndarray] = {}
-                for t in range(length):
-                    res = tracker.update(seen[t])
-                    pos = res.positions.numpy().astype(np.float64)
-                    ids = res.ids.tolist()
-                    rows = [k for k, s in enumerate(res.tracked.tolist()) if s and ids[k] in previous]
-                    if rows and t > 0:
-                        before = torch.from_numpy(np.stack([previous[ids[k]] for k in rows])).float()
-                        ref, ok, _ = bidirectional_lk(clean[t - 1], clean[t], before, fb_threshold=0.25)
-                        step = np.linalg.norm(pos[rows] - ref.double().numpy(), axis=1)
-                        d = res.diagnostics or {}
-                        for j, k in enumerate(rows):
-                            if not bool(ok[j]):
-                                continue
-                            for key in SCORES:
-                                out[key].append(float(d[key][k]) if key in d else float("nan"))
-                            out["step_error"].append(float(step[j]))
-                            out["preset"].append(preset)
-                    previous = {i: p for i, p, s in zip(ids, pos, res.alive.tolist()) if s}
+
+                def lk_step(t: int, before: np.ndarray, clean: Any = clean) -> tuple[np.ndarray, np.ndarray]:
+                    ref, ok, _ = bidirectional_lk(
+                        clean[t - 1], clean[t], torch.from_numpy(before).float(), fb_threshold=0.25
+                    )
+                    return ref.double().numpy(), ok.numpy()
+
+                record_steps(tracker, seen, lk_step, out, preset)
     return {k: np.asarray(v) for k, v in out.items()}
 
 
@@ -363,7 +369,8 @@ def round_trip_sweep(
     """Each setting of ``sweeps`` in turn, the others at the tracker's defaults: round trips ``0 .. K .. 0`` of
     the clips (clean and low quality, one window each), tracks of the first frame pooled; per value the share
     alive at the end, back within 3 px (recall@3, over all started tracks) and the precision (recall@3 over
-    alive). The chosen value has the largest recall@3: the most tracks that are both alive and right."""
+    alive). The chosen value has the largest recall@3 (the most tracks both alive and right) among the values
+    whose precision@3 is no lower than the default's: survival is never bought with drift."""
     from kornia_selc.data import FOOTAGE
     from kornia_selc.eval.footage import footage_round_trips
     from kornia_selc.eval.tracking import round_trip_metrics, run_tracker
@@ -397,8 +404,32 @@ def round_trip_sweep(
             print(f"  {key} = {value}: alive {100 * row['alive']:.1f} %, recall@3 {100 * row['recall@3']:.1f} %, "
                   f"precision@3 {100 * row['precision@3']:.1f} %", flush=True)  # fmt: skip
             rows.append(row)
-        out["sweeps"][key] = {"curve": rows, "best": max(rows, key=lambda r: r["recall@3"])}
+        floor = seen[("default", None)]["precision@3"] if ("default", None) in seen else 0.0
+        fair = [r for r in rows if r["precision@3"] >= floor - 1e-12] or rows
+        out["sweeps"][key] = {"curve": rows, "best": max(fair, key=lambda r: r["recall@3"])}
+        print(f"  {key}: chosen {out['sweeps'][key]['best']['value']}", flush=True)
     return out
+
+
+def footage_tables(payload: dict[str, Any]) -> list[str]:
+    """The real-footage calibration as markdown tables: the sweep's curves, then the step-level choice."""
+    from kornia_selc.eval.report import markdown_table
+
+    rows = []
+    for key, item in (payload.get("round_trip_sweep") or {}).get("sweeps", {}).items():
+        for r in item["curve"]:
+            mark = " (chosen)" if r["value"] == item["best"]["value"] else ""
+            rows.append([f"{key} = {r['value']:g}{mark}", f"{100 * r['alive']:.1f}", f"{100 * r['recall@3']:.1f}",
+                         f"{100 * r['precision@3']:.1f}"])  # fmt: skip
+    tables = [markdown_table(["round trips of the training clips", "alive %", "recall@3 %", "precision@3 %"], rows)]
+    joint = payload.get("joint")
+    if joint:
+        steps = [[name, f"{joint['start'][name]:.3f}", f"{value:.3f}"] for name, value in joint["chosen"].items()]
+        steps.append(["right / wrong steps kept %",
+                      f"{100 * joint['start_right_kept']:.1f} / {100 * joint['start_wrong_kept']:.1f}",
+                      f"{100 * joint['right_kept']:.1f} / {100 * joint['wrong_kept']:.1f}"])  # fmt: skip
+        tables.append(markdown_table(["step curves against LK (joint choice)", "default", "joint"], steps))
+    return tables
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -456,6 +487,11 @@ def main(argv: Optional[list[str]] = None) -> int:
         }
         if args.records is None:
             atomic_write(args.out.with_suffix(".npz"), lambda tmp: np.savez_compressed(tmp, **tr))
+        from kornia_selc.eval import rst_table
+
+        atomic_write_text(
+            args.out.with_name(args.out.stem + "_table.rst"), "\n\n".join(rst_table(t) for t in footage_tables(payload))
+        )
         atomic_write_text(args.out, json.dumps(payload, indent=2, default=str))
         _plot(payload, args.out.with_suffix(".png"))
         print(f"wrote {args.out} ({payload['seconds']:.0f} s)")

@@ -43,8 +43,9 @@ FrameLike = Union[torch.Tensor, np.ndarray]
 #: Channel orders of colour numpy frames.
 COLOR_ORDERS = ("rgb", "bgr")
 
-#: Slack of the [0, 1] range test of float frames (rounding of resampled or augmented images).
-_RANGE_TOLERANCE = 1e-3
+#: Slack of the [0, 1] range test of float frames: the overshoot of bicubic resampling, sharpening or added
+#: noise passes; a 0..255 image, or one standardised to zero mean and unit spread, does not.
+_RANGE_TOLERANCE = 0.05
 
 
 def check_unit_range(image: torch.Tensor, name: str) -> None:

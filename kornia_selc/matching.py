@@ -29,7 +29,7 @@ from ._checks import (
 from .backends import DenseDescriptor, as_descriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
-from .frames import to_channels
+from .frames import check_unit_range, to_channels
 from .maps import DenseMaps, DescriptorMaps, sample_descriptors, similarity_map
 from .patches import patch_texture
 from .photometric import photometric_refine, sample_windows
@@ -285,6 +285,8 @@ def _check_pair(
     check_same_device(("image0", image0), ("image1", image1), ("keypoints0", keypoints0))
     check_finite(image0, "image0")
     check_finite(image1, "image1")
+    check_unit_range(image0, "image0")  # a 0..255 float image, as SELCMatcher and the tracker refuse it
+    check_unit_range(image1, "image1")
     init = None
     if keypoints1_init is not None:
         init = check_keypoints(keypoints1_init, "keypoints1_init", batch=keypoints0.shape[0], num=keypoints0.shape[1])

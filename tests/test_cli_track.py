@@ -256,3 +256,12 @@ def test_track_streams_rows_to_disk_as_it_goes(tmp_path: Path) -> None:
     assert [r["reason"] for r in rows[:3]] == ["none", "low_confidence", "anchor_drift"]
     assert rows[1]["confidence"] == "nan" and files.rows == 12 and files.counts["missing"] == 4
     assert files.tracks == 6
+
+
+def test_video_out_with_an_unknown_ending_fails_before_any_work(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["track", str(tmp_path / "none.avi"), "--video-out", str(tmp_path / "x.gif")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--video-out" in err and ".avi" in err and "x.gif" in err
+    assert not list(tmp_path.iterdir())

@@ -326,3 +326,11 @@ def test_half_precision_agrees_with_float32(astronaut: np.ndarray, dtype: torch.
     both = ref["valid"][0] & out["valid"][0]
     diff = (out["keypoints1"] - ref["keypoints1"]).norm(dim=-1)[0][both]
     assert both.sum() >= 10 and float(diff.max()) < 0.05
+
+
+def test_local_match_refuses_a_0_255_float_image() -> None:
+    image = torch.rand(1, 1, 64, 64)
+    keypoints = torch.tensor([[[32.0, 32.0]]])
+    matcher = LocalMatcher(SELCDescriptor(), window_size=None, levels=1)
+    with pytest.raises(ValueRangeError, match=r"image1 must hold values in \[0, 1\]"):
+        matcher(image, 255.0 * image, keypoints)

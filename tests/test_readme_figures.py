@@ -69,3 +69,29 @@ def test_speed_figures_match_the_tracker_speed_benchmark() -> None:
     want += [round(r["drop_in_ms"], 1) for r in drop_in] + [round(r["lk_ms"], 1) for r in drop_in]
     assert _numbers(_readme_line("Speed (500 points")) == want
     assert "SPEED_LINE" not in (ROOT / "README.md").read_text()
+
+
+def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
+    res = _load("real_tracking.json")["results"]
+    want = []
+    for key in (
+        "carphone_pristine, round trip, clean",
+        "bikes_4, round trip, low_quality",
+        "bikes_5, round trip, clean",
+    ):
+        want += [
+            round(100 * res[key]["methods"][m]["metrics"][k], 1) for m in ("selc", "lk") for k in ("alive", "recall@3")
+        ]
+    want += [
+        round(100 * res["carphone_distorted vs LK on pristine"]["methods"][m]["metrics"]["recall@3"], 1)
+        for m in ("selc", "lk")
+    ]
+    assert _numbers(_readme_line("Real footage (held-out")) == want
+    ahead = sum(
+        r["methods"]["selc"]["metrics"]["recall@1"] > r["methods"]["lk"]["metrics"]["recall@1"]
+        for k, r in res.items()
+        if "round trip" in k
+    )
+    assert f"recall@1 ahead of LK on {ahead} of {sum('round trip' in k for k in res)} round trips" in _readme_line(
+        "Real footage (held-out"
+    )

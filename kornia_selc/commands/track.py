@@ -38,6 +38,7 @@ from ._common import (
     add_descriptor_arguments,
     apply_threads,
     load_descriptor,
+    output_file,
     parse_device,
     positive_int,
 )
@@ -196,7 +197,12 @@ def register(subparsers: Any) -> None:
         default=None,
         help=f"output path prefix (default: {OUTPUT_ROOT}/INPUT_NAME_tracks, below the current folder)",
     )
-    parser.add_argument("--video-out", default=None, help="also write an annotated video (.avi MJPG or .mp4)")
+    parser.add_argument(
+        "--video-out",
+        default=None,
+        type=lambda text: str(output_file("video", (".avi", ".mp4", ".m4v", ".mov"))(text)),
+        help="also write an annotated video (.avi MJPG or .mp4 / .m4v / .mov MPEG-4)",
+    )
     parser.add_argument(
         "--trail", type=positive_int, default=10, help="frames of each track's fading trail in the video (default 10)"
     )
