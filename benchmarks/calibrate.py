@@ -447,6 +447,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--pairs-only", action="store_true")
     parser.add_argument("--footage", action="store_true", help="the tracker's thresholds on real training footage")
     parser.add_argument("--sweep", action="store_true", help="with --footage: also sweep settings on round trips")
+    parser.add_argument("--save-records", type=Path, default=None, help="with --footage: write the records (npz)")
     parser.add_argument("--records", type=Path, default=None, help="with --footage: reuse the records of a run")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "calibration.json")
@@ -485,8 +486,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             "round_trip_sweep": sweep,
             "seconds": time.perf_counter() - t0,
         }
-        if args.records is None:
-            atomic_write(args.out.with_suffix(".npz"), lambda tmp: np.savez_compressed(tmp, **tr))
+        if args.save_records is not None:
+            atomic_write(args.save_records, lambda tmp: np.savez_compressed(tmp, **tr))
         from kornia_selc.eval import rst_table
 
         atomic_write_text(
