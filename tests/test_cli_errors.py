@@ -272,3 +272,23 @@ def test_commands_run_one_thread_unless_told_and_the_count_is_bounded(monkeypatc
             set_threads(1.5)  # type: ignore[arg-type]
     finally:
         torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["demo", "--size", "99999x99999"], ["--size", "4096x4096"]),
+        (["eval", "drift", "--out", ""], ["--out", "empty"]),
+        (["train", "--config", "tiny", "--out-dir", ""], ["out_dir", "empty"]),
+    ],
+)
+def test_empty_or_huge_output_arguments_fail_before_any_work(argv, words, tmp_path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    assert code not in (0, None)
+    err = capsys.readouterr().err
+    assert all(w in err for w in words), err
+    assert not list(tmp_path.iterdir())

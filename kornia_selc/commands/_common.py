@@ -105,6 +105,21 @@ def output_file(kind: str, suffixes: Sequence[str]) -> Callable[[str], Path]:
     return parse
 
 
+def output_folder(text: str) -> Path:
+    """argparse type for a folder the command writes into: a non-empty path that is not an existing file.
+
+    Example:
+        >>> output_folder("selc_outputs/eval").as_posix()
+        'selc_outputs/eval'
+    """
+    path = Path(text)
+    if not text.strip():
+        raise argparse.ArgumentTypeError("give the folder to write into, got an empty name")
+    if path.is_file():
+        raise argparse.ArgumentTypeError(f"{text!r} is a file, not a folder")
+    return path
+
+
 def csv_list(text: str) -> list[str]:
     """argparse type: ``"a, b,,c"`` -> ``["a", "b", "c"]``."""
     return [t.strip() for t in text.split(",") if t.strip()]
@@ -203,7 +218,7 @@ def add_report_arguments(parser: argparse.ArgumentParser, name: str, func: Calla
     """What the ``eval`` and ``bench`` reports share: ``--out`` (default ``selc_outputs/NAME``), ``--quiet``,
     the descriptor arguments with ``--random-init``, and ``func`` as the command to run."""
     default = OUTPUT_ROOT / name
-    parser.add_argument("--out", type=Path, default=default, help=f"output folder (default {default})")
+    parser.add_argument("--out", type=output_folder, default=default, help=f"output folder (default {default})")
     parser.add_argument("--quiet", action="store_true", help="no progress messages")
     add_descriptor_arguments(parser)
     parser.set_defaults(func=func)

@@ -63,8 +63,8 @@ def _size(text: str) -> tuple[int, int]:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected HEIGHTxWIDTH such as 480x640, got {text!r}") from exc
-    if h < 32 or w < 32:
-        raise argparse.ArgumentTypeError(f"the frames must be at least 32x32, got {text!r}")
+    if h < 32 or w < 32 or h > 4096 or w > 4096:
+        raise argparse.ArgumentTypeError(f"the frames must be from 32x32 to 4096x4096, got {text!r}")
     return h, w
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._checks import check_path
+from .._checks import check_bool, check_path
 from .._io import atomic_write_bytes
 from ..errors import DTypeError, ValueRangeError
 from .common import check_size, item_rngs
@@ -240,8 +240,9 @@ class HPatchesDataset(Dataset):
         exclude_oversize: bool = False,
         color: bool = False,
     ) -> None:
-        if split not in ("all", "i", "v", "l"):
+        if isinstance(split, (torch.Tensor, np.ndarray)) or split not in ("all", "i", "v", "l"):
             raise ValueRangeError(f"split must be 'all', 'i', 'v' or 'l', got {split!r}")
+        check_bool(color, "color")
         if not isinstance(exclude_oversize, bool):
             raise DTypeError(f"exclude_oversize must be a bool, got {type(exclude_oversize).__name__}")
         folder = check_path(root, "root")

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._checks import check_path
+from .._checks import check_bool, check_choice, check_path
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from .common import check_index
 from .photos import (
@@ -89,13 +89,17 @@ class FrameFolderDataset(Dataset):
         validate: str = "header",
         description: str = "frames",
     ) -> None:
-        if validate not in _VALIDATE:
-            raise ValueRangeError(f"validate must be one of {_VALIDATE}, got {validate!r}")
-        self.color = bool(color)
+        check_choice(validate, "validate", _VALIDATE)
+        self.color = check_bool(color, "color")
+        _check_text(description, "description")
+        if isinstance(records, (str, bytes, dict, torch.Tensor, np.ndarray)) or not isinstance(records, Iterable):
+            raise DTypeError(f"records must be a sequence of dicts with 'path' and 'index', got {type(records).__name__}")
         self.validate = validate
         self.records: list[dict[str, Any]] = []
-        for record in records:
-            path = Path(record["path"])
+        for k, record in enumerate(records):
+            if not isinstance(record, dict) or "path" not in record:
+                raise DTypeError(f"records[{k}] must be a dict with 'path' and 'index', got {type(record).__name__}")
+            path = check_path(record["path"], f"records[{k}]['path']")
             problem = None
             if validate == "header":
                 problem = image_file_problem(path)
@@ -171,6 +175,15 @@ def _read_table(path: Path, columns: int, what: str) -> np.ndarray:
     return np.array(rows, np.float64).reshape(-1, columns)
 
 
+def _check_text(value: object, name: str) -> str:
+    """Check a non-empty ``str`` argument (a camera or sequence name, a description)."""
+    if not isinstance(value, str):
+        raise DTypeError(f"{name} must be a str, got {type(value).__name__}")
+    if not value:
+        raise ValueRangeError(f"{name} must not be empty")
+    return value
+
+
 def _find_euroc(root: Path, camera: str) -> Path:
     for base in (root / "mav0", root):
         if (base / camera / "data.csv").is_file():
@@ -215,7 +228,11 @@ class EuRoCDataset(FrameFolderDataset):
     """
 
     def __init__(self, root: PathLike, camera: str = "cam0", color: bool = False, validate: str = "header") -> None:
-        folder = _find_euroc(check_path(root, "root"), camera)
+        base = check_path(root, "root")
+        _check_text(camera, "camera")
+        check_choice(validate, "validate", _VALIDATE)
+        check_bool(color, "color")
+        folder = _find_euroc(base, camera)
         csv = folder / "data.csv"
         records: list[dict[str, Any]] = []
         row = 0
@@ -283,8 +300,16 @@ class KITTIOdometryDataset(FrameFolderDataset):
         color: bool = False,
         validate: str = "header",
     ) -> None:
-        name = f"{sequence:02d}" if isinstance(sequence, int) else str(sequence)
         base = check_path(root, "root")
+        if isinstance(sequence, (int, np.integer)) and not isinstance(sequence, bool):
+            name = f"{int(sequence):02d}"
+            if int(sequence) < 0:
+                raise ValueRangeError(f"sequence must be a non-negative int or a name such as '00', got {sequence}")
+        else:
+            name = _check_text(sequence, "sequence")
+        _check_text(camera, "camera")
+        check_choice(validate, "validate", _VALIDATE)
+        check_bool(color, "color")
         folder = base / "sequences" / name
         if not (folder / camera).is_dir() and (base / camera).is_dir():
             folder = base
@@ -359,6 +384,12 @@ class ImageFolderDataset(FrameFolderDataset):
         validate: str = "header",
     ) -> None:
         folder = check_path(root, "root")
+        if isinstance(extensions, str):
+            extensions = (extensions,)
+        if not isinstance(extensions, (tuple, list)) or not all(isinstance(e, str) and e for e in extensions):
+            raise DTypeError(f"extensions must be a sequence of file name endings such as '.png', got {extensions!r}")
+        check_choice(validate, "validate", _VALIDATE)
+        check_bool(color, "color")
         if not folder.is_dir():
             raise DatasetNotFoundError(
                 f"frame folder not found: {folder} (expected a folder of image files {tuple(extensions)})"
@@ -409,6 +440,8 @@ class VideoDataset(Dataset):
 
     def __init__(self, path: PathLike, color: bool = False, exact_length: bool = False) -> None:
         file = check_path(path, "path")
+        check_bool(color, "color")
+        check_bool(exact_length, "exact_length")
         if not file.is_file():
             raise DatasetNotFoundError(f"video file not found: {file} (expected a video file OpenCV can read)")
         self.path = file

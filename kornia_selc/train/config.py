@@ -137,6 +137,8 @@ class TrainConfig:
         if self.descriptor_dim % 4 or self.descriptor_dim < 8:
             raise ConfigError(f"descriptor_dim must be a multiple of 4 and at least 8, got {self.descriptor_dim}")
         check_choice(self.in_channels, "in_channels", (1, 3))
+        if not self.out_dir.strip():
+            raise ConfigError("out_dir must name the run's folder, got an empty name")
         if self.codec_augment > 1.0:
             raise ConfigError(f"codec_augment must be in [0, 1] (a share of the samples), got {self.codec_augment}")
         check_odd_positive(self.refine_window, "refine_window")
