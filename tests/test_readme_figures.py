@@ -95,3 +95,9 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
     assert f"recall@1 ahead of LK on {ahead} of {sum('round trip' in k for k in res)} round trips" in _readme_line(
         "Real footage (held-out"
     )
+
+
+def test_real_speed_figures_match_the_stage_benchmark() -> None:
+    rows = _load("tracker_stages.json")["rows"]
+    want = [round(r["ratio_selc_over_lk"], 1) for r in rows]
+    assert _numbers(_readme_line("Speed on real footage")) == want
