@@ -533,18 +533,29 @@ def _plot(payload: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for mutual in (1.0, 2.0, math.inf) if "pairs" in payload else ():
-        rows = [r for r in payload["pairs"]["curves"] if r["mutual_threshold"] == mutual]
-        axes[0].plot(
-            [100 * r["recall"] for r in rows],
-            [100 * r["precision"] for r in rows],
-            marker=".",
-            label=f"mutual <= {mutual} px",
-        )
-    axes[0].set_xlabel("recall@3 (%)")
-    axes[0].set_ylabel("MMA@3 (%)")
-    axes[0].set_title("pairs: min_confidence from 0.30 (right) to 0.95 (left)")
-    axes[0].legend()
+    if "pairs" in payload:
+        for mutual in (1.0, 2.0, math.inf):
+            rows = [r for r in payload["pairs"]["curves"] if r["mutual_threshold"] == mutual]
+            axes[0].plot(
+                [100 * r["recall"] for r in rows],
+                [100 * r["precision"] for r in rows],
+                marker=".",
+                label=f"mutual <= {mutual} px",
+            )
+        axes[0].set_xlabel("recall@3 (%)")
+        axes[0].set_ylabel("MMA@3 (%)")
+        axes[0].set_title("pairs: min_confidence from 0.30 (right) to 0.95 (left)")
+    else:  # real footage: the round-trip sweep, one curve per setting
+        for key, item in (payload.get("round_trip_sweep") or {}).get("sweeps", {}).items():
+            curve = item["curve"]
+            axes[0].plot([100 * r["precision@3"] for r in curve], [100 * r["recall@3"] for r in curve], marker="o",
+                         label=key)  # fmt: skip
+            for r in curve:
+                axes[0].annotate(f"{r['value']:g}", (100 * r["precision@3"], 100 * r["recall@3"]), fontsize=6)
+        axes[0].set_xlabel("precision@3 of the round trips (%)")
+        axes[0].set_ylabel("recall@3 of the round trips (%)")
+        axes[0].set_title("real footage: one setting changed at a time")
+    axes[0].legend(fontsize=7)
     for key, item in payload.get("tracks", {}).items():
         axes[1].plot(
             [100 * r["wrong_kept"] for r in item["curve"]], [100 * r["right_kept"] for r in item["curve"]], label=key
