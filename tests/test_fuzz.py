@@ -1,15 +1,16 @@
 """Hostile input over the public names: only the package's typed errors come out, and no NaN for finite input.
 
 The functions and classes of ``kornia_selc.__all__`` and of the submodules it exports (``losses``,
-``supervision``), then of :mod:`kornia_selc.data` and :mod:`kornia_selc.train.config`, are called with bad
-values: wrong types, wrong ranks, wrong dtypes, NaN, empty tensors, huge values, negative sizes, a 'meta'
-tensor, a missing path. Each argument is replaced in turn while the others hold their default or a plausible
-value chosen from the parameter's name, and the modules that build without arguments also get their
-``forward`` fuzzed. A call may succeed or raise a :class:`~kornia_selc.SELCError` (``ShapeError``,
-``DTypeError``, ``ValueRangeError``, ...; some also derive from ``FileNotFoundError``); an ``IndexError``,
-``RuntimeError``, ``AssertionError``, ``ZeroDivisionError``, ``OverflowError`` or any other untyped exception
-from inside torch, numpy or OpenCV fails the test, and so does a NaN in the output of a call whose inputs were
-all finite. Seeded and bounded: the file runs in about 10 s.
+``supervision``), then of :mod:`kornia_selc.data`, :mod:`kornia_selc.train.config` and the report functions of
+:mod:`kornia_selc.eval` (:mod:`kornia_selc.eval.report`), are called with bad values: wrong types, wrong
+ranks, wrong dtypes, NaN, empty tensors, huge values, negative sizes, a 'meta' tensor, a missing path. Each
+argument is replaced in turn while the others hold their default or a plausible value chosen from the
+parameter's name, and the modules that build without arguments also get their ``forward`` fuzzed. A call may
+succeed or raise a :class:`~kornia_selc.SELCError` (``ShapeError``, ``DTypeError``, ``ValueRangeError``, ...;
+some also derive from ``FileNotFoundError``); an ``IndexError``, ``RuntimeError``, ``AssertionError``,
+``ZeroDivisionError``, ``OverflowError`` or any other untyped exception from inside torch, numpy or OpenCV
+fails the test, and so does a NaN in the output of a call whose inputs were all finite. Seeded and bounded:
+the file runs in about 10 s.
 """
 
 from __future__ import annotations
@@ -217,18 +218,17 @@ def test_public_names_raise_only_typed_errors(tmp_path: Path) -> None:
 #: Names of :mod:`kornia_selc.data` and :mod:`kornia_selc.train.config` whose arguments are not all checked yet
 #: (each still lets some bad value through to an untyped error); every other name of theirs is held to the
 #: rule above. Remove a name once it passes.
-_DATA_GAPS = frozenset(
-    {
-        "EuRoCDataset", "FrameFolderDataset", "HPatchesDataset", "ImageFolderDataset",
-        "KITTIOdometryDataset", "PhotoBank", "RandomStep", "RealisticSequence", "SyntheticPairs",
-        "SyntheticSequence", "SyntheticSequences", "VideoDataset", "chain_homographies", "exposure_times",
-        "photo_refs", "random_placement", "reencode_video", "relative_homographies", "resolve_photos",
-        "render_group", "round_trip_clip", "write_hpatches", "add_config_arguments", "save_config",
-    }
-)  # fmt: skip
+_DATA_GAPS: frozenset[str] = frozenset()
 
 
 def test_data_and_train_config_names_raise_only_typed_errors(tmp_path: Path) -> None:
     modules = [importlib.import_module(name) for name in ("kornia_selc.data", "kornia_selc.train.config")]
     failures = _failures(tmp_path, modules, _SKIP_NAMES | _DATA_GAPS, per_argument=4)
+    assert not failures, f"{len(failures)} untyped errors or NaN outputs:\n" + "\n".join(failures[:60])
+
+
+def test_eval_report_names_raise_only_typed_errors(tmp_path: Path) -> None:
+    """The report functions of :mod:`kornia_selc.eval` (tables, JSON, plots) under the same rule."""
+    modules = [importlib.import_module("kornia_selc.eval.report")]
+    failures = _failures(tmp_path, modules, _SKIP_NAMES, per_argument=6)
     assert not failures, f"{len(failures)} untyped errors or NaN outputs:\n" + "\n".join(failures[:60])

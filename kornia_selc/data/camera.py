@@ -19,6 +19,7 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
+from .._checks import check_number, check_positive
 from ..errors import DTypeError, ValueRangeError
 from .common import SmoothCurve, check_count, check_size, draw_uniform
 from .effects import (
@@ -147,10 +148,22 @@ def exposure_times(
         >>> exposure_times(5.0, 0.5, lambda t0, t1: 3.0 * (t1 - t0)).tolist()  # 1.5 px of motion
         [4.75, 5.0, 5.25]
     """
-    if shutter <= 0.0:
+    t = check_number(t, "t")
+    shutter = check_number(shutter, "shutter")
+    if shutter < 0.0:
+        raise ValueRangeError(f"shutter must be >= 0, got {shutter}")
+    if not callable(travel):
+        raise DTypeError(f"travel must be a callable travel(t0, t1) -> pixels, got {type(travel).__name__}")
+    check_positive(step, "step")
+    most = check_count(most, "most")
+    if shutter == 0.0:
         return np.array([float(t)])
     half = 0.5 * shutter
-    count = int(min(most, max(1, np.ceil(travel(t - half, t + half) / step) + 1)))
+    moved = travel(t - half, t + half)
+    if isinstance(moved, np.ndarray) and moved.size == 1:
+        moved = float(moved.reshape(()))
+    distance = check_number(moved, "travel(t0, t1)")
+    count = int(min(most, max(1, np.ceil(max(distance, 0.0) / float(step)) + 1)))
     return t + np.linspace(-half, half, count) if count > 1 else np.array([float(t)])
 
 

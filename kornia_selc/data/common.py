@@ -37,6 +37,9 @@ __all__ = [
 
 Size = tuple[int, int]
 
+#: Most frames a rendered sequence may have (its per-frame truth is computed when it is built).
+MAX_SEQUENCE_FRAMES = 100_000
+
 
 def check_size(image_size: object, name: str = "image_size") -> Size:
     """Check an image size ``(height, width)`` of two ints, each at least 2; returns it as a tuple.

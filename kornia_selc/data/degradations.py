@@ -9,10 +9,12 @@ parameters from ranges and compose into presets (:func:`degradation_preset`): ``
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
 
+from .._checks import check_bool
 from ..errors import DTypeError, ValueRangeError
 from . import effects
 from .common import check_float_image, check_scalar
@@ -69,8 +71,20 @@ class RandomStep(Degradation):
         needs_rng: Optional[bool] = None,
         **ranges: Union[float, tuple[float, float]],
     ) -> None:
+        if not callable(op):
+            raise DTypeError(f"op must be a callable op(image, **params), got {type(op).__name__}")
         check_scalar(p, "p", 0.0, 1.0)
+        if isinstance(log, str):
+            log = (log,)
+        if not isinstance(log, (tuple, list, set, frozenset)) or not all(isinstance(k, str) for k in log):
+            raise DTypeError(f"log must be a sequence of parameter names, got {log!r}")
+        if needs_rng is not None:
+            check_bool(needs_rng, "needs_rng")
         for key, value in ranges.items():
+            if isinstance(value, tuple) and (
+                len(value) == 2 and not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in value)
+            ):
+                raise DTypeError(f"range {key} must be (low, high) as two numbers, got {value!r}")
             if isinstance(value, tuple) and (len(value) != 2 or value[0] > value[1]):
                 raise ValueRangeError(f"range {key} must be (low, high) with low <= high, got {value}")
             if key in log and min(value if isinstance(value, tuple) else (value,)) <= 0:

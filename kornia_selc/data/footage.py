@@ -36,8 +36,8 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import check_choice
-from ..errors import ShapeError, ValueRangeError
+from .._checks import check_choice, check_positive
+from ..errors import DTypeError, ShapeError, ValueRangeError
 from .common import check_count
 from .photos import DatasetNotFoundError
 
@@ -305,13 +305,24 @@ def reencode_video(frames: Sequence[np.ndarray], scale: float = 1.0, fps: float 
         >>> len(out), out[0].shape, out[0].dtype.name
         (3, (48, 64), 'float32')
     """
+    if isinstance(frames, np.ndarray):
+        frames = list(frames)
+    if not isinstance(frames, (list, tuple)):
+        raise DTypeError(f"frames must be a sequence of numpy images, got {type(frames).__name__}")
+    for k, f in enumerate(frames):
+        if not isinstance(f, np.ndarray) or not (f.dtype == np.uint8 or np.issubdtype(f.dtype, np.floating)):
+            shown = f.dtype if isinstance(f, np.ndarray) else type(f).__name__
+            raise DTypeError(f"frames[{k}] must be a uint8 or float numpy image, got {shown}")
+    if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and 0.0 < float(scale) <= 1.0):
+        raise ValueRangeError(f"scale must be in (0, 1], got {scale!r}")
+    check_positive(fps, "fps")
     if not frames:
         return []
-    if not (isinstance(scale, (int, float)) and 0.0 < float(scale) <= 1.0):
-        raise ValueRangeError(f"scale must be in (0, 1], got {scale!r}")
     shape = np.shape(frames[0])
     if any(np.shape(f) != shape for f in frames) or len(shape) not in (2, 3):
         raise ShapeError("frames must be HxW or HxWx3 images of one size")
+    if min(shape[:2]) < 1 or (len(shape) == 3 and shape[2] != 3):
+        raise ShapeError(f"frames must be non-empty HxW or HxWx3 images, got shape {shape}")
     h, w = shape[:2]
     eh, ew = max(16, int(round(h * scale / 2)) * 2), max(16, int(round(w * scale / 2)) * 2)
     as_u8 = [_to_u8(f) for f in frames]

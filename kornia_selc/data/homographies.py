@@ -419,6 +419,21 @@ def random_trajectory(
     return Trajectory(rng, image_size, strength).homographies(num_frames)
 
 
+def _homography_stack(value: object, name: str) -> np.ndarray:
+    """``value`` as a finite ``(T,3,3)`` float64 array (``T >= 1``); anything else raises a typed error."""
+    if isinstance(value, torch.Tensor):
+        value = value.detach().cpu().numpy() if value.device.type != "meta" else None
+    try:
+        h = np.asarray(value, np.float64)
+    except (TypeError, ValueError):
+        raise DTypeError(f"{name} must be a (T,3,3) array of numbers, got {type(value).__name__}") from None
+    if h.ndim != 3 or h.shape[1:] != (3, 3) or h.shape[0] < 1:
+        raise ShapeError(f"{name} must have shape (T,3,3), got {h.shape}")
+    if not np.isfinite(h).all():
+        raise ValueRangeError(f"{name} must be finite")
+    return h
+
+
 def relative_homographies(homographies: np.ndarray) -> np.ndarray:
     """Frame-to-frame homographies ``H_{t-1 -> t} = H_t H_{t-1}^-1`` (identity for ``t = 0``).
 
@@ -435,12 +450,13 @@ def relative_homographies(homographies: np.ndarray) -> np.ndarray:
         >>> bool(np.allclose(chain_homographies(relative_homographies(H)), H))
         True
     """
-    h = np.asarray(homographies, np.float64)
-    if h.ndim != 3 or h.shape[1:] != (3, 3) or h.shape[0] < 1:
-        raise ShapeError(f"homographies must have shape (T,3,3), got {h.shape}")
+    h = _homography_stack(homographies, "homographies")
     out = np.empty_like(h)
     out[0] = np.eye(3)
-    out[1:] = h[1:] @ np.linalg.inv(h[:-1])
+    try:
+        out[1:] = h[1:] @ np.linalg.inv(h[:-1])
+    except np.linalg.LinAlgError:
+        raise ValueRangeError("homographies must be invertible") from None
     return out / out[:, 2:3, 2:3]
 
 
@@ -461,9 +477,7 @@ def chain_homographies(relative: np.ndarray) -> np.ndarray:
         >>> chain_homographies(np.stack([np.eye(3), step, step]))[2, 0, 2]
         np.float64(4.0)
     """
-    r = np.asarray(relative, np.float64)
-    if r.ndim != 3 or r.shape[1:] != (3, 3) or r.shape[0] < 1:
-        raise ShapeError(f"relative must have shape (T,3,3), got {r.shape}")
+    r = _homography_stack(relative, "relative")
     out = np.empty_like(r)
     acc = r[0].copy()
     out[0] = acc

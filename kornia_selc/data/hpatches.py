@@ -115,8 +115,15 @@ def write_hpatches(
         ('v_coins', 6, torch.Size([5, 3, 3]))
     """
     size = check_size(image_size)
+    out_root = check_path(root, "root")
+    check_bool(color, "color")
+    check_bool(overwrite, "overwrite")
+    if isinstance(splits, str):
+        raise DTypeError(f"splits must be a sequence of split names taken from {SPLITS}, got the str {splits!r}")
+    if not isinstance(splits, (tuple, list)):
+        raise DTypeError(f"splits must be a sequence of split names taken from {SPLITS}, got {type(splits).__name__}")
     for split in splits:
-        if split not in HPATCHES_PREFIXES:
+        if not isinstance(split, str) or split not in HPATCHES_PREFIXES:
             raise ValueRangeError(f"splits must be taken from {SPLITS}, got {split!r}")
     if not isinstance(num_images, int) or num_images < 2:
         raise ValueRangeError(f"num_images must be an int >= 2, got {num_images!r}")
@@ -125,8 +132,12 @@ def write_hpatches(
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueRangeError(f"seed must be a non-negative int, got {seed!r}")
     bank = PhotoBank(photos, color, size, margin=0.5, cache=2)
-    out_root = check_path(root, "root")
-    out_root.mkdir(parents=True, exist_ok=True)
+    if out_root.exists() and not out_root.is_dir():
+        raise ValueRangeError(f"root {out_root} exists and is not a folder")
+    try:
+        out_root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueRangeError(f"root {out_root} cannot be created: {exc}") from None
     written: list[Path] = []
     factors = np.linspace(0.4, 1.0, num_images - 1).tolist() if num_images > 2 else [1.0]
     for split in sorted(set(splits), key=lambda s: HPATCHES_PREFIXES[s]):

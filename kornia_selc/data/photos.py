@@ -18,7 +18,7 @@ import os
 import re
 import warnings
 from pathlib import Path
-from typing import Callable, Optional, Sequence, Union
+from typing import Callable, Iterable, Optional, Sequence, Union
 
 import cv2
 import numpy as np
@@ -533,6 +533,11 @@ def photo_refs(photos: Union[str, os.PathLike[str], Sequence[PhotoSource]]) -> l
             f"photos={str(photos)!r} is neither 'train', 'eval', a photo name {PHOTO_NAMES} nor an existing "
             "folder or image file"
         )
+    if not isinstance(photos, Iterable) or isinstance(photos, (torch.Tensor, bytes)):
+        raise DTypeError(
+            "photos must be 'train', 'eval', a photo name, a folder, an image file or a sequence of photos, "
+            f"got {type(photos).__name__}"
+        )
     refs = []
     for k, item in enumerate(photos):
         if isinstance(item, np.ndarray):
@@ -567,6 +572,7 @@ def resolve_photos(
         >>> [(name, image.shape) for name, image in resolve_photos(["coins", "camera"])]
         [('coins', (303, 384)), ('camera', (512, 512))]
     """
+    check_bool(color, "color")
     return [(ref.name, ref.load(color)) for ref in photo_refs(photos)]
 
 

@@ -38,13 +38,16 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .._checks import check_bool
 from ..errors import DTypeError, ValueRangeError
 from .camera import SequenceCamera, SequenceDegradation, exposure_times, resolve_sequence_degradation
 from .common import (
+    MAX_SEQUENCE_FRAMES,
     ClipLayout,
     SmoothCurve,
     check_count,
     check_index,
+    check_scalar,
     check_seed,
     check_size,
     item_rngs,
@@ -374,9 +377,14 @@ class RealisticSequence(RenderedSequence):
         name: Optional[str] = None,
     ) -> None:
         self.num_frames = check_count(num_frames, "num_frames")
+        if self.num_frames > MAX_SEQUENCE_FRAMES:
+            raise ValueRangeError(f"num_frames must be at most {MAX_SEQUENCE_FRAMES}, got {num_frames}")
         self.image_size = check_size(image_size)
-        self.color = bool(color)
+        self.color = check_bool(color, "color")
         self.seed = check_seed(seed)
+        margin = check_scalar(margin, "margin", 0.0, 4.0)
+        if name is not None and not isinstance(name, str):
+            raise DTypeError(f"name must be None or a str, got {type(name).__name__}")
         motion = HandheldMotion() if motion is None else motion
         objects = ForegroundObjects() if objects is None else objects
         if not isinstance(motion, HandheldMotion):
@@ -389,7 +397,7 @@ class RealisticSequence(RenderedSequence):
         degradation = resolve_sequence_degradation(preset, REALISTIC_PRESETS)
         self.preset = preset if isinstance(preset, str) else "custom"
         ref = photo_refs([photo])[0]
-        self.name = ref.name if name is None else str(name)
+        self.name = ref.name if name is None else name
         self._base = make_base(ref.load(self.color), self.image_size, margin)
         rng_geo, rng_photo = item_rngs(self.seed, 11)
         self._placement = random_placement(rng_geo, self._base.shape, self.image_size, spread=0.5)

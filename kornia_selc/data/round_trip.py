@@ -11,13 +11,13 @@ its own frames with the sequence's camera.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Iterable, Optional, Sequence, Union
 
 import numpy as np
 import torch
 
 from .._checks import check_range
-from ..errors import DTypeError, ShapeError, ValueRangeError
+from ..errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from .camera import SequenceCamera, SequenceDegradation, resolve_sequence_degradation
 from .common import check_count, check_seed, item_rngs
 from .photos import convert_image, to_tensor
@@ -102,7 +102,16 @@ def round_trip_clip(
         >>> clip.times.tolist(), bool((clip.frames[0] != clip.frames[-1]).any())
         ([0, 1, 2, 3, 2, 1, 0], True)
     """
-    items = list(frames) if not isinstance(frames, torch.Tensor) else list(frames.unbind(0))
+    if isinstance(frames, torch.Tensor):
+        if frames.dim() != 4:
+            raise ShapeError(f"frames must be a (T,C,H,W) tensor or a sequence of frames, got {tuple(frames.shape)}")
+        items = list(frames.unbind(0))
+    elif isinstance(frames, Iterable) and not isinstance(frames, (str, bytes, dict)):
+        items = list(frames)
+    else:
+        raise DTypeError(f"frames must be a (T,C,H,W) tensor or a sequence of frames, got {type(frames).__name__}")
+    if not isinstance(name, str):
+        raise DTypeError(f"name must be a str, got {type(name).__name__}")
     if not items:
         raise ValueRangeError("frames must hold at least one frame")
     images = [_as_numpy_frame(item, k) for k, item in enumerate(items)]
@@ -126,6 +135,8 @@ def _as_numpy_frame(item: Any, k: int) -> np.ndarray:
             raise ShapeError(f"frames[{k}] is a dict without 'image'")
         item = item["image"]
     if isinstance(item, torch.Tensor):
+        if item.device.type == "meta":
+            raise DeviceError(f"frames[{k}] is on the 'meta' device, which holds no data")
         if item.dim() == 4 and item.shape[0] == 1:
             item = item[0]
         if item.dim() != 3 or item.shape[0] not in (1, 3):

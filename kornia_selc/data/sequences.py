@@ -93,7 +93,9 @@ class FrameFolderDataset(Dataset):
         self.color = check_bool(color, "color")
         _check_text(description, "description")
         if isinstance(records, (str, bytes, dict, torch.Tensor, np.ndarray)) or not isinstance(records, Iterable):
-            raise DTypeError(f"records must be a sequence of dicts with 'path' and 'index', got {type(records).__name__}")
+            raise DTypeError(
+                f"records must be a sequence of dicts with 'path' and 'index', got {type(records).__name__}"
+            )
         self.validate = validate
         self.records: list[dict[str, Any]] = []
         for k, record in enumerate(records):

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .._checks import check_bool
 from ..errors import DTypeError, ValueRangeError
 from .camera import (
     SequenceCamera,
@@ -33,7 +34,17 @@ from .camera import (
     exposure_times,
     resolve_sequence_degradation,
 )
-from .common import ClipLayout, check_count, check_index, check_seed, check_size, item_rngs, sequence_seed
+from .common import (
+    MAX_SEQUENCE_FRAMES,
+    ClipLayout,
+    check_count,
+    check_index,
+    check_scalar,
+    check_seed,
+    check_size,
+    item_rngs,
+    sequence_seed,
+)
 from .degradations import Degradation, degradation_preset
 from .homographies import (
     HOMOGRAPHY_PRESETS,
@@ -236,7 +247,7 @@ class SyntheticPairs(Dataset):
         self.split = _check_split(split)
         self.num_pairs = check_count(num_pairs, "num_pairs")
         self.image_size = check_size(image_size)
-        self.color = bool(color)
+        self.color = check_bool(color, "color")
         self.seed = check_seed(seed)
         self.degradations = resolve_split_degradations(self.split, degrade)
         if isinstance(strength, str):
@@ -309,7 +320,7 @@ def trajectory_strength(motion: Union[str, TrajectoryStrength], rng: np.random.G
     """
     if isinstance(motion, TrajectoryStrength):
         return motion
-    if motion == "mixed":
+    if isinstance(motion, str) and motion == "mixed":
         return TRAJECTORY_PRESETS[("slow", "moderate", "fast")[int(rng.integers(3))]]
     if isinstance(motion, str) and motion in TRAJECTORY_PRESETS:
         return TRAJECTORY_PRESETS[motion]
@@ -371,11 +382,16 @@ class SyntheticSequence(RenderedSequence):
         name: Optional[str] = None,
     ) -> None:
         self.num_frames = check_count(num_frames, "num_frames")
+        if self.num_frames > MAX_SEQUENCE_FRAMES:
+            raise ValueRangeError(f"num_frames must be at most {MAX_SEQUENCE_FRAMES}, got {num_frames}")
         self.image_size = check_size(image_size)
-        self.color = bool(color)
+        self.color = check_bool(color, "color")
         self.seed = check_seed(seed)
+        margin = check_scalar(margin, "margin", 0.0, 4.0)
+        if name is not None and not isinstance(name, str):
+            raise DTypeError(f"name must be None or a str, got {type(name).__name__}")
         ref = photo_refs([photo])[0]
-        self.name = ref.name if name is None else str(name)
+        self.name = ref.name if name is None else name
         self._base = make_base(ref.load(self.color), self.image_size, margin)
         rng_geo, rng_photo = item_rngs(self.seed, 7)
         self.motion = trajectory_strength(motion, rng_geo)
@@ -496,13 +512,13 @@ class SyntheticSequences(Dataset):
         self.num_sequences, self.num_frames = self.layout.num_sequences, self.layout.num_frames
         self.clip_length, self.clip_stride = self.layout.clip_length, self.layout.clip_stride
         self.image_size = check_size(image_size)
-        self.color = bool(color)
+        self.color = check_bool(color, "color")
         self.seed = check_seed(seed)
         if not isinstance(motion, TrajectoryStrength):
             trajectory_strength(motion, np.random.default_rng(0))
         self.motion = motion
         self.degrade = resolve_sequence_degradation(degrade)
-        self.margin = float(margin)
+        self.margin = check_scalar(margin, "margin", 0.0, 4.0)
         self._photos = PhotoBank(photos, self.color, self.image_size, self.margin)
 
     @property

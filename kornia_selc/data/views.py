@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import check_floating, check_tensor
-from ..errors import ShapeError, ValueRangeError
-from .common import check_index, check_size
+from .._checks import check_bool, check_floating, check_tensor
+from ..errors import DTypeError, ShapeError, ValueRangeError
+from .common import check_count, check_index, check_rng, check_scalar, check_size
 from .photos import PhotoRef, PhotoSource, photo_refs, to_tensor
 
 __all__ = ["PhotoBank", "Photos", "RenderedSequence", "make_base", "random_placement", "render_view"]
@@ -136,8 +136,18 @@ def random_placement(
         >>> random_placement(np.random.default_rng(0), (100, 200), (50, 80), spread=0.0)[:2, 2].tolist()
         [60.0, 25.0]
     """
-    bh, bw = base_shape[:2]
-    h, w = size
+    check_rng(rng)
+    if (
+        not isinstance(base_shape, (tuple, list))
+        or len(base_shape) < 2
+        or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in base_shape)
+    ):
+        raise DTypeError(f"base_shape must be (h, w) or (h, w, C) as ints, got {base_shape!r}")
+    if min(int(base_shape[0]), int(base_shape[1])) < 1:
+        raise ValueRangeError(f"base_shape must be at least (1, 1), got {base_shape!r}")
+    h, w = check_size(size, "size")
+    spread = check_scalar(spread, "spread", 0.0, 1.0)
+    bh, bw = int(base_shape[0]), int(base_shape[1])
     cx = (bw - 1) / 2.0 + rng.uniform(-1, 1) * spread * max(0.0, (bw - w) / 2.0)
     cy = (bh - 1) / 2.0 + rng.uniform(-1, 1) * spread * max(0.0, (bh - h) / 2.0)
     return np.array([[1.0, 0, cx - (w - 1) / 2.0], [0, 1.0, cy - (h - 1) / 2.0], [0, 0, 1]])
@@ -161,11 +171,11 @@ class PhotoBank:
     """
 
     def __init__(self, photos: Photos, color: bool, image_size: Size, margin: float, cache: int = 16) -> None:
+        self.color = check_bool(color, "color")
+        self.image_size = check_size(image_size)
+        self.margin = check_scalar(margin, "margin", 0.0, 4.0)
+        self.cache = check_count(cache, "cache", minimum=0)
         self.refs: list[PhotoRef] = photo_refs(photos)
-        self.color = bool(color)
-        self.image_size = image_size
-        self.margin = float(margin)
-        self.cache = cache
         self._bases: OrderedDict[int, np.ndarray] = OrderedDict()
 
     def __len__(self) -> int:

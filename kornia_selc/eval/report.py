@@ -12,7 +12,9 @@ import os
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
+from .._checks import check_number, check_path
 from .._io import atomic_write, atomic_write_text
+from ..errors import DTypeError, ValueRangeError
 
 __all__ = [
     "drift_table",
@@ -31,6 +33,45 @@ PathLike = Union[str, "os.PathLike[str]"]
 _SPLIT_TITLES = {"i": "Illumination", "v": "Viewpoint", "l": "Low quality", "other": "Other", "all": "All"}
 
 
+def _check_results(results: object, *keys: str) -> dict[str, Any]:
+    """Check the top level of an evaluation's results dict: a dict with ``methods`` (a dict) and ``keys``."""
+    if not isinstance(results, dict):
+        raise DTypeError(f"results must be the dict an evaluation returns, got {type(results).__name__}")
+    missing = [k for k in ("methods", *keys) if k not in results]
+    if missing:
+        raise ValueRangeError(f"results lacks {', '.join(missing)}; pass the dict an evaluation returns")
+    if not isinstance(results["methods"], dict):
+        raise DTypeError(f"results['methods'] must be a dict, got {type(results['methods']).__name__}")
+    return results
+
+
+def _check_strings(value: object, name: str) -> list[str]:
+    """Check a list or tuple of ``str``."""
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        raise DTypeError(f"{name} must be a list or tuple of str, got {value!r:.80}")
+    return list(value)
+
+
+def _check_numbers(value: object, name: str, integer: bool = False) -> list[float]:
+    """Check a list or tuple of finite numbers (ints with ``integer``)."""
+    if isinstance(value, range):
+        value = list(value)
+    if not isinstance(value, (list, tuple)):
+        raise DTypeError(f"{name} must be a list or tuple of numbers, got {type(value).__name__}")
+    for k, v in enumerate(value):
+        check_number(v, f"{name}[{k}]", integer)
+    return list(value)
+
+
+def _check_title(title: object) -> None:
+    if title is not None and not isinstance(title, str):
+        raise DTypeError(f"title must be None or a str, got {type(title).__name__}")
+
+
+def _malformed(exc: Exception) -> ValueRangeError:
+    return ValueRangeError(f"results is not laid out as an evaluation returns it ({type(exc).__name__}: {exc})")
+
+
 def _clean(obj: Any) -> Any:
     """JSON-safe copy: NaN / inf become ``None``, tuples become lists, paths become strings."""
     if isinstance(obj, float):
@@ -46,7 +87,9 @@ def _clean(obj: Any) -> Any:
 
 def save_text(text: str, path: PathLike) -> Path:
     """Write ``text`` to ``path`` atomically (parent folders are created); returns the path."""
-    return atomic_write_text(path, text)
+    if not isinstance(text, str):
+        raise DTypeError(f"text must be a str, got {type(text).__name__}")
+    return atomic_write_text(check_path(path, "path"), text)
 
 
 def save_json(obj: Any, path: PathLike) -> Path:
@@ -58,7 +101,12 @@ def save_json(obj: Any, path: PathLike) -> Path:
         >>> json.loads(path.read_text())
         {'mma': [0.5, None]}
     """
-    return save_text(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n", path)
+    target = check_path(path, "path")
+    try:
+        text = json.dumps(_clean(obj), indent=2, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise DTypeError(f"obj must hold only dicts, lists, str, numbers, bools and None: {exc}") from None
+    return save_text(text + "\n", target)
 
 
 def _pct(value: Optional[float]) -> str:
@@ -96,6 +144,10 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
         |---|---:|
         | lk | 2.0 |
     """
+    header = _check_strings(header, "header")
+    if not isinstance(rows, (list, tuple)):
+        raise DTypeError(f"rows must be a list or tuple of rows, got {type(rows).__name__}")
+    rows = [_check_strings(row, f"rows[{k}]") for k, row in enumerate(rows)]
     return _table(header, rows)
 
 
@@ -123,6 +175,20 @@ def hpatches_table(
         |---|---:|---:|---:|---:|---:|---:|
         | FAST + LK | 50.00 | 75.00 | 100.00 | 50.00 | 10/20 | 3.0 |
     """
+    _check_results(results, "splits")
+    mma_thresholds = _check_numbers(mma_thresholds, "mma_thresholds")
+    check_number(recall_threshold, "recall_threshold")
+    if splits is not None:
+        splits = _check_strings(splits, "splits")
+    try:
+        return _hpatches_table(results, mma_thresholds, recall_threshold, splits)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise _malformed(exc) from None
+
+
+def _hpatches_table(
+    results: dict[str, Any], mma_thresholds: Sequence[float], recall_threshold: float, splits: Optional[Sequence[str]]
+) -> str:
     if splits is None:
         splits = [s for s in results["splits"] if s != "all"] or ["all"]
     header = ["Method"]
@@ -172,6 +238,9 @@ def rst_table(markdown: str, title: Optional[str] = None) -> str:
              - 1
         <BLANKLINE>
     """
+    if not isinstance(markdown, str):
+        raise DTypeError(f"markdown must be a str, got {type(markdown).__name__}")
+    _check_title(title)
     rows = []
     for line in markdown.strip().splitlines():
         line = line.strip()
@@ -227,6 +296,16 @@ def _finish_figure(fig: Any, handles_from: Any, path: PathLike, title: Optional[
 
 def plot_hpatches(results: dict[str, Any], path: PathLike, title: Optional[str] = None) -> Path:
     """MMA (solid) and recall (dashed) against the pixel threshold, one panel per split; written as PNG."""
+    _check_results(results, "splits")
+    target = check_path(path, "path")
+    _check_title(title)
+    try:
+        return _plot_hpatches(results, target, title)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise _malformed(exc) from None
+
+
+def _plot_hpatches(results: dict[str, Any], path: Path, title: Optional[str]) -> Path:
     plt = _pyplot()
     splits = [s for s in results["splits"] if s != "all"] or ["all"]
     if len(splits) > 1:
@@ -261,7 +340,15 @@ def drift_table(results: dict[str, Any], frames: Optional[Sequence[int]] = None)
         |---|---:|---:|---:|---:|
         | LK | 0.50 | 90.0% | 80.0% | 2.0 |
     """
-    frames = list(frames if frames is not None else results["summary_frames"])
+    _check_results(results, *(() if frames is not None else ("summary_frames",)))
+    chosen = _check_numbers(frames if frames is not None else results["summary_frames"], "frames", integer=True)
+    try:
+        return _drift_table(results, [int(f) for f in chosen])
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise _malformed(exc) from None
+
+
+def _drift_table(results: dict[str, Any], frames: list[int]) -> str:
     header = ["Method"]
     for f in frames:
         header += [f"err@{f} (px)", f"<1px@{f}", f"alive@{f}"]
@@ -289,6 +376,16 @@ def drift_table(results: dict[str, Any], frames: Optional[Sequence[int]] = None)
 def plot_drift(results: dict[str, Any], path: PathLike, title: Optional[str] = None) -> Path:
     """Mean error of the surviving tracks and the share of surviving tracks against the frame index (PNG); each
     method keeps its colour whichever methods are shown."""
+    _check_results(results)
+    target = check_path(path, "path")
+    _check_title(title)
+    try:
+        return _plot_drift(results, target, title)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise _malformed(exc) from None
+
+
+def _plot_drift(results: dict[str, Any], path: Path, title: Optional[str]) -> Path:
     from .drift import DRIFT_METHODS
 
     plt = _pyplot()
@@ -328,6 +425,14 @@ def efficiency_table(results: dict[str, Any]) -> str:
     ``ms`` is end to end (patch extraction, network, matching, refinement and checks included); ``net ms`` is
     the network alone. Rows come from :func:`~kornia_selc.eval.benchmark_efficiency`.
     """
+    _check_results(results, "resolutions")
+    try:
+        return _efficiency_table(results)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise _malformed(exc) from None
+
+
+def _efficiency_table(results: dict[str, Any]) -> str:
     resolutions = list(results["resolutions"])
     header = ["Model", "Params"]
     for r in resolutions:

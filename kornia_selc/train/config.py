@@ -326,13 +326,22 @@ def save_config(config: TrainConfig, path: Union[str, os.PathLike], notes: Seque
         path: the file to write.
         notes: lines written as comments under the header (e.g. what a resume changed).
     """
+    if not isinstance(config, TrainConfig):
+        raise DTypeError(f"config must be a TrainConfig, got {type(config).__name__}")
+    target = check_path(path, "path")
+    if isinstance(notes, str):
+        notes = (notes,)
+    if not isinstance(notes, (tuple, list)) or not all(isinstance(n, str) for n in notes):
+        raise DTypeError(f"notes must be a sequence of str, got {notes!r}")
     lines = ["# resolved kornia-selc training configuration", *(f"# {note}" for note in notes)]
     lines += [f"{k} = {_toml_value(v)}" for k, v in config.to_dict().items()]
-    return atomic_write_text(path, "\n".join(lines) + "\n")
+    return atomic_write_text(target, "\n".join(lines) + "\n")
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--config`` and one ``--<field>`` option per configuration field (dashes or underscores)."""
+    if not isinstance(parser, argparse.ArgumentParser):
+        raise DTypeError(f"parser must be an argparse.ArgumentParser, got {type(parser).__name__}")
     parser.add_argument(
         "--config",
         default=None,
