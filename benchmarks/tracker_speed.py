@@ -42,7 +42,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 import cv2
 import numpy as np
@@ -455,13 +455,18 @@ def main(argv: Optional[list[str]] = None) -> int:
         "machine": platform.platform(),
         "cpu_count": os.cpu_count(),
     }
+    write_results(payload, out, rst_table)
+    return 0
+
+
+def write_results(payload: dict[str, Any], out: Path, table: Callable[[dict[str, Any]], str]) -> None:
+    """Write ``payload`` as JSON to ``out`` and ``table(payload)`` beside it (``<stem>_table.rst``)."""
     from kornia_selc._io import atomic_write_text
 
     atomic_write_text(out, json.dumps(payload, indent=2))
-    table = out.with_name(out.stem + "_table.rst")
-    atomic_write_text(table, rst_table(payload))
-    print(f"wrote {out} and {table}")
-    return 0
+    rst = out.with_name(out.stem + "_table.rst")
+    atomic_write_text(rst, table(payload))
+    print(f"wrote {out} and {rst}")
 
 
 if __name__ == "__main__":

@@ -40,7 +40,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
-import json
 import os
 import platform
 import pstats
@@ -60,7 +59,7 @@ from kornia_selc.data import available_footage, read_footage
 from kornia_selc.eval.tracking import LKTracker
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tracker_speed import matmul_gflops  # noqa: E402  (the same matmul reference as the speed benchmark)
+from tracker_speed import matmul_gflops, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
 
 #: Sizes (W x H) and the clip each reads: (name, clip, resized).
 SIZES = {
@@ -392,14 +391,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         "machine": platform.platform(),
         "cpu_count": os.cpu_count(),
     }
-    from kornia_selc._io import atomic_write_text
-
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, json.dumps(payload, indent=2))
-    table = out.with_name(out.stem + "_table.rst")
-    atomic_write_text(table, rst_table(payload))
-    print(f"wrote {out} and {table}")
+    write_results(payload, out, rst_table)
     return 0
 
 

@@ -6,7 +6,7 @@ import math
 import numbers
 import os
 from pathlib import Path
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -63,6 +63,15 @@ def check_image(image: object, name: str = "image", channels: Optional[Sequence[
     if image.shape[-1] < 1 or image.shape[-2] < 1:
         raise ShapeError(f"{name} must have a non-empty spatial size, got {tuple(image.shape)}")
     return image
+
+
+def check_single_pair(data: Mapping[str, object], matcher: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """``data["image0"]`` and ``data["image1"]`` of a matcher that matches one pair: ``(1,C,H,W)`` each, C = 1 or 3."""
+    image0 = check_image(data.get("image0"), "image0", channels=(1, 3))
+    image1 = check_image(data.get("image1"), "image1", channels=(1, 3))
+    if image0.shape[0] != 1 or image1.shape[0] != 1:
+        raise ShapeError(f"{matcher} matches one pair, got image0 {tuple(image0.shape)}, image1 {tuple(image1.shape)}")
+    return image0, image1
 
 
 def check_keypoints(

@@ -30,7 +30,7 @@ import kornia.feature as KF
 import torch
 from torch import nn
 
-from ._checks import check_choice, check_image, check_positive
+from ._checks import check_choice, check_positive, check_single_pair
 from .errors import DTypeError, ShapeError, ValueRangeError, WeightsError
 from .frames import to_channels
 from .refiner import MATCH_KEYS
@@ -351,12 +351,7 @@ class PeerMatcher(nn.Module):
 
     def forward(self, data: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Detect, describe and match ``data["image0"]`` and ``data["image1"]`` (one pair)."""
-        image0 = check_image(data.get("image0"), "image0", channels=(1, 3))
-        image1 = check_image(data.get("image1"), "image1", channels=(1, 3))
-        if image0.shape[0] != 1 or image1.shape[0] != 1:
-            raise ShapeError(
-                f"PeerMatcher matches one pair, got image0 {tuple(image0.shape)}, image1 {tuple(image1.shape)}"
-            )
+        image0, image1 = check_single_pair(data, "PeerMatcher")
         f0, f1 = self.detect(image0), self.detect(image1)
         if self.lightglue is not None and min(f0["keypoints"].shape[1], f1["keypoints"].shape[1]) >= 2:
             out = self.lightglue({"image0": f0, "image1": f1})

@@ -39,6 +39,7 @@ import torch
 from .._checks import check_choice, check_positive
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from .common import check_count
+from .effects import jpeg_compress
 from .photos import DatasetNotFoundError
 
 __all__ = [
@@ -343,7 +344,7 @@ def reencode_video(frames: Sequence[np.ndarray], scale: float = 1.0, fps: float 
                 decoded.append(image)
             cap.release()
     if len(decoded) != len(as_u8):  # no MPEG-4 writer in this OpenCV build
-        decoded = [_jpeg_bgr(f, 30) for f in as_u8]
+        return [jpeg_compress(f.astype(np.float32) / 255.0, 30.0) for f in as_u8]
     out = []
     for image in decoded:
         image = cv2.resize(image, (w, h), interpolation=cv2.INTER_LINEAR) if image.shape[:2] != (h, w) else image
@@ -357,11 +358,3 @@ def _to_u8(frame: np.ndarray) -> np.ndarray:
     if arr.dtype == np.uint8:
         return arr
     return (np.clip(arr.astype(np.float32), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-
-
-def _jpeg_bgr(frame: np.ndarray, quality: int) -> np.ndarray:
-    bgr = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR) if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, quality])
-    decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
-    return np.asarray(decoded if decoded is not None else bgr)
-

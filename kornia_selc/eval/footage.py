@@ -164,32 +164,23 @@ def evaluate_pseudo_truth(
     if start is None:
         raise ValueRangeError("trackers must hold at least one tracker")
     ref = run_tracker(make_reference(start), clean)
-    # the reference reports its tracks in its own order: map them onto the start points
-    order = _match_points(ref.points0, runs[next(iter(runs))].points0)
-    truth = torch.full_like(runs[next(iter(runs))].positions, math.nan)
-    truth_alive = torch.zeros_like(runs[next(iter(runs))].alive)
-    found = order >= 0
-    truth[:, found] = ref.positions[:, order[found]]
-    truth_alive[:, found] = ref.alive[:, order[found]]
+    # every run reports its tracks in its own order: lay them out on the first tracker's start points
+    points0 = runs[next(iter(runs))].points0
+    truth, truth_alive = _aligned(ref, points0)
     out: dict[str, Any] = {
         "reference_alive": float(truth_alive[-1].float().mean()) if truth_alive.numel() else math.nan,
         "methods": {},
     }
     for name, run in runs.items():
-        cols = _match_points(run.points0, runs[next(iter(runs))].points0)
-        pos = torch.full_like(truth, math.nan)
-        alive = torch.zeros_like(truth_alive)
-        ok = cols >= 0
-        pos[:, ok] = run.positions[:, cols[ok]]
-        alive[:, ok] = run.alive[:, cols[ok]]
+        positions, alive = _aligned(run, points0)
         aligned = TrackRun(
-            ids0=torch.arange(truth.shape[1]),
-            points0=runs[next(iter(runs))].points0,
-            positions=pos,
+            ids0=torch.arange(points0.shape[0]),
+            points0=points0,
+            positions=positions,
             alive=alive,
-            confidence=torch.full_like(alive, math.nan, dtype=torch.float64),
-            end_frame=torch.full((truth.shape[1],), -1, dtype=torch.long),
-            end_reason=torch.full((truth.shape[1],), -1, dtype=torch.long),
+            confidence=torch.full(alive.shape, math.nan, dtype=torch.float64),
+            end_frame=torch.full((points0.shape[0],), -1, dtype=torch.long),
+            end_reason=torch.full((points0.shape[0],), -1, dtype=torch.long),
             reason_names=run.reason_names,
             rows={},
             seconds=run.seconds,
@@ -199,6 +190,18 @@ def evaluate_pseudo_truth(
             "ms_per_frame": run.ms_per_frame(),
         }
     return out
+
+
+def _aligned(run: TrackRun, points0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``run``'s positions ``(T,N,2)`` and alive flags ``(T,N)`` laid out on ``points0`` (NaN / False where it
+    started no track at a point)."""
+    cols = _match_points(run.points0, points0)
+    found = cols >= 0
+    positions = torch.full((run.positions.shape[0], points0.shape[0], 2), math.nan, dtype=run.positions.dtype)
+    alive = torch.zeros((run.alive.shape[0], points0.shape[0]), dtype=torch.bool)
+    positions[:, found] = run.positions[:, cols[found]]
+    alive[:, found] = run.alive[:, cols[found]]
+    return positions, alive
 
 
 def _match_points(points: torch.Tensor, targets: torch.Tensor, tol: float = 1e-3) -> torch.Tensor:

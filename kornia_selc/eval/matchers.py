@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_image, check_positive, check_same_device
+from .._checks import check_image, check_positive, check_same_device, check_single_pair
 from ..errors import ShapeError, ValueRangeError, WeightsError
 from ..frames import gray_u8, to_channels
 
@@ -207,12 +207,7 @@ class OpenCVMatcher(nn.Module):
 
     def forward(self, data: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Detect, describe and match ``data["image0"]`` and ``data["image1"]`` (one pair)."""
-        image0 = check_image(data.get("image0"), "image0", channels=(1, 3))
-        image1 = check_image(data.get("image1"), "image1", channels=(1, 3))
-        if image0.shape[0] != 1 or image1.shape[0] != 1:
-            raise ShapeError(
-                f"OpenCVMatcher matches one pair, got image0 {tuple(image0.shape)}, image1 {tuple(image1.shape)}"
-            )
+        image0, image1 = check_single_pair(data, "OpenCVMatcher")
         kps0, d0 = self._detect(image0[0])
         kps1, d1 = self._detect(image1[0])
         i0 = i1 = np.zeros((0,), np.int64)

@@ -10,7 +10,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Callable, Optional, Sequence, TypeVar, Union
 
 from .._checks import check_number, check_path
 from .._io import atomic_write, atomic_write_text
@@ -68,8 +68,18 @@ def _check_title(title: object) -> None:
         raise DTypeError(f"title must be None or a str, got {type(title).__name__}")
 
 
-def _malformed(exc: Exception) -> ValueRangeError:
-    return ValueRangeError(f"results is not laid out as an evaluation returns it ({type(exc).__name__}: {exc})")
+_T = TypeVar("_T")
+
+
+def _read_results(read: Callable[..., _T], *args: Any) -> _T:
+    """``read(*args)``; a results dict laid out otherwise than an evaluation returns it raises
+    :class:`~kornia_selc.errors.ValueRangeError` instead of the ``KeyError`` / ``TypeError`` deep inside."""
+    try:
+        return read(*args)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueRangeError(
+            f"results is not laid out as an evaluation returns it ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def _clean(obj: Any) -> Any:
@@ -180,10 +190,7 @@ def hpatches_table(
     check_number(recall_threshold, "recall_threshold")
     if splits is not None:
         splits = _check_strings(splits, "splits")
-    try:
-        return _hpatches_table(results, mma_thresholds, recall_threshold, splits)
-    except (KeyError, TypeError, AttributeError, IndexError) as exc:
-        raise _malformed(exc) from None
+    return _read_results(_hpatches_table, results, mma_thresholds, recall_threshold, splits)
 
 
 def _hpatches_table(
@@ -299,10 +306,7 @@ def plot_hpatches(results: dict[str, Any], path: PathLike, title: Optional[str] 
     _check_results(results, "splits")
     target = check_path(path, "path")
     _check_title(title)
-    try:
-        return _plot_hpatches(results, target, title)
-    except (KeyError, TypeError, AttributeError, IndexError) as exc:
-        raise _malformed(exc) from None
+    return _read_results(_plot_hpatches, results, target, title)
 
 
 def _plot_hpatches(results: dict[str, Any], path: Path, title: Optional[str]) -> Path:
@@ -342,10 +346,7 @@ def drift_table(results: dict[str, Any], frames: Optional[Sequence[int]] = None)
     """
     _check_results(results, *(() if frames is not None else ("summary_frames",)))
     chosen = _check_numbers(frames if frames is not None else results["summary_frames"], "frames", integer=True)
-    try:
-        return _drift_table(results, [int(f) for f in chosen])
-    except (KeyError, TypeError, AttributeError, IndexError) as exc:
-        raise _malformed(exc) from None
+    return _read_results(_drift_table, results, [int(f) for f in chosen])
 
 
 def _drift_table(results: dict[str, Any], frames: list[int]) -> str:
@@ -379,10 +380,7 @@ def plot_drift(results: dict[str, Any], path: PathLike, title: Optional[str] = N
     _check_results(results)
     target = check_path(path, "path")
     _check_title(title)
-    try:
-        return _plot_drift(results, target, title)
-    except (KeyError, TypeError, AttributeError, IndexError) as exc:
-        raise _malformed(exc) from None
+    return _read_results(_plot_drift, results, target, title)
 
 
 def _plot_drift(results: dict[str, Any], path: Path, title: Optional[str]) -> Path:
@@ -426,10 +424,7 @@ def efficiency_table(results: dict[str, Any]) -> str:
     the network alone. Rows come from :func:`~kornia_selc.eval.benchmark_efficiency`.
     """
     _check_results(results, "resolutions")
-    try:
-        return _efficiency_table(results)
-    except (KeyError, TypeError, AttributeError, IndexError) as exc:
-        raise _malformed(exc) from None
+    return _read_results(_efficiency_table, results)
 
 
 def _efficiency_table(results: dict[str, Any]) -> str:
