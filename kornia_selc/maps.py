@@ -168,6 +168,10 @@ class DescriptorMaps(abc.ABC):
     def empty_like(self, num: int) -> DescriptorMaps:
         """Zero maps of the same kind, size, dtype and device, ``num`` of them."""
 
+    @abc.abstractmethod
+    def tensors(self) -> list[torch.Tensor]:
+        """The tensors that hold the maps (what they occupy in memory)."""
+
     def __len__(self) -> int:
         return self.num
 
@@ -219,6 +223,9 @@ class DenseMaps(DescriptorMaps):
 
     def dense(self) -> torch.Tensor:
         return self.tensor
+
+    def tensors(self) -> list[torch.Tensor]:
+        return [self.tensor]
 
     def select(self, rows: Rows) -> DenseMaps:
         return DenseMaps(self.tensor[rows])
@@ -448,6 +455,9 @@ class MultiScaleMaps(DescriptorMaps):
 
     def dense(self) -> torch.Tensor:
         return torch.cat([self._up(level) for level in self.levels], dim=1) * self.inverse_norm
+
+    def tensors(self) -> list[torch.Tensor]:
+        return list(self.levels) + ([] if self._inv_norm is None else [self._inv_norm])
 
     def similarity(self, descriptors: torch.Tensor) -> torch.Tensor:
         descriptors = self._check_rows_of(descriptors, "descriptors", (self.dim,))

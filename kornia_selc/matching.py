@@ -35,6 +35,7 @@ from .patches import patch_texture
 from .photometric import photometric_refine, sample_windows
 from .pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .refine import refine_peaks
+from .verdict import match_verdict
 
 __all__ = [
     "LevelMatch",
@@ -43,6 +44,7 @@ __all__ = [
     "inside_image",
     "local_match",
     "match_dense",
+    "match_descriptors",
     "match_level",
     "match_maps",
     "match_pyramid",
@@ -137,15 +139,44 @@ def match_maps(
         raise ShapeError(
             f"maps0 ({len(maps0)} maps, D={maps0.dim}) and maps1 ({len(maps1)} maps, D={maps1.dim}) must agree"
         )
-    sim = _at_least_float32(maps1.similarity(maps0.sample(points0)))
+    out = match_descriptors(maps0.sample(points0), maps1, cfg)
+    if cfg.mutual_check if mutual is None else mutual:
+        back = _at_least_float32(maps0.similarity(maps1.sample(out["points1"].to(points0.dtype))))
+        out["points0_back"] = refine_peaks(back, cfg.subpixel, cfg.refine_window, cfg.temperature)
+    return out
+
+
+def match_descriptors(
+    descriptors: torch.Tensor, maps: DescriptorMaps, config: Optional[MatchConfig] = None
+) -> dict[str, torch.Tensor]:
+    """Find one descriptor per map: the similarity map (Eq. 1), its peak, second peak and sub-pixel position.
+
+    The peak locator of every search: :func:`match_maps` (a source point's descriptor in its target map) and
+    the tracker's anchor (a track's first descriptor in this frame's map) use it.
+
+    Args:
+        descriptors: one L2-normalised descriptor per map :math:`(M,D)`.
+        maps: the target maps (``M`` of them).
+        config: ``subpixel``, ``temperature``, ``refine_window`` and ``nms_radius``; default
+            :class:`~kornia_selc.config.MatchConfig`.
+
+    Returns:
+        dict with ``points1 (M,2)`` (``maps`` pixels), ``similarity (M,H,W)`` (float32 at least),
+        ``confidence (M,)`` (peak similarity) and ``margin (M,)`` (peak minus the highest value outside the
+        NMS radius; ``peak + 1`` where nothing is left).
+
+    Example:
+        >>> dense = torch.nn.functional.normalize(torch.randn(1, 8, 9, 9), dim=1)
+        >>> out = match_descriptors(dense[:, :, 4, 6], DenseMaps(dense), MatchConfig(temperature=0.001))
+        >>> out["points1"].round().tolist(), round(float(out["confidence"]), 4)
+        ([[6.0, 4.0]], 1.0)
+    """
+    cfg = config if config is not None else MatchConfig()
+    sim = _at_least_float32(maps.similarity(descriptors))
     _, peak, second = find_peaks(sim.detach(), cfg.nms_radius)
     points1 = refine_peaks(sim, cfg.subpixel, cfg.refine_window, cfg.temperature)
     margin = torch.where(torch.isfinite(second), peak - second, peak + 1.0)
-    out = {"points1": points1, "similarity": sim, "confidence": peak, "margin": margin}
-    if cfg.mutual_check if mutual is None else mutual:
-        back = _at_least_float32(maps0.similarity(maps1.sample(points1.to(points0.dtype))))
-        out["points0_back"] = refine_peaks(back, cfg.subpixel, cfg.refine_window, cfg.temperature)
-    return out
+    return {"points1": points1, "similarity": sim, "confidence": peak, "margin": margin}
 
 
 def _at_least_float32(similarity: torch.Tensor) -> torch.Tensor:
@@ -331,16 +362,19 @@ def local_match(
 
     Returns:
         dict with ``keypoints1 (B,N,2)``, ``confidence (B,N)`` (fine-level peak similarity), ``margin (B,N)``
-        (peak minus second peak), ``valid (B,N)`` bool and, with the mutual check, ``mutual_error (B,N)`` in
-        pixels. A match is valid when the keypoint lies inside ``image0``, the match inside ``image1``, the
-        fine peak at least ``margin`` pixels inside its patch, the confidence is at least
-        ``min_confidence`` and the mutual error at most ``mutual_threshold``.
+        (peak minus second peak), ``reason (B,N)`` uint8 (:func:`~kornia_selc.verdict.match_verdict`: the
+        :class:`~kornia_selc.LossReason` of the first check a match fails, ``NONE`` = 0 where it passes),
+        ``valid (B,N)`` bool (``reason == 0``) and, with the mutual check, ``mutual_error (B,N)`` in pixels. A
+        match is valid when the keypoint lies inside ``image0``, the match inside ``image1``, both patches have
+        texture (``min_texture``), the confidence is at least ``min_confidence``, the mutual error at most
+        ``mutual_threshold`` (on every search level) and the fine peak at least ``margin`` pixels inside its
+        patch.
 
     Example:
         >>> img = torch.rand(1, 1, 64, 64)
         >>> out = local_match(img, img, torch.tensor([[[20.0, 30.0]]]), SELCDescriptor())
         >>> sorted(out)
-        ['confidence', 'keypoints1', 'margin', 'mutual_error', 'valid']
+        ['confidence', 'keypoints1', 'margin', 'mutual_error', 'reason', 'valid']
     """
     image0, image1, keypoints0, init = _check_pair(image0, image1, keypoints0, keypoints1_init)
     cfg = merge_config(MatchConfig, config, **overrides)
@@ -376,6 +410,7 @@ def match_pyramid(
         out = {"keypoints1": image0.new_zeros((b, 0, 2)), "confidence": empty, "margin": empty.clone()}
         if cfg.mutual_check:
             out["mutual_error"] = empty.clone()
+        out["reason"] = torch.zeros((b, 0), dtype=torch.uint8, device=image0.device)
         out["valid"] = torch.zeros((b, 0), dtype=torch.bool, device=image0.device)
         return out
     centres = keypoints0.detach() if init is None else init.to(keypoints0.dtype)
@@ -384,7 +419,7 @@ def match_pyramid(
     if cfg.coarse == "auto" and pyramid.coarse:
         # the fine level around the initial guesses first; the coarse levels only where it fails
         res = _run_levels(pyramid, fine_steps, descriptor, image0, image1, keypoints0, centres, cfg)
-        failed = ~_accepted(res, keypoints0, texture0, image0, image1, cfg)
+        failed = _verdict(res, keypoints0, texture0, image0, image1, cfg) != 0
         for i in range(b):
             idx = failed[i].nonzero().squeeze(1)
             if idx.numel() == 0:
@@ -424,7 +459,8 @@ def match_pyramid(
     }
     if res.keypoints0_back is not None:
         out["mutual_error"] = _mutual_error(res, keypoints0).to(image0.dtype)
-    out["valid"] = _accepted(res, keypoints0, texture0, image0, image1, cfg)
+    out["reason"] = _verdict(res, keypoints0, texture0, image0, image1, cfg)
+    out["valid"] = out["reason"] == 0
     return out
 
 
@@ -465,7 +501,7 @@ def _mutual_error(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:
     return (res.keypoints0_back - keypoints0).norm(dim=-1)  # type: ignore[operator]
 
 
-def _accepted(
+def _verdict(
     res: LevelMatch,
     keypoints0: torch.Tensor,
     texture0: torch.Tensor,
@@ -473,19 +509,20 @@ def _accepted(
     image1: torch.Tensor,
     cfg: MatchConfig,
 ) -> torch.Tensor:
-    """The acceptance of :func:`local_match`: inside both images, trusted peak, confidence, texture in both
-    patches, mutual check on every level."""
+    """The reason codes of :func:`local_match` (:func:`~kornia_selc.verdict.match_verdict`): both points inside
+    their images, texture in both patches, confidence, the mutual check on every level, a trusted peak."""
     h0, w0 = image0.shape[-2:]
     h1, w1 = image1.shape[-2:]
-    ok = inside_image(keypoints0, h0, w0) & inside_image(res.keypoints1, h1, w1) & res.trusted
-    ok = ok & (res.confidence >= cfg.min_confidence) & (texture0 >= cfg.min_texture)
-    if res.texture is not None:
-        ok = ok & (res.texture >= cfg.min_texture)
-    if res.consistent is not None:
-        ok = ok & res.consistent
-    if res.keypoints0_back is not None:
-        ok = ok & (_mutual_error(res, keypoints0) <= cfg.mutual_threshold)
-    return ok
+    texture = texture0 if res.texture is None else torch.minimum(texture0, res.texture)
+    return match_verdict(
+        cfg,
+        confidence=res.confidence,
+        trusted=res.trusted,
+        inside=inside_image(keypoints0, h0, w0) & inside_image(res.keypoints1, h1, w1),
+        texture=texture,
+        mutual_error=None if res.keypoints0_back is None else _mutual_error(res, keypoints0),
+        consistent=res.consistent,
+    )
 
 
 def _merge(res: LevelMatch, sub: LevelMatch, row: int, idx: torch.Tensor) -> LevelMatch:
@@ -534,8 +571,8 @@ class LocalMatcher(nn.Module):
     Shape:
         - image0, image1: :math:`(B,C,H,W)`
         - keypoints0, keypoints1_init: :math:`(B,N,2)`
-        - output: dict with ``keypoints1 (B,N,2)``, ``confidence (B,N)``, ``margin (B,N)``, ``valid (B,N)``,
-          ``mutual_error (B,N)``
+        - output: dict with ``keypoints1 (B,N,2)``, ``confidence (B,N)``, ``margin (B,N)``, ``reason (B,N)``,
+          ``valid (B,N)``, ``mutual_error (B,N)``
 
     Example:
         >>> matcher = LocalMatcher(SELCDescriptor(), patch_size=16, window_size=48).eval()

@@ -19,9 +19,8 @@ import numpy as np
 import torch
 
 from ..maps import DescriptorMaps
-from ..matching import find_peaks
+from ..matching import match_descriptors
 from ..pyramid import SearchLevel
-from ..refine import refine_peaks
 from .config import TrackerConfig
 from .output import LossReason
 
@@ -48,8 +47,9 @@ class FrameMatches:
         positions: matched positions in this frame :math:`(K,2)`; parts may move them.
         confidence: fine-level peak similarity :math:`(K,)`.
         ok: rows still accepted :math:`(K,)`; a part only looks at these.
-        maps: fine descriptor maps of this frame's patches around the matches (``K`` maps).
-        centres: centres of those patches :math:`(K,2)`.
+        maps: fine descriptor maps of this frame's patches around the matches of the ``described`` rows (one
+            map per such row, in row order; ``None`` when no row was described).
+        centres: centres of those patches, one per map.
         anchor: the tracks' anchor descriptors :math:`(K,D)`.
         level: the fine search level.
         image_size: ``(height, width)``.
@@ -57,6 +57,8 @@ class FrameMatches:
         gap: frames between ``previous`` and this frame :math:`(K,)` (1, or more for a track that was
             missing); ``None``: 1 for every row.
         scores: per-row diagnostics the parts add (name -> :math:`(K,)`).
+        described: the rows the descriptor matched :math:`(K,)` bool (the others were followed by the tracker's
+            Lucas-Kanade pass and have no maps); ``None``: every row.
     """
 
     previous: torch.Tensor
@@ -64,7 +66,7 @@ class FrameMatches:
     positions: torch.Tensor
     confidence: torch.Tensor
     ok: torch.Tensor
-    maps: DescriptorMaps
+    maps: Optional[DescriptorMaps]
     centres: torch.Tensor
     anchor: torch.Tensor
     level: SearchLevel
@@ -72,6 +74,13 @@ class FrameMatches:
     velocity: torch.Tensor
     gap: Optional[torch.Tensor] = None
     scores: dict[str, torch.Tensor] = field(default_factory=dict)
+    described: Optional[torch.Tensor] = None
+
+    def described_rows(self) -> torch.Tensor:
+        """Indices of the rows that have maps, in the order of ``maps``."""
+        if self.described is None:
+            return torch.arange(int(self.confidence.shape[0]), device=self.confidence.device)
+        return self.described.nonzero().squeeze(1)
 
     def gaps(self) -> torch.Tensor:
         """Frames between ``previous`` and this frame, per row :math:`(K,)` (``gap``, or ones)."""
@@ -158,24 +167,29 @@ class AnchorCheck:
         self, maps: DescriptorMaps, anchor: torch.Tensor, centres: torch.Tensor, level: SearchLevel
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Anchor peaks: image positions :math:`(K,2)`, similarity :math:`(K,)`, margin :math:`(K,)`, trusted."""
-        cfg = self.config
-        sim = maps.similarity(anchor)
-        _, peak, second = find_peaks(sim, cfg.nms_radius)
-        points = refine_peaks(sim, cfg.subpixel, cfg.refine_window, cfg.temperature)
-        margin = torch.where(torch.isfinite(second), peak - second, peak + 1.0)
-        return level.to_image(points, centres), peak, margin, level.trusted(points)
+        found = match_descriptors(anchor, maps, self.config)
+        points = found["points1"]
+        return level.to_image(points, centres), found["confidence"], found["margin"], level.trusted(points)
 
     def __call__(self, matches: FrameMatches) -> torch.Tensor:
-        pos_a, peak, _, inside = self.locate(matches.maps, matches.anchor, matches.centres, matches.level)
-        distance = (pos_a - matches.positions).norm(dim=-1)
-        matches.scores["anchor_similarity"] = peak
-        matches.scores["anchor_distance"] = distance
+        rows = matches.described_rows()
+        nan = torch.full_like(matches.confidence, float("nan"))
+        similarity, distance = nan, nan.clone()
+        matches.scores["anchor_similarity"], matches.scores["anchor_distance"] = similarity, distance
+        reject = torch.zeros_like(matches.ok)
+        if rows.numel() == 0 or matches.maps is None:
+            return reject
+        pos_a, peak, _, inside = self.locate(matches.maps, matches.anchor[rows], matches.centres, matches.level)
+        dist = (pos_a - matches.positions[rows]).norm(dim=-1)
+        similarity[rows], distance[rows] = peak.to(similarity.dtype), dist.to(distance.dtype)
         trusted = (peak >= self.min_similarity) & inside
-        far = distance > self.threshold
+        far = dist > self.threshold
         if self.correct:
-            move = matches.ok & trusted & ~far
-            matches.positions = torch.where(move[:, None], pos_a, matches.positions)
-        return trusted & far
+            move = matches.ok[rows] & trusted & ~far
+            matches.positions = matches.positions.clone()
+            matches.positions[rows] = torch.where(move[:, None], pos_a, matches.positions[rows])
+        reject[rows] = trusted & far
+        return reject
 
 
 class LocalMotionCheck:

@@ -81,6 +81,16 @@ class TrackerConfig(MatchConfig):
         color_order: channel order of ``HxWx3`` numpy frames, ``"rgb"`` (default) or ``"bgr"`` (OpenCV).
         backend: inference backend of the descriptor (:mod:`kornia_selc.backends`).
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
+        lk_pass: follow each track first with bidirectional pyramidal Lucas-Kanade
+            (:func:`~kornia_selc.supervision.bidirectional_lk`, from its last position, started at the motion
+            prediction) and keep the result where it comes back within ``lk_pass_fb`` pixels; only the other
+            tracks (LK failed or unsure: blur, noise, light change, large motion) go through the descriptor. The
+            tracks LK keeps skip the descriptor's checks and the photometric step (the anchor check runs on the
+            described ones; the jump and geometric checks on all); their confidence is
+            ``1 / (1 + forward-backward error)``. Preset ``"hybrid"``.
+        lk_pass_fb: largest forward-backward error of the Lucas-Kanade pass, pixels.
+        lk_pass_window: Lucas-Kanade window side.
+        lk_pass_levels: Lucas-Kanade pyramid levels (OpenCV ``maxLevel = levels - 1``).
     """
 
     coarse: str = "auto"  # the coarse levels re-acquire the tracks whose fine match fails
@@ -105,6 +115,10 @@ class TrackerConfig(MatchConfig):
     color_order: str = "rgb"
     backend: str = "auto"
     diagnostics: bool = False
+    lk_pass: bool = False
+    lk_pass_fb: float = 0.25
+    lk_pass_window: int = 21
+    lk_pass_levels: int = 3
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},
@@ -112,6 +126,8 @@ class TrackerConfig(MatchConfig):
         "accurate": {"patch_size": 32, "iterations": 2},
         # the paper's pyramid for every point, no anchor and no geometric check
         "paper": {"coarse": "always", "anchor": "off", "geometric_check": None},
+        # Lucas-Kanade for the tracks it follows surely, the descriptor for the others
+        "hybrid": {"lk_pass": True},
     }
 
     def __post_init__(self) -> None:
@@ -134,7 +150,10 @@ class TrackerConfig(MatchConfig):
         check_choice(self.geometric_check, "geometric_check", GEOMETRIC_CHECKS)
         if self.geometric_threshold is not None:
             check_positive(self.geometric_threshold, "geometric_threshold")
-        for name in ("redetect", "diagnostics"):
+        check_positive(self.lk_pass_fb, "lk_pass_fb")
+        check_range(self.lk_pass_window, "lk_pass_window", 3, 101, integer=True)
+        check_range(self.lk_pass_levels, "lk_pass_levels", 1, 8, integer=True)
+        for name in ("redetect", "diagnostics", "lk_pass"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
         check_positive(self.redetect_cells, "redetect_cells", integer=True, allow_zero=True)

@@ -9,6 +9,8 @@ from typing import Optional
 import numpy as np
 import torch
 
+from ..verdict import LossReason
+
 __all__ = ["LossReason", "TrackStatus", "TrackerOutput"]
 
 
@@ -25,34 +27,6 @@ class TrackStatus(enum.IntEnum):
     #: position is where it was searched for (its prediction), its confidence NaN, its ``reason`` the check
     #: that failed; it is not alive in this frame (:attr:`TrackerOutput.alive`).
     MISSING = 3
-
-
-class LossReason(enum.IntEnum):
-    """Why a track ended (:attr:`TrackerOutput.reason` of its ``LOST`` row) or went missing (its ``MISSING``
-    row); ``NONE`` for the ``TRACKED`` and ``NEW`` rows.
-
-    The first failing check names the reason, in the order of :meth:`SELCTracker.update
-    <kornia_selc.SELCTracker.update>`.
-    """
-
-    #: the row is alive.
-    NONE = 0
-    #: the target patch (or the track's own patch) has no texture: a black, saturated or flat frame.
-    TEXTURELESS = 1
-    #: the peak similarity stayed below ``min_confidence`` on every search level tried.
-    LOW_CONFIDENCE = 2
-    #: the match did not come back to the track when matched back (``mutual_threshold``).
-    MUTUAL_CHECK = 3
-    #: the peak lay on the border of the search patch on every level tried: out of reach.
-    OUT_OF_REACH = 4
-    #: the match moved farther from the track than the motion prediction allows (``max_jump``).
-    JUMP = 5
-    #: the anchor (the track's first descriptor) is found elsewhere: the track drifted.
-    ANCHOR_DRIFT = 6
-    #: the motion disagrees with the track's neighbours or with the frame's epipolar geometry.
-    GEOMETRY = 7
-    #: the track left the image (or came closer than ``border`` pixels to its edge).
-    BORDER = 8
 
 
 @dataclass

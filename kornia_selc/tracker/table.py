@@ -1,9 +1,10 @@
 """The track table: the per-track state of :class:`~kornia_selc.SELCTracker`, held in slots.
 
-A slot holds one track (``id >= 0``) or is free (``id == -1``). All state lives in tensors indexed by slot,
-so every step of the tracker works on all slots at once; new tracks fill free slots first, and the table
-grows (with some spare slots) or compacts (drops free slots) only when it must, so the state, in particular
-the descriptor maps, is seldom copied.
+A slot holds one track (``id >= 0``) or is free (``id == -1``). All state lives in tensors indexed by slot
+(the *columns* of the table), so every step of the tracker works on all slots at once; new tracks fill free
+slots first, and the table grows (with some spare slots) or compacts (drops free slots) only when it must,
+so the state, in particular the descriptor maps, is seldom copied. Every column is grown, filled for a new
+track and compacted by the same code: a column is declared once, in :data:`COLUMNS`.
 """
 
 from __future__ import annotations
@@ -14,7 +15,22 @@ import torch
 
 from ..maps import DescriptorMaps
 
-__all__ = ["TrackTable"]
+__all__ = ["COLUMNS", "TrackTable"]
+
+#: The per-slot columns: name -> (trailing shape, dtype, value of a free or new slot). ``"float"`` is the
+#: table's floating dtype. Their meaning is in :class:`TrackTable`'s docstring.
+COLUMNS: dict[str, tuple[tuple[int, ...], str, float]] = {
+    "ids": ((), "long", -1),
+    "positions": ((2,), "float", 0.0),
+    "velocity": ((2,), "float", 0.0),
+    "age": ((), "long", 0),
+    "missing": ((), "long", 0),
+    "centres": ((2,), "float", 0.0),
+    "searched": ((2,), "float", 0.0),
+    "reason": ((), "uint8", 0),
+    "confidence": ((), "float", 1.0),
+    "described": ((), "bool", 1),
+}
 
 
 class TrackTable:
@@ -27,27 +43,49 @@ class TrackTable:
         age: frames since detection :math:`(S,)` int64.
         missing: consecutive frames the track was not matched in :math:`(S,)` int64 (0: seen in the last
             frame); a missing track keeps its last position, velocity, maps and centres.
-        anchor: descriptor at detection :math:`(S,D)` (``None`` before the first track).
-        template: intensity window at detection :math:`(S,W,W)` for the photometric step (``None`` without).
-        maps: the fine descriptor maps of the last frame's patches, the source of the next match.
-        centres: centres of those patches :math:`(S,2)` (integer pixels).
+        centres: centres of the patches of ``maps`` :math:`(S,2)` (integer pixels).
         searched: where a missing track was searched for in the last frame :math:`(S,2)` (its prediction).
         reason: why a missing track was not matched in the last frame :math:`(S,)` uint8
             (:class:`~kornia_selc.tracker.LossReason` values, 0 for a track that was matched).
+        confidence: the confidence reported for the last frame :math:`(S,)` (NaN for a missing track).
+        described: whether ``maps`` hold the patch around the track's last position :math:`(S,)` bool (a
+            track followed by the Lucas-Kanade pass was not described in its last frame).
+        anchor: descriptor at detection :math:`(S,D)` (``None`` before the first track).
+        template: intensity window at detection :math:`(S,W,W)` for the photometric step (``None`` without).
+        maps: the fine descriptor maps of the last frame's patches, the source of the next match.
+        scores: per-slot diagnostics of the last frame (name -> :math:`(S,)`, NaN where not measured), kept
+            in step with the slots; empty unless the tracker reports diagnostics.
+
+    Example:
+        >>> table = TrackTable(torch.device("cpu"), torch.float32)
+        >>> len(table), table.slots, table.nbytes()
+        (0, 0, 0)
     """
 
+    ids: torch.Tensor
+    positions: torch.Tensor
+    velocity: torch.Tensor
+    age: torch.Tensor
+    missing: torch.Tensor
+    centres: torch.Tensor
+    searched: torch.Tensor
+    reason: torch.Tensor
+    confidence: torch.Tensor
+    described: torch.Tensor
+
     def __init__(self, device: torch.device, dtype: torch.dtype) -> None:
-        self.ids = torch.zeros(0, dtype=torch.long, device=device)
-        self.positions = torch.zeros(0, 2, device=device, dtype=dtype)
-        self.velocity = torch.zeros(0, 2, device=device, dtype=dtype)
-        self.age = torch.zeros(0, dtype=torch.long, device=device)
-        self.missing = torch.zeros(0, dtype=torch.long, device=device)
-        self.centres = torch.zeros(0, 2, device=device, dtype=dtype)
-        self.searched = torch.zeros(0, 2, device=device, dtype=dtype)
-        self.reason = torch.zeros(0, dtype=torch.uint8, device=device)
+        self._device, self._dtype = device, dtype
+        for name in COLUMNS:
+            setattr(self, name, self._column(name, 0))
         self.anchor: Optional[torch.Tensor] = None
         self.template: Optional[torch.Tensor] = None
         self.maps: Optional[DescriptorMaps] = None
+        self.scores: dict[str, torch.Tensor] = {}
+
+    def _column(self, name: str, n: int) -> torch.Tensor:
+        trailing, kind, fill = COLUMNS[name]
+        dtype = self._dtype if kind == "float" else getattr(torch, kind)
+        return torch.full((n, *trailing), fill, dtype=dtype, device=self._device)
 
     @property
     def slots(self) -> int:
@@ -67,6 +105,19 @@ class TrackTable:
     def __len__(self) -> int:
         """Number of live tracks."""
         return int(self.live.sum())
+
+    def _tensors(self) -> list[torch.Tensor]:
+        """Every tensor of the state (the columns, anchor, template, scores and the maps' own tensors)."""
+        out = [getattr(self, name) for name in COLUMNS] + list(self.scores.values())
+        out += [t for t in (self.anchor, self.template) if t is not None]
+        if self.maps is not None:
+            out += self.maps.tensors()
+        return out
+
+    def nbytes(self) -> int:
+        """Bytes of the state the tracker keeps between frames (every column, the anchors, templates, scores
+        and descriptor maps)."""
+        return int(sum(t.numel() * t.element_size() for t in self._tensors()))
 
     def add(
         self,
@@ -94,14 +145,15 @@ class TrackTable:
             self._grow(max(needed, min(capacity, -(-5 * needed // 4))) - self.slots)
             free = (~self.live).nonzero().squeeze(1)
         target = free[:q]
+        for name, (_, _, fill) in COLUMNS.items():
+            getattr(self, name)[target] = fill
+        for values in self.scores.values():
+            values[target] = float("nan")
         self.ids[target] = ids
         self.positions[target] = positions
         self.velocity[target] = velocity
-        self.age[target] = 0
-        self.missing[target] = 0
         self.centres[target] = positions
         self.searched[target] = positions
-        self.reason[target] = 0
         self.anchor[target] = anchor.to(self.anchor.dtype)
         self.maps.assign(target, maps)
         if self.template is not None and template is not None:
@@ -109,14 +161,9 @@ class TrackTable:
         return target
 
     def _grow(self, n: int) -> None:
-        self.ids = torch.cat([self.ids, self.ids.new_full((n,), -1)])
-        self.positions = torch.cat([self.positions, self.positions.new_zeros((n, 2))])
-        self.velocity = torch.cat([self.velocity, self.velocity.new_zeros((n, 2))])
-        self.age = torch.cat([self.age, self.age.new_zeros((n,))])
-        self.missing = torch.cat([self.missing, self.missing.new_zeros((n,))])
-        self.centres = torch.cat([self.centres, self.centres.new_zeros((n, 2))])
-        self.searched = torch.cat([self.searched, self.searched.new_zeros((n, 2))])
-        self.reason = torch.cat([self.reason, self.reason.new_zeros((n,))])
+        for name in COLUMNS:
+            setattr(self, name, torch.cat([getattr(self, name), self._column(name, n)]))
+        self.scores = {k: torch.cat([v, v.new_full((n,), float("nan"))]) for k, v in self.scores.items()}
         if self.anchor is not None and self.maps is not None:
             self.anchor = torch.cat([self.anchor, self.anchor.new_zeros((n, self.anchor.shape[1]))])
             self.maps = type(self.maps).cat([self.maps, self.maps.empty_like(n)])
@@ -138,6 +185,14 @@ class TrackTable:
         else:
             self.maps.assign(rows, maps)
 
+    def set_scores(self, rows: torch.Tensor, values: dict[str, torch.Tensor]) -> None:
+        """This frame's diagnostics: ``values[name] (K,)`` for the slots ``rows``, NaN for every other slot."""
+        self.scores = {}
+        for name, v in values.items():
+            full = torch.full((self.slots,), float("nan"), device=v.device, dtype=torch.float32)
+            full[rows] = v.float()
+            self.scores[name] = full
+
     def release(self, rows: torch.Tensor) -> None:
         """Free the slots ``rows`` (boolean mask or indices)."""
         self.ids[rows] = -1
@@ -156,9 +211,9 @@ class TrackTable:
         if free <= max(64, self.slots // 4):
             return None
         keep = live.nonzero().squeeze(1)
-        self.ids, self.positions, self.velocity = self.ids[keep], self.positions[keep], self.velocity[keep]
-        self.age, self.missing, self.centres = self.age[keep], self.missing[keep], self.centres[keep]
-        self.searched, self.reason = self.searched[keep], self.reason[keep]
+        for name in COLUMNS:
+            setattr(self, name, getattr(self, name)[keep])
+        self.scores = {k: v[keep] for k, v in self.scores.items()}
         if self.anchor is not None and self.maps is not None:
             self.anchor, self.maps = self.anchor[keep], self.maps.select(keep)
         if self.template is not None:

@@ -33,7 +33,6 @@ The tracker runs under :func:`torch.inference_mode` through an inference backend
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
@@ -49,38 +48,16 @@ from ..matching import inside_image, match_level, match_maps
 from ..patches import patch_texture
 from ..photometric import photometric_refine, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
+from ..supervision.lk import bidirectional_lk
+from ..verdict import match_verdict
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
 from .config import TrackerConfig
 from .output import LossReason, TrackerOutput, TrackStatus
 from .redetect import Redetector
+from .step import ANCHOR_MARGIN, ENDS_NOW, RETRY, FineMatch, Step, one_of, select_rows
 from .table import TrackTable
 
 __all__ = ["SELCTracker"]
-
-#: Reasons a failed fine match is retried through the coarse levels and the anchor.
-_RETRY = (LossReason.LOW_CONFIDENCE, LossReason.MUTUAL_CHECK, LossReason.OUT_OF_REACH)
-
-
-@dataclass
-class _Fine:
-    """The fine-level match of ``K`` tracks."""
-
-    positions: torch.Tensor
-    confidence: torch.Tensor
-    mutual_error: torch.Tensor
-    trusted: torch.Tensor
-    texture: torch.Tensor
-    maps: DescriptorMaps
-    centres: torch.Tensor
-    level: torch.Tensor  # index of the pyramid level the search started from (for the diagnostics)
-
-    def take(self, rows: torch.Tensor, other: _Fine) -> None:
-        """Replace the rows ``rows`` (mask) with ``other``'s matching rows (``other`` holds only those rows)."""
-        idx = rows.nonzero().squeeze(1)
-        for name in ("positions", "confidence", "mutual_error", "trusted", "texture", "centres", "level"):
-            getattr(self, name)[idx] = getattr(other, name)
-        self.maps.assign(idx, other.maps)
-
 
 class SELCTracker:
     r"""Multi-frame keypoint tracker with the SELC descriptor (the module docstring says what each step does).
@@ -159,7 +136,6 @@ class SELCTracker:
         reset = getattr(self.redetector, "reset", None)
         if callable(reset):
             reset()
-        self._conf = torch.zeros(0, device=self._desc.device, dtype=self._desc.dtype)
 
     @property
     def ids(self) -> torch.Tensor:
@@ -266,12 +242,13 @@ class SELCTracker:
         self._frame_index += 1
         rows = table.live.nonzero().squeeze(1)
         pred = None if predicted is None else self._check_predicted(predicted, int(rows.numel()))
-        self._conf = torch.ones(table.slots, device=table.ids.device, dtype=table.positions.dtype)
-        # 3.-7. follow the live tracks (prediction, fine match, re-acquisition, acceptance, state update)
-        lost, scores, tracked, missing, coarse, reacquired = None, None, 0, 0, 0, 0
+        table.scores = {}
+        # 3.-7. follow the live tracks (prediction, LK pass, fine match, re-acquisition, acceptance, state update)
+        step, tracked, missing = None, 0, 0
         motion = torch.zeros(2, device=table.ids.device, dtype=table.positions.dtype)
         if rows.numel() > 0 and self._previous is not None:
-            lost, scores, motion, coarse, reacquired = self._track(frame, self._previous, rows, pred)
+            step = self._track(frame, self._previous, rows, pred)
+            motion = step.motion
             alive = table.ids[rows] >= 0
             tracked = int((alive & (table.missing[rows] == 0)).sum())
             missing = int((alive & (table.missing[rows] > 0)).sum())
@@ -280,24 +257,20 @@ class SELCTracker:
         new, started = self._birth(frame, motion, points, detect)
         self._previous = frame
         # 9. compact the table when many slots are free, then report
-        if scores is not None:  # per-slot scores cover the slots of before the birth: pad the new ones
-            grow = table.slots - next(iter(scores["slots"].values())).shape[0]
-            scores["slots"] = {k: torch.cat([v, v.new_full((grow,), float("nan"))]) for k, v in scores["slots"].items()}
         keep = table.compact_if_sparse()
-        if keep is not None:
-            self._conf = self._conf[keep]
-            new = None if new is None else new[keep]
-            if scores is not None:
-                scores["slots"] = {k: v[keep] for k, v in scores["slots"].items()}
-        out = self._output(new, lost, scores)
+        if keep is not None and new is not None:
+            new = new[keep]
+        out = self._output(new, step)
+        lost = None if step is None else step.lost
         self.stats = {
             "tracked": tracked,
             "missing": missing,
             "new": 0 if new is None else int(new.sum()),
             "new_points": started,
             "lost": 0 if lost is None else int(lost["ids"].numel()),
-            "coarse": coarse,
-            "reacquired": reacquired,
+            "lk": 0 if step is None else step.lk,
+            "coarse": 0 if step is None else step.coarse,
+            "reacquired": 0 if step is None else step.reacquired,
             "described": self._described,
             "lost_reasons": out.reason_counts(),
             "missing_reasons": out.reason_counts(TrackStatus.MISSING),
@@ -361,7 +334,7 @@ class SELCTracker:
 
     def _fine(
         self, frame: Frame, centres: torch.Tensor, source: DescriptorMaps, points0: torch.Tensor, level_index: int
-    ) -> _Fine:
+    ) -> FineMatch:
         """Fine match of ``K`` tracks into patches of ``frame`` centred at the integer ``centres``."""
         cfg = self.config
         level = self._fine_level
@@ -369,7 +342,7 @@ class SELCTracker:
         maps = self._describe(patches)
         res = match_maps(source, points0, maps, cfg, mutual=True)
         back = (res["points0_back"] - points0).norm(dim=-1) * level.scale
-        return _Fine(
+        return FineMatch(
             positions=level.to_image(res["points1"], centres),
             confidence=res["confidence"],
             mutual_error=back,
@@ -390,21 +363,21 @@ class SELCTracker:
     def _fine_level(self) -> SearchLevel:
         return self._levels.fine
 
-    def _verdict(self, fine: _Fine) -> torch.Tensor:
-        """Reason codes :math:`(K,)` of the fine matches' own checks (``NONE`` where they pass)."""
-        cfg = self.config
-        h, w = self._size  # type: ignore[misc]
-        reason = torch.zeros_like(fine.confidence, dtype=torch.uint8)
-        checks = (
-            (fine.texture < cfg.min_texture, LossReason.TEXTURELESS),
-            (fine.confidence < cfg.min_confidence, LossReason.LOW_CONFIDENCE),
-            (fine.mutual_error > cfg.mutual_threshold, LossReason.MUTUAL_CHECK),
-            (~fine.trusted, LossReason.OUT_OF_REACH),
-            (~inside_image(fine.positions, h, w, float(cfg.border)), LossReason.BORDER),
+    def _verdict(self, fine: FineMatch) -> torch.Tensor:
+        """Reason codes :math:`(K,)` of the fine matches' own checks (:func:`~kornia_selc.verdict.match_verdict`)."""
+        return match_verdict(
+            self.config,
+            confidence=fine.confidence,
+            trusted=fine.trusted,
+            inside=self._inside(fine.positions),
+            texture=fine.texture,
+            mutual_error=fine.mutual_error,
         )
-        for failed, code in reversed(checks):  # the first failing check names the reason
-            reason[failed] = int(code)
-        return reason
+
+    def _inside(self, points: torch.Tensor) -> torch.Tensor:
+        """Which ``points`` lie inside the frame, at least ``border`` pixels from its edge."""
+        h, w = self._size  # type: ignore[misc]
+        return inside_image(points, h, w, float(self.config.border))
 
     def _coarse(self, frame: Frame, previous: Frame, origin: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
         """Coarse-to-fine estimate through the coarse levels: tracks at ``origin`` in ``previous``, searched
@@ -425,11 +398,57 @@ class SELCTracker:
             centres = res.keypoints1[0]
         return centres
 
-    def _track(
-        self, frame: Frame, previous: Frame, rows: torch.Tensor, pred: Optional[torch.Tensor]
-    ) -> tuple[dict[str, torch.Tensor], Optional[dict[str, dict[str, torch.Tensor]]], torch.Tensor, int, int]:
+    def _sources(self, previous: Frame, rows: torch.Tensor, last: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
+        """The source maps of the slots ``rows`` and each track's position in them; a track that the
+        Lucas-Kanade pass followed into ``previous`` gets a patch of ``previous`` around its position there."""
+        table, level = self._table, self._fine_level
+        source, centres = table.maps_of(rows), table.centres[rows]
+        stale = ~table.described[rows]
+        if bool(stale.any()):
+            idx = stale.nonzero().squeeze(1)
+            fresh = last[idx].round()
+            patches = level.extract(previous.image, fresh[None], previous.cache)[0]
+            source = source.select(torch.arange(int(rows.numel()), device=rows.device))  # a copy to write into
+            source.assign(idx, self._describe(patches))
+            centres = centres.clone()
+            centres[idx] = fresh
+        return source, level.to_patch(last, centres)
+
+    def _match(
+        self, frame: Frame, previous: Frame, rows: torch.Tensor, last: torch.Tensor, predicted: torch.Tensor
+    ) -> tuple[FineMatch, torch.Tensor, DescriptorMaps, int, int]:
+        """Steps 4-5 for the slots ``rows``: the fine match around the prediction, then the re-acquisition of the
+        failed ones through the coarse levels and their anchor. Returns the matches, their reason codes, their
+        source maps and the counts of tracks that ran the coarse levels and were re-acquired."""
+        cfg, pyramid = self.config, self._levels
+        source, points0 = self._sources(previous, rows, last)
+        centres, coarse_rows = predicted, 0
+        if cfg.coarse == "always" and pyramid.coarse:
+            centres = self._coarse(frame, previous, last, predicted)
+            coarse_rows = int(rows.numel())
+        fine = self._fine(frame, centres.round(), source, points0, 0 if cfg.coarse == "always" else len(pyramid) - 1)
+        reason = self._verdict(fine)
+        retry = one_of(reason, RETRY)
+        reacquired = 0
+        if cfg.coarse == "auto" and pyramid.coarse and bool(retry.any()):
+            idx = retry.nonzero().squeeze(1)
+            coarse_rows = int(idx.numel())
+            hedge = last[idx] + 0.5 * (predicted[idx] - last[idx])  # half way: a motion that turns is found too
+            estimate = self._coarse(frame, previous, last[idx], hedge)
+            again = self._fine(frame, estimate.round(), source.select(idx), points0[idx], 0)
+            verdict = self._verdict(again)
+            passed = verdict == 0
+            take = torch.zeros_like(retry)
+            take[idx[passed]] = True
+            fine.take(take, select_rows(again, passed))
+            reason[idx] = verdict  # a track that still fails ends with the reason of its last attempt
+            reacquired = int(passed.sum())
+        if cfg.anchor != "off":
+            reacquired += self._anchor_reacquire(fine, reason, self._table.anchor[rows])  # type: ignore[index]
+        return fine, reason, source, coarse_rows, reacquired
+
+    def _track(self, frame: Frame, previous: Frame, rows: torch.Tensor, pred: Optional[torch.Tensor]) -> Step:
         cfg, table, level = self.config, self._table, self._fine_level
-        pyramid = self._levels
         # 3. predict: constant velocity (or the caller's positions); a missing track is extrapolated further
         last = table.positions[rows]
         velocity = table.velocity[rows]
@@ -437,61 +456,48 @@ class SELCTracker:
         predicted = last + velocity * gap[:, None] if cfg.motion_model == "constant_velocity" else last.clone()
         if pred is not None:
             predicted = torch.where(torch.isfinite(pred), pred, predicted)
-        source = table.maps_of(rows)
-        points0 = level.to_patch(last, table.centres[rows])
-        # 4. fine match around the prediction ("always": every track runs the coarse levels first)
-        centres = predicted
-        coarse_rows = 0
-        if cfg.coarse == "always" and pyramid.coarse:
-            centres = self._coarse(frame, previous, last, predicted)
-            coarse_rows = int(rows.numel())
-        fine = self._fine(frame, centres.round(), source, points0, 0 if cfg.coarse == "always" else len(pyramid) - 1)
-        reason = self._verdict(fine)
-        h, w = self._size  # type: ignore[misc]
-        # 5. re-acquire failed tracks through the coarse levels, then through their anchor
-        retry = _one_of(reason, _RETRY)
-        reacquired = 0
-        if cfg.coarse == "auto" and pyramid.coarse and bool(retry.any()):
-            idx = retry.nonzero().squeeze(1)
-            coarse_rows = int(idx.numel())
-            hedge = last[idx] + 0.5 * (predicted[idx] - last[idx])
-            estimate = self._coarse(frame, previous, last[idx], hedge)
-            again = self._fine(frame, estimate.round(), source.select(idx), points0[idx], 0)
-            verdict = self._verdict(again)
-            passed = verdict == 0
-            take = torch.zeros_like(retry)
-            take[idx[passed]] = True
-            fine.take(take, _select(again, passed))
-            reason[idx] = verdict  # a track that still fails ends with the reason of its last attempt
-            reacquired = int(passed.sum())
-        if cfg.anchor != "off":
-            reacquired += self._anchor_reacquire(fine, reason, table.anchor[rows])  # type: ignore[index]
+        k = int(rows.numel())
+        # 4. the Lucas-Kanade pass (lk_pass) keeps the tracks it follows surely, the network matches the others
+        easy = torch.zeros(k, dtype=torch.bool, device=rows.device)
+        positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
+        if cfg.lk_pass:
+            easy, lk_positions, fb = self._lk_pass(frame, previous, last, predicted, table.missing[rows] == 0)
+            positions[easy] = lk_positions[easy]
+            confidence = 1.0 / (1.0 + fb)
+        hard = (~easy).nonzero().squeeze(1)
+        reason = torch.zeros(k, dtype=torch.uint8, device=rows.device)
+        fine, source, coarse_rows, reacquired = None, None, 0, 0
+        if hard.numel() > 0:  # 4.-5. fine match, re-acquisition through the coarse levels and the anchor
+            fine, reason[hard], source, coarse_rows, reacquired = self._match(
+                frame, previous, rows[hard], last[hard], predicted[hard]
+            )
+            positions[hard], confidence[hard] = fine.positions, fine.confidence
         # a track that could not be matched while its prediction left the image has left the view
-        reason[(reason != 0) & ~inside_image(predicted, h, w, float(cfg.border))] = int(LossReason.BORDER)
-        # 6. acceptance parts: jump bound, anchor drift, geometry
+        reason[(reason != 0) & ~self._inside(predicted)] = int(LossReason.BORDER)
+        # 6. acceptance parts: jump bound, anchor drift, geometry (the anchor on the described rows)
         matches = FrameMatches(
             previous=last,
             predicted=predicted,
-            positions=fine.positions,
-            confidence=fine.confidence,
+            positions=positions,
+            confidence=confidence,
             ok=reason == 0,
-            maps=fine.maps,
-            centres=fine.centres,
+            maps=fine.maps if fine is not None else None,
+            centres=fine.centres if fine is not None else last[:0],
             anchor=table.anchor[rows],  # type: ignore[index]
             level=level,
             image_size=self._size,  # type: ignore[arg-type]
             velocity=velocity,
             gap=gap,
+            described=None if fine is not None and hard.numel() == k else ~easy,
         )
         run_acceptance(self._parts, matches, reason)
         if cfg.photometric_window is not None and table.template is not None:
-            self._photometric(frame, matches, table.template[rows], reason == 0)
-        outside = (reason == 0) & ~inside_image(matches.positions, h, w, float(cfg.border))
-        reason[outside] = int(LossReason.BORDER)
+            self._photometric(frame, matches, table.template[rows], (reason == 0) & ~easy)
+        reason[(reason == 0) & ~self._inside(matches.positions)] = int(LossReason.BORDER)
         ok = reason == 0
         # 7. update the state: a failed track goes missing (keeping its last maps) or ends; the lost tracks
         # are reported once, with their last reliable position
-        missing = ~ok & (table.missing[rows] < cfg.max_missing) & ~_one_of(reason, _ENDS_NOW)
+        missing = ~ok & (table.missing[rows] < cfg.max_missing) & ~one_of(reason, ENDS_NOW)
         ends = ~ok & ~missing
         kept = rows[ok]
         table.velocity[kept] = matches.motion()[ok]
@@ -501,26 +507,61 @@ class SELCTracker:
         table.missing[rows[missing]] += 1
         table.searched[rows[missing]] = predicted[missing]  # a MISSING row reports where it was searched for
         table.reason[rows] = torch.where(missing, reason, torch.zeros_like(reason))
-        if bool(missing.any()):  # a missing track is searched again from the maps it was last seen in
-            idx = missing.nonzero().squeeze(1)
-            fine.maps.assign(idx, source.select(idx))
-            fine.centres[idx] = table.centres[rows[idx]]
-        table.centres[rows] = fine.centres
-        table.set_maps(rows, fine.maps)
-        self._conf[rows] = torch.where(missing, torch.full_like(fine.confidence, float("nan")), fine.confidence)
+        if fine is not None and source is not None:  # the new maps; a missing track keeps the ones it was seen in
+            kept_maps = missing[hard]
+            if bool(kept_maps.any()):
+                idx = kept_maps.nonzero().squeeze(1)
+                fine.maps.assign(idx, source.select(idx))
+                fine.centres[idx] = table.centres[rows[hard[idx]]]
+            table.centres[rows[hard]] = fine.centres
+            table.set_maps(rows[hard], fine.maps)
+            table.described[rows[hard]] = table.described[rows[hard]] | ~kept_maps
+        table.described[rows[easy & ok]] = False
+        table.confidence[rows] = torch.where(missing, torch.full_like(confidence, float("nan")), confidence)
         gone = rows[ends]
         lost = {
             "ids": table.ids[gone].clone(),
             "positions": last[ends],
-            "confidence": fine.confidence[ends],
+            "confidence": confidence[ends],
             "age": table.age[gone].clone(),
             "reason": reason[ends],
         }
+        lost_scores = None
+        if cfg.diagnostics:
+            values = self._scores(hard, fine, matches, fb)
+            table.set_scores(rows[~ends], {name: v[~ends] for name, v in values.items()})
+            lost_scores = {name: v[ends] for name, v in values.items()}
         table.release(gone)
-        scores = self._scores(rows, fine, matches, ends) if cfg.diagnostics else None
         moved = table.velocity[kept]
         motion = moved.median(dim=0).values if moved.shape[0] > 0 else torch.zeros_like(last[0])
-        return lost, scores, motion, coarse_rows, reacquired
+        return Step(lost, lost_scores, motion, coarse_rows, reacquired, int((easy & ok).sum()))
+
+    def _lk_pass(
+        self, frame: Frame, previous: Frame, last: torch.Tensor, predicted: torch.Tensor, seen: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Bidirectional Lucas-Kanade from ``previous`` (the tracks ``seen`` there) into ``frame``, started at the
+        prediction. Returns the rows it follows surely (forward-backward error at most ``lk_pass_fb``), its
+        positions and the forward-backward errors (``inf`` where it failed or was not run)."""
+        cfg = self.config
+        fb = torch.full_like(last[:, 0], float("inf"))
+        positions = predicted.clone()
+        idx = seen.nonzero().squeeze(1)
+        if idx.numel() == 0:
+            return torch.zeros_like(seen), positions, fb
+        p1, valid, err = bidirectional_lk(
+            previous.gray_u8(),
+            frame.gray_u8(),
+            last[idx].float().cpu(),
+            predicted[idx].float().cpu(),
+            win_size=cfg.lk_pass_window,
+            levels=cfg.lk_pass_levels,
+            fb_threshold=cfg.lk_pass_fb,
+        )
+        positions[idx] = p1.to(positions)
+        fb[idx] = err.to(fb)
+        easy = torch.zeros_like(seen)
+        easy[idx] = valid.to(seen.device)
+        return easy & self._inside(positions), positions, fb
 
     def _photometric(self, frame: Frame, matches: FrameMatches, template: torch.Tensor, ok: torch.Tensor) -> None:
         """The final photometric step of the accepted rows, against each track's window from its first frame."""
@@ -540,18 +581,17 @@ class SELCTracker:
             ncc[idx] = out["ncc"][0]
         matches.scores["photometric_ncc"] = ncc
 
-    def _anchor_reacquire(self, fine: _Fine, reason: torch.Tensor, anchor: torch.Tensor) -> int:
+    def _anchor_reacquire(self, fine: FineMatch, reason: torch.Tensor, anchor: torch.Tensor) -> int:
         """Accept a failed match where the track's anchor is found, strongly and unambiguously, in its patch."""
-        retry = _one_of(reason, _RETRY)
+        retry = one_of(reason, RETRY)
         if not bool(retry.any()):
             return 0
         idx = retry.nonzero().squeeze(1)
         cfg = self.config
-        check = AnchorCheck(cfg, correct=True)
-        pos, peak, margin, inside = check.locate(
+        pos, peak, margin, inside = AnchorCheck(cfg, correct=True).locate(
             fine.maps.select(idx), anchor[idx], fine.centres[idx], self._fine_level
         )
-        found = inside & (peak >= max(cfg.anchor_min_similarity, cfg.min_confidence)) & (margin >= _ANCHOR_MARGIN)
+        found = inside & (peak >= max(cfg.anchor_min_similarity, cfg.min_confidence)) & (margin >= ANCHOR_MARGIN)
         good = idx[found]
         fine.positions[good] = pos[found]
         fine.confidence[good] = peak[found]
@@ -559,23 +599,20 @@ class SELCTracker:
         return int(good.numel())
 
     def _scores(
-        self, rows: torch.Tensor, fine: _Fine, matches: FrameMatches, lost: torch.Tensor
-    ) -> dict[str, dict[str, torch.Tensor]]:
-        """Diagnostics: ``"slots"`` (tracked rows in their slots, NaN elsewhere) and ``"lost"`` (lost rows)."""
-        values = {
-            "confidence": fine.confidence,
-            "mutual_error": fine.mutual_error,
-            "texture": fine.texture,
-            "level": fine.level,
-            **matches.scores,
-        }
-        slots = self._table.slots
-        per_slot, per_lost = {}, {}
-        for name, v in values.items():
-            full = torch.full((slots,), float("nan"), device=v.device, dtype=torch.float32)
-            full[rows[~lost]] = v[~lost].float()
-            per_slot[name], per_lost[name] = full, v[lost].float()
-        return {"slots": per_slot, "lost": per_lost}
+        self, hard: torch.Tensor, fine: Optional[FineMatch], matches: FrameMatches, fb: Optional[torch.Tensor]
+    ) -> dict[str, torch.Tensor]:
+        """Diagnostics of the ``K`` rows of this frame (name -> :math:`(K,)`; NaN where a score was not made:
+        the network's scores of the rows the Lucas-Kanade pass followed)."""
+        k = int(matches.confidence.shape[0])
+        values = {"confidence": matches.confidence.float()}
+        for name in ("mutual_error", "texture", "level"):
+            full = torch.full((k,), float("nan"), device=matches.confidence.device)
+            if fine is not None:
+                full[hard] = getattr(fine, name).float()
+            values[name] = full
+        if fb is not None:
+            values["lk_fb_error"] = fb.float()
+        return {**values, **{name: v.float() for name, v in matches.scores.items()}}
 
     def _birth(
         self, frame: Frame, motion: torch.Tensor, given: Optional[torch.Tensor], detect: bool
@@ -615,21 +652,13 @@ class SELCTracker:
         self._next_id += q
         velocity = motion.expand(q, 2) if cfg.motion_model == "constant_velocity" else torch.zeros_like(points)
         slots = table.add(ids, points, velocity, anchor, maps, cfg.max_points, template)
-        if self._conf.shape[0] < table.slots:
-            self._conf = torch.cat([self._conf, self._conf.new_ones(table.slots - self._conf.shape[0])])
-        self._conf[slots] = 1.0
         mask = torch.zeros(table.slots, dtype=torch.bool, device=table.ids.device)
         mask[slots] = True
         return mask, started
 
-    def _output(
-        self,
-        new: Optional[torch.Tensor],
-        lost: Optional[dict[str, torch.Tensor]],
-        scores: Optional[dict[str, dict[str, torch.Tensor]]],
-    ) -> TrackerOutput:
+    def _output(self, new: Optional[torch.Tensor], step: Optional[Step]) -> TrackerOutput:
         """Live slots in slot order (``NEW`` where ``new``, ``MISSING`` where not matched, else ``TRACKED``),
-        then the tracks lost now."""
+        then the tracks lost now (``step``'s)."""
         table = self._table
         live = table.live
         if new is None:
@@ -637,12 +666,13 @@ class SELCTracker:
         gone = table.missing > 0
         status = torch.where(gone, int(TrackStatus.MISSING), int(TrackStatus.TRACKED))
         status = torch.where(new, int(TrackStatus.NEW), status).to(torch.uint8)[live]
-        ids, age, conf = table.ids[live], table.age[live], self._conf[live]
+        ids, age, conf = table.ids[live], table.age[live], table.confidence[live]
         pos = torch.where(gone[:, None], table.searched, table.positions)[live]
         reason = table.reason[live].clone()
         diagnostics = None
-        if scores is not None:
-            diagnostics = {k: torch.cat([v[live], scores["lost"][k]]) for k, v in scores["slots"].items()}
+        if table.scores and step is not None and step.lost_scores is not None:
+            diagnostics = {k: torch.cat([v[live], step.lost_scores[k]]) for k, v in table.scores.items()}
+        lost = None if step is None else step.lost
         if lost is not None and lost["ids"].numel() > 0:
             n = int(lost["ids"].numel())
             status = torch.cat(
@@ -666,34 +696,3 @@ class SELCTracker:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(config={self.config})"
-
-
-#: Smallest margin (peak minus second peak) of an anchor match that re-acquires a track.
-_ANCHOR_MARGIN = 0.1
-
-
-#: Reasons that end a track at once instead of letting it go missing: it left the image. (A track whose anchor
-#: disagrees with its match goes missing like any other failure: it keeps its last accepted position, so no
-#: drift is taken on, and one degraded frame does not end it.)
-_ENDS_NOW = (LossReason.BORDER,)
-
-
-def _one_of(reason: torch.Tensor, codes: Sequence[LossReason]) -> torch.Tensor:
-    """The rows whose ``reason`` is one of ``codes``."""
-    out = torch.zeros_like(reason, dtype=torch.bool)
-    for code in codes:
-        out |= reason == int(code)
-    return out
-
-
-def _select(fine: _Fine, rows: torch.Tensor) -> _Fine:
-    return _Fine(
-        positions=fine.positions[rows],
-        confidence=fine.confidence[rows],
-        mutual_error=fine.mutual_error[rows],
-        trusted=fine.trusted[rows],
-        texture=fine.texture[rows],
-        maps=fine.maps.select(rows),
-        centres=fine.centres[rows],
-        level=fine.level[rows],
-    )

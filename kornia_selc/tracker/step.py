@@ -1,0 +1,80 @@
+"""The pieces of one tracker step: the fine matches of the tracks and what the step returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import torch
+
+from ..maps import DescriptorMaps
+from .output import LossReason
+
+__all__ = ["ANCHOR_MARGIN", "ENDS_NOW", "RETRY", "FineMatch", "Step", "one_of", "select_rows"]
+
+#: Reasons a failed fine match is retried through the coarse levels and the anchor.
+RETRY = (LossReason.LOW_CONFIDENCE, LossReason.MUTUAL_CHECK, LossReason.OUT_OF_REACH)
+
+
+@dataclass
+class FineMatch:
+    """The fine-level match of ``K`` tracks."""
+
+    positions: torch.Tensor
+    confidence: torch.Tensor
+    mutual_error: torch.Tensor
+    trusted: torch.Tensor
+    texture: torch.Tensor
+    maps: DescriptorMaps
+    centres: torch.Tensor
+    level: torch.Tensor  # index of the pyramid level the search started from (for the diagnostics)
+
+    def take(self, rows: torch.Tensor, other: FineMatch) -> None:
+        """Replace the rows ``rows`` (mask) with ``other``'s matching rows (``other`` holds only those rows)."""
+        idx = rows.nonzero().squeeze(1)
+        for name in ("positions", "confidence", "mutual_error", "trusted", "texture", "centres", "level"):
+            getattr(self, name)[idx] = getattr(other, name)
+        self.maps.assign(idx, other.maps)
+
+
+@dataclass
+class Step:
+    """What following the live tracks into a frame gives (:meth:`SELCTracker._track`)."""
+
+    lost: dict[str, torch.Tensor]  # the tracks that end: ids, positions, confidence, age, reason
+    lost_scores: Optional[dict[str, torch.Tensor]]  # their diagnostics (with ``diagnostics``)
+    motion: torch.Tensor  # median displacement of the kept tracks (2,)
+    coarse: int  # tracks that ran the coarse levels
+    reacquired: int  # of those, tracks kept
+    lk: int  # tracks the Lucas-Kanade pass followed
+
+
+#: Smallest margin (peak minus second peak) of an anchor match that re-acquires a track.
+ANCHOR_MARGIN = 0.1
+
+
+#: Reasons that end a track at once instead of letting it go missing: it left the image. (A track whose anchor
+#: disagrees with its match goes missing like any other failure: it keeps its last accepted position, so no
+#: drift is taken on, and one degraded frame does not end it.)
+ENDS_NOW = (LossReason.BORDER,)
+
+
+def one_of(reason: torch.Tensor, codes: Sequence[LossReason]) -> torch.Tensor:
+    """The rows whose ``reason`` is one of ``codes``."""
+    out = torch.zeros_like(reason, dtype=torch.bool)
+    for code in codes:
+        out |= reason == int(code)
+    return out
+
+
+def select_rows(fine: FineMatch, rows: torch.Tensor) -> FineMatch:
+    return FineMatch(
+        positions=fine.positions[rows],
+        confidence=fine.confidence[rows],
+        mutual_error=fine.mutual_error[rows],
+        trusted=fine.trusted[rows],
+        texture=fine.texture[rows],
+        maps=fine.maps.select(rows),
+        centres=fine.centres[rows],
+        level=fine.level[rows],
+    )

@@ -1,0 +1,235 @@
+"""Behaviours of the tracker's pieces that a plausible slip would break: each test names the slip it catches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import skimage.data
+import torch
+from _handmade import FilterBankDescriptor
+
+from kornia_selc import LossReason, SELCTracker, local_match
+from kornia_selc import matching as matching_module
+from kornia_selc.config import MatchConfig
+from kornia_selc.maps import DenseMaps
+from kornia_selc.matching import find_peaks, match_descriptors, match_maps
+from kornia_selc.pyramid import SearchLevel
+from kornia_selc.tracker import FrameMatches
+from kornia_selc.tracker.acceptance import JumpCheck, LocalMotionCheck
+from kornia_selc.tracker.table import COLUMNS, TrackTable
+from kornia_selc.verdict import match_verdict
+
+IMAGE = skimage.data.camera()[100:340, 100:420]
+
+
+def _view(dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
+    import cv2
+
+    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(IMAGE, m, (IMAGE.shape[1], IMAGE.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+
+def _matches(previous: torch.Tensor, positions: torch.Tensor, **fields: object) -> FrameMatches:
+    k = previous.shape[0]
+    base = dict(
+        previous=previous,
+        predicted=previous.clone(),
+        positions=positions,
+        confidence=torch.ones(k),
+        ok=torch.ones(k, dtype=torch.bool),
+        maps=None,
+        centres=previous.round(),
+        anchor=torch.zeros(k, 25),
+        level=SearchLevel(32),
+        image_size=(240, 320),
+        velocity=torch.zeros(k, 2),
+    )
+    base.update(fields)
+    return FrameMatches(**base)  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------------------------------- the verdict
+def test_verdict_names_the_first_failing_check_and_fails_nan() -> None:
+    cfg = MatchConfig()
+    n = 6
+    conf = torch.tensor([0.99, 0.99, 0.1, 0.99, 0.99, float("nan")])
+    texture = torch.tensor([0.2, 0.0, 0.2, 0.2, 0.2, 0.2])
+    mutual = torch.tensor([0.1, 0.1, 0.1, cfg.mutual_threshold + 0.5, 0.1, 0.1])
+    trusted = torch.tensor([True, True, True, True, False, True])
+    inside = torch.ones(n, dtype=torch.bool)
+    codes = match_verdict(cfg, conf, trusted, inside, texture=texture, mutual_error=mutual).tolist()
+    assert [LossReason(c).name for c in codes] == [
+        "NONE", "TEXTURELESS", "LOW_CONFIDENCE", "MUTUAL_CHECK", "OUT_OF_REACH", "LOW_CONFIDENCE",
+    ]
+    inconsistent = match_verdict(cfg, conf[:1], trusted[:1], inside[:1], consistent=torch.tensor([False]))
+    assert int(inconsistent[0]) == int(LossReason.MUTUAL_CHECK)
+    outside = match_verdict(cfg, conf[:1], trusted[:1], torch.tensor([False]))
+    assert int(outside[0]) == int(LossReason.BORDER)
+
+
+def test_local_match_applies_the_mutual_check_whatever_min_confidence() -> None:
+    """Unrelated images: forward matches land anywhere, and a back-match rarely returns; with the confidence
+    and texture checks off only the mutual check can refuse them."""
+    g = torch.Generator().manual_seed(0)
+    image0, image1 = torch.rand(1, 1, 96, 96, generator=g), torch.rand(1, 1, 96, 96, generator=g)
+    kps = torch.rand(1, 60, 2, generator=g) * 50 + 23
+    out = local_match(image0, image1, kps, FilterBankDescriptor(), min_confidence=-1.0, min_texture=0.0, levels=1)
+    far = out["mutual_error"] > MatchConfig().mutual_threshold
+    assert int(far.sum()) > 10
+    assert not bool(out["valid"][far].any())
+    assert (out["reason"][far] == int(LossReason.MUTUAL_CHECK)).all()
+    assert torch.equal(out["valid"], out["reason"] == 0)
+
+
+def test_local_match_checks_back_on_every_coarse_level(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[tuple[int, bool]] = []
+    real = matching_module.match_level
+
+    def spy(level, *args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append((int(level.scale), bool(args[6])))
+        return real(level, *args, **kwargs)
+
+    monkeypatch.setattr(matching_module, "match_level", spy)
+    image = torch.rand(1, 1, 160, 160, generator=torch.Generator().manual_seed(1))
+    local_match(image, image, torch.tensor([[[80.0, 80.0]]]), FilterBankDescriptor(), coarse="always", levels=3)
+    coarse = [mutual for scale, mutual in calls if scale > 1]
+    assert coarse and all(coarse)
+    calls.clear()
+    local_match(image, image, torch.tensor([[[80.0, 80.0]]]), FilterBankDescriptor(), coarse="always", levels=3,
+                mutual_check=False)
+    assert not any(mutual for _, mutual in calls)
+
+
+# ------------------------------------------------------------------------------------------- peaks
+def test_find_peaks_suppresses_exactly_the_nms_radius() -> None:
+    sim = torch.zeros(2, 11, 11)
+    sim[:, 5, 5] = 1.0
+    sim[0, 5, 7] = 0.5  # 2 cells away: inside radius 2
+    sim[1, 5, 8] = 0.5  # 3 cells away: outside radius 2
+    _, peak, second = find_peaks(sim, nms_radius=2)
+    assert peak.tolist() == [1.0, 1.0]
+    assert second.tolist() == [0.0, 0.5]
+
+
+def test_match_maps_and_the_anchor_share_one_peak_locator() -> None:
+    dense = torch.nn.functional.normalize(torch.randn(4, 8, 15, 15, generator=torch.Generator().manual_seed(2)), dim=1)
+    maps = DenseMaps(dense)
+    points = torch.tensor([[3.0, 4.0], [7.0, 7.0], [10.0, 2.0], [6.0, 11.0]])
+    cfg = MatchConfig(temperature=0.05)
+    a = match_maps(maps, points, maps, cfg, mutual=False)
+    b = match_descriptors(maps.sample(points), maps, cfg)
+    for key in ("points1", "confidence", "margin"):
+        assert torch.equal(a[key], b[key])
+    assert (b["points1"] - points).abs().max() < 0.5
+
+
+# ------------------------------------------------------------------------------------------- acceptance
+def test_jump_bound_scales_with_the_frames_missed() -> None:
+    """A track missing for two frames may have moved three frames' worth of its velocity."""
+    prev = torch.tensor([[100.0, 100.0], [150.0, 100.0], [100.0, 150.0], [150.0, 150.0], [200.0, 100.0]])
+    velocity = torch.tensor([[4.0, 0.0]]).repeat(5, 1)
+    moved = prev + velocity
+    moved[0] = prev[0] + torch.tensor([12.5, 0.0])  # 3 frames x 4 px, within 1 * 12 + 1
+    check = JumpCheck(factor=1.0, margin=1.0)
+    for gap, rejected in ((3.0, False), (1.0, True)):
+        gaps = torch.ones(5)
+        gaps[0] = gap
+        out = check(_matches(prev, moved, gap=gaps, velocity=velocity, predicted=prev.clone()))
+        assert bool(out[0]) == rejected and not bool(out[1:].any())
+
+
+@pytest.mark.parametrize("min_agree", [1, 2, 3])
+def test_local_motion_needs_exactly_min_agree_agreeing_neighbours(min_agree: int) -> None:
+    prev = torch.tensor([[100.0, 100.0], [110.0, 100.0], [100.0, 110.0], [90.0, 100.0], [100.0, 90.0]])
+    for agreeing in (min_agree - 1, min_agree):
+        motion = torch.tensor([[2.0, 0.0]]).repeat(5, 1)
+        motion[1 + agreeing :] = torch.tensor([-8.0, 6.0])  # the other neighbours move elsewhere
+        check = LocalMotionCheck(threshold=1.0, neighbours=4, min_neighbours=min(3, 4), min_agree=min_agree, adaptive=0.0)
+        ok = torch.ones(5, dtype=torch.bool)
+        rejected = check(_matches(prev, prev + motion, ok=ok))
+        assert bool(rejected[0]) == (agreeing < min_agree), (min_agree, agreeing)
+
+
+# ------------------------------------------------------------------------------------------- the tracker
+def test_velocity_after_a_missing_frame_is_per_frame() -> None:
+    """A track found again after one missing frame moved two frames' worth: its velocity is half of that."""
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=40, redetect=False, geometric_check=None, anchor="off")
+    tracker.update(_view(0.0))
+    tracker.update(_view(2.0))
+    black = np.zeros_like(IMAGE)
+    out = tracker.update(black)
+    assert bool((out.status == 3).any())  # MISSING
+    out = tracker.update(_view(6.0))
+    back = out.tracked
+    assert int(back.sum()) > 10
+    table = tracker._table  # noqa: SLF001 - the state under test
+    seen = table.live & (table.missing == 0)
+    assert torch.allclose(table.velocity[seen][:, 0].median(), torch.tensor(2.0), atol=0.3)
+
+
+def test_reacquisition_searches_half_way_between_last_position_and_prediction(monkeypatch: pytest.MonkeyPatch) -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False)
+    seen: list[tuple[torch.Tensor, torch.Tensor]] = []
+    real = tracker._coarse  # noqa: SLF001
+
+    def spy(frame, previous, origin, centres):  # type: ignore[no-untyped-def]
+        seen.append((origin.clone(), centres.clone()))
+        return real(frame, previous, origin, centres)
+
+    def failing(fine):  # type: ignore[no-untyped-def]  # every fine match fails: all are re-acquired
+        return torch.full_like(fine.confidence, int(LossReason.LOW_CONFIDENCE), dtype=torch.uint8)
+
+    tracker.update(_view(0.0))
+    tracker.update(_view(0.0))
+    monkeypatch.setattr(tracker, "_coarse", spy)
+    monkeypatch.setattr(tracker, "_verdict", failing)
+    with torch.inference_mode():
+        tracker._table.velocity[:] = torch.tensor([6.0, -2.0])  # noqa: SLF001 - a known prediction
+    last = tracker.positions.clone()
+    tracker.update(_view(0.0))
+    origin, centres = seen[0]
+    assert torch.allclose(origin, last)
+    assert torch.allclose(centres, last + torch.tensor([3.0, -1.0]))
+
+
+def test_table_columns_follow_the_tracker_and_count_their_bytes() -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, diagnostics=True)
+    tracker.update(_view(0.0))
+    out = tracker.update(_view(1.0))
+    table = tracker._table  # noqa: SLF001
+    for name in COLUMNS:
+        assert getattr(table, name).shape[0] == table.slots
+    assert set(table.scores) >= {"confidence", "mutual_error", "jump"}
+    assert torch.equal(out.confidence[: len(table)], table.confidence[table.live])
+    assert table.maps is not None and table.anchor is not None
+    maps_bytes = sum(t.numel() * t.element_size() for t in table.maps.tensors())
+    assert table.nbytes() > maps_bytes + table.anchor.numel() * table.anchor.element_size()
+
+
+def test_table_grows_and_compacts_every_column_alike() -> None:
+    table = TrackTable(torch.device("cpu"), torch.float32)
+    n = 150
+    maps = DenseMaps(torch.nn.functional.normalize(torch.rand(n, 4, 8, 8), dim=1))
+    positions = torch.rand(n, 2) * 100
+    slots = table.add(torch.arange(n), positions, torch.zeros(n, 2), torch.rand(n, 4), maps, capacity=500)
+    assert slots.tolist() == list(range(n)) and table.slots > n
+    table.confidence[slots] = torch.arange(n, dtype=torch.float32)
+    table.described[slots[::2]] = False
+    table.set_scores(slots, {"jump": torch.arange(n, dtype=torch.float32)})
+    keep = torch.arange(n) % 3 == 0
+    table.release(slots[~keep])
+    kept = table.compact_if_sparse()
+    assert kept is not None and table.slots == int(keep.sum())
+    assert torch.equal(table.ids, torch.arange(n)[keep])
+    assert torch.equal(table.confidence, torch.arange(n, dtype=torch.float32)[keep])
+    assert torch.equal(table.scores["jump"], table.confidence)
+    assert torch.equal(table.described, torch.arange(n)[keep] % 2 == 1)
+    assert torch.equal(table.positions, positions[keep])
+    again = table.add(torch.tensor([900]), torch.zeros(1, 2), torch.zeros(1, 2), torch.rand(1, 4), maps.select(slice(0, 1)), 500)
+    assert float(table.confidence[again]) == 1.0 and bool(table.described[again])
+    assert bool(torch.isnan(table.scores["jump"][again]))
+
+
+def test_empty_table() -> None:
+    table = TrackTable(torch.device("cpu"), torch.float32)
+    assert len(table) == 0 and table.nbytes() == 0 and table.compact_if_sparse() is None
