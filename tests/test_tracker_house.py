@@ -127,8 +127,9 @@ def test_match_maps_and_the_anchor_share_one_peak_locator() -> None:
 def test_jump_bound_scales_with_the_frames_missed() -> None:
     """A track missing for two frames may have moved three frames' worth of its velocity."""
     prev = torch.tensor([[100.0, 100.0], [150.0, 100.0], [100.0, 150.0], [150.0, 150.0], [200.0, 100.0]])
-    velocity = torch.tensor([[4.0, 0.0]]).repeat(5, 1)
-    moved = prev + velocity
+    velocity = torch.zeros(5, 2)
+    velocity[0] = torch.tensor([4.0, 0.0])  # the others stand still: the frame's median motion is 0
+    moved = prev.clone()
     moved[0] = prev[0] + torch.tensor([12.5, 0.0])  # 3 frames x 4 px, within 1 * 12 + 1
     check = JumpCheck(factor=1.0, margin=1.0)
     for gap, rejected in ((3.0, False), (1.0, True)):
