@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import skimage.data
@@ -23,10 +24,10 @@ IMAGE = skimage.data.camera()[100:340, 100:420]
 
 
 def _view(dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
-    import cv2
-
     m = np.float32([[1, 0, dx], [0, 1, dy]])
-    return cv2.warpAffine(IMAGE, m, (IMAGE.shape[1], IMAGE.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    return cv2.warpAffine(
+        IMAGE, m, (IMAGE.shape[1], IMAGE.shape[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+    )
 
 
 def _matches(previous: torch.Tensor, positions: torch.Tensor, **fields: object) -> FrameMatches:
@@ -59,7 +60,12 @@ def test_verdict_names_the_first_failing_check_and_fails_nan() -> None:
     inside = torch.ones(n, dtype=torch.bool)
     codes = match_verdict(cfg, conf, trusted, inside, texture=texture, mutual_error=mutual).tolist()
     assert [LossReason(c).name for c in codes] == [
-        "NONE", "TEXTURELESS", "LOW_CONFIDENCE", "MUTUAL_CHECK", "OUT_OF_REACH", "LOW_CONFIDENCE",
+        "NONE",
+        "TEXTURELESS",
+        "LOW_CONFIDENCE",
+        "MUTUAL_CHECK",
+        "OUT_OF_REACH",
+        "LOW_CONFIDENCE",
     ]
     inconsistent = match_verdict(cfg, conf[:1], trusted[:1], inside[:1], consistent=torch.tensor([False]))
     assert int(inconsistent[0]) == int(LossReason.MUTUAL_CHECK)
@@ -95,8 +101,15 @@ def test_local_match_checks_back_on_every_coarse_level(monkeypatch: pytest.Monke
     coarse = [mutual for scale, mutual in calls if scale > 1]
     assert coarse and all(coarse)
     calls.clear()
-    local_match(image, image, torch.tensor([[[80.0, 80.0]]]), FilterBankDescriptor(), coarse="always", levels=3,
-                mutual_check=False)
+    local_match(
+        image,
+        image,
+        torch.tensor([[[80.0, 80.0]]]),
+        FilterBankDescriptor(),
+        coarse="always",
+        levels=3,
+        mutual_check=False,
+    )
     assert not any(mutual for _, mutual in calls)
 
 
@@ -145,7 +158,9 @@ def test_local_motion_needs_exactly_min_agree_agreeing_neighbours(min_agree: int
     for agreeing in (min_agree - 1, min_agree):
         motion = torch.tensor([[2.0, 0.0]]).repeat(5, 1)
         motion[1 + agreeing :] = torch.tensor([-8.0, 6.0])  # the other neighbours move elsewhere
-        check = LocalMotionCheck(threshold=1.0, neighbours=4, min_neighbours=min(3, 4), min_agree=min_agree, adaptive=0.0)
+        check = LocalMotionCheck(
+            threshold=1.0, neighbours=4, min_neighbours=min(3, 4), min_agree=min_agree, adaptive=0.0
+        )
         ok = torch.ones(5, dtype=torch.bool)
         rejected = check(_matches(prev, prev + motion, ok=ok))
         assert bool(rejected[0]) == (agreeing < min_agree), (min_agree, agreeing)
@@ -226,7 +241,9 @@ def test_table_grows_and_compacts_every_column_alike() -> None:
     assert torch.equal(table.scores["jump"], table.confidence)
     assert torch.equal(table.described, torch.arange(n)[keep] % 2 == 1)
     assert torch.equal(table.positions, positions[keep])
-    again = table.add(torch.tensor([900]), torch.zeros(1, 2), torch.zeros(1, 2), torch.rand(1, 4), maps.select(slice(0, 1)), 500)
+    again = table.add(
+        torch.tensor([900]), torch.zeros(1, 2), torch.zeros(1, 2), torch.rand(1, 4), maps.select(slice(0, 1)), 500
+    )
     assert float(table.confidence[again]) == 1.0 and bool(table.described[again])
     assert bool(torch.isnan(table.scores["jump"][again]))
 
@@ -234,3 +251,47 @@ def test_table_grows_and_compacts_every_column_alike() -> None:
 def test_empty_table() -> None:
     table = TrackTable(torch.device("cpu"), torch.float32)
     assert len(table) == 0 and table.nbytes() == 0 and table.compact_if_sparse() is None
+
+
+# ------------------------------------------------------------------------------------------- the LK pass
+def _hybrid(**kwargs: object) -> SELCTracker:
+    return SELCTracker(FilterBankDescriptor(), "hybrid", max_points=80, redetect=False, **kwargs)
+
+
+def test_lk_pass_follows_easy_tracks_without_the_descriptor() -> None:
+    tracker = _hybrid()
+    first = tracker.update(_view(0.0))
+    out = tracker.update(_view(1.5, 0.5))
+    tracked = out.tracked
+    assert tracker.stats["lk"] >= 0.9 * int(tracked.sum()) > 50
+    assert tracker.stats["described"] == 0  # no new corners, and LK followed every track it kept
+    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([1.5, 0.5])
+    assert (out.positions[tracked] - truth).norm(dim=-1).median() < 0.1
+    conf = out.confidence[tracked]
+    assert bool(((conf > 0.75) & (conf <= 1.0)).all())  # 1 / (1 + forward-backward error <= 0.25 px)
+    assert not bool(tracker._table.described[tracker._table.live].any())  # noqa: SLF001
+
+
+def test_lk_pass_hands_unsure_tracks_to_the_descriptor_with_a_fresh_source_patch() -> None:
+    """Frame 1 is easy (LK keeps the tracks, so their maps are stale); frame 2 is noisy: the tracks LK is unsure
+    of go through the descriptor, which needs a source patch cut in frame 1 around their frame-1 position.
+    (Frame 2 is blurred and its contrast halved: LK's forward-backward check fails on most tracks.)"""
+    tracker = _hybrid(min_confidence=0.5, geometric_check=None)
+    first = tracker.update(_view(0.0))
+    tracker.update(_view(2.0, 0.0))
+    hard = cv2.GaussianBlur(_view(4.0, 1.0), (0, 0), 2.0)
+    out = tracker.update((hard * 0.5 + 60).astype(np.uint8))
+    stats = tracker.stats
+    tracked = out.tracked
+    network = int(tracked.sum()) - stats["lk"]
+    assert network > 10 and stats["described"] >= 2 * network
+    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([4.0, 1.0])
+    err = (out.positions[tracked] - truth).norm(dim=-1)
+    assert float(err.median()) < 0.6 and float((err < 2.0).float().mean()) > 0.9
+
+
+def test_lk_pass_default_off_keeps_the_network_for_every_track() -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=40, redetect=False)
+    tracker.update(_view(0.0))
+    tracker.update(_view(1.0))
+    assert tracker.stats["lk"] == 0 and tracker.stats["described"] >= tracker.stats["tracked"] > 20

@@ -59,6 +59,7 @@ from .table import TrackTable
 
 __all__ = ["SELCTracker"]
 
+
 class SELCTracker:
     r"""Multi-frame keypoint tracker with the SELC descriptor (the module docstring says what each step does).
 
