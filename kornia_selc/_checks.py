@@ -92,20 +92,21 @@ def check_keypoints(
 
 def check_descriptor_maps(dense: object, name: str = "dense") -> torch.Tensor:
     """Check a ``(M,D,H,W)`` floating point stack of dense descriptor maps."""
-    dense = check_tensor(dense, name)
-    if dense.dim() != 4:
-        raise ShapeError(f"{name} must have shape (M,D,H,W), got {tuple(dense.shape)}")
-    check_floating(dense, name)
-    return dense
+    return _check_floating_rank(dense, name, "(M,D,H,W)")
 
 
 def check_similarity_maps(similarity: object, name: str = "similarity") -> torch.Tensor:
     """Check a ``(M,H,W)`` floating point stack of similarity maps."""
-    similarity = check_tensor(similarity, name)
-    if similarity.dim() != 3:
-        raise ShapeError(f"{name} must have shape (M,H,W), got {tuple(similarity.shape)}")
-    check_floating(similarity, name)
-    return similarity
+    return _check_floating_rank(similarity, name, "(M,H,W)")
+
+
+def _check_floating_rank(x: object, name: str, layout: str) -> torch.Tensor:
+    """Check a floating point tensor with one axis per letter of ``layout`` (e.g. ``"(M,H,W)"``)."""
+    x = check_tensor(x, name)
+    if x.dim() != layout.count(",") + 1:
+        raise ShapeError(f"{name} must have shape {layout}, got {tuple(x.shape)}")
+    check_floating(x, name)
+    return x
 
 
 def check_same_device(*named: tuple[str, torch.Tensor]) -> None:

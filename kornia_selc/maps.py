@@ -29,6 +29,7 @@ import torch.nn.functional as F
 
 from ._checks import check_descriptor_maps, check_tensor
 from .errors import DTypeError, ShapeError
+from .patches import pixel_to_grid
 
 __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_descriptors", "similarity_map"]
 
@@ -60,7 +61,7 @@ def sample_descriptors(dense: torch.Tensor, points: torch.Tensor, normalize: boo
     m, d, h, w = dense.shape
     if m == 0:
         return dense.new_zeros((0, d))
-    grid = _pixel_grid(points.to(dense.dtype).view(m, 1, 1, 2), h, w)
+    grid = pixel_to_grid(points.to(dense.dtype).view(m, 1, 1, 2), h, w)
     desc = F.grid_sample(dense, grid, mode="bilinear", padding_mode="border", align_corners=False).view(m, d)
     return F.normalize(desc, dim=1, eps=1e-8) if normalize else desc
 
@@ -102,13 +103,6 @@ def _correlate(dense: torch.Tensor, descriptors: torch.Tensor) -> torch.Tensor:
     """
     m, d, h, w = dense.shape
     return torch.bmm(descriptors.to(dense.dtype)[:, None, :], dense.reshape(m, d, h * w)).view(m, h, w)
-
-
-def _pixel_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """Pixel (x, y) -> the normalised grid of :func:`torch.nn.functional.grid_sample` (``align_corners=False``)."""
-    gx = (2.0 * xy[..., 0] + 1.0) / width - 1.0
-    gy = (2.0 * xy[..., 1] + 1.0) / height - 1.0
-    return torch.stack([gx, gy], dim=-1)
 
 
 class DescriptorMaps(abc.ABC):

@@ -9,6 +9,7 @@ the pyramid) the image is first box-filtered by ``floor(scale)`` so the resample
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable, Optional
 
@@ -33,11 +34,13 @@ __all__ = [
     "PADDING_MODES",
     "PatchExtractor",
     "antialias_downsample",
+    "box_factor",
     "extract_patches",
     "image_to_patch",
     "level_coordinates",
     "patch_texture",
     "patch_to_image",
+    "pixel_to_grid",
 ]
 
 #: How pixels outside the image read: the nearest border pixel, or zero.
@@ -119,6 +122,17 @@ def patch_texture(patches: torch.Tensor) -> torch.Tensor:
     return patches.flatten(-3).float().std(dim=-1).to(patches.dtype)
 
 
+def box_factor(scale: float) -> int:
+    """Box-filter factor ``k = floor(scale)`` (at least 1) that anti-aliases sampling at ``scale`` image pixels
+    per patch pixel; a scale a rounding error short of an integer counts as that integer.
+
+    Example:
+        >>> box_factor(1.5), box_factor(2.0), box_factor(2.9999999), box_factor(4.0)
+        (1, 2, 3, 4)
+    """
+    return max(1, int(math.floor(scale + 1e-6)))
+
+
 def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tensor, int]:
     """Box-filter and subsample ``image`` by ``k = floor(scale)`` so that sampling at ``scale`` does not alias.
 
@@ -130,7 +144,7 @@ def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tenso
     """
     image = check_image(image)
     check_positive(scale, "scale")
-    k = max(1, int(math.floor(scale + 1e-6)))
+    k = box_factor(scale)
     if k == 1 or image.shape[-1] < k or image.shape[-2] < k:
         return image, 1
     return F.avg_pool2d(image, kernel_size=k, stride=k), k
@@ -146,6 +160,24 @@ def level_coordinates(points: torch.Tensor, k: int) -> torch.Tensor:
     return (points - (k - 1) / 2.0) / k
 
 
+def pixel_to_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Pixel positions ``(..., 2)`` (x, y) -> the normalised grid of :func:`torch.nn.functional.grid_sample`.
+
+    The ``align_corners=False`` convention: the centre of pixel ``i`` of an axis of ``size`` pixels sits at
+    ``(2i + 1) / size - 1``, so pixel centre 0 maps to ``1 / size - 1`` and the image edges (``-0.5`` and
+    ``size - 0.5``) to -1 and 1; valid for ``size`` 1 too.
+
+    Example:
+        >>> pixel_to_grid(torch.tensor([[0.0, 0.0], [3.0, 1.5], [-0.5, 3.5]]), height=4, width=4)
+        tensor([[-0.7500, -0.7500],
+                [ 0.7500,  0.0000],
+                [-1.0000,  1.0000]])
+    """
+    gx = (2.0 * xy[..., 0] + 1.0) / width - 1.0
+    gy = (2.0 * xy[..., 1] + 1.0) / height - 1.0
+    return torch.stack([gx, gy], dim=-1)
+
+
 def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.Tensor:
     """Bilinearly sample ``image (B,C,H,W)`` at pixel positions ``xy (B,R,S,2)`` -> ``(B,C,R,S)``.
 
@@ -154,11 +186,7 @@ def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.T
     """
     h, w = image.shape[-2:]
     compute = torch.float32 if image.dtype in (torch.float16, torch.bfloat16) else image.dtype
-    xy = xy.to(compute)
-    # align_corners=False convention: pixel centre i sits at (2i + 1) / size - 1; valid for size 1 too.
-    gx = (2.0 * xy[..., 0] + 1.0) / w - 1.0
-    gy = (2.0 * xy[..., 1] + 1.0) / h - 1.0
-    grid = torch.stack([gx, gy], dim=-1)
+    grid = pixel_to_grid(xy.to(compute), h, w)
     out = F.grid_sample(image.to(compute), grid, mode="bilinear", padding_mode=padding_mode, align_corners=False)
     return out.to(image.dtype)
 
@@ -261,13 +289,19 @@ def _resample(level: torch.Tensor, centers: torch.Tensor, p: int, step: float, p
     """Bilinear patches ``(B,N,C,P,P)`` of ``level`` around ``centers`` (level pixels), ``step`` apart."""
     b, n = centers.shape[:2]
     c = level.shape[1]
-    half = float(p // 2)
-    ramp = (torch.arange(p, device=level.device, dtype=centers.dtype) - half) * step
+    ramp = _offsets(p, level.device, centers.dtype) * step
     xs = centers[..., 0, None, None] + ramp.view(1, 1, 1, p)  # (B,N,1,P)
     ys = centers[..., 1, None, None] + ramp.view(1, 1, p, 1)  # (B,N,P,1)
     xy = torch.stack(torch.broadcast_tensors(xs, ys), dim=-1)  # (B,N,P,P,2)
     sampled = _sample(level, xy.reshape(b, n * p, p, 2), padding_mode)  # (B,C,N*P,P)
     return sampled.reshape(b, c, n, p, p).permute(0, 2, 1, 3, 4)
+
+
+@functools.lru_cache(maxsize=16)
+def _offsets(p: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """Offsets ``(P,)`` of a patch's pixels from its centre pixel ``P // 2``: ``-(P // 2) .. P - 1 - P // 2``."""
+    with torch.inference_mode(False):  # cached: usable outside inference mode when first made inside it
+        return torch.arange(p, device=device, dtype=dtype) - float(p // 2)
 
 
 class PatchExtractor(nn.Module):

@@ -21,14 +21,12 @@ Example:
 
 from __future__ import annotations
 
-import functools
-
 import torch
-import torch.nn.functional as F
 
 from ._checks import check_image, check_keypoints, check_odd_positive, check_positive, check_same_device
 from .errors import ShapeError
 from .frames import to_channels
+from .patches import _resample
 
 __all__ = ["photometric_refine", "sample_windows"]
 
@@ -36,28 +34,17 @@ __all__ = ["photometric_refine", "sample_windows"]
 def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torch.Tensor:
     """Bilinear ``size x size`` windows of a 1-channel ``image (B,1,H,W)`` centred at ``points (B,N,2)``.
 
-    Pixels outside the image repeat the border. Returns :math:`(B,N,S,S)`.
+    Pixels outside the image repeat the border. Returns :math:`(B,N,S,S)`. An odd window is the patch of
+    :func:`~kornia_selc.extract_patches` (its bilinear sampling, without the input checks); an even one is
+    centred between pixels, so it is that patch half a pixel further on.
 
     Example:
         >>> sample_windows(torch.rand(1, 1, 20, 20), torch.tensor([[[5.0, 6.0]]]), 3).shape
         torch.Size([1, 1, 3, 3])
     """
-    b, n = points.shape[:2]
-    h, w = image.shape[-2:]
-    # the window's x and y positions (B,N,S,2), then both axes to the normalised grid of grid_sample at once
-    xy = points[..., None, :] + _ramp(int(size), points.device, points.dtype)
-    g = (2.0 * xy + 1.0) / points.new_tensor([float(w), float(h)]) - 1.0
-    gx, gy = g[..., None, :, 0], g[..., :, None, 1]  # (B,N,1,S) and (B,N,S,1)
-    grid = torch.stack(torch.broadcast_tensors(gx, gy), dim=-1).reshape(b, n * size, size, 2)
-    out = F.grid_sample(image, grid.to(image.dtype), mode="bilinear", padding_mode="border", align_corners=False)
-    return out.reshape(b, n, size, size)
-
-
-@functools.lru_cache(maxsize=16)
-def _ramp(size: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    """Offsets ``(size, 1)`` of a window's pixels from its centre (``-(size - 1) / 2 .. (size - 1) / 2``)."""
-    with torch.inference_mode(False):  # cached: usable outside inference mode when first made inside it
-        return (torch.arange(size, device=device, dtype=dtype) - (size - 1) / 2.0)[:, None]
+    size = int(size)
+    centres = points if size % 2 else points + 0.5
+    return _resample(image, centres, size, 1.0, "border")[:, :, 0]
 
 
 def _normalise(window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -23,7 +23,6 @@ Example:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Optional, Union
 
@@ -36,6 +35,7 @@ from .patches import (
     _image_to_patch,
     _patch_to_image,
     antialias_downsample,
+    box_factor,
     extract_patches,
     level_coordinates,
 )
@@ -135,7 +135,7 @@ class SearchLevel:
     def _filtered(self, image: torch.Tensor, cache: Optional[dict]) -> tuple[torch.Tensor, int]:
         if not self.antialias or self.scale < 2.0:
             return image, 1
-        k = max(1, int(math.floor(self.scale + 1e-6)))
+        k = box_factor(self.scale)
         key = ("box", k)
         if cache is not None and key in cache:
             return cache[key]

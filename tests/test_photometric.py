@@ -124,3 +124,29 @@ def test_sample_windows_equal_grid_sample_at_each_pixel() -> None:
     grid = torch.stack([(2 * x + 1) / 41 - 1, (2 * y + 1) / 30 - 1], dim=-1).reshape(2, 2 * size, size, 2)
     expected = torch.nn.functional.grid_sample(image, grid, padding_mode="border", align_corners=False)
     torch.testing.assert_close(sample_windows(image, points, size), expected.reshape(2, 2, size, size))
+
+
+@pytest.mark.parametrize("size", [1, 3, 5, 13, 15])
+def test_odd_windows_are_the_patches_of_extract_patches(size: int) -> None:
+    from kornia_selc import extract_patches
+
+    g = torch.Generator().manual_seed(size)
+    image = torch.rand(2, 1, 33, 47, generator=g)
+    points = torch.rand(2, 6, 2, generator=g) * torch.tensor([55.0, 40.0]) - 4.0  # some outside the image
+    expected = extract_patches(image, points, size)[:, :, 0]
+    torch.testing.assert_close(sample_windows(image, points, size), expected, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("size", [2, 4, 8])
+def test_even_windows_are_centred_between_pixels(size: int) -> None:
+    from kornia_selc import extract_patches
+
+    g = torch.Generator().manual_seed(size)
+    image = torch.rand(1, 1, 30, 30, generator=g)
+    points = torch.rand(1, 5, 2, generator=g) * 20 + 5
+    windows = sample_windows(image, points, size)
+    torch.testing.assert_close(windows, extract_patches(image, points + 0.5, size)[:, :, 0], rtol=0, atol=1e-6)
+    # on a linear image the mean of a centred window is the value at its centre
+    ramp = torch.arange(30.0).expand(1, 1, 30, 30) * 0.01
+    centred = sample_windows(ramp, points, size).mean(dim=(-2, -1))
+    torch.testing.assert_close(centred, points[..., 0] * 0.01, rtol=0, atol=1e-6)
