@@ -47,7 +47,7 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from ._checks import check_choice, check_tensor
+from ._checks import check_bool, check_choice, check_tensor
 from .errors import DeviceError, DTypeError, SELCError, ShapeError
 from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
 
@@ -356,3 +356,32 @@ def make_backend(descriptor: object, backend: str = "auto") -> DenseDescriptor:
         return _onnx(base)
     module = _inference_module(base)
     return ModuleDescriptor(module.eval()) if module is not None else base
+
+
+def resolve_descriptor(
+    descriptor: Optional[object], pretrained: bool = True, backend: Optional[str] = None
+) -> tuple[object, DenseDescriptor]:
+    """The descriptor a matcher or tracker is given, and how it runs: what every constructor does with them.
+
+    Args:
+        descriptor: the descriptor, or ``None`` for :class:`~kornia_selc.SELCDescriptor` with the packaged
+            weights (:meth:`~kornia_selc.SELCDescriptor.from_pretrained`), random weights with
+            ``pretrained=False``.
+        pretrained: whether the default descriptor loads the packaged weights (read only for ``None``).
+        backend: ``None`` runs the descriptor as given (:func:`as_descriptor`); a name picks a backend
+            (:func:`make_backend`).
+
+    Returns:
+        the descriptor (the one given, or the default one made) and its runnable form.
+
+    Example:
+        >>> module, run = resolve_descriptor(None, pretrained=False, backend="eager")
+        >>> type(module).__name__, type(run).__name__
+        ('SELCDescriptor', 'ModuleDescriptor')
+    """
+    if descriptor is None:
+        from .descriptor import SELCDescriptor
+
+        descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
+    run = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
+    return descriptor, run

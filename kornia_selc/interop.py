@@ -20,8 +20,8 @@ import torch
 from kornia.feature import laf_from_center_scale_ori
 from torch import nn
 
-from ._checks import check_bool, check_image, check_keypoints, check_positive, check_same_device
-from .backends import DenseDescriptor, as_descriptor, make_backend
+from ._checks import check_image, check_keypoints, check_positive, check_same_device
+from .backends import resolve_descriptor
 from .config import MatchConfig, merge_config
 from .detection import detect_fast
 from .errors import ShapeError
@@ -96,13 +96,8 @@ class SELCMatcher(nn.Module):
         check_positive(fast_threshold, "fast_threshold", integer=True)
         if laf_scale is not None:
             check_positive(laf_scale, "laf_scale")
-        if descriptor is None:
-            from .descriptor import SELCDescriptor
-
-            descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
-        self.descriptor = descriptor
+        self.descriptor, self._run = resolve_descriptor(descriptor, pretrained, backend)
         self.backend = backend
-        self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
         self.max_keypoints = int(max_keypoints)
         self.min_distance = min_distance
         self.fast_threshold = int(fast_threshold)

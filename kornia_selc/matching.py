@@ -18,7 +18,6 @@ import torch
 from torch import nn
 
 from ._checks import (
-    check_bool,
     check_finite,
     check_image,
     check_keypoints,
@@ -26,7 +25,7 @@ from ._checks import (
     check_same_device,
     check_similarity_maps,
 )
-from .backends import DenseDescriptor, as_descriptor, make_backend
+from .backends import DenseDescriptor, as_descriptor, resolve_descriptor
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
 from .frames import check_unit_range, to_channels
@@ -554,13 +553,8 @@ class LocalMatcher(nn.Module):
     ) -> None:
         super().__init__()
         self.config = merge_config(MatchConfig, config, **overrides)
-        if descriptor is None:
-            from .descriptor import SELCDescriptor
-
-            descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
-        self.descriptor = descriptor
+        self.descriptor, self._run = resolve_descriptor(descriptor, pretrained, backend)
         self.backend = backend
-        self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
 
     def forward(
         self,

@@ -39,8 +39,8 @@ import torch
 from kornia.feature import extract_patches_from_pyramid
 from torch import nn
 
-from ._checks import check_bool, check_image, check_same_device, check_tensor
-from .backends import DenseDescriptor, as_descriptor, make_backend
+from ._checks import check_image, check_same_device, check_tensor
+from .backends import DenseDescriptor, as_descriptor, resolve_descriptor
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from .frames import check_unit_range, to_channels
@@ -391,14 +391,9 @@ class SELCRefiner(nn.Module):
         self.config = merge_config(MatchConfig, DEFAULT_PRESET if config is None else config, **overrides)
         if not isinstance(use_lafs, bool):
             raise DTypeError(f"use_lafs must be True or False, got {use_lafs!r}")
-        if descriptor is None:
-            from .descriptor import SELCDescriptor
-
-            descriptor = SELCDescriptor.from_pretrained() if check_bool(pretrained, "pretrained") else SELCDescriptor()
-        self.descriptor = descriptor
+        self.descriptor, self._run = resolve_descriptor(descriptor, pretrained, backend)
         self.backend = backend
         self.use_lafs = use_lafs
-        self._run: DenseDescriptor = as_descriptor(descriptor) if backend is None else make_backend(descriptor, backend)
 
     def forward(
         self, matches: Mapping[str, torch.Tensor], image0: torch.Tensor, image1: torch.Tensor

@@ -382,3 +382,31 @@ def test_half_precision_lafs() -> None:
     }
     out = refine_matches(matches, image, image, SELCDescriptor().eval().half())
     assert out["keypoints1"].shape == (2, 2) and bool(torch.isfinite(out["keypoints1"].float()).all())
+
+
+def test_every_constructor_makes_the_default_descriptor_and_backend_alike() -> None:
+    from kornia_selc import LocalMatcher
+    from kornia_selc.backends import ModuleDescriptor, resolve_descriptor
+    from kornia_selc.interop import SELCMatcher
+    from kornia_selc.tracker import SELCTracker
+
+    packaged = SELCDescriptor.from_pretrained().state_dict()
+    default, run = resolve_descriptor(None)
+    assert all(torch.equal(v, packaged[k]) for k, v in default.state_dict().items())
+    assert run.descriptor_dim == default.descriptor_dim and not isinstance(run, ModuleDescriptor)
+    random, eager = resolve_descriptor(None, pretrained=False, backend="eager")
+    assert any(not torch.equal(v, packaged[k]) for k, v in random.state_dict().items())
+    assert isinstance(eager, ModuleDescriptor)
+    mine = SELCDescriptor()
+    assert resolve_descriptor(mine, pretrained="unread")[0] is mine  # the flag is read only for the default
+    with pytest.raises(DTypeError, match="pretrained"):
+        resolve_descriptor(None, pretrained="yes")
+    for make in (LocalMatcher, SELCRefiner, SELCMatcher):
+        with pytest.raises(DTypeError, match="pretrained"):
+            make(pretrained="yes")
+        built = make(pretrained=False, backend="eager")
+        assert isinstance(built.descriptor, SELCDescriptor) and isinstance(built._run, ModuleDescriptor)
+        assert make(descriptor=mine).descriptor is mine
+    tracker = SELCTracker(backend="eager")
+    assert isinstance(tracker._desc, ModuleDescriptor)
+    assert all(torch.equal(v, packaged[k]) for k, v in tracker.descriptor.state_dict().items())
