@@ -1,3 +1,4 @@
+import inspect
 import math
 from typing import Callable
 
@@ -595,3 +596,40 @@ def test_every_supervised_loss_refuses_meta_tensors() -> None:
     for fn in SUPERVISED.values():
         with pytest.raises(DeviceError, match="meta"):
             fn(dense, dense, pts, pts)
+
+
+def test_each_loss_module_names_its_function_and_settings_check_once() -> None:
+    from kornia_selc.losses import matchers
+    from kornia_selc.losses._common import LossModule
+
+    pairs = {
+        ReprojectionLoss: reprojection_loss,
+        LocalPeakyLoss: local_peaky_loss,
+        HeatmapLoss: heatmap_loss,
+        DenseDescriptorLoss: dense_descriptor_loss,
+        SupervisedLoss: supervised_loss,
+        SingleConsistencyLoss: single_consistency_loss,
+        MultiConsistencyLoss: multi_consistency_loss,
+        MultiHeatmapConsistencyLoss: multi_heatmap_consistency_loss,
+        SelfSupervisedLoss: self_supervised_loss,
+        matchers.MatchReprojectionLoss: matchers.match_reprojection_loss,
+        matchers.AssignmentNLLLoss: matchers.assignment_nll_loss,
+        matchers.TrackConsistencyLoss: matchers.track_consistency_loss,
+        matchers.ChainConsistencyLoss: matchers.chain_consistency_loss,
+    }
+    for module, function in pairs.items():
+        assert module.function is function and callable(module.check)
+        assert module().settings["reduction"] == inspect.signature(function).parameters["reduction"].default
+    with pytest.raises(ValueRangeError, match="window"):
+        LocalPeakyLoss(window=4)  # the check named by the class keyword runs at construction
+    with pytest.raises(ValueRangeError, match="mse_th"):
+        MultiHeatmapConsistencyLoss(mse_th=-1.0)
+
+    class Doubled(LossModule, function=lambda x, scale=2.0: scale * x, check=lambda scale: None):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return type(self).function(x, **self.settings)
+
+    class Tripled(Doubled):  # inherits both
+        pass
+
+    assert float(Doubled()(torch.tensor(1.5))) == 3.0 and float(Tripled(scale=3.0)(torch.tensor(1.5))) == 4.5

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import inspect
-from typing import Any, Callable, ClassVar, Optional, cast
+from typing import Any, Callable, ClassVar, Optional, Union, cast
 
 import torch
 from torch import nn
@@ -22,6 +22,11 @@ from ..matching import sample_descriptors, similarity_map
 from ..refine import soft_argmax_refine
 
 REDUCTIONS = ("mean", "sum", "none")
+
+#: What a thresholded loss returns: the loss, or the loss and its keep mask (``return_mask=True``).
+MaskedOutput = Union[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]
+#: What a weighted sum of terms returns: the loss, or the loss and its terms (``return_terms=True``).
+TermsOutput = Union[torch.Tensor, tuple[torch.Tensor, dict[str, torch.Tensor]]]
 
 #: Defaults shared with the tracker's read-out, so that training shapes the peak the tracker reads.
 WINDOW = 5
@@ -178,7 +183,8 @@ class LossModule(nn.Module):
 
     The settings are the function's defaults updated by the keyword arguments given here, checked once at
     construction (a wrong value raises the function's typed error, a wrong name a ``TypeError``); each call
-    passes the tensors on to the function with them. Subclasses name the function and its settings check.
+    passes the tensors on to the function with them. Subclasses name the function and its settings check as
+    class keywords: ``class XLoss(LossModule, function=x_loss, check=check_x_args)``.
     """
 
     #: The functional loss.
@@ -187,6 +193,18 @@ class LossModule(nn.Module):
     check: ClassVar[Callable[..., None]]
     #: Optional tensor arguments of :attr:`function` (given per call, not settings).
     inputs: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(
+        cls,
+        function: Optional[Callable[..., Any]] = None,
+        check: Optional[Callable[..., None]] = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init_subclass__(**kwargs)
+        if function is not None:
+            cls.function = staticmethod(function)  # type: ignore[assignment]
+        if check is not None:
+            cls.check = staticmethod(check)  # type: ignore[assignment]
 
     def __init__(self, **settings: Any) -> None:
         super().__init__()

@@ -21,7 +21,7 @@ pulling it together would teach the network the wrong match. ``"mean"`` averages
 
 from __future__ import annotations
 
-from typing import Any, Optional, Union
+from typing import Any, Optional
 
 import torch
 
@@ -33,6 +33,8 @@ from ._common import (
     TEMPERATURE,
     WINDOW,
     LossModule,
+    MaskedOutput,
+    TermsOutput,
     attach,
     check_reduction,
     check_stack,
@@ -56,9 +58,6 @@ __all__ = [
     "self_supervised_loss",
     "single_consistency_loss",
 ]
-
-MaskedOutput = Union[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]
-TermsOutput = Union[torch.Tensor, tuple[torch.Tensor, dict[str, torch.Tensor]]]
 
 
 def _check_thresholded(
@@ -480,7 +479,7 @@ def self_supervised_loss(
 
 
 # ------------------------------------------------------------------------------------------- modules
-class SingleConsistencyLoss(LossModule):
+class SingleConsistencyLoss(LossModule, function=single_consistency_loss, check=_check_thresholded):
     r"""Module form of :func:`single_consistency_loss` (Eq. 15); the settings are the function's keywords.
 
     Args:
@@ -493,9 +492,6 @@ class SingleConsistencyLoss(LossModule):
         >>> SingleConsistencyLoss(dist_th=2.0)(dense, dense, pts, pts, centers, centers).shape
         torch.Size([])
     """
-
-    function = staticmethod(single_consistency_loss)
-    check = staticmethod(_check_thresholded)
 
     def forward(
         self,
@@ -521,7 +517,7 @@ class _ClipLoss(LossModule):
         return type(self).function(dense, points, **self.settings)  # type: ignore[no-any-return]
 
 
-class MultiConsistencyLoss(_ClipLoss):
+class MultiConsistencyLoss(_ClipLoss, function=multi_consistency_loss, check=_check_thresholded):
     r"""Module form of :func:`multi_consistency_loss` (Eq. 16); the settings are the function's keywords.
 
     Args:
@@ -534,11 +530,8 @@ class MultiConsistencyLoss(_ClipLoss):
         torch.Size([2, 1])
     """
 
-    function = staticmethod(multi_consistency_loss)
-    check = staticmethod(_check_thresholded)
 
-
-class MultiHeatmapConsistencyLoss(_ClipLoss):
+class MultiHeatmapConsistencyLoss(_ClipLoss, function=multi_heatmap_consistency_loss, check=_check_mhm):
     r"""Module form of :func:`multi_heatmap_consistency_loss` (Eq. 17); the settings are the function's keywords.
 
     Args:
@@ -551,11 +544,8 @@ class MultiHeatmapConsistencyLoss(_ClipLoss):
         torch.Size([])
     """
 
-    function = staticmethod(multi_heatmap_consistency_loss)
-    check = staticmethod(_check_mhm)
 
-
-class SelfSupervisedLoss(LossModule):
+class SelfSupervisedLoss(LossModule, function=self_supervised_loss, check=check_self_supervised_args):
     r"""Module form of :func:`self_supervised_loss` (Eq. 18); the settings are the function's keywords.
 
     Args:
@@ -570,9 +560,6 @@ class SelfSupervisedLoss(LossModule):
         >>> criterion(pair, pair, pts, pts, centers, centers, clip, torch.full((2, 2), 8.0)).shape
         torch.Size([])
     """
-
-    function = staticmethod(self_supervised_loss)
-    check = staticmethod(check_self_supervised_args)
 
     def forward(
         self,

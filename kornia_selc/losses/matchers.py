@@ -16,14 +16,23 @@ trained with, so any video can fine-tune a matcher:
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, Mapping, Optional, Sequence
 
 import torch
 
 from .._checks import check_floating, check_range, check_same_device, check_tensor
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from ..supervision import IGNORE, UNMATCHED, chain_matches
-from ._common import LossModule, check_finite, check_reduction, check_threshold, distance, reduce
+from ._common import (
+    LossModule,
+    MaskedOutput,
+    TermsOutput,
+    check_finite,
+    check_reduction,
+    check_threshold,
+    distance,
+    reduce,
+)
 from ._common import keep as within
 
 __all__ = [
@@ -36,9 +45,6 @@ __all__ = [
     "match_reprojection_loss",
     "track_consistency_loss",
 ]
-
-MaskedOutput = Union[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]
-TermsOutput = Union[torch.Tensor, tuple[torch.Tensor, dict[str, torch.Tensor]]]
 
 
 # --------------------------------------------------------------------------------------------- checks
@@ -382,7 +388,7 @@ def chain_consistency_loss(
 
 
 # ------------------------------------------------------------------------------------------- modules
-class MatchReprojectionLoss(LossModule):
+class MatchReprojectionLoss(LossModule, function=match_reprojection_loss, check=_check_match_reprojection):
     r"""Module form of :func:`match_reprojection_loss` (Eq. 2 on a match dict); settings as the function's.
 
     Args:
@@ -395,8 +401,6 @@ class MatchReprojectionLoss(LossModule):
         1.0
     """
 
-    function = staticmethod(match_reprojection_loss)
-    check = staticmethod(_check_match_reprojection)
     inputs = ("valid",)
 
     def forward(
@@ -409,7 +413,7 @@ class MatchReprojectionLoss(LossModule):
         return match_reprojection_loss(matches, target_keypoints1, valid, **self.settings)
 
 
-class AssignmentNLLLoss(LossModule):
+class AssignmentNLLLoss(LossModule, function=assignment_nll_loss, check=_check_nll):
     r"""Module form of :func:`assignment_nll_loss`; settings as the function's.
 
     Args:
@@ -422,15 +426,12 @@ class AssignmentNLLLoss(LossModule):
         torch.Size([2])
     """
 
-    function = staticmethod(assignment_nll_loss)
-    check = staticmethod(_check_nll)
-
     def forward(self, log_assignment: torch.Tensor, matches0: torch.Tensor, matches1: torch.Tensor) -> TermsOutput:
         """The loss of ``log_assignment (B,M+1,N+1)`` for ``matches0 (B,M)`` / ``matches1 (B,N)``."""
         return assignment_nll_loss(log_assignment, matches0, matches1, **self.settings)
 
 
-class TrackConsistencyLoss(LossModule):
+class TrackConsistencyLoss(LossModule, function=track_consistency_loss, check=_check_track):
     r"""Module form of :func:`track_consistency_loss` (Eq. 16 on positions); settings as the function's.
 
     Args:
@@ -441,8 +442,6 @@ class TrackConsistencyLoss(LossModule):
         1.4142
     """
 
-    function = staticmethod(track_consistency_loss)
-    check = staticmethod(_check_track)
     inputs = ("valid",)
 
     def forward(
@@ -452,7 +451,7 @@ class TrackConsistencyLoss(LossModule):
         return track_consistency_loss(chained, direct, valid, **self.settings)
 
 
-class ChainConsistencyLoss(LossModule):
+class ChainConsistencyLoss(LossModule, function=chain_consistency_loss, check=_check_nll):
     r"""Module form of :func:`chain_consistency_loss` (Eq. 16 on keypoint matches); settings as the function's.
 
     Args:
@@ -464,9 +463,6 @@ class ChainConsistencyLoss(LossModule):
         >>> ChainConsistencyLoss()(log_assignment, [m01], [m10]).shape
         torch.Size([])
     """
-
-    function = staticmethod(chain_consistency_loss)
-    check = staticmethod(_check_nll)
 
     def forward(
         self, log_assignment: torch.Tensor, matches0: Sequence[torch.Tensor], matches1: Sequence[torch.Tensor]

@@ -17,7 +17,7 @@ as in kornia's losses.
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Union
+from typing import Any, Optional
 
 import torch
 
@@ -26,6 +26,7 @@ from ._common import (
     TEMPERATURE,
     WINDOW,
     LossModule,
+    TermsOutput,
     attach,
     check_pair,
     check_reduction,
@@ -48,8 +49,6 @@ __all__ = [
     "reprojection_loss",
     "supervised_loss",
 ]
-
-LossOutput = Union[torch.Tensor, tuple[torch.Tensor, dict[str, torch.Tensor]]]
 
 
 # ------------------------------------------------------------------------------------- per-map terms
@@ -372,7 +371,7 @@ def supervised_loss(
     desc_temperature: float = TEMPERATURE,
     reduction: str = "mean",
     return_terms: bool = False,
-) -> LossOutput:
+) -> TermsOutput:
     r"""Supervised loss (Eq. 14), with the paper's weights as defaults.
 
     .. math::
@@ -467,7 +466,7 @@ class _PairLoss(LossModule):
         return type(self).function(dense_a, dense_b, points_a, points_b, **self.settings)
 
 
-class ReprojectionLoss(_PairLoss):
+class ReprojectionLoss(_PairLoss, function=reprojection_loss, check=_check_reprojection):
     r"""Module form of :func:`reprojection_loss` (Eq. 2-3); the settings are the function's keywords.
 
     Args:
@@ -479,11 +478,8 @@ class ReprojectionLoss(_PairLoss):
         tensor(True)
     """
 
-    function = staticmethod(reprojection_loss)
-    check = staticmethod(_check_reprojection)
 
-
-class LocalPeakyLoss(_PairLoss):
+class LocalPeakyLoss(_PairLoss, function=local_peaky_loss, check=_check_peaky):
     r"""Module form of :func:`local_peaky_loss` (Eq. 4-7); the settings are the function's keywords.
 
     Args:
@@ -495,11 +491,8 @@ class LocalPeakyLoss(_PairLoss):
         torch.Size([2])
     """
 
-    function = staticmethod(local_peaky_loss)
-    check = staticmethod(_check_peaky)
 
-
-class HeatmapLoss(_PairLoss):
+class HeatmapLoss(_PairLoss, function=heatmap_loss, check=_check_heatmap):
     r"""Module form of :func:`heatmap_loss` (Eq. 8-10); the settings are the function's keywords.
 
     Args:
@@ -512,11 +505,8 @@ class HeatmapLoss(_PairLoss):
         torch.Size([])
     """
 
-    function = staticmethod(heatmap_loss)
-    check = staticmethod(_check_heatmap)
 
-
-class DenseDescriptorLoss(_PairLoss):
+class DenseDescriptorLoss(_PairLoss, function=dense_descriptor_loss, check=_check_descriptor):
     r"""Module form of :func:`dense_descriptor_loss` (Eq. 11-13); the settings are the function's keywords.
 
     Args:
@@ -529,11 +519,8 @@ class DenseDescriptorLoss(_PairLoss):
         torch.Size([])
     """
 
-    function = staticmethod(dense_descriptor_loss)
-    check = staticmethod(_check_descriptor)
 
-
-class SupervisedLoss(_PairLoss):
+class SupervisedLoss(_PairLoss, function=supervised_loss, check=check_supervised_args):
     r"""Module form of :func:`supervised_loss` (Eq. 14); the settings are the function's keywords.
 
     Args:
@@ -546,6 +533,3 @@ class SupervisedLoss(_PairLoss):
         >>> criterion(dense, dense, torch.rand(2, 2) * 15, torch.rand(2, 2) * 15).shape
         torch.Size([])
     """
-
-    function = staticmethod(supervised_loss)
-    check = staticmethod(check_supervised_args)
