@@ -1,9 +1,11 @@
-"""Test configuration: the test helpers' folder on the path, one torch thread, a device fixture."""
+"""Test configuration: the test helpers' folder on the path, one torch thread, the device and test image fixtures."""
 
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+import skimage.data
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -18,3 +20,15 @@ DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 def device(request: pytest.FixtureRequest) -> torch.device:
     """Each available device in turn."""
     return torch.device(request.param)
+
+
+@pytest.fixture(scope="module")
+def camera() -> np.ndarray:
+    """The skimage camera photograph, gray float32 in [0, 1] (512 x 512); one copy per test module."""
+    return skimage.data.camera().astype(np.float32) / 255.0
+
+
+@pytest.fixture(scope="module")
+def astronaut_rgb() -> np.ndarray:
+    """The skimage astronaut photograph, RGB uint8 (512 x 512 x 3); one copy per test module."""
+    return skimage.data.astronaut()

@@ -17,16 +17,6 @@ from kornia_selc.frames import gray_u8
 from kornia_selc.tracker import Redetector
 
 
-@pytest.fixture(scope="module")
-def camera() -> np.ndarray:
-    return skimage.data.camera().astype(np.float32) / 255.0
-
-
-@pytest.fixture(scope="module")
-def astronaut_rgb() -> np.ndarray:
-    return skimage.data.astronaut()
-
-
 def _greedy_reference(gray: np.ndarray, max_points: int, min_distance: float, existing: np.ndarray) -> np.ndarray:
     """Plain greedy keep-away over OpenCV's FAST corners, strongest first (rounded pixels, squared distances)."""
     kps = cv2.FastFeatureDetector.create(threshold=20, nonmaxSuppression=True).detect(gray)

@@ -18,16 +18,6 @@ from kornia_selc.supervision import (
 )
 
 
-@pytest.fixture(scope="module")
-def camera() -> np.ndarray:
-    return skimage.data.camera().astype(np.float32) / 255.0
-
-
-@pytest.fixture(scope="module")
-def astronaut_rgb() -> np.ndarray:
-    return skimage.data.astronaut()
-
-
 def _warp(img: np.ndarray, h: np.ndarray) -> np.ndarray:
     return cv2.warpPerspective(img, h, img.shape[1::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
 
