@@ -21,7 +21,7 @@ import cv2
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
+from hpatches_synthetic import RESULTS, choose_descriptor, thread_counts, write_report  # noqa: E402
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -40,7 +40,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
-    from kornia_selc.eval import drift_table, evaluate_drift, plot_drift, rst_table, save_json, save_text
+    from kornia_selc.eval import drift_table, evaluate_drift, plot_drift
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
@@ -60,7 +60,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         descriptor_source=source,
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
     )
-    results["threads"] = {"torch": torch.get_num_threads(), "opencv": cv2.getNumThreads()}
+    results["threads"] = thread_counts()
     results["seconds"] = time.perf_counter() - start
     st = results["settings"]
     head = (
@@ -71,12 +71,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     )
     table = drift_table(results)
     out = args.out
-    save_text(f"{head}\n\n{table}\n", out / "drift.md")
-    save_json(results, out / "drift.json")
-    save_text(rst_table(table), out / "drift_table.rst")
+    write_report(results, out, "drift", head, table)
     plot_drift(results, out / "drift.png", title=f"descriptor: {results['descriptor']}")
-    print(head)
-    print(table)
     print(f"{results['seconds']:.0f} s; wrote {out}/drift.{{md,json,png}}, drift_table.rst")
     return 0
 

@@ -24,7 +24,7 @@ import cv2
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
+from hpatches_synthetic import RESULTS, choose_descriptor, write_report  # noqa: E402
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -43,7 +43,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
-    from kornia_selc.eval import benchmark_efficiency, efficiency_table, rst_table, save_json, save_text
+    from kornia_selc.eval import benchmark_efficiency, efficiency_table
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
@@ -72,11 +72,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     table = efficiency_table(results)
     out = args.out
     name = "efficiency_quick" if args.quick else "efficiency"
-    save_text(f"{head}\n\n{table}\n", out / f"{name}.md")
-    save_json(results, out / f"{name}.json")
-    save_text(rst_table(table), out / f"{name}_table.rst")
-    print(head)
-    print(table)
+    write_report(results, out, name, head, table)
     print(f"{results['seconds']:.0f} s; wrote {out}/{name}.{{md,json}}, {name}_table.rst")
     return 0
 

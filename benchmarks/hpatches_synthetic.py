@@ -20,7 +20,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import torch
 from torch import nn
@@ -65,6 +65,25 @@ def choose_descriptor(
     raise SystemExit(f"unknown descriptor {choice!r}")
 
 
+def thread_counts() -> dict[str, int]:
+    """The torch and OpenCV thread counts of this run, as the results record them."""
+    import cv2
+
+    return {"torch": torch.get_num_threads(), "opencv": cv2.getNumThreads()}
+
+
+def write_report(results: dict[str, Any], out: Path, name: str, head: str, table: str, tail: str = "") -> None:
+    """Write ``<name>.md`` (``head``, ``table``, then ``tail``), ``<name>.json`` (``results``) and
+    ``<name>_table.rst`` to ``out``, and print ``head`` and ``table``."""
+    from kornia_selc.eval import rst_table, save_json, save_text
+
+    save_text(f"{head}\n\n{table}\n{tail}", out / f"{name}.md")
+    save_json(results, out / f"{name}.json")
+    save_text(rst_table(table), out / f"{name}_table.rst")
+    print(head)
+    print(table)
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -104,9 +123,6 @@ def main(argv: Optional[list[str]] = None) -> int:
         evaluate_hpatches,
         hpatches_table,
         plot_hpatches,
-        rst_table,
-        save_json,
-        save_text,
     )
 
     torch.set_num_threads(args.threads)
@@ -148,18 +164,14 @@ def main(argv: Optional[list[str]] = None) -> int:
         )
         elapsed = time.perf_counter() - start
     results["data"] = data_note
-    results["threads"] = {"torch": torch.get_num_threads(), "opencv": cv2.getNumThreads()}
+    results["threads"] = thread_counts()
     results["seconds"] = elapsed
     table = hpatches_table(results)
     head = f"{data_note}; {results['protocol']['num_pairs']} pairs; descriptor: {results['descriptor']}"
     skipped = "".join(f"\n- skipped {k}: {v}" for k, v in results["skipped"].items())
     out = args.out
-    save_text(f"{head}\n\n{table}\n{skipped}\n", out / "hpatches_synthetic.md")
-    save_json(results, out / "hpatches_synthetic.json")
-    save_text(rst_table(table), out / "hpatches_synthetic_table.rst")
+    write_report(results, out, "hpatches_synthetic", head, table, tail=f"{skipped}\n")
     plot_hpatches(results, out / "hpatches_synthetic_mma.png", title=f"descriptor: {results['descriptor']}")
-    print(head)
-    print(table)
     print(skipped.strip())
     print(f"{elapsed:.0f} s; wrote {out}/hpatches_synthetic.{{md,json}}, _mma.png, _table.rst")
     return 0

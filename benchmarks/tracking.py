@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
+from hpatches_synthetic import RESULTS, choose_descriptor, thread_counts  # noqa: E402
 
 LABELS = {
     "selc": "SELC tracker",
@@ -160,7 +160,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         "clip": None if args.clip is None else str(args.clip),
     }
     report["descriptor"] = describe_descriptor(descriptor, source)
-    report["threads"] = {"torch": torch.get_num_threads(), "opencv": cv2.getNumThreads()}
+    report["threads"] = thread_counts()
     report["seconds"] = time.perf_counter() - start
 
     st = report["settings"]
