@@ -358,7 +358,7 @@ def make_backend(descriptor: object, backend: str = "auto") -> DenseDescriptor:
     return ModuleDescriptor(module.eval()) if module is not None else base
 
 
-def resolve_descriptor(
+def _resolve_descriptor(
     descriptor: Optional[object], pretrained: bool = True, backend: Optional[str] = None
 ) -> tuple[object, DenseDescriptor]:
     """The descriptor a matcher or tracker is given, and how it runs: what every constructor does with them.
@@ -375,7 +375,7 @@ def resolve_descriptor(
         the descriptor (the one given, or the default one made) and its runnable form.
 
     Example:
-        >>> module, run = resolve_descriptor(None, pretrained=False, backend="eager")
+        >>> module, run = _resolve_descriptor(None, pretrained=False, backend="eager")
         >>> type(module).__name__, type(run).__name__
         ('SELCDescriptor', 'ModuleDescriptor')
     """

@@ -21,7 +21,7 @@ from kornia.feature import laf_from_center_scale_ori
 from torch import nn
 
 from ._checks import check_image, check_keypoints, check_positive, check_same_device
-from .backends import resolve_descriptor
+from .backends import _resolve_descriptor
 from .config import MatchConfig, merge_config
 from .detection import detect_fast
 from .errors import ShapeError
@@ -96,7 +96,7 @@ class SELCMatcher(nn.Module):
         check_positive(fast_threshold, "fast_threshold", integer=True)
         if laf_scale is not None:
             check_positive(laf_scale, "laf_scale")
-        self.descriptor, self._run = resolve_descriptor(descriptor, pretrained, backend)
+        self.descriptor, self._run = _resolve_descriptor(descriptor, pretrained, backend)
         self.backend = backend
         self.max_keypoints = int(max_keypoints)
         self.min_distance = min_distance

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 
 from ._checks import check_descriptor_maps, check_tensor
 from .errors import DTypeError, ShapeError
-from .patches import pixel_to_grid
+from .patches import _pixel_to_grid
 
 __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_descriptors", "similarity_map"]
 
@@ -61,7 +61,7 @@ def sample_descriptors(dense: torch.Tensor, points: torch.Tensor, normalize: boo
     m, d, h, w = dense.shape
     if m == 0:
         return dense.new_zeros((0, d))
-    grid = pixel_to_grid(points.to(dense.dtype).view(m, 1, 1, 2), h, w)
+    grid = _pixel_to_grid(points.to(dense.dtype).view(m, 1, 1, 2), h, w)
     desc = F.grid_sample(dense, grid, mode="bilinear", padding_mode="border", align_corners=False).view(m, d)
     return F.normalize(desc, dim=1, eps=1e-8) if normalize else desc
 

@@ -25,7 +25,7 @@ from ._checks import (
     check_same_device,
     check_similarity_maps,
 )
-from .backends import DenseDescriptor, as_descriptor, resolve_descriptor
+from .backends import DenseDescriptor, _resolve_descriptor, as_descriptor
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
 from .frames import check_unit_range, to_channels
@@ -553,7 +553,7 @@ class LocalMatcher(nn.Module):
     ) -> None:
         super().__init__()
         self.config = merge_config(MatchConfig, config, **overrides)
-        self.descriptor, self._run = resolve_descriptor(descriptor, pretrained, backend)
+        self.descriptor, self._run = _resolve_descriptor(descriptor, pretrained, backend)
         self.backend = backend
 
     def forward(

@@ -34,13 +34,11 @@ __all__ = [
     "PADDING_MODES",
     "PatchExtractor",
     "antialias_downsample",
-    "box_factor",
     "extract_patches",
     "image_to_patch",
     "level_coordinates",
     "patch_texture",
     "patch_to_image",
-    "pixel_to_grid",
 ]
 
 #: How pixels outside the image read: the nearest border pixel, or zero.
@@ -122,12 +120,12 @@ def patch_texture(patches: torch.Tensor) -> torch.Tensor:
     return patches.flatten(-3).float().std(dim=-1).to(patches.dtype)
 
 
-def box_factor(scale: float) -> int:
+def _box_factor(scale: float) -> int:
     """Box-filter factor ``k = floor(scale)`` (at least 1) that anti-aliases sampling at ``scale`` image pixels
     per patch pixel; a scale a rounding error short of an integer counts as that integer.
 
     Example:
-        >>> box_factor(1.5), box_factor(2.0), box_factor(2.9999999), box_factor(4.0)
+        >>> _box_factor(1.5), _box_factor(2.0), _box_factor(2.9999999), _box_factor(4.0)
         (1, 2, 3, 4)
     """
     return max(1, int(math.floor(scale + 1e-6)))
@@ -144,7 +142,7 @@ def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tenso
     """
     image = check_image(image)
     check_positive(scale, "scale")
-    k = box_factor(scale)
+    k = _box_factor(scale)
     if k == 1 or image.shape[-1] < k or image.shape[-2] < k:
         return image, 1
     return F.avg_pool2d(image, kernel_size=k, stride=k), k
@@ -160,7 +158,7 @@ def level_coordinates(points: torch.Tensor, k: int) -> torch.Tensor:
     return (points - (k - 1) / 2.0) / k
 
 
-def pixel_to_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
+def _pixel_to_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """Pixel positions ``(..., 2)`` (x, y) -> the normalised grid of :func:`torch.nn.functional.grid_sample`.
 
     The ``align_corners=False`` convention: the centre of pixel ``i`` of an axis of ``size`` pixels sits at
@@ -168,7 +166,7 @@ def pixel_to_grid(xy: torch.Tensor, height: int, width: int) -> torch.Tensor:
     ``size - 0.5``) to -1 and 1; valid for ``size`` 1 too.
 
     Example:
-        >>> pixel_to_grid(torch.tensor([[0.0, 0.0], [3.0, 1.5], [-0.5, 3.5]]), height=4, width=4)
+        >>> _pixel_to_grid(torch.tensor([[0.0, 0.0], [3.0, 1.5], [-0.5, 3.5]]), height=4, width=4)
         tensor([[-0.7500, -0.7500],
                 [ 0.7500,  0.0000],
                 [-1.0000,  1.0000]])
@@ -186,7 +184,7 @@ def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.T
     """
     h, w = image.shape[-2:]
     compute = torch.float32 if image.dtype in (torch.float16, torch.bfloat16) else image.dtype
-    grid = pixel_to_grid(xy.to(compute), h, w)
+    grid = _pixel_to_grid(xy.to(compute), h, w)
     out = F.grid_sample(image.to(compute), grid, mode="bilinear", padding_mode=padding_mode, align_corners=False)
     return out.to(image.dtype)
 

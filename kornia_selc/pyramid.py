@@ -32,10 +32,10 @@ from ._checks import check_choice, check_positive
 from .errors import DTypeError, ShapeError, ValueRangeError
 from .patches import (
     PADDING_MODES,
+    _box_factor,
     _image_to_patch,
     _patch_to_image,
     antialias_downsample,
-    box_factor,
     extract_patches,
     level_coordinates,
 )
@@ -135,7 +135,7 @@ class SearchLevel:
     def _filtered(self, image: torch.Tensor, cache: Optional[dict]) -> tuple[torch.Tensor, int]:
         if not self.antialias or self.scale < 2.0:
             return image, 1
-        k = box_factor(self.scale)
+        k = _box_factor(self.scale)
         key = ("box", k)
         if cache is not None and key in cache:
             return cache[key]

@@ -40,7 +40,7 @@ from kornia.feature import extract_patches_from_pyramid
 from torch import nn
 
 from ._checks import check_image, check_same_device, check_tensor
-from .backends import DenseDescriptor, as_descriptor, resolve_descriptor
+from .backends import DenseDescriptor, _resolve_descriptor, as_descriptor
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from .frames import check_unit_range, to_channels
@@ -391,7 +391,7 @@ class SELCRefiner(nn.Module):
         self.config = merge_config(MatchConfig, DEFAULT_PRESET if config is None else config, **overrides)
         if not isinstance(use_lafs, bool):
             raise DTypeError(f"use_lafs must be True or False, got {use_lafs!r}")
-        self.descriptor, self._run = resolve_descriptor(descriptor, pretrained, backend)
+        self.descriptor, self._run = _resolve_descriptor(descriptor, pretrained, backend)
         self.backend = backend
         self.use_lafs = use_lafs
 

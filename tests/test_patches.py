@@ -11,7 +11,7 @@ from kornia_selc import (
     image_to_patch,
     patch_to_image,
 )
-from kornia_selc.patches import box_factor, pixel_to_grid
+from kornia_selc.patches import _box_factor, _pixel_to_grid
 from kornia_selc.pyramid import SearchLevel
 
 
@@ -222,26 +222,26 @@ def test_pyramid_checks_its_arguments() -> None:
 def test_pixel_to_grid_puts_pixel_centres_where_grid_sample_reads_them(size: int) -> None:
     i = torch.arange(size, dtype=torch.float64)
     xy = torch.stack([i, torch.zeros_like(i)], dim=-1)
-    grid = pixel_to_grid(xy, height=1, width=size)
+    grid = _pixel_to_grid(xy, height=1, width=size)
     torch.testing.assert_close(grid[:, 0], (2 * i + 1) / size - 1)
     torch.testing.assert_close(grid[:, 1], torch.zeros_like(i))  # the one row's centre
     # the outer edges of the first and last pixel are -1 and 1; the middle of two rows is 0
-    edges = pixel_to_grid(torch.tensor([[-0.5, -0.5], [size - 0.5, 0.5]], dtype=torch.float64), 2, size)
+    edges = _pixel_to_grid(torch.tensor([[-0.5, -0.5], [size - 0.5, 0.5]], dtype=torch.float64), 2, size)
     torch.testing.assert_close(edges, torch.tensor([[-1.0, -1.0], [1.0, 0.0]], dtype=torch.float64))
     # sampling at a pixel centre reads that pixel, in x and in y
     image = torch.rand(1, 1, 3, size, dtype=torch.float64)
     x, y = torch.meshgrid(i, torch.arange(3.0, dtype=torch.float64), indexing="xy")
-    at = pixel_to_grid(torch.stack([x, y], dim=-1)[None], 3, size)
+    at = _pixel_to_grid(torch.stack([x, y], dim=-1)[None], 3, size)
     read = torch.nn.functional.grid_sample(image, at, mode="bilinear", align_corners=False)
     torch.testing.assert_close(read, image)
 
 
 def test_box_factor_is_the_whole_scale_and_serves_patches_and_levels() -> None:
-    assert [box_factor(s) for s in (0.5, 1.0, 1.99, 2.0, 2.9999999, 3.5, 4.0)] == [1, 1, 1, 2, 3, 3, 4]
+    assert [_box_factor(s) for s in (0.5, 1.0, 1.99, 2.0, 2.9999999, 3.5, 4.0)] == [1, 1, 1, 2, 3, 3, 4]
     image = torch.rand(1, 1, 64, 64)
     for scale in (2.0, 3.5, 4.0):
         filtered, k = antialias_downsample(image, scale)
-        assert k == box_factor(scale) and filtered.shape[-1] == 64 // k
+        assert k == _box_factor(scale) and filtered.shape[-1] == 64 // k
         cache: dict = {}
         SearchLevel(16, scale).extract(image, torch.full((1, 3, 2), 30.0), cache)
-        assert list(cache) == [("box", box_factor(scale))]
+        assert list(cache) == [("box", _box_factor(scale))]

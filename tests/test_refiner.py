@@ -386,21 +386,21 @@ def test_half_precision_lafs() -> None:
 
 def test_every_constructor_makes_the_default_descriptor_and_backend_alike() -> None:
     from kornia_selc import LocalMatcher
-    from kornia_selc.backends import ModuleDescriptor, resolve_descriptor
+    from kornia_selc.backends import ModuleDescriptor, _resolve_descriptor
     from kornia_selc.interop import SELCMatcher
     from kornia_selc.tracker import SELCTracker
 
     packaged = SELCDescriptor.from_pretrained().state_dict()
-    default, run = resolve_descriptor(None)
+    default, run = _resolve_descriptor(None)
     assert all(torch.equal(v, packaged[k]) for k, v in default.state_dict().items())
     assert run.descriptor_dim == default.descriptor_dim and not isinstance(run, ModuleDescriptor)
-    random, eager = resolve_descriptor(None, pretrained=False, backend="eager")
+    random, eager = _resolve_descriptor(None, pretrained=False, backend="eager")
     assert any(not torch.equal(v, packaged[k]) for k, v in random.state_dict().items())
     assert isinstance(eager, ModuleDescriptor)
     mine = SELCDescriptor()
-    assert resolve_descriptor(mine, pretrained="unread")[0] is mine  # the flag is read only for the default
+    assert _resolve_descriptor(mine, pretrained="unread")[0] is mine  # the flag is read only for the default
     with pytest.raises(DTypeError, match="pretrained"):
-        resolve_descriptor(None, pretrained="yes")
+        _resolve_descriptor(None, pretrained="yes")
     for make in (LocalMatcher, SELCRefiner, SELCMatcher):
         with pytest.raises(DTypeError, match="pretrained"):
             make(pretrained="yes")

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from .._checks import check_floating, check_tensor
-from ..backends import resolve_descriptor
+from ..backends import _resolve_descriptor
 from ..config import merge_config
 from ..errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from ..frames import Frame, FrameLike, to_channels
@@ -122,7 +122,7 @@ class SELCTracker:
         **overrides: Any,
     ) -> None:
         self.config = merge_config(TrackerConfig, config, **overrides)
-        self.descriptor, self._desc = resolve_descriptor(descriptor, backend=self.config.backend)
+        self.descriptor, self._desc = _resolve_descriptor(descriptor, backend=self.config.backend)
         cfg = self.config
         self._acceptance = None if acceptance is None else list(acceptance)
         if redetector is None:
