@@ -1,4 +1,5 @@
-"""Test configuration: the test helpers' folder on the path, one torch thread, the device and test image fixtures."""
+"""Test configuration: the test helpers' folder on the path, one torch thread, the device, test image and
+untrained weights fixtures."""
 
 import sys
 from pathlib import Path
@@ -32,3 +33,14 @@ def camera() -> np.ndarray:
 def astronaut_rgb() -> np.ndarray:
     """The skimage astronaut photograph, RGB uint8 (512 x 512 x 3); one copy per test module."""
     return skimage.data.astronaut()
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A weights file of an untrained :class:`~kornia_selc.SELCDescriptor`: for the commands' plumbing, not
+    for matching quality."""
+    from kornia_selc import SELCDescriptor
+
+    path = tmp_path_factory.mktemp("weights") / "selc.pt"
+    SELCDescriptor().eval().save(path)
+    return path

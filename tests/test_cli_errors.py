@@ -14,7 +14,6 @@ import skimage.data
 import torch
 
 import kornia_selc.commands.track as track_module
-from kornia_selc import SELCDescriptor
 from kornia_selc.cli import main
 from kornia_selc.commands._common import resolve_device
 from kornia_selc.errors import DeviceError
@@ -35,13 +34,6 @@ def _one_line(err: str) -> str:
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1, err
     return lines[0]
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("weights") / "selc.pt"
-    SELCDescriptor().eval().save(path)
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import skimage.data
 
-from kornia_selc import SELCDescriptor
 from kornia_selc import descriptor as descriptor_module
 from kornia_selc.cli import main
 
@@ -21,14 +20,6 @@ STATUS_NAMES = ["tracked", "new", "lost", "missing"]
 
 def _frames(n: int = 6) -> list[np.ndarray]:
     return [np.ascontiguousarray(_CAMERA[150 : 150 + 96, 150 + 2 * k : 150 + 2 * k + 128]) for k in range(n)]
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    # random weights: the commands' plumbing, not tracking quality, is under test here
-    path = tmp_path_factory.mktemp("weights") / "selc.pt"
-    SELCDescriptor().eval().save(path)
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -5,15 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from kornia_selc import SELCDescriptor
 from kornia_selc.cli import main
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("weights") / "selc.pt"
-    SELCDescriptor().save(path)
-    return path
 
 
 @pytest.fixture(scope="module")
