@@ -75,6 +75,7 @@ CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time
 #: Stages in table order; ``bookkeeping`` is the rest of the frame.
 STAGES = (
     "frame",
+    "lk pass",
     "detect",
     "patches",
     "describe",
@@ -162,6 +163,7 @@ def instrument(tracker: SELCTracker, timer: StageTimer) -> Iterator[list[str]]:
 
     # instance methods (the tracker's own steps and its descriptor backend)
     patch(tracker, "_frame", "frame", "SELCTracker._frame")
+    patch(tracker, "_lk_pass", "lk pass", "SELCTracker._lk_pass")
     patch(tracker, "_coarse", "re-acquisition", "SELCTracker._coarse", "re-acq. incl.")
     patch(tracker, "_anchor_reacquire", "re-acquisition", "SELCTracker._anchor_reacquire", "re-acq. incl.")
     patch(tracker, "_verdict", "acceptance", "SELCTracker._verdict")
@@ -215,7 +217,7 @@ def _clip_length(name: str) -> int:
 
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
-    tracker = SELCTracker(descriptor, max_points=args.points)
+    tracker = SELCTracker(descriptor, args.preset, max_points=args.points)
     for frame in frames[:3]:  # warm-up: first-call allocations and caches
         tracker.update(frame)
     tracker.reset()
@@ -292,7 +294,8 @@ def rst_table(payload: dict[str, Any]) -> str:
     rows = payload["rows"]
     cfg = payload["config"]
     head = (
-        f"Up to {cfg['points']} points (the tracker's own corners), {cfg['threads']} thread(s), "
+        f"Preset ``{cfg.get('preset', 'default')}``, up to {cfg['points']} points (the tracker's own corners), "
+        f"{cfg['threads']} thread(s), "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
         "time; 2048x2048 float32 "
         f"matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run; 1-min load average "
@@ -325,6 +328,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--frames", type=int, default=20, help="frames per size (the first one untimed)")
     parser.add_argument("--points", type=int, default=300, help="most tracked points")
     parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
+    parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")
     parser.add_argument(
         "--clock",
         choices=("auto", "cpu", "wall"),

@@ -29,13 +29,14 @@ import cv2
 import numpy as np
 import torch
 
-from ._checks import check_device, check_positive, check_writable
+from ._checks import check_bool, check_device, check_positive, check_writable
 from .backends import BACKENDS, DenseDescriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
-from .frames import as_image
+from .frames import as_image, gray_u8
 from .matching import match_pyramid
 from .pyramid import SearchPyramid, build_pyramid
+from .supervision.lk import bidirectional_lk
 
 __all__ = ["calc_optical_flow", "clear_matcher_cache", "lk_reach", "lk_search_pyramid"]
 
@@ -155,6 +156,35 @@ def _fill(out: Optional[np.ndarray], value: np.ndarray) -> np.ndarray:
     return value
 
 
+def _lk_pass(
+    prev_img: np.ndarray,
+    next_img: np.ndarray,
+    points0: np.ndarray,
+    guess: Optional[np.ndarray],
+    win_size: Union[tuple[int, int], int],
+    max_level: int,
+    criteria: Optional[tuple[int, int, float]],
+    fb_threshold: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """OpenCV's LK forward and backward with the caller's arguments: positions, the points it keeps (forward-
+    backward error at most ``fb_threshold``) and the errors, as numpy arrays."""
+    side = max(win_size) if isinstance(win_size, (tuple, list)) else int(win_size)
+    extra: dict[str, Any] = {}
+    if criteria is not None:
+        extra = {"max_iterations": int(criteria[1]), "epsilon": float(criteria[2])}
+    p1, ok, fb = bidirectional_lk(
+        gray_u8(prev_img, "prev_img", "bgr")[0],
+        gray_u8(next_img, "next_img", "bgr")[0],
+        torch.from_numpy(points0),
+        None if guess is None else torch.from_numpy(guess),
+        win_size=side,
+        levels=min(max_level, 15) + 1,  # OpenCV builds no level smaller than its window anyway
+        fb_threshold=fb_threshold,
+        **extra,
+    )
+    return p1.numpy(), ok.numpy(), fb.numpy()
+
+
 def _check_lk_args(win_size: object, max_level: object, flags: object) -> None:
     sides = win_size if isinstance(win_size, (tuple, list)) else (win_size,)
     if len(sides) not in (1, 2):
@@ -183,6 +213,8 @@ def calc_optical_flow(
     config: Union[MatchConfig, str, None] = None,
     backend: str = "auto",
     device: Optional[Union[str, torch.device]] = None,
+    lk_pass: bool = False,
+    lk_pass_fb: float = 0.25,
     **overrides: Any,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Track ``prev_pts`` from ``prev_img`` into ``next_img``, with the call and results of OpenCV's LK.
@@ -205,6 +237,12 @@ def calc_optical_flow(
     reported for every point as OpenCV reports its patch difference; it is not in pixels. A point that is
     not finite gets status 0 and ``err`` infinity.
 
+    With ``lk_pass=True`` the points go first through OpenCV's LK itself, forward and backward with these
+    ``winSize`` / ``maxLevel`` / ``criteria`` (:func:`~kornia_selc.supervision.bidirectional_lk`); a point that
+    comes back within ``lk_pass_fb`` pixels keeps LK's result (status 1, ``err`` its forward-backward error in
+    pixels, at most ``lk_pass_fb``), and only the others (LK failed or unsure: blur, noise, light change) go
+    through the descriptor. On easy frames this costs about two LK calls; where LK breaks it is SELC.
+
     The descriptor runs under :func:`torch.inference_mode` on ``backend`` (:mod:`kornia_selc.backends`); it
     (and the shipped descriptor) is prepared once per (descriptor, device, backend) and reused by later calls
     (:func:`clear_matcher_cache` frees it).
@@ -225,6 +263,8 @@ def calc_optical_flow(
         config: a :class:`~kornia_selc.config.MatchConfig` or preset name (default ``"default"``).
         backend: inference backend (``"auto"``, ``"eager"``, ``"compile"``, ``"onnxruntime"``).
         device: where to run; default: the descriptor's device (CPU for the shipped one).
+        lk_pass: follow the points with bidirectional LK first and match only the unsure ones (see above).
+        lk_pass_fb: largest forward-backward error (pixels) of a point LK's pass keeps.
         overrides: config fields, e.g. ``patch_size=(16, 32)``, ``min_confidence=0.6``.
 
     Returns:
@@ -241,8 +281,10 @@ def calc_optical_flow(
         >>> p1.shape, p1.dtype, st.shape, st.dtype, err.shape, err.dtype
         ((2, 1, 2), dtype('float32'), (2, 1), dtype('uint8'), (2, 1), dtype('float32'))
     """
-    del criteria, minEigThreshold
+    del minEigThreshold
     _check_lk_args(winSize, maxLevel, flags)
+    check_bool(lk_pass, "lk_pass")
+    check_positive(lk_pass_fb, "lk_pass_fb")
     for name, array in (("next_pts", next_pts), ("status", status), ("err", err)):
         check_writable(array, name)
     cfg = merge_config(MatchConfig, config, **overrides)
@@ -278,14 +320,24 @@ def calc_optical_flow(
         )
     size = (int(image0.shape[-2]), int(image0.shape[-1]))
     pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
-    kps0 = torch.from_numpy(points0).to(dev)[None]  # float32 positions whatever the descriptor's dtype
-    init = None if guess is None else torch.from_numpy(guess).to(dev)[None]
-    with torch.inference_mode():
-        out = match_pyramid(pyramid, run, image0, image1, kps0, init, cfg)
-    p1 = out["keypoints1"][0].float().cpu().numpy().reshape(layout)
-    st = out["valid"][0].cpu().numpy().astype(np.uint8).reshape(n, 1)
-    e = (1.0 - out["confidence"][0].float()).cpu().numpy().astype(np.float32).reshape(n, 1)
+    p1 = np.zeros((n, 2), np.float32)
+    st = np.zeros(n, np.uint8)
+    e = np.full(n, np.inf, np.float32)
+    hard = np.arange(n)
+    if lk_pass:
+        lk_p1, lk_ok, lk_fb = _lk_pass(prev_img, next_img, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb)
+        p1[lk_ok], st[lk_ok], e[lk_ok] = lk_p1[lk_ok], 1, lk_fb[lk_ok]
+        hard = np.flatnonzero(~lk_ok)
+    if hard.size > 0:
+        kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype
+        init = None if guess is None else torch.from_numpy(guess[hard]).to(dev)[None]
+        with torch.inference_mode():
+            out = match_pyramid(pyramid, run, image0, image1, kps0, init, cfg)
+        p1[hard] = out["keypoints1"][0].float().cpu().numpy()
+        st[hard] = out["valid"][0].cpu().numpy().astype(np.uint8)
+        e[hard] = (1.0 - out["confidence"][0].float()).cpu().numpy()
     e[~np.isfinite(points0).all(axis=1)] = np.inf  # no patch to compare: no error, as for a lost point
+    p1, st, e = p1.reshape(layout), st.reshape(n, 1), e.reshape(n, 1)
     if isinstance(next_pts, np.ndarray) and next_pts.shape == p1.shape and next_pts.dtype == np.float32:
         next_pts[...] = p1
         p1 = next_pts

@@ -262,3 +262,33 @@ def test_unrelated_frames_give_status_0() -> None:
     ok = st[:, 0] == 1
     err = np.linalg.norm(p1[ok, 0] - pts[ok, 0] - [3, 2], axis=1)
     assert ok.mean() >= 0.9 and (err < 1.0).mean() >= 0.95
+
+
+def test_lk_pass_keeps_lk_where_it_is_sure_and_matches_the_rest(points: np.ndarray, net) -> None:
+    prev = view()
+    easy = view(1.5, -0.5)
+    p1, st, err = calc_optical_flow(prev, easy, points, None, descriptor=net, lk_pass=True)
+    ref, ref_st, _ = cv2.calcOpticalFlowPyrLK(prev, easy, points, None, winSize=(21, 21), maxLevel=3)
+    kept = (st[:, 0] == 1) & (err[:, 0] <= 0.25)
+    assert kept.mean() > 0.9  # an easy shift: LK's own result for nearly every point
+    assert np.abs(p1[kept] - ref[kept]).max() < 1e-4
+    assert np.median(np.abs(p1[kept] - points[kept] - np.float32([1.5, -0.5]))) < 0.05
+    # blurred, with half the contrast: LK is unsure of many points; those are the descriptor's matches
+    hard = (cv2.GaussianBlur(view(1.5, -0.5), (0, 0), 2.0) * 0.5 + 60).astype(np.uint8)
+    p1, st, err = calc_optical_flow(prev, hard, points, None, descriptor=net, lk_pass=True, lk_pass_fb=0.1)
+    full, full_st, full_err = calc_optical_flow(prev, hard, points, None, descriptor=net)
+    _, lk_ok, fb = optical_flow.bidirectional_lk(prev, hard, torch.from_numpy(points[:, 0]), fb_threshold=0.1)
+    matched = ~lk_ok.numpy()
+    assert matched.sum() > 5
+    assert np.allclose(p1[matched], full[matched], atol=1e-4)
+    assert np.array_equal(st[matched], full_st[matched]) and np.allclose(err[matched], full_err[matched])
+    assert np.allclose(err[~matched, 0], fb.numpy()[~matched], atol=1e-5)
+
+
+def test_lk_pass_arguments_are_checked(points: np.ndarray, net) -> None:
+    with pytest.raises(DTypeError, match="lk_pass"):
+        calc_optical_flow(view(), view(1), points, None, descriptor=net, lk_pass="yes")
+    with pytest.raises(ValueRangeError, match="lk_pass_fb"):
+        calc_optical_flow(view(), view(1), points, None, descriptor=net, lk_pass=True, lk_pass_fb=-1.0)
+    p1, st, _ = calc_optical_flow(view(), view(2), points, None, maxLevel=2000, descriptor=net, lk_pass=True)
+    assert np.isfinite(p1).all() and st.mean() > 0.8

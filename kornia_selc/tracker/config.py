@@ -119,6 +119,7 @@ class TrackerConfig(MatchConfig):
     lk_pass_fb: float = 0.25
     lk_pass_window: int = 21
     lk_pass_levels: int = 3
+    lk_pass_min_ncc: Optional[float] = None
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},

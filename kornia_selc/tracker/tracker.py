@@ -552,6 +552,7 @@ class SELCTracker:
             win_size=cfg.lk_pass_window,
             levels=cfg.lk_pass_levels,
             fb_threshold=cfg.lk_pass_fb,
+            min_ncc=cfg.lk_pass_min_ncc,
         )
         positions[idx] = p1.to(positions)
         fb[idx] = err.to(fb)
