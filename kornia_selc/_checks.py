@@ -16,6 +16,7 @@ from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 __all__ = [
     "check_bool",
     "check_choice",
+    "check_count",
     "check_descriptor_maps",
     "check_device",
     "check_finite",
@@ -132,19 +133,35 @@ def check_number(value: object, name: str, integer: bool = False) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
-def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> None:
-    """Check a finite positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``)."""
+def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> float:
+    """Check a finite positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``). Returns it as a float."""
     number = check_number(value, name, integer)
     if number < 0 or (number == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueRangeError(f"{name} must be {bound}, got {value}")
+    return number
 
 
-def check_range(value: object, name: str, low: float, high: float, integer: bool = False) -> None:
-    """Check a finite scalar in the closed interval ``[low, high]``."""
+def check_range(value: object, name: str, low: float, high: float, integer: bool = False) -> float:
+    """Check a finite scalar in the closed interval ``[low, high]``. Returns it as a float."""
     number = check_number(value, name, integer)
     if not low <= number <= high:
         raise ValueRangeError(f"{name} must be in [{low}, {high}], got {value}")
+    return number
+
+
+def check_count(value: object, name: str, minimum: int = 1) -> int:
+    """Check an int count (numpy ints too) of at least ``minimum``. Returns it as an int.
+
+    Example:
+        >>> check_count(5, "num_frames"), check_count(0, "seed", minimum=0)
+        (5, 0)
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise DTypeError(f"{name} must be an int, got {type(value).__name__}")
+    if int(value) < minimum:
+        raise ValueRangeError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
 
 
 def check_choice(value: Any, name: str, choices: Sequence[Any]) -> None:

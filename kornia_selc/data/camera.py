@@ -19,9 +19,9 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from .._checks import check_number, check_positive
+from .._checks import check_count, check_number, check_positive
 from ..errors import DTypeError, ValueRangeError
-from .common import SmoothCurve, check_count, check_size, draw_uniform
+from .common import SmoothCurve, check_size, draw_uniform
 from .effects import (
     adjust_brightness,
     defocus_blur,
@@ -105,7 +105,7 @@ def resolve_sequence_degradation(
         presets: the names accepted (:data:`SEQUENCE_DEGRADATIONS` by default).
 
     Example:
-        >>> from kornia_selc.data import resolve_sequence_degradation
+        >>> from kornia_selc.data.camera import resolve_sequence_degradation
         >>> resolve_sequence_degradation(False).noise_sigma
         (0.0, 0.0)
     """
@@ -144,7 +144,7 @@ def exposure_times(
         ``(S,)`` float64 times (``[t]`` for a sharp frame).
 
     Example:
-        >>> from kornia_selc.data import exposure_times
+        >>> from kornia_selc.data.camera import exposure_times
         >>> exposure_times(5.0, 0.5, lambda t0, t1: 3.0 * (t1 - t0)).tolist()  # 1.5 px of motion
         [4.75, 5.0, 5.25]
     """
@@ -184,7 +184,8 @@ class SequenceCamera:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import SequenceCamera, SequenceDegradation
+        >>> from kornia_selc.data import SequenceDegradation
+        >>> from kornia_selc.data.camera import SequenceCamera
         >>> camera = SequenceCamera(SequenceDegradation(noise_sigma=(0.02, 0.02)), np.random.default_rng(0),
         ...                         num_frames=3, image_size=(64, 64), noise_key=(0,))
         >>> clean = np.full((64, 64), 0.5, np.float32)

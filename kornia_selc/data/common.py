@@ -1,7 +1,8 @@
-"""Small pieces shared by the modules of :mod:`kornia_selc.data`: argument checks, seeded generators, curves.
+"""Small pieces shared by the modules of :mod:`kornia_selc.data`: data-specific checks, seeded generators, curves.
 
-- :func:`check_size`, :func:`check_seed`, :func:`check_count`, :func:`check_index`: the argument checks of the
-  datasets and generators (typed errors naming the argument).
+- :func:`check_size`, :func:`check_index`, :func:`check_rng`: the checks of an image size, a dataset index and a
+  numpy generator (typed errors naming the argument); every other check comes from
+  :mod:`kornia_selc._checks`, as everywhere in the package.
 - :func:`item_rngs`: the two independent generators (geometry, photometry) of one synthetic item, fixed by a
   key, so that every item is a pure function of its key in every process.
 - :func:`draw_uniform`: one value drawn from a ``(low, high)`` range (or ``None`` for an effect that is off).
@@ -12,23 +13,19 @@
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Optional, Union
 
 import numpy as np
 
-from ..errors import DTypeError, ShapeError, ValueRangeError
+from .._checks import check_count
+from ..errors import DTypeError, ValueRangeError
 
 __all__ = [
     "ClipLayout",
     "SmoothCurve",
-    "check_count",
-    "check_float_image",
     "check_index",
     "check_rng",
-    "check_scalar",
-    "check_seed",
     "check_size",
     "draw_uniform",
     "item_rngs",
@@ -61,34 +58,6 @@ def check_size(image_size: object, name: str = "image_size") -> Size:
     return h, w
 
 
-def check_seed(seed: object, name: str = "seed") -> int:
-    """Check a non-negative int seed.
-
-    Example:
-        >>> from kornia_selc.data.common import check_seed
-        >>> check_seed(3)
-        3
-    """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
-        raise ValueRangeError(f"{name} must be a non-negative int, got {seed!r}")
-    return int(seed)
-
-
-def check_count(value: object, name: str, minimum: int = 1) -> int:
-    """Check an int count of at least ``minimum`` (:class:`DTypeError` for a non-int).
-
-    Example:
-        >>> from kornia_selc.data.common import check_count
-        >>> check_count(5, "num_frames")
-        5
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise DTypeError(f"{name} must be an int, got {type(value).__name__}")
-    if int(value) < minimum:
-        raise ValueRangeError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
 def check_index(index: object, length: int, what: str = "items") -> int:
     """Check a dataset index (negative counts from the end); returns it in ``0 .. length - 1``.
 
@@ -109,48 +78,11 @@ def check_index(index: object, length: int, what: str = "items") -> int:
     return i
 
 
-def check_float_image(image: object, name: str = "image") -> np.ndarray:
-    """Check a non-empty ``(H,W)`` / ``(H,W,C)`` float32 / float64 numpy image; returns it as float32.
-
-    Example:
-        >>> import numpy as np
-        >>> from kornia_selc.data.common import check_float_image
-        >>> check_float_image(np.zeros((2, 3))).dtype
-        dtype('float32')
-    """
-    if not isinstance(image, np.ndarray):
-        raise DTypeError(f"{name} must be a numpy array, got {type(image).__name__}")
-    if image.dtype not in (np.float32, np.float64):
-        raise DTypeError(f"{name} must be float32 or float64 in [0, 1], got dtype {image.dtype}")
-    if image.ndim not in (2, 3) or image.size == 0:
-        raise ShapeError(f"{name} must have shape (H,W) or (H,W,C) and be non-empty, got {image.shape}")
-    return image.astype(np.float32, copy=False)
-
-
 def check_rng(rng: object) -> np.random.Generator:
     """Check a :class:`numpy.random.Generator`."""
     if not isinstance(rng, np.random.Generator):
         raise DTypeError(f"rng must be a numpy.random.Generator (numpy.random.default_rng(seed)), got {type(rng)}")
     return rng
-
-
-def check_scalar(
-    value: object, name: str, low: float = -math.inf, high: float = math.inf, open_low: bool = False
-) -> float:
-    """Check a real scalar in ``[low, high]`` (``(low, high]`` with ``open_low``); NaN is refused.
-
-    Example:
-        >>> from kornia_selc.data.common import check_scalar
-        >>> check_scalar(0.5, "gamma", 0.0, open_low=True)
-        0.5
-    """
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise DTypeError(f"{name} must be a number, got {type(value).__name__}")
-    v = float(value)
-    if not (low < v if open_low else low <= v) or not v <= high or math.isnan(v):
-        bounds = f"{'(' if open_low else '['}{low}, {high}]"
-        raise ValueRangeError(f"{name} must be in {bounds}, got {value}")
-    return v
 
 
 def item_rngs(*key: int) -> tuple[np.random.Generator, np.random.Generator]:

@@ -36,9 +36,9 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import check_choice, check_positive
+from .._checks import check_choice, check_count, check_positive
 from ..errors import DTypeError, ShapeError, ValueRangeError
-from .common import check_count
+from ..frames import as_image
 from .effects import jpeg_compress
 from .photos import DatasetNotFoundError
 
@@ -249,8 +249,7 @@ def read_footage(
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB if color else cv2.COLOR_BGR2GRAY)
         if size is not None and image.shape[:2] != tuple(size):
             image = cv2.resize(image, (size[1], size[0]), interpolation=cv2.INTER_AREA)
-        arr = image.astype(np.float32) / 255.0
-        out.append(torch.from_numpy(arr[None] if arr.ndim == 2 else np.ascontiguousarray(arr.transpose(2, 0, 1))))
+        out.append(as_image(image.astype(np.float32) / 255.0, "frame")[0])
     return torch.stack(out)
 
 

@@ -96,7 +96,7 @@ def compose_homography(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import compose_homography
+        >>> from kornia_selc.data.homographies import compose_homography
         >>> H = compose_homography((100, 200), rotation=90.0)
         >>> np.round(H @ [149.5, 49.5, 1.0], 6)  # 50 px right of the centre goes 50 px down
         array([99.5, 99.5,  1. ])
@@ -208,7 +208,7 @@ def homography_overlap(homography: np.ndarray, image_size: Size, image_size1: Un
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import homography_overlap
+        >>> from kornia_selc.data.homographies import homography_overlap
         >>> shift = np.array([[1.0, 0, 50], [0, 1, 0], [0, 0, 1]])
         >>> round(homography_overlap(shift, (100, 200)), 3)
         0.75
@@ -262,7 +262,7 @@ def random_homography(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import homography_overlap, random_homography
+        >>> from kornia_selc.data.homographies import homography_overlap, random_homography
         >>> H = random_homography(np.random.default_rng(0), (240, 320), "strong", min_overlap=0.5)
         >>> H.shape, homography_overlap(H, (240, 320)) >= 0.5
         ((3, 3), True)
@@ -332,7 +332,7 @@ class Trajectory:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import Trajectory
+        >>> from kornia_selc.data.homographies import Trajectory
         >>> traj = Trajectory(np.random.default_rng(0), (240, 320), "moderate")
         >>> H = traj.homographies(50)
         >>> H.shape, bool(np.allclose(H[0], np.eye(3)))
@@ -410,7 +410,7 @@ def random_trajectory(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import random_trajectory, relative_homographies
+        >>> from kornia_selc.data.homographies import random_trajectory, relative_homographies
         >>> H = random_trajectory(np.random.default_rng(0), 100, (240, 320), "moderate")
         >>> steps = relative_homographies(H)  # frame t-1 -> frame t: small
         >>> bool(np.abs(steps[1:, :2, 2]).max() < 10.0)
@@ -445,7 +445,7 @@ def relative_homographies(homographies: np.ndarray) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import chain_homographies, random_trajectory, relative_homographies
+        >>> from kornia_selc.data.homographies import chain_homographies, random_trajectory, relative_homographies
         >>> H = random_trajectory(np.random.default_rng(1), 20, (60, 80))
         >>> bool(np.allclose(chain_homographies(relative_homographies(H)), H))
         True
@@ -472,7 +472,7 @@ def chain_homographies(relative: np.ndarray) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import chain_homographies
+        >>> from kornia_selc.data.homographies import chain_homographies
         >>> step = np.array([[1.0, 0, 2], [0, 1, 0], [0, 0, 1]])
         >>> chain_homographies(np.stack([np.eye(3), step, step]))[2, 0, 2]
         np.float64(4.0)
@@ -520,7 +520,7 @@ def warp_image(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import warp_image
+        >>> from kornia_selc.data.homographies import warp_image
         >>> image = np.zeros((5, 5), np.float32); image[2, 1] = 1.0
         >>> shift = np.array([[1.0, 0, 2], [0, 1, 0], [0, 0, 1]])
         >>> np.argwhere(warp_image(image, shift) == 1.0).tolist()  # (row, col): x moved from 1 to 3

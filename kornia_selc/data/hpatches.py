@@ -24,8 +24,9 @@ from torch.utils.data import Dataset
 from .._checks import check_bool, check_path
 from .._io import atomic_write_bytes
 from ..errors import DTypeError, ValueRangeError
+from ..frames import as_image
 from .common import check_size, item_rngs
-from .photos import DataFormatError, DatasetNotFoundError, image_file_problem, read_image, to_tensor
+from .photos import DataFormatError, DatasetNotFoundError, image_file_problem, read_image
 from .synthetic import SPLITS, render_group, split_degradations
 from .views import PhotoBank, Photos
 
@@ -296,7 +297,7 @@ class HPatchesDataset(Dataset):
             raise IndexError(f"index {index} out of range for {len(self)} sequences")
         name, path, count = self.sequences[index]
         paths = [path / f"{n}.ppm" for n in range(1, count + 1)]
-        images = [to_tensor(read_image(p, self.color)) for p in paths]
+        images = [as_image(read_image(p, self.color), "image")[0] for p in paths]
         homographies = np.stack([read_homography(path / f"H_1_{n}") for n in range(2, count + 1)])
         return {
             "name": name,

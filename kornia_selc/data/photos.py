@@ -8,6 +8,11 @@ scene that training saw.
 This module also reads image files for the dataset loaders: :func:`read_image` decodes with OpenCV to float
 in [0, 1], and :func:`image_file_problem` validates a file's header cheaply, which the loaders use to skip
 corrupt files with a warning when they are built.
+
+Photos and files come out as numpy float images, the form the renderers and the effects
+(:mod:`kornia_selc.data.effects`) work on; :func:`convert_image` is that one decoding (integers scaled by
+their range, colour reduced to OpenCV's luma). They become tensors through :func:`kornia_selc.frames.as_image`,
+the package's one image adapter.
 """
 
 from __future__ import annotations
@@ -45,8 +50,6 @@ __all__ = [
     "photo_refs",
     "read_image",
     "resolve_photos",
-    "to_gray",
-    "to_tensor",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -142,35 +145,14 @@ def _load_uint8(name: str) -> np.ndarray:
     return image
 
 
-def _check_array(image: object, name: str) -> None:
-    if not isinstance(image, np.ndarray):
-        raise DTypeError(f"{name} must be a numpy array, got {type(image).__name__}")
-
-
-def to_gray(image: np.ndarray) -> np.ndarray:
-    """Convert an ``(H,W,3)`` RGB (or ``(H,W,4)`` RGBA) image to ``(H,W)``; ``(H,W)`` passes through.
-
-    Args:
-        image: a numpy image, any dtype OpenCV converts (uint8, uint16, float32).
-
-    Returns:
-        The luma (ITU-R BT.601 weights, as OpenCV) with the input's dtype.
-
-    Example:
-        >>> import numpy as np
-        >>> from kornia_selc.data import to_gray
-        >>> to_gray(np.ones((2, 3, 3), np.float32)).shape
-        (2, 3)
-    """
-    _check_array(image, "image")
+def _luma(image: np.ndarray) -> np.ndarray:
+    """``(H,W,3)`` RGB / ``(H,W,4)`` RGBA float32 -> ``(H,W)`` luma (ITU-R BT.601, OpenCV); gray passes through."""
     if image.ndim == 2:
         return image
     if image.ndim == 3 and image.shape[2] == 1:
         return image[..., 0]
     if image.ndim == 3 and image.shape[2] in (3, 4):
         code = cv2.COLOR_RGB2GRAY if image.shape[2] == 3 else cv2.COLOR_RGBA2GRAY
-        if image.dtype == np.float64:
-            image = image.astype(np.float32)
         return cv2.cvtColor(np.ascontiguousarray(image), code)
     raise ShapeError(f"image must have shape (H,W), (H,W,1), (H,W,3) or (H,W,4), got {image.shape}")
 
@@ -192,15 +174,16 @@ def convert_image(image: np.ndarray, color: bool = False) -> np.ndarray:
 
     Integer images are scaled by their range, float images are clipped to [0, 1]; ``color=True`` repeats a
     grayscale image over three channels and drops an alpha channel, ``color=False`` converts RGB to luma
-    (:func:`to_gray`).
+    (ITU-R BT.601 weights, computed by OpenCV).
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import convert_image
+        >>> from kornia_selc.data.photos import convert_image
         >>> convert_image(np.full((2, 2), 255, np.uint8), color=True).shape
         (2, 2, 3)
     """
-    _check_array(image, "image")
+    if not isinstance(image, np.ndarray):
+        raise DTypeError(f"image must be a numpy array, got {type(image).__name__}")
     check_bool(color, "color")
     image = _to_float(image)
     if color:
@@ -210,7 +193,7 @@ def convert_image(image: np.ndarray, color: bool = False) -> np.ndarray:
         if image.ndim == 3 and image.shape[2] in (3, 4):
             return np.ascontiguousarray(image[..., :3])
         raise ShapeError(f"image must have shape (H,W), (H,W,3) or (H,W,4), got {image.shape}")
-    return np.ascontiguousarray(to_gray(image))
+    return np.ascontiguousarray(_luma(image))
 
 
 def load_photo(name: str, color: bool = False) -> np.ndarray:
@@ -239,7 +222,7 @@ def natural_sort_key(text: str) -> tuple:
     """Sort key that orders embedded numbers by value: ``frame2.png`` before ``frame10.png``.
 
     Example:
-        >>> from kornia_selc.data import natural_sort_key
+        >>> from kornia_selc.data.photos import natural_sort_key
         >>> sorted(["frame10.png", "frame2.png", "Frame1.png"], key=natural_sort_key)
         ['Frame1.png', 'frame2.png', 'frame10.png']
     """
@@ -261,7 +244,7 @@ def list_images(root: PathLike, extensions: Sequence[str] = IMAGE_EXTENSIONS) ->
 
     Example:
         >>> import tempfile, pathlib
-        >>> from kornia_selc.data import list_images
+        >>> from kornia_selc.data.photos import list_images
         >>> with tempfile.TemporaryDirectory() as d:
         ...     for n in ("b10.png", "b2.png", "notes.txt"):
         ...         _ = (pathlib.Path(d) / n).write_bytes(b"")
@@ -318,7 +301,7 @@ def image_file_problem(path: PathLike) -> Optional[str]:
 
     Example:
         >>> import tempfile, os
-        >>> from kornia_selc.data import image_file_problem
+        >>> from kornia_selc.data.photos import image_file_problem
         >>> with tempfile.NamedTemporaryFile(suffix=".png", delete=False) as f:
         ...     _ = f.write(b"not a png")
         >>> image_file_problem(f.name)
@@ -469,7 +452,7 @@ class PhotoRef:
         source: a name in :data:`PHOTO_NAMES`, a path to an image file, or a numpy image.
 
     Example:
-        >>> from kornia_selc.data import PhotoRef
+        >>> from kornia_selc.data.photos import PhotoRef
         >>> PhotoRef("coins", "coins").load().shape
         (303, 384)
     """
@@ -505,7 +488,7 @@ def photo_refs(photos: Union[str, os.PathLike[str], Sequence[PhotoSource]]) -> l
         ValueRangeError: an empty sequence.
 
     Example:
-        >>> from kornia_selc.data import photo_refs
+        >>> from kornia_selc.data.photos import photo_refs
         >>> [ref.name for ref in photo_refs("eval")][:2]
         ['chelsea', 'coins']
     """
@@ -568,25 +551,9 @@ def resolve_photos(
         color: ``True`` for ``(H,W,3)`` RGB, ``False`` for ``(H,W)`` grayscale.
 
     Example:
-        >>> from kornia_selc.data import resolve_photos
+        >>> from kornia_selc.data.photos import resolve_photos
         >>> [(name, image.shape) for name, image in resolve_photos(["coins", "camera"])]
         [('coins', (303, 384)), ('camera', (512, 512))]
     """
     check_bool(color, "color")
     return [(ref.name, ref.load(color)) for ref in photo_refs(photos)]
-
-
-def to_tensor(image: np.ndarray) -> torch.Tensor:
-    """An ``(H,W)`` or ``(H,W,C)`` numpy image as a ``(C,H,W)`` float32 tensor.
-
-    Example:
-        >>> import numpy as np
-        >>> from kornia_selc.data import to_tensor
-        >>> to_tensor(np.zeros((4, 5, 3), np.float32)).shape
-        torch.Size([3, 4, 5])
-    """
-    _check_array(image, "image")
-    if image.ndim not in (2, 3):
-        raise ShapeError(f"image must be an HxW or HxWxC array, got shape {image.shape}")
-    array = image[None] if image.ndim == 2 else np.moveaxis(image, -1, 0)
-    return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))

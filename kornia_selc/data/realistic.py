@@ -10,9 +10,9 @@ objects cut from other photos moving over it:
   leave it, some cross it), in front of the background and of each other, so they hide background points
   and a single frame-wide geometric model does not explain every point.
 - **Motion blur consistent with each layer's motion**: a frame averages several composites taken while the
-  shutter is open (:func:`~kornia_selc.data.exposure_times`), so each object is blurred along its own
+  shutter is open (:func:`~kornia_selc.data.camera.exposure_times`), so each object is blurred along its own
   motion and the background along the camera's.
-- **The camera** (:class:`~kornia_selc.data.SequenceCamera`, presets :data:`REALISTIC_PRESETS`): exposure
+- **The camera** (:class:`~kornia_selc.data.camera.SequenceCamera`, presets :data:`REALISTIC_PRESETS`): exposure
   drift, an uneven light that changes over time, vignetting, sensor noise drawn afresh for every frame,
   and for ``"low_quality"`` low light, longer exposure (more blur), defocus and strong JPEG.
 
@@ -31,32 +31,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Union
+from typing import Optional, Union
 
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
 
-from .._checks import check_bool
+from .._checks import check_count
 from ..errors import DTypeError, ValueRangeError
-from .camera import SequenceCamera, SequenceDegradation, exposure_times, resolve_sequence_degradation
-from .common import (
-    MAX_SEQUENCE_FRAMES,
-    ClipLayout,
-    SmoothCurve,
-    check_count,
-    check_index,
-    check_scalar,
-    check_seed,
-    check_size,
-    item_rngs,
-    sequence_seed,
-)
+from ..frames import as_image
+from .camera import SequenceDegradation, exposure_times
+from .common import SmoothCurve, check_index
 from .homographies import Trajectory, TrajectoryStrength
-from .photos import EVAL_PHOTOS, TRAIN_PHOTOS, PhotoRef, PhotoSource, photo_refs, to_tensor
+from .photos import EVAL_PHOTOS, TRAIN_PHOTOS, PhotoRef, PhotoSource, photo_refs
+from .rendered import Degrade, RenderedSequence, RenderedSequences
 from .round_trip import RoundTrip, round_trip_order
-from .views import PhotoBank, Photos, RenderedSequence, make_base, random_placement, render_view
+from .views import Photos, random_placement, render_view
 
 __all__ = [
     "REALISTIC_PRESETS",
@@ -91,7 +81,7 @@ REALISTIC_PRESETS: dict[str, SequenceDegradation] = {
 class HandheldMotion:
     """Motion of a hand-held camera: slow pans that turn around, plus a small fast shake.
 
-    Both parts are :class:`~kornia_selc.data.Trajectory` motions (bounded mixes of sinusoids, so the
+    Both parts are :class:`~kornia_selc.data.homographies.Trajectory` motions (bounded mixes of sinusoids, so the
     velocity is continuous and reverses every half period); the frame-to-reference homography is the pan's
     composed with the shake's.
 
@@ -326,7 +316,7 @@ class RealisticSequence(RenderedSequence):
 
     See the module notes for what is simulated. Frames are rendered on demand and depend only on
     ``(seed, t, visit)``; the geometry depends only on ``seed`` (and the motion / object settings), not on
-    ``preset``.
+    ``degrade``.
 
     Args:
         photo: the background: a photo name (:data:`~kornia_selc.data.PHOTO_NAMES`), an image path or a
@@ -335,19 +325,21 @@ class RealisticSequence(RenderedSequence):
         image_size: ``(H, W)``; 480x640 by default.
         color: RGB frames instead of grayscale.
         seed: any non-negative int.
-        preset: a name in :data:`REALISTIC_PRESETS`, or a :class:`~kornia_selc.data.SequenceDegradation`.
+        degrade: a name in :data:`REALISTIC_PRESETS` (``True``: ``"low_quality"``, ``False``: no camera effect
+            at all), or a :class:`~kornia_selc.data.SequenceDegradation`.
         motion: the camera's motion (:class:`HandheldMotion`, its defaults when ``None``).
         objects: the foreground objects (:class:`ForegroundObjects`, its defaults when ``None``);
             ``ForegroundObjects(count=(0, 0))`` for none.
-        object_photos: photos the objects are cut from (see :func:`~kornia_selc.data.photo_refs`); by default
+        object_photos: photos the objects are cut from (see :func:`~kornia_selc.data.photos.photo_refs`); by default
             the other photos of the set that holds ``photo`` (:data:`~kornia_selc.data.EVAL_PHOTOS` or
             :data:`~kornia_selc.data.TRAIN_PHOTOS`; evaluation photos for any other background), so an
             evaluation sequence never shows a training photo.
-        margin: spare photo around the view (see :func:`~kornia_selc.data.make_base`).
+        margin: spare photo around the view (see :func:`~kornia_selc.data.views.make_base`).
         name: the sequence's name; the photo's by default.
 
     Attributes:
-        camera: the :class:`~kornia_selc.data.SequenceCamera` drawn from the preset.
+        degradation: the :class:`~kornia_selc.data.SequenceDegradation` that ``degrade`` names.
+        camera: the :class:`~kornia_selc.data.camera.SequenceCamera` drawn from it.
         num_objects: how many objects the sequence has (layers ``1 .. num_objects``, later ones in front).
         object_sources: names of the photos the objects were cut from.
 
@@ -362,6 +354,9 @@ class RealisticSequence(RenderedSequence):
         (torch.Size([6, 2, 2]), torch.Size([6, 2]), torch.Size([2]))
     """
 
+    kind = 11
+    presets = REALISTIC_PRESETS
+
     def __init__(
         self,
         photo: PhotoSource = "chelsea",
@@ -369,22 +364,13 @@ class RealisticSequence(RenderedSequence):
         image_size: Size = (480, 640),
         color: bool = False,
         seed: int = 0,
-        preset: Union[str, SequenceDegradation] = "clean",
+        degrade: Degrade = "clean",
         motion: Optional[HandheldMotion] = None,
         objects: Optional[ForegroundObjects] = None,
         object_photos: Optional[Photos] = None,
         margin: float = 0.5,
         name: Optional[str] = None,
     ) -> None:
-        self.num_frames = check_count(num_frames, "num_frames")
-        if self.num_frames > MAX_SEQUENCE_FRAMES:
-            raise ValueRangeError(f"num_frames must be at most {MAX_SEQUENCE_FRAMES}, got {num_frames}")
-        self.image_size = check_size(image_size)
-        self.color = check_bool(color, "color")
-        self.seed = check_seed(seed)
-        margin = check_scalar(margin, "margin", 0.0, 4.0)
-        if name is not None and not isinstance(name, str):
-            raise DTypeError(f"name must be None or a str, got {type(name).__name__}")
         motion = HandheldMotion() if motion is None else motion
         objects = ForegroundObjects() if objects is None else objects
         if not isinstance(motion, HandheldMotion):
@@ -394,12 +380,8 @@ class RealisticSequence(RenderedSequence):
         lo, hi = objects.count
         if isinstance(lo, bool) or not isinstance(lo, int) or not isinstance(hi, int) or not 0 <= lo <= hi:
             raise ValueRangeError(f"objects.count must be (low, high) ints with 0 <= low <= high, got {objects.count}")
-        degradation = resolve_sequence_degradation(preset, REALISTIC_PRESETS)
-        self.preset = preset if isinstance(preset, str) else "custom"
-        ref = photo_refs([photo])[0]
-        self.name = ref.name if name is None else name
-        self._base = make_base(ref.load(self.color), self.image_size, margin)
-        rng_geo, rng_photo = item_rngs(self.seed, 11)
+        super().__init__(photo, num_frames, image_size, color, seed, degrade, margin, name)
+        rng_geo, _ = self.generators()
         self._placement = random_placement(rng_geo, self._base.shape, self.image_size, spread=0.5)
         self._pan = Trajectory(rng_geo, self.image_size, motion.pan)
         self._shake = Trajectory(rng_geo, self.image_size, motion.shake)
@@ -411,8 +393,6 @@ class RealisticSequence(RenderedSequence):
         ]
         self.object_sources = [ref.name for ref in chosen]
         self.num_objects = count
-        self.camera = SequenceCamera(degradation, rng_photo, self.num_frames, self.image_size, (self.seed, 11, 2))
-        self._frames: Optional[torch.Tensor] = None
 
     # ------------------------------------------------------------------------------------------- geometry
     def views(self, times: Union[float, np.ndarray]) -> np.ndarray:
@@ -484,8 +464,8 @@ class RealisticSequence(RenderedSequence):
             raise ValueRangeError(f"length must be <= num_frames - 1 = {self.num_frames - 1}, got {length}")
         times, visits = round_trip_order(k)
         scenes = [self.scene_numpy(t) for t in range(k + 1)]
-        frames = [to_tensor(self.camera.apply(scenes[t], int(t), int(v))) for t, v in zip(times, visits)]
-        return RoundTrip(torch.stack(frames), torch.from_numpy(times), torch.from_numpy(visits), self.name)
+        frames = [as_image(self.camera.apply(scenes[t], int(t), int(v))) for t, v in zip(times, visits)]
+        return RoundTrip(torch.cat(frames), torch.from_numpy(times), torch.from_numpy(visits), self.name)
 
     # ------------------------------------------------------------------------------------------- truth
     def _alpha(self, k: int, frame_points: np.ndarray, transforms: np.ndarray) -> np.ndarray:
@@ -556,7 +536,7 @@ class RealisticSequence(RenderedSequence):
         return truth.positions, truth.visible
 
 
-class RealisticSequences(Dataset):
+class RealisticSequences(RenderedSequences):
     """A dataset of :class:`RealisticSequence` videos, or of clips of ``clip_length`` consecutive frames.
 
     Sequence ``k`` uses photo ``k % len(photos)`` as its background (objects from the other photos of the
@@ -566,7 +546,7 @@ class RealisticSequences(Dataset):
     Args:
         num_sequences: how many sequences.
         num_frames: frames per sequence.
-        preset: as for :class:`RealisticSequence`.
+        degrade: as for :class:`RealisticSequence`.
         photos: ``"train"`` (default) or ``"eval"``, or any photo specification (objects are cut from the
             other photos of the same set).
         clip_length: ``None`` for whole sequences, else frames per clip.
@@ -574,6 +554,7 @@ class RealisticSequences(Dataset):
         seed: any non-negative int.
         image_size: ``(H, W)``.
         color: RGB frames.
+        margin: spare photo around the view.
 
     Example:
         >>> from kornia_selc.data import RealisticSequences
@@ -587,43 +568,42 @@ class RealisticSequences(Dataset):
         num_sequences: int = 100,
         num_frames: int = 40,
         *,
-        preset: Union[str, SequenceDegradation] = "clean",
+        degrade: Degrade = "clean",
         photos: Photos = "train",
         clip_length: Optional[int] = None,
         clip_stride: Optional[int] = None,
         seed: int = 0,
         image_size: Size = (480, 640),
         color: bool = False,
+        margin: float = 0.5,
     ) -> None:
-        self.layout = ClipLayout.checked(num_sequences, num_frames, clip_length, clip_stride)
-        self.image_size = check_size(image_size)
-        self.seed = check_seed(seed)
-        self.color = bool(color)
-        resolve_sequence_degradation(preset, REALISTIC_PRESETS)
-        self.preset = preset
+        super().__init__(
+            num_sequences,
+            num_frames,
+            clip_length,
+            clip_stride,
+            photos,
+            image_size,
+            color,
+            seed,
+            degrade,
+            margin,
+            RealisticSequence.presets,
+        )
         self.photos = photos
-        self._photos = PhotoBank(photos, self.color, self.image_size, margin=0.5)
-
-    def __len__(self) -> int:
-        return len(self.layout)
 
     def sequence(self, index: int) -> RealisticSequence:
         """Sequence ``index`` as a :class:`RealisticSequence` (objects cut from the other photos)."""
-        k = check_index(index, self.layout.num_sequences)
-        p = k % len(self._photos)
+        p, name, seed = self._source(index)
         sources = [ref.source for j, ref in enumerate(self._photos.refs) if j != p]
         return RealisticSequence(
             self._photos.base(p),
-            num_frames=self.layout.num_frames,
+            num_frames=self.num_frames,
             image_size=self.image_size,
             color=self.color,
-            seed=sequence_seed(self.seed, k),
-            preset=self.preset,
+            seed=seed,
+            degrade=self.degradation,
             object_photos=sources or [self._photos.refs[p].source],
-            name=f"{self._photos.name(p)}_{k:05d}",
+            margin=self.margin,
+            name=name,
         )
-
-    def __getitem__(self, index: int) -> dict[str, Any]:
-        k, start, stop = self.layout.locate(index)
-        seq = self.sequence(k)
-        return {"frames": seq.render(start, stop), "name": seq.name, "sequence": k, "start": start}

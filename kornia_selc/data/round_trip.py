@@ -16,11 +16,12 @@ from typing import Any, Iterable, Optional, Sequence, Union
 import numpy as np
 import torch
 
-from .._checks import check_range
-from ..errors import DeviceError, DTypeError, ShapeError, ValueRangeError
+from .._checks import check_count, check_range
+from ..errors import DTypeError, ShapeError, ValueRangeError
+from ..frames import as_image
 from .camera import SequenceCamera, SequenceDegradation, resolve_sequence_degradation
-from .common import check_count, check_seed, item_rngs
-from .photos import convert_image, to_tensor
+from .common import item_rngs
+from .photos import convert_image
 
 __all__ = ["ROUND_TRIP_CAMERAS", "RoundTrip", "round_trip_clip", "round_trip_order"]
 
@@ -122,11 +123,11 @@ def round_trip_clip(
     if any(image.shape != images[0].shape for image in images[: k + 1]):
         raise ShapeError("frames of a round trip must share one size and channel count")
     degradation = resolve_sequence_degradation(camera, ROUND_TRIP_CAMERAS)
-    rng_photo = item_rngs(check_seed(seed), 13)[1]
+    rng_photo = item_rngs(check_count(seed, "seed", minimum=0), 13)[1]
     sensor = SequenceCamera(degradation, rng_photo, k + 1, (int(size[0]), int(size[1])), (int(seed), 13, 2))
     times, visits = round_trip_order(k)
-    out = [to_tensor(sensor.apply(images[t], int(t), int(v))) for t, v in zip(times, visits)]
-    return RoundTrip(torch.stack(out), torch.from_numpy(times), torch.from_numpy(visits), name)
+    out = [as_image(sensor.apply(images[t], int(t), int(v))) for t, v in zip(times, visits)]
+    return RoundTrip(torch.cat(out), torch.from_numpy(times), torch.from_numpy(visits), name)
 
 
 def _as_numpy_frame(item: Any, k: int) -> np.ndarray:
@@ -135,15 +136,7 @@ def _as_numpy_frame(item: Any, k: int) -> np.ndarray:
             raise ShapeError(f"frames[{k}] is a dict without 'image'")
         item = item["image"]
     if isinstance(item, torch.Tensor):
-        if item.device.type == "meta":
-            raise DeviceError(f"frames[{k}] is on the 'meta' device, which holds no data")
-        if item.dim() == 4 and item.shape[0] == 1:
-            item = item[0]
-        if item.dim() != 3 or item.shape[0] not in (1, 3):
-            raise ShapeError(f"frames[{k}] must be a (C,H,W) tensor with C = 1 or 3, got {tuple(item.shape)}")
-        if not item.is_floating_point():
-            raise DTypeError(f"frames[{k}] must be a float tensor in [0, 1], got {item.dtype}")
-        array = item.detach().cpu().float().numpy()
+        array = as_image(item.detach(), f"frames[{k}]", device=torch.device("cpu"))[0].numpy()
         return np.ascontiguousarray(array[0] if array.shape[0] == 1 else np.moveaxis(array, 0, -1))
     if isinstance(item, np.ndarray):
         return convert_image(item, color=item.ndim == 3 and item.shape[2] >= 3)

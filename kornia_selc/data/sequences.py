@@ -7,7 +7,7 @@ the format has them, ``timestamp`` (seconds, float) and more (``timestamp_ns`` f
 when the poses file is there).
 
 Index semantics: the image files are checked when a dataset is built, cheaply from their headers
-(:func:`~kornia_selc.data.image_file_problem`; ``validate="decode"`` decodes every file instead, ``"none"``
+(:func:`~kornia_selc.data.photos.image_file_problem`; ``validate="decode"`` decodes every file instead, ``"none"``
 skips the check). A missing or corrupt file is skipped with a :func:`warnings.warn` naming it, so dataset
 positions ``0 .. len - 1`` run over the valid frames, and ``item["index"]`` still tells the frame's number
 in the recording (a gap shows where a frame was skipped). A file that passes the header check but still
@@ -36,6 +36,7 @@ from torch.utils.data import Dataset
 
 from .._checks import check_bool, check_choice, check_path
 from ..errors import DTypeError, ShapeError, ValueRangeError
+from ..frames import as_image
 from .common import check_index
 from .photos import (
     IMAGE_EXTENSIONS,
@@ -45,7 +46,6 @@ from .photos import (
     image_file_problem,
     list_images,
     read_image,
-    to_tensor,
 )
 
 __all__ = [
@@ -137,7 +137,7 @@ class FrameFolderDataset(Dataset):
                 f"cannot decode frame {record['path']} (its header looked valid; build the dataset with "
                 "validate='decode' to skip such files)"
             ) from None
-        return {"image": to_tensor(image), **record}
+        return {"image": as_image(image, "image")[0], **record}
 
 
 def _read_lines(path: Path) -> list[str]:
@@ -497,7 +497,7 @@ class VideoDataset(Dataset):
         rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB) if frame.ndim == 3 else frame
         timestamp = index / self.fps if self.fps > 0 else stamp_ms * 1e-3
         return {
-            "image": to_tensor(convert_image(rgb, self.color)),
+            "image": as_image(convert_image(rgb, self.color), "image")[0],
             "index": index,
             "timestamp": timestamp,
             "path": str(self.path),

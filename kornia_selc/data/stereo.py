@@ -25,7 +25,8 @@ import torch
 
 from .._checks import check_floating, check_tensor
 from ..errors import ShapeError
-from .photos import convert_image, to_tensor
+from ..frames import as_image
+from .photos import convert_image
 
 __all__ = ["StereoPair", "stereo_motorcycle"]
 
@@ -135,8 +136,8 @@ def stereo_motorcycle(color: bool = False) -> StereoPair:
     disp[~np.isfinite(disp)] = np.nan
     valid = np.isfinite(disp)
     return StereoPair(
-        image0=to_tensor(convert_image(left, color)),
-        image1=to_tensor(convert_image(right, color)),
+        image0=as_image(convert_image(left, color), "image0")[0],
+        image1=as_image(convert_image(right, color), "image1")[0],
         disparity=torch.from_numpy(disp),
         valid=torch.from_numpy(valid),
         occluded=torch.from_numpy(_occlusion(disp)),

@@ -2,7 +2,7 @@
 
 A photo is treated as a textured plane. Each image is a view of that plane rendered with
 :func:`cv2.warpPerspective` (pixel centres at integer coordinates; views that shrink the photo are rendered
-from an area-downsampled copy, so they do not alias), then degraded (:mod:`kornia_selc.data.degradations`).
+from an area-downsampled copy, so they do not alias), then degraded (:mod:`kornia_selc.data.effects`).
 Because the scene is a plane, one homography relates any two views exactly, everywhere; outside the photo
 the plane continues as its mirror image, so even the borders keep the geometry.
 
@@ -26,26 +26,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._checks import check_bool
+from .._checks import check_bool, check_count
 from ..errors import DTypeError, ValueRangeError
-from .camera import (
-    SequenceCamera,
-    SequenceDegradation,
-    exposure_times,
-    resolve_sequence_degradation,
-)
-from .common import (
-    MAX_SEQUENCE_FRAMES,
-    ClipLayout,
-    check_count,
-    check_index,
-    check_scalar,
-    check_seed,
-    check_size,
-    item_rngs,
-    sequence_seed,
-)
-from .degradations import Degradation, degradation_preset
+from ..frames import as_image
+from .camera import exposure_times
+from .common import check_index, check_size, item_rngs
+from .effects import Degradation, degradation_preset
 from .homographies import (
     HOMOGRAPHY_PRESETS,
     TRAJECTORY_PRESETS,
@@ -57,8 +43,9 @@ from .homographies import (
     relative_homographies,
     warp_points,
 )
-from .photos import PhotoSource, photo_refs, to_tensor
-from .views import PhotoBank, Photos, RenderedSequence, make_base, random_placement, render_view
+from .photos import PhotoSource
+from .rendered import Degrade, RenderedSequence, RenderedSequences
+from .views import PhotoBank, Photos, random_placement, render_view
 
 __all__ = [
     "SPLITS",
@@ -126,7 +113,9 @@ def render_group(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import load_photo, make_base, render_group
+        >>> from kornia_selc.data import load_photo
+        >>> from kornia_selc.data.views import make_base
+        >>> from kornia_selc.data.synthetic import render_group
         >>> base = make_base(load_photo("coins"), (60, 80))
         >>> geo, photo = np.random.default_rng(0), np.random.default_rng(1)
         >>> clean, images, hs = render_group(base, "viewpoint", [0.5, 1.0], geo, photo, (60, 80), None, None)
@@ -161,7 +150,8 @@ def split_degradations(split: str) -> tuple[Degradation, Degradation]:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import load_photo, split_degradations
+        >>> from kornia_selc.data import load_photo
+        >>> from kornia_selc.data.synthetic import split_degradations
         >>> first, second = split_degradations("illumination")
         >>> second(load_photo("coins"), np.random.default_rng(0)).shape
         (303, 384)
@@ -178,7 +168,7 @@ def resolve_split_degradations(
     kept.
 
     Example:
-        >>> from kornia_selc.data import resolve_split_degradations
+        >>> from kornia_selc.data.synthetic import resolve_split_degradations
         >>> resolve_split_degradations("viewpoint", False) is None
         True
     """
@@ -248,7 +238,7 @@ class SyntheticPairs(Dataset):
         self.num_pairs = check_count(num_pairs, "num_pairs")
         self.image_size = check_size(image_size)
         self.color = check_bool(color, "color")
-        self.seed = check_seed(seed)
+        self.seed = check_count(seed, "seed", minimum=0)
         self.degradations = resolve_split_degradations(self.split, degrade)
         if isinstance(strength, str):
             if strength not in HOMOGRAPHY_PRESETS:
@@ -296,8 +286,8 @@ class SyntheticPairs(Dataset):
     def __getitem__(self, index: int) -> dict[str, Any]:
         s = self.sample(index)
         return {
-            "image0": to_tensor(s["image0"]),
-            "image1": to_tensor(s["image1"]),
+            "image0": as_image(s["image0"], "image0")[0],
+            "image1": as_image(s["image1"], "image1")[0],
             "homography": torch.from_numpy(np.ascontiguousarray(s["homography"], np.float64)),
             "split": s["split"],
             "name": s["name"],
@@ -314,7 +304,7 @@ def trajectory_strength(motion: Union[str, TrajectoryStrength], rng: np.random.G
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import trajectory_strength
+        >>> from kornia_selc.data.synthetic import trajectory_strength
         >>> trajectory_strength("slow", np.random.default_rng(0)).period
         (60.0, 240.0)
     """
@@ -353,7 +343,8 @@ class SyntheticSequence(RenderedSequence):
         name: the sequence's name; the photo's by default.
 
     Attributes:
-        camera: the :class:`SequenceCamera` drawn from ``degrade`` (its drawn shutter, gains, noise, JPEG).
+        degradation: the :class:`SequenceDegradation` that ``degrade`` names.
+        camera: the :class:`SequenceCamera` drawn from it (its drawn shutter, gains, noise, JPEG).
         homographies: ``(T,3,3)`` float64 tensor, frame 0 to frame ``t`` (``homographies[0]`` is the
             identity).
         relative_homographies: ``(T,3,3)`` float64 tensor, frame ``t-1`` to frame ``t``; chaining them gives
@@ -369,6 +360,8 @@ class SyntheticSequence(RenderedSequence):
         (torch.Size([20, 2, 2]), torch.Size([20, 2]), True)
     """
 
+    kind = 7
+
     def __init__(
         self,
         photo: PhotoSource = "astronaut",
@@ -377,33 +370,18 @@ class SyntheticSequence(RenderedSequence):
         color: bool = False,
         seed: int = 0,
         motion: Union[str, TrajectoryStrength] = "moderate",
-        degrade: Union[bool, str, SequenceDegradation] = True,
+        degrade: Degrade = True,
         margin: float = 0.5,
         name: Optional[str] = None,
     ) -> None:
-        self.num_frames = check_count(num_frames, "num_frames")
-        if self.num_frames > MAX_SEQUENCE_FRAMES:
-            raise ValueRangeError(f"num_frames must be at most {MAX_SEQUENCE_FRAMES}, got {num_frames}")
-        self.image_size = check_size(image_size)
-        self.color = check_bool(color, "color")
-        self.seed = check_seed(seed)
-        margin = check_scalar(margin, "margin", 0.0, 4.0)
-        if name is not None and not isinstance(name, str):
-            raise DTypeError(f"name must be None or a str, got {type(name).__name__}")
-        ref = photo_refs([photo])[0]
-        self.name = ref.name if name is None else name
-        self._base = make_base(ref.load(self.color), self.image_size, margin)
-        rng_geo, rng_photo = item_rngs(self.seed, 7)
+        super().__init__(photo, num_frames, image_size, color, seed, degrade, margin, name)
+        rng_geo, _ = self.generators()
         self.motion = trajectory_strength(motion, rng_geo)
         self.trajectory = Trajectory(rng_geo, self.image_size, self.motion)
         self._placement = random_placement(rng_geo, self._base.shape, self.image_size, spread=0.5)
         h0t = self.trajectory.homographies(self.num_frames)
         self.homographies = torch.from_numpy(h0t)
         self.relative_homographies = torch.from_numpy(relative_homographies(h0t))
-        self.camera = SequenceCamera(
-            resolve_sequence_degradation(degrade), rng_photo, self.num_frames, self.image_size, (self.seed, 7, 2)
-        )
-        self._frames: Optional[torch.Tensor] = None
 
     def _travel(self, t0: float, t1: float) -> float:
         """Largest motion of an image corner from time ``t0`` to ``t1``, pixels."""
@@ -463,7 +441,7 @@ class SyntheticSequence(RenderedSequence):
         return positions, visible
 
 
-class SyntheticSequences(Dataset):
+class SyntheticSequences(RenderedSequences):
     """A dataset of :class:`SyntheticSequence` videos, or of clips of ``clip_length`` consecutive frames.
 
     Sequence ``k`` uses photo ``k % len(photos)`` and depends only on ``(seed, k)``. With ``clip_length``,
@@ -505,56 +483,43 @@ class SyntheticSequences(Dataset):
         color: bool = False,
         seed: int = 0,
         motion: Union[str, TrajectoryStrength] = "mixed",
-        degrade: Union[bool, str, SequenceDegradation] = True,
+        degrade: Degrade = True,
         margin: float = 0.5,
     ) -> None:
-        self.layout = ClipLayout.checked(num_sequences, num_frames, clip_length, clip_stride)
-        self.num_sequences, self.num_frames = self.layout.num_sequences, self.layout.num_frames
-        self.clip_length, self.clip_stride = self.layout.clip_length, self.layout.clip_stride
-        self.image_size = check_size(image_size)
-        self.color = check_bool(color, "color")
-        self.seed = check_seed(seed)
+        super().__init__(
+            num_sequences,
+            num_frames,
+            clip_length,
+            clip_stride,
+            photos,
+            image_size,
+            color,
+            seed,
+            degrade,
+            margin,
+            SyntheticSequence.presets,
+        )
         if not isinstance(motion, TrajectoryStrength):
             trajectory_strength(motion, np.random.default_rng(0))
         self.motion = motion
-        self.degrade = resolve_sequence_degradation(degrade)
-        self.margin = check_scalar(margin, "margin", 0.0, 4.0)
-        self._photos = PhotoBank(photos, self.color, self.image_size, self.margin)
-
-    @property
-    def clips_per_sequence(self) -> int:
-        """Clips per sequence (1 without ``clip_length``)."""
-        return self.layout.clips_per_sequence
-
-    def __len__(self) -> int:
-        return len(self.layout)
 
     def sequence(self, index: int) -> SyntheticSequence:
         """Sequence ``index`` (``0 <= index < num_sequences``) as a :class:`SyntheticSequence`."""
-        k = check_index(index, self.num_sequences)
-        p = k % len(self._photos)
+        p, name, seed = self._source(index)
         return SyntheticSequence(
             self._photos.base(p),
             num_frames=self.num_frames,
             image_size=self.image_size,
             color=self.color,
-            seed=sequence_seed(self.seed, k),
+            seed=seed,
             motion=self.motion,
-            degrade=self.degrade,
+            degrade=self.degradation,
             margin=self.margin,
-            name=f"{self._photos.name(p)}_{k:05d}",
+            name=name,
         )
 
-    def __getitem__(self, index: int) -> dict[str, Any]:
-        k, start, stop = self.layout.locate(index)
-        seq = self.sequence(k)
-        frames = seq.render(start, stop)
+    def clip_truth(self, seq: SyntheticSequence, start: int, stop: int) -> dict[str, torch.Tensor]:
+        """``homographies`` ``(T,3,3)`` from the clip's first frame to each of its frames."""
         h = seq.homographies[start:stop]
         h = h @ torch.linalg.inv(h[0])
-        return {
-            "frames": frames,
-            "homographies": h / h[:, 2:3, 2:3],
-            "name": seq.name,
-            "sequence": k,
-            "start": start,
-        }
+        return {"homographies": h / h[:, 2:3, 2:3]}

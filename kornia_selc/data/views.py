@@ -12,18 +12,17 @@ from __future__ import annotations
 import math
 import os
 from collections import OrderedDict
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Sequence, Union
 
 import cv2
 import numpy as np
-import torch
 
-from .._checks import check_bool, check_floating, check_tensor
+from .._checks import check_bool, check_count, check_range
 from ..errors import DTypeError, ShapeError, ValueRangeError
-from .common import check_count, check_index, check_rng, check_scalar, check_size
-from .photos import PhotoRef, PhotoSource, photo_refs, to_tensor
+from .common import check_rng, check_size
+from .photos import PhotoRef, PhotoSource, photo_refs
 
-__all__ = ["PhotoBank", "Photos", "RenderedSequence", "make_base", "random_placement", "render_view"]
+__all__ = ["PhotoBank", "Photos", "make_base", "random_placement", "render_view"]
 
 #: A photo specification: ``"train"``, ``"eval"``, a photo name, a folder, or a list (see ``photo_refs``).
 Photos = Union[str, "os.PathLike[str]", Sequence[PhotoSource]]
@@ -43,7 +42,7 @@ def make_base(photo: np.ndarray, image_size: Size, margin: float = 0.5) -> np.nd
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import make_base
+        >>> from kornia_selc.data.views import make_base
         >>> make_base(np.zeros((512, 512), np.float32), (240, 320)).shape
         (480, 480)
     """
@@ -87,7 +86,7 @@ def render_view(base: np.ndarray, view: np.ndarray, image_size: Size) -> np.ndar
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import render_view
+        >>> from kornia_selc.data.views import render_view
         >>> base = np.arange(20, dtype=np.float32).reshape(4, 5) / 20
         >>> shift = np.array([[1.0, 0, 1], [0, 1, 1], [0, 0, 1]])  # view pixel (0,0) is base pixel (1,1)
         >>> bool(render_view(base, shift, (2, 3))[0, 0] == base[1, 1])
@@ -132,7 +131,7 @@ def random_placement(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import random_placement
+        >>> from kornia_selc.data.views import random_placement
         >>> random_placement(np.random.default_rng(0), (100, 200), (50, 80), spread=0.0)[:2, 2].tolist()
         [60.0, 25.0]
     """
@@ -146,7 +145,7 @@ def random_placement(
     if min(int(base_shape[0]), int(base_shape[1])) < 1:
         raise ValueRangeError(f"base_shape must be at least (1, 1), got {base_shape!r}")
     h, w = check_size(size, "size")
-    spread = check_scalar(spread, "spread", 0.0, 1.0)
+    spread = check_range(spread, "spread", 0.0, 1.0)
     bh, bw = int(base_shape[0]), int(base_shape[1])
     cx = (bw - 1) / 2.0 + rng.uniform(-1, 1) * spread * max(0.0, (bw - w) / 2.0)
     cy = (bh - 1) / 2.0 + rng.uniform(-1, 1) * spread * max(0.0, (bh - h) / 2.0)
@@ -157,14 +156,14 @@ class PhotoBank:
     """Photo references with a small cache of their bases resized for one view size (one cache per process).
 
     Args:
-        photos: a photo specification (see :func:`~kornia_selc.data.photo_refs`).
+        photos: a photo specification (see :func:`~kornia_selc.data.photos.photo_refs`).
         color: load RGB instead of grayscale.
         image_size: ``(H, W)`` of the views the bases serve (see :func:`make_base`).
         margin: spare room around a view (see :func:`make_base`).
         cache: bases kept in memory (least recently used ones are dropped).
 
     Example:
-        >>> from kornia_selc.data import PhotoBank
+        >>> from kornia_selc.data.views import PhotoBank
         >>> bank = PhotoBank(["coins", "gravel"], color=False, image_size=(60, 80), margin=0.5)
         >>> len(bank), bank.name(1), bank.base(0).shape
         (2, 'gravel', (95, 120))
@@ -173,7 +172,7 @@ class PhotoBank:
     def __init__(self, photos: Photos, color: bool, image_size: Size, margin: float, cache: int = 16) -> None:
         self.color = check_bool(color, "color")
         self.image_size = check_size(image_size)
-        self.margin = check_scalar(margin, "margin", 0.0, 4.0)
+        self.margin = check_range(margin, "margin", 0.0, 4.0)
         self.cache = check_count(cache, "cache", minimum=0)
         self.refs: list[PhotoRef] = photo_refs(photos)
         self._bases: OrderedDict[int, np.ndarray] = OrderedDict()
@@ -201,50 +200,3 @@ class PhotoBank:
         state = dict(self.__dict__)
         state["_bases"] = OrderedDict()
         return state
-
-
-class RenderedSequence:
-    """Base of the synthetic videos: frames rendered on demand by :meth:`render_numpy`, as tensors.
-
-    A subclass sets ``num_frames`` and implements ``render_numpy(t, clean=False, visit=0)``; frames depend
-    only on ``(t, visit)``, so :meth:`render` of a clip gives the same frames as :attr:`frames`.
-    """
-
-    num_frames: int
-    _frames: Optional[torch.Tensor] = None
-
-    def render_numpy(self, t: int, clean: bool = False, visit: int = 0) -> np.ndarray:
-        """Frame ``t`` as a numpy ``(H,W)`` / ``(H,W,3)`` float32 image (the subclass renders it)."""
-        raise NotImplementedError
-
-    def __len__(self) -> int:
-        return self.num_frames
-
-    def frame(self, t: int, visit: int = 0) -> torch.Tensor:
-        """Frame ``t`` as a ``(C,H,W)`` float32 tensor (``visit``: see :meth:`render_numpy`)."""
-        if self._frames is not None and visit == 0:
-            return self._frames[check_index(t, self.num_frames, "frames")]
-        return to_tensor(self.render_numpy(t, visit=visit))
-
-    def render(self, start: int = 0, stop: Optional[int] = None) -> torch.Tensor:
-        """Frames ``start .. stop - 1`` as a ``(T,C,H,W)`` tensor (not cached)."""
-        stop = self.num_frames if stop is None else stop
-        if not 0 <= start < stop <= self.num_frames:
-            raise ValueRangeError(f"need 0 <= start < stop <= {self.num_frames}, got start={start}, stop={stop}")
-        return torch.stack([to_tensor(self.render_numpy(t)) for t in range(start, stop)])
-
-    @property
-    def frames(self) -> torch.Tensor:
-        """All frames, ``(T,C,H,W)`` float32 in [0, 1] (rendered on first access, then cached)."""
-        if self._frames is None:
-            self._frames = self.render()
-        return self._frames
-
-    @staticmethod
-    def check_points(points: object, name: str) -> torch.Tensor:
-        """Check ``(N,2)`` floating point (x, y) points of a frame (N may be 0)."""
-        points = check_tensor(points, name)
-        check_floating(points, name)
-        if points.dim() != 2 or points.shape[-1] != 2:
-            raise ShapeError(f"{name} must have shape (N,2) (x, y), got {tuple(points.shape)}")
-        return points

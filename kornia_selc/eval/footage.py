@@ -5,7 +5,7 @@ Real video has no truth, so two protocols stand in for it (DESIGN.md, "Tracking 
 - **Round trips** (:func:`footage_round_trips`, scored by :func:`~kornia_selc.eval.tracking.evaluate_round_trip`):
   each held-out clip of :data:`~kornia_selc.data.FOOTAGE` is cut into windows of ``K + 1`` frames played
   ``0 .. K .. 0``, each visit with fresh sensor noise; ``"clean"`` adds faint noise only, ``"low_quality"``
-  darkens, defocuses, adds noise and JPEG-compresses (:data:`~kornia_selc.data.ROUND_TRIP_CAMERAS`). A track
+  darkens, defocuses, adds noise and JPEG-compresses (:data:`~kornia_selc.data.round_trip.ROUND_TRIP_CAMERAS`). A track
   that survives must come back where it started.
 - **A compressed twin** (:func:`evaluate_pseudo_truth`): ``carphone_distorted`` is ``carphone_pristine``
   heavily compressed. An LK front end on the pristine frames gives pseudo-truth positions; every tracker

@@ -5,7 +5,7 @@ The supervision never uses synthetic ground truth. For every clip:
 1. FAST corners and bidirectional LK (:mod:`kornia_selc.supervision`) run on the frames as given (for the
    synthetic source: the clean renders of a camera moving over a training photo);
 2. with ``photometric_augment`` every frame is then re-degraded independently (light changes, blur, noise,
-   JPEG from :mod:`kornia_selc.data.degradations`); geometry is untouched, so the LK tracks stay valid; a
+   JPEG from :mod:`kornia_selc.data.effects`); geometry is untouched, so the LK tracks stay valid; a
    share ``codec_augment`` of the samples then passes through a real video codec
    (:func:`~kornia_selc.data.reencode_video`, encoded at :data:`CODEC_SCALES` of the frame size, as a
    low-bitrate stream);
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from ..data.degradations import degradation_preset
+from ..data.effects import degradation_preset
 from ..data.footage import reencode_video
 from ..supervision import (
     bidirectional_lk,

@@ -3,8 +3,8 @@
 Every function takes an ``(H,W)`` or ``(H,W,C)`` float image in [0, 1] (float32 or float64) and returns a new
 float32 image in [0, 1]; the random ones take a :class:`numpy.random.Generator`, so a result is fixed by the
 generator's seed. Blur kernels are centred (symmetric about the pixel), so a blurred image keeps the ground
-truth geometry of the sharp one. :mod:`kornia_selc.data.degradations` composes them into random steps and
-presets.
+truth geometry of the sharp one. The random steps of :mod:`kornia_selc.data.effects` compose them with
+parameter ranges into presets.
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from ..errors import ShapeError
-from .common import SmoothCurve, check_count, check_float_image, check_rng, check_scalar
+from ..._checks import check_count, check_number, check_positive, check_range
+from ...errors import DTypeError, ShapeError
+from ..common import SmoothCurve, check_rng
 
 __all__ = [
     "adjust_brightness",
@@ -36,6 +37,17 @@ __all__ = [
     "uneven_shading",
     "vignetting",
 ]
+
+
+def check_float_image(image: object, name: str = "image") -> np.ndarray:
+    """Check a non-empty ``(H,W)`` / ``(H,W,C)`` float32 / float64 numpy image; returns it as float32."""
+    if not isinstance(image, np.ndarray):
+        raise DTypeError(f"{name} must be a numpy array, got {type(image).__name__}")
+    if image.dtype not in (np.float32, np.float64):
+        raise DTypeError(f"{name} must be float32 or float64 in [0, 1], got dtype {image.dtype}")
+    if image.ndim not in (2, 3) or image.size == 0:
+        raise ShapeError(f"{name} must have shape (H,W) or (H,W,C) and be non-empty, got {image.shape}")
+    return image.astype(np.float32, copy=False)
 
 
 def _finish(image: np.ndarray) -> np.ndarray:
@@ -62,12 +74,12 @@ def adjust_gamma(image: np.ndarray, gamma: float) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import adjust_gamma
+        >>> from kornia_selc.data.effects import adjust_gamma
         >>> adjust_gamma(np.full((1, 1), 0.25), 0.5)
         array([[0.5]], dtype=float32)
     """
     image = check_float_image(image)
-    check_scalar(gamma, "gamma", 0.0, open_low=True)
+    check_positive(gamma, "gamma")
     return _finish(np.power(np.clip(image, 0.0, 1.0), gamma))
 
 
@@ -76,13 +88,13 @@ def adjust_brightness(image: np.ndarray, gain: float = 1.0, offset: float = 0.0)
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import adjust_brightness
+        >>> from kornia_selc.data.effects import adjust_brightness
         >>> adjust_brightness(np.array([[0.25, 0.75]]), gain=2.0, offset=-0.25)
         array([[0.25, 1.  ]], dtype=float32)
     """
     image = check_float_image(image)
-    check_scalar(gain, "gain", 0.0)
-    check_scalar(offset, "offset", -1.0, 1.0)
+    check_positive(gain, "gain", allow_zero=True)
+    check_range(offset, "offset", -1.0, 1.0)
     return _finish(image * np.float32(gain) + np.float32(offset))
 
 
@@ -91,13 +103,13 @@ def color_cast(image: np.ndarray, red: float = 1.0, blue: float = 1.0) -> np.nda
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import color_cast
+        >>> from kornia_selc.data.effects import color_cast
         >>> color_cast(np.full((1, 1, 3), 0.5), red=1.2, blue=0.8)[0, 0]
         array([0.6, 0.5, 0.4], dtype=float32)
     """
     image = check_float_image(image)
-    check_scalar(red, "red", 0.0)
-    check_scalar(blue, "blue", 0.0)
+    check_positive(red, "red", allow_zero=True)
+    check_positive(blue, "blue", allow_zero=True)
     if image.ndim == 2 or image.shape[2] < 3:
         return _finish(image.copy())
     gains = np.ones(image.shape[2], np.float32)
@@ -115,13 +127,13 @@ def vignetting(image: np.ndarray, strength: float, center: Optional[tuple[float,
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import vignetting
+        >>> from kornia_selc.data.effects import vignetting
         >>> out = vignetting(np.ones((5, 5)), 0.5)
         >>> round(float(out[2, 2]), 3), round(float(out[0, 0]), 3)
         (1.0, 0.5)
     """
     image = check_float_image(image)
-    check_scalar(strength, "strength", 0.0, 0.999)
+    check_range(strength, "strength", 0.0, 0.999)
     h, w = image.shape[:2]
     cx, cy = ((w - 1) / 2.0, (h - 1) / 2.0) if center is None else (float(center[0]), float(center[1]))
     ys, xs = np.ogrid[0:h, 0:w]
@@ -150,7 +162,7 @@ def shading_field(rng: np.random.Generator, image_size: tuple[int, int], cells: 
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import shading_field
+        >>> from kornia_selc.data.effects import shading_field
         >>> field = shading_field(np.random.default_rng(0), (20, 30))
         >>> field.shape, float(np.abs(field).max())
         ((20, 30), 1.0)
@@ -178,14 +190,14 @@ def uneven_shading(image: np.ndarray, rng: np.random.Generator, strength: float 
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import uneven_shading
+        >>> from kornia_selc.data.effects import uneven_shading
         >>> out = uneven_shading(np.full((20, 30), 0.4), np.random.default_rng(0), strength=1.0)
         >>> bool(out.min() >= 0.2 - 1e-6 and out.max() <= 0.8 + 1e-6 and out.std() > 0.01)
         True
     """
     image = check_float_image(image)
     rng = check_rng(rng)
-    check_scalar(strength, "strength", 0.0, 8.0)
+    check_range(strength, "strength", 0.0, 8.0)
     field = shading_field(rng, image.shape[:2], cells)
     gain = np.exp2(np.float32(strength) * field)
     return _finish(image * (gain if image.ndim == 2 else gain[..., None]))
@@ -209,17 +221,17 @@ def low_light(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import low_light
+        >>> from kornia_selc.data.effects import low_light
         >>> out = low_light(np.full((64, 64), 0.5), np.random.default_rng(0), brightness=0.1)
         >>> round(float(out.mean()), 1), bool(out.std() > 0.05)
         (0.5, True)
     """
     image = check_float_image(image)
     rng = check_rng(rng)
-    check_scalar(brightness, "brightness", 1e-4, 1.0)
-    check_scalar(photons, "photons", 0.0, open_low=True)
-    check_scalar(read_noise, "read_noise", 0.0)
-    check_scalar(restore, "restore", 0.0, 1.0)
+    check_range(brightness, "brightness", 1e-4, 1.0)
+    check_positive(photons, "photons")
+    check_positive(read_noise, "read_noise", allow_zero=True)
+    check_range(restore, "restore", 0.0, 1.0)
     expected = np.clip(image, 0.0, 1.0) * np.float32(brightness * photons)
     electrons = _shot_noise(expected, rng)
     electrons += np.float32(read_noise) * rng.standard_normal(size=image.shape, dtype=np.float32)
@@ -242,14 +254,14 @@ def exposure_drift(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import exposure_drift
+        >>> from kornia_selc.data.effects import exposure_drift
         >>> gains = exposure_drift(np.random.default_rng(0), 100, stops=0.5)
         >>> float(gains[0]), bool(gains.max() <= 2 ** 0.5 + 1e-9), bool(np.abs(np.diff(gains)).max() < 0.2)
         (1.0, True, True)
     """
     rng = check_rng(rng)
     check_count(num_frames, "num_frames")
-    check_scalar(stops, "stops", 0.0, 8.0)
+    check_range(stops, "stops", 0.0, 8.0)
     curve = SmoothCurve(rng, 1, period)(np.arange(num_frames))[:, 0]
     curve = 0.5 * (curve - curve[0])  # in [-1, 1] and 0 at frame 0
     return np.exp2(stops * curve)
@@ -269,13 +281,13 @@ def motion_blur_kernel(length: float, angle: float) -> np.ndarray:
     densely and splatted bilinearly, so sub-pixel lengths and any angle give a smooth, normalised kernel.
 
     Example:
-        >>> from kornia_selc.data import motion_blur_kernel
+        >>> from kornia_selc.data.effects import motion_blur_kernel
         >>> k = motion_blur_kernel(4.0, 0.0)
         >>> k.shape, round(float(k.sum()), 6), bool(k[k.shape[0] // 2].sum() > 0.99)
         ((7, 7), 1.0, True)
     """
-    check_scalar(length, "length", 0.0, _MAX_KERNEL)
-    check_scalar(angle, "angle")
+    check_range(length, "length", 0.0, _MAX_KERNEL)
+    check_number(angle, "angle")
     half = length / 2.0
     size = 2 * int(math.ceil(half + 1.0)) + 1
     c = size // 2
@@ -301,7 +313,7 @@ def motion_blur(image: np.ndarray, length: float, angle: float) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import motion_blur
+        >>> from kornia_selc.data.effects import motion_blur
         >>> image = np.zeros((9, 9), np.float32); image[4, 4] = 1.0
         >>> out = motion_blur(image, 4.0, 90.0)  # vertical motion spreads the dot along a column
         >>> bool(out[:, 4].sum() > 0.99), round(float(out.sum()), 4)
@@ -316,12 +328,12 @@ def defocus_kernel(radius: float) -> np.ndarray:
     """A centred, anti-aliased disk kernel (the blur of an out-of-focus lens), normalised to sum 1.
 
     Example:
-        >>> from kornia_selc.data import defocus_kernel
+        >>> from kornia_selc.data.effects import defocus_kernel
         >>> k = defocus_kernel(2.0)
         >>> k.shape, round(float(k.sum()), 6), bool(k[2, 2] > k[0, 0])
         ((5, 5), 1.0, True)
     """
-    check_scalar(radius, "radius", 0.0, _MAX_KERNEL)
+    check_range(radius, "radius", 0.0, _MAX_KERNEL)
     r = int(math.ceil(radius - 0.5)) if radius > 0.5 else 0
     size = 2 * r + 1
     sub = 8
@@ -338,7 +350,7 @@ def defocus_blur(image: np.ndarray, radius: float) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import defocus_blur
+        >>> from kornia_selc.data.effects import defocus_blur
         >>> image = np.zeros((9, 9), np.float32); image[4, 4] = 1.0
         >>> out = defocus_blur(image, 2.0)
         >>> round(float(out.sum()), 4), bool(out[4, 4] < 0.2)
@@ -357,14 +369,14 @@ def gaussian_noise(image: np.ndarray, rng: np.random.Generator, sigma: float) ->
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import gaussian_noise
+        >>> from kornia_selc.data.effects import gaussian_noise
         >>> out = gaussian_noise(np.full((100, 100), 0.5), np.random.default_rng(0), 0.05)
         >>> round(float(out.std()), 2)
         0.05
     """
     image = check_float_image(image)
     rng = check_rng(rng)
-    check_scalar(sigma, "sigma", 0.0)
+    check_positive(sigma, "sigma", allow_zero=True)
     noise = rng.standard_normal(size=image.shape, dtype=np.float32)
     return _finish(image + np.float32(sigma) * noise)
 
@@ -376,14 +388,14 @@ def poisson_noise(image: np.ndarray, rng: np.random.Generator, photons: float) -
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import poisson_noise
+        >>> from kornia_selc.data.effects import poisson_noise
         >>> out = poisson_noise(np.full((100, 100), 0.5), np.random.default_rng(0), photons=100.0)
         >>> round(float(out.std()), 2)  # sqrt(0.5 * 100) / 100
         0.07
     """
     image = check_float_image(image)
     rng = check_rng(rng)
-    check_scalar(photons, "photons", 0.0, open_low=True)
+    check_positive(photons, "photons")
     counts = _shot_noise(np.clip(image, 0.0, 1.0) * np.float32(photons), rng)
     return _finish(counts * np.float32(1.0 / photons))
 
@@ -398,17 +410,17 @@ def sensor_noise(
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import sensor_noise
+        >>> from kornia_selc.data.effects import sensor_noise
         >>> out = sensor_noise(np.full((200, 200), 0.5), np.random.default_rng(0), photons=200.0, sigma=0.03)
         >>> round(float(out.std()), 2)  # sqrt(0.5 / 200 + 0.03 ** 2)
         0.06
     """
     image = check_float_image(image)
     rng = check_rng(rng)
-    check_scalar(sigma, "sigma", 0.0)
+    check_positive(sigma, "sigma", allow_zero=True)
     if photons is None:
         return gaussian_noise(image, rng, sigma)
-    check_scalar(photons, "photons", 0.0, open_low=True)
+    check_positive(photons, "photons")
     lam = np.clip(image, 0.0, 1.0) * np.float32(photons)
     var = lam + np.float32((sigma * photons) ** 2)
     counts = lam + np.sqrt(var) * rng.standard_normal(size=lam.shape, dtype=np.float32)
@@ -424,7 +436,8 @@ def jpeg_compress(image: np.ndarray, quality: float) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import jpeg_compress, load_photo
+        >>> from kornia_selc.data.effects import load_photo
+        >>> from kornia_selc.data.effects import jpeg_compress
         >>> photo = load_photo("camera")[:64, :64]
         >>> err10 = np.abs(jpeg_compress(photo, 10) - photo).mean()
         >>> err90 = np.abs(jpeg_compress(photo, 90) - photo).mean()
@@ -432,7 +445,7 @@ def jpeg_compress(image: np.ndarray, quality: float) -> np.ndarray:
         True
     """
     image = check_float_image(image)
-    check_scalar(quality, "quality", 1.0, 100.0)
+    check_range(quality, "quality", 1.0, 100.0)
     channels = 1 if image.ndim == 2 else image.shape[2]
     if channels not in (1, 3):
         raise ShapeError(f"image must have 1 or 3 channels for JPEG, got shape {image.shape}")

@@ -1,9 +1,8 @@
-"""Random degradations: parameter ranges composed into steps and the presets of the synthetic data.
+"""Random degradations: the effects with parameter ranges, composed into steps and the presets of the pairs.
 
-The effects themselves (:mod:`kornia_selc.data.effects`: light, blur, noise, JPEG on numpy float images) are
-also importable from here. The random steps (:class:`RandomStep`, :class:`Compose`, :class:`OneOf`) sample
-parameters from ranges and compose into presets (:func:`degradation_preset`): ``"none"``, ``"mild"``,
-``"illumination"`` and ``"low_quality"``, the ones the synthetic splits use.
+The random steps (:class:`RandomStep`, :class:`Compose`, :class:`OneOf`) sample parameters from ranges and
+compose into presets (:func:`degradation_preset`): ``"none"``, ``"mild"``, ``"illumination"`` and
+``"low_quality"``, the ones the synthetic splits use.
 """
 
 from __future__ import annotations
@@ -14,21 +13,12 @@ from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from .._checks import check_bool
-from ..errors import DTypeError, ValueRangeError
-from . import effects
-from .common import check_float_image, check_scalar
-from .effects import *  # noqa: F403 - the effects stay importable from this module
+from ..._checks import check_bool, check_range
+from ...errors import DTypeError, ValueRangeError
+from . import _ops as effects
+from ._ops import check_float_image
 
-__all__ = [
-    "DEGRADATION_PRESETS",
-    "Compose",
-    "Degradation",
-    "OneOf",
-    "RandomStep",
-    "degradation_preset",
-    *effects.__all__,
-]
+__all__ = ["DEGRADATION_PRESETS", "Compose", "Degradation", "OneOf", "RandomStep", "degradation_preset"]
 
 
 # ----------------------------------------------------------------------------------------------- random steps
@@ -56,7 +46,7 @@ class RandomStep(Degradation):
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import RandomStep, adjust_gamma
+        >>> from kornia_selc.data.effects import RandomStep, adjust_gamma
         >>> step = RandomStep(adjust_gamma, gamma=(0.5, 2.0), log=("gamma",))
         >>> out = step(np.full((2, 2), 0.5), np.random.default_rng(0))
         >>> out.shape, out.dtype
@@ -73,7 +63,7 @@ class RandomStep(Degradation):
     ) -> None:
         if not callable(op):
             raise DTypeError(f"op must be a callable op(image, **params), got {type(op).__name__}")
-        check_scalar(p, "p", 0.0, 1.0)
+        check_range(p, "p", 0.0, 1.0)
         if isinstance(log, str):
             log = (log,)
         if not isinstance(log, (tuple, list, set, frozenset)) or not all(isinstance(k, str) for k in log):
@@ -132,7 +122,7 @@ class Compose(Degradation):
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import Compose, RandomStep, adjust_gamma, gaussian_noise
+        >>> from kornia_selc.data.effects import Compose, RandomStep, adjust_gamma, gaussian_noise
         >>> chain = Compose([RandomStep(adjust_gamma, gamma=2.0), RandomStep(gaussian_noise, sigma=0.0)])
         >>> chain(np.full((1, 1), 0.5), np.random.default_rng(0))
         array([[0.25]], dtype=float32)
@@ -156,7 +146,7 @@ class OneOf(Degradation):
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import OneOf, RandomStep, defocus_blur, motion_blur
+        >>> from kornia_selc.data.effects import OneOf, RandomStep, defocus_blur, motion_blur
         >>> blur = OneOf([RandomStep(motion_blur, length=(2, 6), angle=(0, 180)),
         ...               RandomStep(defocus_blur, radius=(1, 2))])
         >>> blur(np.zeros((8, 8), np.float32), np.random.default_rng(0)).shape
@@ -166,7 +156,7 @@ class OneOf(Degradation):
     def __init__(self, steps: Sequence[Degradation], weights: Optional[Sequence[float]] = None, p: float = 1.0):
         if not _check_steps(steps):
             raise ValueRangeError("steps must hold at least one degradation")
-        check_scalar(p, "p", 0.0, 1.0)
+        check_range(p, "p", 0.0, 1.0)
         try:
             w = np.ones(len(steps)) if weights is None else np.asarray(weights, np.float64)
         except (TypeError, ValueError) as exc:
@@ -190,7 +180,7 @@ class OneOf(Degradation):
 def _low_light_step(
     brightness: tuple[float, float], read_noise: tuple[float, float], restore: tuple[float, float]
 ) -> RandomStep:
-    """:func:`~kornia_selc.data.low_light`, 300 to 3000 photons for white, brightness and photons log-uniform."""
+    """:func:`low_light`, 300 to 3000 photons for white, brightness and photons log-uniform."""
     return RandomStep(
         effects.low_light,
         brightness=brightness,
@@ -297,7 +287,8 @@ def degradation_preset(name: str) -> Degradation:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data import degradation_preset, load_photo
+        >>> from kornia_selc.data.effects import load_photo
+        >>> from kornia_selc.data.effects import degradation_preset
         >>> photo = load_photo("camera")[:120, :160]
         >>> out = degradation_preset("low_quality")(photo, np.random.default_rng(1))
         >>> out.shape, out.dtype, bool(0.0 <= out.min() and out.max() <= 1.0)
