@@ -174,7 +174,7 @@ def track_records(
     for preset in ("clean", "low_quality"):
         for i, seed in enumerate(seeds):
             photo = TRAIN_PHOTOS[(i + (preset == "low_quality")) % len(TRAIN_PHOTOS)]
-            seq = RealisticSequence(photo, num_frames=frames, image_size=size, seed=seed, preset=preset)
+            seq = RealisticSequence(photo, num_frames=frames, image_size=size, seed=seed, degrade=preset)
             tracker = SELCTracker(descriptor, max_points=300, **OPEN_CHECKS)
 
             def truth_step(t: int, before: np.ndarray, seq: Any = seq) -> tuple[np.ndarray, np.ndarray]:

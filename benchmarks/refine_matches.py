@@ -110,7 +110,8 @@ def targets(rows: list[dict]) -> list[dict]:
 
 def similarity_pairs(angles: list[float], zooms: list[float], size: tuple[int, int]) -> list[dict]:
     """Views of each evaluation photo and the same view turned / zoomed about its centre, with the homography."""
-    from kornia_selc.data import PhotoBank, compose_homography, random_placement, render_view
+    from kornia_selc.data.homographies import compose_homography
+    from kornia_selc.data.views import PhotoBank, random_placement, render_view
 
     bank = PhotoBank("eval", False, size, 0.5)
     settings = [(a, 1.0) for a in angles] + [(0.0, z) for z in zooms]

@@ -114,7 +114,7 @@ def main(argv: Optional[list[str]] = None) -> int:
                 num_frames=args.frames,
                 image_size=size,
                 seed=sequence_seed(args.seed, i),
-                preset=preset,
+                degrade=preset,
                 name=f"{photos[i % len(photos)]}_{i}",
             )
             for i in range(args.sequences)

@@ -24,17 +24,19 @@ from kornia_selc.data import (  # noqa: E402
     RealisticSequence,
     SyntheticPairs,
     SyntheticSequence,
+    load_photo,
+    stereo_motorcycle,
+    warp_points,
+)
+from kornia_selc.data.effects import (  # noqa: E402
     adjust_gamma,
     defocus_blur,
     jpeg_compress,
-    load_photo,
     low_light,
     motion_blur,
     sensor_noise,
-    stereo_motorcycle,
     uneven_shading,
     vignetting,
-    warp_points,
 )
 
 OUT = Path(__file__).resolve().parent / "_static" / "data"

@@ -16,15 +16,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from kornia_selc.data import (
-    SPLITS,
-    HPatchesDataset,
-    SyntheticPairs,
-    SyntheticSequence,
-    warp_image,
-    warp_points,
-    write_hpatches,
-)
+from kornia_selc.data import SPLITS, HPatchesDataset, SyntheticPairs, SyntheticSequence, warp_points, write_hpatches
+from kornia_selc.data.homographies import warp_image
 
 
 def pairs_demo(workers: int) -> None:
@@ -77,9 +70,7 @@ def timing() -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--workers", type=int, default=2, help="DataLoader worker processes (default 2)")
     parser.add_argument("--hpatches", metavar="DIR", help="write an HPatches-layout stand-in into DIR")
     parser.add_argument("--timing", action="store_true", help="measure ms per pair / per frame")

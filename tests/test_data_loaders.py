@@ -13,7 +13,6 @@ from torch.utils.data import DataLoader
 
 from kornia_selc import DTypeError
 from kornia_selc.data import (
-    OVERSIZE_SEQUENCES,
     ClipDataset,
     DataFormatError,
     DatasetNotFoundError,
@@ -22,14 +21,14 @@ from kornia_selc.data import (
     ImageFolderDataset,
     KITTIOdometryDataset,
     VideoDataset,
-    homography_overlap,
-    image_file_problem,
     iter_clips,
     load_photo,
     read_homography,
-    warp_image,
     write_hpatches,
 )
+from kornia_selc.data.homographies import homography_overlap, warp_image
+from kornia_selc.data.hpatches import OVERSIZE_SEQUENCES
+from kornia_selc.data.photos import image_file_problem
 from kornia_selc.errors import SELCError, ShapeError, ValueRangeError
 
 

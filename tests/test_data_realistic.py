@@ -119,7 +119,7 @@ def test_camera_pans_turn_around_and_shake() -> None:
 def test_motion_blur_follows_each_layer() -> None:
     blur = SequenceDegradation(shutter=(1.0, 1.0))
     leaving = ForegroundObjects(count=(2, 2), size=(0.3, 0.3), speed=(0.02, 0.02), kinds=(0.0, 1.0, 0.0, 0.0))
-    seq = RealisticSequence("coins", num_frames=20, image_size=SIZE, seed=1, motion=STILL, preset=blur, objects=leaving)
+    seq = RealisticSequence("coins", num_frames=20, image_size=SIZE, seed=1, motion=STILL, degrade=blur, objects=leaving)
     sharp, blurred = seq.render_numpy(5, clean=True), seq.render_numpy(5)
     truth = seq.truth(_grid(step=2), frame=5)
     on_object = (truth.layer > 0).numpy()
@@ -137,8 +137,8 @@ def test_motion_blur_follows_each_layer() -> None:
 
 
 def test_presets_share_geometry_and_differ_in_camera() -> None:
-    clean = RealisticSequence("gravel", num_frames=6, image_size=SIZE, seed=7, preset="clean")
-    low = RealisticSequence("gravel", num_frames=6, image_size=SIZE, seed=7, preset="low_quality")
+    clean = RealisticSequence("gravel", num_frames=6, image_size=SIZE, seed=7, degrade="clean")
+    low = RealisticSequence("gravel", num_frames=6, image_size=SIZE, seed=7, degrade="low_quality")
     points = _grid(step=10)
     assert torch.equal(clean.truth(points).positions, low.truth(points).positions)
     assert low.camera.brightness is not None and low.camera.jpeg_quality is not None
@@ -151,7 +151,7 @@ def test_presets_share_geometry_and_differ_in_camera() -> None:
 
 
 def test_noise_is_fresh_every_frame_and_every_visit() -> None:
-    seq = RealisticSequence("coins", num_frames=4, image_size=SIZE, seed=1, preset="clean")
+    seq = RealisticSequence("coins", num_frames=4, image_size=SIZE, seed=1, degrade="clean")
     first, again, repeat = seq.render_numpy(2), seq.render_numpy(2, visit=1), seq.render_numpy(2)
     assert np.array_equal(first, repeat)  # deterministic
     diff = first - again
@@ -160,7 +160,7 @@ def test_noise_is_fresh_every_frame_and_every_visit() -> None:
 
 
 def test_round_trip_clip_of_a_sequence() -> None:
-    seq = RealisticSequence("chelsea", num_frames=8, image_size=SIZE, seed=3, preset="low_quality")
+    seq = RealisticSequence("chelsea", num_frames=8, image_size=SIZE, seed=3, degrade="low_quality")
     clip = seq.round_trip(length=5)
     assert clip.times.tolist() == [0, 1, 2, 3, 4, 5, 4, 3, 2, 1, 0]
     assert clip.visits.tolist() == [0] * 6 + [1] * 5
@@ -227,7 +227,7 @@ def test_truth_of_points_and_argument_errors() -> None:
     with pytest.raises(IndexError):
         seq.truth(torch.zeros(1, 2), frame=3)
     with pytest.raises(ValueRangeError):
-        RealisticSequence("coins", preset="bogus")
+        RealisticSequence("coins", degrade="bogus")
     with pytest.raises(ValueRangeError):
         RealisticSequence("coins", objects=ForegroundObjects(count=(3, 1)))
     with pytest.raises(DTypeError):

@@ -20,32 +20,36 @@ from kornia_selc.data import (
     SyntheticPairs,
     SyntheticSequence,
     SyntheticSequences,
+    load_photo,
+    warp_points,
+)
+from kornia_selc.data.effects import (
     adjust_brightness,
     adjust_gamma,
-    chain_homographies,
-    compose_homography,
     defocus_blur,
     defocus_kernel,
     degradation_preset,
     exposure_drift,
     gaussian_noise,
-    homography_overlap,
     jpeg_compress,
-    load_photo,
     low_light,
     motion_blur,
     motion_blur_kernel,
     poisson_noise,
-    random_homography,
-    random_trajectory,
-    relative_homographies,
-    render_view,
     sensor_noise,
     uneven_shading,
     vignetting,
-    warp_image,
-    warp_points,
 )
+from kornia_selc.data.homographies import (
+    chain_homographies,
+    compose_homography,
+    homography_overlap,
+    random_homography,
+    random_trajectory,
+    relative_homographies,
+    warp_image,
+)
+from kornia_selc.data.views import render_view
 from kornia_selc.errors import DTypeError, ShapeError, ValueRangeError
 
 SIZE = (120, 160)

@@ -221,8 +221,26 @@ def test_public_names_raise_only_typed_errors(tmp_path: Path) -> None:
 _DATA_GAPS: frozenset[str] = frozenset()
 
 
+#: :mod:`kornia_selc.data`, the submodules that hold its building blocks (the effects, homographies, photos,
+#: views, the cameras of the synthetic videos, the pairs' helpers, HPatches, round trips) and
+#: :mod:`kornia_selc.train.config`. (:mod:`kornia_selc.data.rendered` holds the bases of the synthetic videos,
+#: reached through the classes built on them.)
+_DATA_MODULES = (
+    "kornia_selc.data",
+    "kornia_selc.data.effects",
+    "kornia_selc.data.homographies",
+    "kornia_selc.data.photos",
+    "kornia_selc.data.views",
+    "kornia_selc.data.camera",
+    "kornia_selc.data.synthetic",
+    "kornia_selc.data.hpatches",
+    "kornia_selc.data.round_trip",
+    "kornia_selc.train.config",
+)
+
+
 def test_data_and_train_config_names_raise_only_typed_errors(tmp_path: Path) -> None:
-    modules = [importlib.import_module(name) for name in ("kornia_selc.data", "kornia_selc.train.config")]
+    modules = [importlib.import_module(name) for name in _DATA_MODULES]
     failures = _failures(tmp_path, modules, _SKIP_NAMES | _DATA_GAPS, per_argument=4)
     assert not failures, f"{len(failures)} untyped errors or NaN outputs:\n" + "\n".join(failures[:60])
 

@@ -19,7 +19,8 @@ from kornia_selc import (
     ValueRangeError,
     refine_matches,
 )
-from kornia_selc.data import compose_homography, warp_image, warp_points
+from kornia_selc.data import warp_points
+from kornia_selc.data.homographies import compose_homography, warp_image
 from kornia_selc.detection import detect_fast
 from kornia_selc.refiner import affine_patches, laf_frames
 

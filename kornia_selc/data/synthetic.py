@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._checks import check_bool, check_count
+from .._checks import check_bool, check_choice, check_count
 from ..errors import DTypeError, ValueRangeError
 from ..frames import as_image
 from .camera import exposure_times
@@ -75,8 +75,7 @@ _SPLIT_GEOMETRY = {"viewpoint": ("strong", 0.4), "low_quality": ("moderate", 0.5
 
 
 def _check_split(split: object) -> str:
-    if split not in SPLITS:
-        raise ValueRangeError(f"split must be one of {SPLITS}, got {split!r}")
+    check_choice(split, "split", SPLITS)
     return str(split)
 
 

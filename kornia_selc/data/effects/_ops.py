@@ -436,7 +436,7 @@ def jpeg_compress(image: np.ndarray, quality: float) -> np.ndarray:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data.effects import load_photo
+        >>> from kornia_selc.data import load_photo
         >>> from kornia_selc.data.effects import jpeg_compress
         >>> photo = load_photo("camera")[:64, :64]
         >>> err10 = np.abs(jpeg_compress(photo, 10) - photo).mean()

@@ -287,7 +287,7 @@ def degradation_preset(name: str) -> Degradation:
 
     Example:
         >>> import numpy as np
-        >>> from kornia_selc.data.effects import load_photo
+        >>> from kornia_selc.data import load_photo
         >>> from kornia_selc.data.effects import degradation_preset
         >>> photo = load_photo("camera")[:120, :160]
         >>> out = degradation_preset("low_quality")(photo, np.random.default_rng(1))
