@@ -563,6 +563,8 @@ class RealisticSequences(RenderedSequences):
         (4, torch.Size([3, 1, 60, 80]), 3)
     """
 
+    sequence_type = RealisticSequence
+
     def __init__(
         self,
         num_sequences: int = 100,
@@ -578,17 +580,7 @@ class RealisticSequences(RenderedSequences):
         margin: float = 0.5,
     ) -> None:
         super().__init__(
-            num_sequences,
-            num_frames,
-            clip_length,
-            clip_stride,
-            photos,
-            image_size,
-            color,
-            seed,
-            degrade,
-            margin,
-            RealisticSequence.presets,
+            num_sequences, num_frames, clip_length, clip_stride, photos, image_size, color, seed, degrade, margin
         )
         self.photos = photos
 

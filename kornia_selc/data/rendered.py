@@ -151,12 +151,15 @@ class RenderedSequences(Dataset):
         image_size: ``(H, W)``.
         color: RGB frames instead of grayscale.
         seed: any non-negative int.
-        degrade: as for :class:`RenderedSequence`, with the presets of the sequences' kind.
+        degrade: as for :class:`RenderedSequence`, with the presets of :attr:`sequence_type`.
         margin: spare photo around the view.
 
     Attributes:
         degradation: the :class:`~kornia_selc.data.SequenceDegradation` that ``degrade`` names.
     """
+
+    #: The kind of sequence the dataset holds (its presets are the names ``degrade`` accepts).
+    sequence_type: ClassVar[type[RenderedSequence]]
 
     def __init__(
         self,
@@ -170,7 +173,6 @@ class RenderedSequences(Dataset):
         seed: int,
         degrade: Degrade,
         margin: float,
-        presets: dict[str, SequenceDegradation],
     ) -> None:
         self.layout = ClipLayout.checked(num_sequences, num_frames, clip_length, clip_stride)
         self.num_sequences, self.num_frames = self.layout.num_sequences, self.layout.num_frames
@@ -178,7 +180,7 @@ class RenderedSequences(Dataset):
         self.image_size = check_size(image_size)
         self.color = check_bool(color, "color")
         self.seed = check_count(seed, "seed", minimum=0)
-        self.degradation = resolve_sequence_degradation(degrade, presets)
+        self.degradation = resolve_sequence_degradation(degrade, self.sequence_type.presets)
         self.margin = check_range(margin, "margin", 0.0, 4.0)
         self._photos = PhotoBank(photos, self.color, self.image_size, self.margin)
 

@@ -471,6 +471,8 @@ class SyntheticSequences(RenderedSequences):
         (12, torch.Size([5, 1, 240, 320]), 10)
     """
 
+    sequence_type = SyntheticSequence
+
     def __init__(
         self,
         num_sequences: int = 100,
@@ -486,17 +488,7 @@ class SyntheticSequences(RenderedSequences):
         margin: float = 0.5,
     ) -> None:
         super().__init__(
-            num_sequences,
-            num_frames,
-            clip_length,
-            clip_stride,
-            photos,
-            image_size,
-            color,
-            seed,
-            degrade,
-            margin,
-            SyntheticSequence.presets,
+            num_sequences, num_frames, clip_length, clip_stride, photos, image_size, color, seed, degrade, margin
         )
         if not isinstance(motion, TrajectoryStrength):
             trajectory_strength(motion, np.random.default_rng(0))

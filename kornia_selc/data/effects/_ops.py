@@ -19,25 +19,6 @@ from ..._checks import check_count, check_number, check_positive, check_range
 from ...errors import DTypeError, ShapeError
 from ..common import SmoothCurve, check_rng
 
-__all__ = [
-    "adjust_brightness",
-    "adjust_gamma",
-    "color_cast",
-    "defocus_blur",
-    "defocus_kernel",
-    "exposure_drift",
-    "gaussian_noise",
-    "jpeg_compress",
-    "low_light",
-    "motion_blur",
-    "motion_blur_kernel",
-    "poisson_noise",
-    "sensor_noise",
-    "shading_field",
-    "uneven_shading",
-    "vignetting",
-]
-
 
 def check_float_image(image: object, name: str = "image") -> np.ndarray:
     """Check a non-empty ``(H,W)`` / ``(H,W,C)`` float32 / float64 numpy image; returns it as float32."""

@@ -18,9 +18,6 @@ from ...errors import DTypeError, ValueRangeError
 from . import _ops as effects
 from ._ops import check_float_image
 
-__all__ = ["DEGRADATION_PRESETS", "Compose", "Degradation", "OneOf", "RandomStep", "degradation_preset"]
-
-
 # ----------------------------------------------------------------------------------------------- random steps
 
 _NEEDS_RNG = {effects.uneven_shading, effects.low_light, effects.gaussian_noise, effects.poisson_noise}
