@@ -119,7 +119,9 @@ def test_camera_pans_turn_around_and_shake() -> None:
 def test_motion_blur_follows_each_layer() -> None:
     blur = SequenceDegradation(shutter=(1.0, 1.0))
     leaving = ForegroundObjects(count=(2, 2), size=(0.3, 0.3), speed=(0.02, 0.02), kinds=(0.0, 1.0, 0.0, 0.0))
-    seq = RealisticSequence("coins", num_frames=20, image_size=SIZE, seed=1, motion=STILL, degrade=blur, objects=leaving)
+    seq = RealisticSequence(
+        "coins", num_frames=20, image_size=SIZE, seed=1, motion=STILL, degrade=blur, objects=leaving
+    )
     sharp, blurred = seq.render_numpy(5, clean=True), seq.render_numpy(5)
     truth = seq.truth(_grid(step=2), frame=5)
     on_object = (truth.layer > 0).numpy()
