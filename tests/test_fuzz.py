@@ -245,6 +245,22 @@ def test_data_and_train_config_names_raise_only_typed_errors(tmp_path: Path) -> 
     assert not failures, f"{len(failures)} untyped errors or NaN outputs:\n" + "\n".join(failures[:60])
 
 
+def test_data_fuzzing_reaches_every_public_data_name() -> None:
+    """Every name of a data submodule's ``__all__`` is fuzzed (the checks and bases of ``common`` and ``rendered``
+    aside: ``check_index`` raises ``IndexError`` on purpose, the bases are fuzzed through their subclasses)."""
+    import pkgutil
+
+    import kornia_selc.data as data
+
+    fuzzed = {n for name in _DATA_MODULES for n in getattr(importlib.import_module(name), "__all__", ())}
+    for info in pkgutil.iter_modules(data.__path__):
+        if info.name.startswith("_") or info.name in ("common", "rendered"):
+            continue
+        module = importlib.import_module(f"kornia_selc.data.{info.name}")
+        missing = sorted(set(getattr(module, "__all__", ())) - fuzzed)
+        assert not missing, f"kornia_selc.data.{info.name}: {missing} are not fuzzed; add the module to _DATA_MODULES"
+
+
 def test_eval_report_names_raise_only_typed_errors(tmp_path: Path) -> None:
     """The report functions of :mod:`kornia_selc.eval` (tables, JSON, plots) under the same rule."""
     modules = [importlib.import_module("kornia_selc.eval.report")]
