@@ -19,7 +19,7 @@ objects cut from other photos moving over it:
 The truth is exact for any point of any frame (:meth:`RealisticSequence.truth`): where it is in every frame
 (at mid-exposure), whether it is visible (inside the image and not hidden by an object in front of it) and
 which layer it belongs to (0: background, ``k``: the ``k``-th object). The geometry (camera, objects) does
-not depend on the preset: the same seed gives the same scene and motion in ``"clean"`` and in
+not depend on ``degrade``: the same seed gives the same scene and motion in ``"clean"`` and in
 ``"low_quality"``, a paired comparison.
 
 :meth:`RealisticSequence.round_trip` (and :func:`round_trip_clip` for any frames, e.g. a real video) plays a
