@@ -112,7 +112,7 @@ def realistic_figure(path: Path) -> int:
     shown = (0, 13, 26, 39)
     fig, axes = plt.subplots(2, len(shown), figsize=(10.4, 4.2), dpi=100)
     for row, preset in enumerate(("clean", "low_quality")):
-        seq = RealisticSequence("coins", num_frames=40, seed=5, preset=preset)
+        seq = RealisticSequence("coins", num_frames=40, seed=5, degrade=preset)
         ys, xs = torch.meshgrid(torch.arange(20.0, 480, 40), torch.arange(20.0, 640, 40), indexing="ij")
         truth = seq.truth(torch.stack([xs, ys], -1).reshape(-1, 2))
         for ax, t in zip(axes[row], shown):
