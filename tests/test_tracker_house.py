@@ -295,3 +295,19 @@ def test_lk_pass_default_off_keeps_the_network_for_every_track() -> None:
     tracker.update(_view(0.0))
     tracker.update(_view(1.0))
     assert tracker.stats["lk"] == 0 and tracker.stats["described"] >= tracker.stats["tracked"] > 20
+
+
+def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_in() -> None:
+    """Frame 1: LK follows every track (no maps of frame 1). Frame 2 is black: every track goes missing and keeps
+    a patch of frame 1 as its source. Frame 3: the tracks come back at the right place."""
+    tracker = _hybrid()
+    first = tracker.update(_view(0.0))
+    tracker.update(_view(2.0, 0.0))
+    assert tracker.stats["lk"] > 50
+    missing = tracker.update(np.zeros_like(IMAGE))
+    assert int((missing.status == 3).sum()) > 50
+    out = tracker.update(_view(6.0, 0.0))
+    back = out.tracked
+    assert int(back.sum()) > 0.8 * int(first.new.sum())
+    truth = first.positions[: back.shape[0]][back] + torch.tensor([6.0, 0.0])
+    assert float((out.positions[back] - truth).norm(dim=-1).median()) < 0.5

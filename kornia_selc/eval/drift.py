@@ -8,6 +8,8 @@ its first frame) are tracked to the end without re-detection by:
 - ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift (``anchor="correct"``);
 - ``"selc-check"``: the anchor check only marks drifted tracks lost (``anchor="check"``);
 - ``"selc-noanchor"``: the anchor check switched off (``anchor="off"``), frame-to-frame matching only;
+- ``"selc-hybrid"``: preset ``"hybrid"`` (``lk_pass=True``): Lucas-Kanade for the tracks it follows surely, the
+  descriptor (with the anchor correction) for the others;
 - ``"lk"``: OpenCV pyramidal LK frame to frame, forward-backward checked
   (:func:`~kornia_selc.supervision.bidirectional_lk`); a track is dropped the first time the check fails.
 
@@ -35,13 +37,20 @@ from .tracking import LKTracker, TrackRun, run_tracker
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
 
 #: Methods :func:`evaluate_drift` can run.
-DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "lk")
+DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "selc-hybrid", "lk")
 
-_ANCHOR = {"selc": "correct", "selc-check": "check", "selc-noanchor": "off"}
+#: The tracker settings of each SELC method.
+_SETTINGS: dict[str, dict[str, Any]] = {
+    "selc": {"anchor": "correct"},
+    "selc-check": {"anchor": "check"},
+    "selc-noanchor": {"anchor": "off"},
+    "selc-hybrid": {"anchor": "correct", "lk_pass": True},
+}
 _LABELS = {
     "selc": "SELC tracker (anchor correct)",
     "selc-check": "SELC tracker (anchor check)",
     "selc-noanchor": "SELC tracker (no anchor)",
+    "selc-hybrid": "SELC tracker, preset hybrid (LK pass)",
     "lk": "OpenCV LK (bidirectional, frame to frame)",
 }
 
@@ -225,7 +234,7 @@ def evaluate_drift(
                         first_points = track_selc(frames[:1], detector, max_points, **kwargs)["points0"]
                     runs[m] = track_lk(frames, first_points, fb_threshold=lk_fb_threshold)
                 else:
-                    runs[m] = track_selc(frames, descriptor, max_points, anchor=_ANCHOR[m], **kwargs)  # type: ignore[arg-type]
+                    runs[m] = track_selc(frames, descriptor, max_points, **{**kwargs, **_SETTINGS[m]})  # type: ignore[arg-type]
                     first_points = runs[m]["points0"] if first_points is None else first_points
                 run = runs[m]
                 truth, visible = seq.ground_truth(run["points0"])

@@ -394,30 +394,38 @@ class SELCTracker:
             centres = res.keypoints1[0]
         return centres
 
-    def _sources(self, previous: Frame, rows: torch.Tensor, last: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
-        """The source maps of the slots ``rows`` and each track's position in them; a track that the
-        Lucas-Kanade pass followed into ``previous`` gets a patch of ``previous`` around its position there."""
-        table, level = self._table, self._fine_level
+    def _describe_at(self, frame: Frame, points: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
+        """Fine maps of ``frame``'s patches centred at the whole pixels nearest ``points``, and those centres."""
+        centres = points.round()
+        level = self._fine_level
+        return self._describe(level.extract(frame.image, centres[None], frame.cache)[0]), centres
+
+    def _sources(
+        self, previous: Frame, rows: torch.Tensor, last: torch.Tensor
+    ) -> tuple[DescriptorMaps, torch.Tensor, torch.Tensor]:
+        """The source maps of the slots ``rows``, their centres and each track's position in them; a track that
+        the Lucas-Kanade pass followed into ``previous`` gets a patch of ``previous`` around its position there."""
+        table = self._table
         source, centres = table.maps_of(rows), table.centres[rows]
         stale = ~table.described[rows]
         if bool(stale.any()):
             idx = stale.nonzero().squeeze(1)
-            fresh = last[idx].round()
-            patches = level.extract(previous.image, fresh[None], previous.cache)[0]
+            fresh, fresh_centres = self._describe_at(previous, last[idx])
             source = source.select(torch.arange(int(rows.numel()), device=rows.device))  # a copy to write into
-            source.assign(idx, self._describe(patches))
+            source.assign(idx, fresh)
             centres = centres.clone()
-            centres[idx] = fresh
-        return source, level.to_patch(last, centres)
+            centres[idx] = fresh_centres
+        return source, centres, self._fine_level.to_patch(last, centres)
 
     def _match(
         self, frame: Frame, previous: Frame, rows: torch.Tensor, last: torch.Tensor, predicted: torch.Tensor
-    ) -> tuple[FineMatch, torch.Tensor, DescriptorMaps, int, int]:
+    ) -> tuple[FineMatch, torch.Tensor, tuple[DescriptorMaps, torch.Tensor], int, int]:
         """Steps 4-5 for the slots ``rows``: the fine match around the prediction, then the re-acquisition of the
         failed ones through the coarse levels and their anchor. Returns the matches, their reason codes, their
-        source maps and the counts of tracks that ran the coarse levels and were re-acquired."""
+        source maps with their centres, and the counts of tracks that ran the coarse levels and were
+        re-acquired."""
         cfg, pyramid = self.config, self._levels
-        source, points0 = self._sources(previous, rows, last)
+        source, source_centres, points0 = self._sources(previous, rows, last)
         centres, coarse_rows = predicted, 0
         if cfg.coarse == "always" and pyramid.coarse:
             centres = self._coarse(frame, previous, last, predicted)
@@ -441,7 +449,7 @@ class SELCTracker:
             reacquired = int(passed.sum())
         if cfg.anchor != "off":
             reacquired += self._anchor_reacquire(fine, reason, self._table.anchor[rows])  # type: ignore[index]
-        return fine, reason, source, coarse_rows, reacquired
+        return fine, reason, (source, source_centres), coarse_rows, reacquired
 
     def _track(self, frame: Frame, previous: Frame, rows: torch.Tensor, pred: Optional[torch.Tensor]) -> Step:
         cfg, table, level = self.config, self._table, self._fine_level
@@ -507,11 +515,17 @@ class SELCTracker:
             kept_maps = missing[hard]
             if bool(kept_maps.any()):
                 idx = kept_maps.nonzero().squeeze(1)
-                fine.maps.assign(idx, source.select(idx))
-                fine.centres[idx] = table.centres[rows[hard[idx]]]
+                fine.maps.assign(idx, source[0].select(idx))
+                fine.centres[idx] = source[1][idx]
             table.centres[rows[hard]] = fine.centres
             table.set_maps(rows[hard], fine.maps)
-            table.described[rows[hard]] = table.described[rows[hard]] | ~kept_maps
+            table.described[rows[hard]] = True
+        stale = missing & easy & ~table.described[rows]  # followed by LK, then refused: the patch it was seen in
+        if bool(stale.any()):
+            slots = rows[stale]
+            fresh, centres = self._describe_at(previous, last[stale])
+            table.maps.assign(slots, fresh)  # type: ignore[union-attr]
+            table.centres[slots], table.described[slots] = centres, True
         table.described[rows[easy & ok]] = False
         table.confidence[rows] = torch.where(missing, torch.full_like(confidence, float("nan")), confidence)
         gone = rows[ends]
