@@ -299,8 +299,9 @@ def test_lk_pass_default_off_keeps_the_network_for_every_track() -> None:
 
 def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_in() -> None:
     """Frame 1: LK follows every track (no maps of frame 1). Frame 2 is black: every track goes missing and keeps
-    a patch of frame 1 as its source. Frame 3: the tracks come back at the right place."""
-    tracker = _hybrid()
+    a patch of frame 1 as its source. Frame 3: the tracks come back at the right place (no anchor, which would
+    hide a wrong source position by pulling the track back onto its first descriptor)."""
+    tracker = _hybrid(anchor="off")
     first = tracker.update(_view(0.0))
     tracker.update(_view(2.0, 0.0))
     assert tracker.stats["lk"] > 50
