@@ -1,16 +1,19 @@
-"""The pieces of one tracker step: the fine matches of the tracks and what the step returns."""
+"""The pieces of one tracker step: the fine matches of the tracks, the Lucas-Kanade pass and what the step returns."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+import numpy as np
 import torch
 
 from ..maps import DescriptorMaps
+from ..supervision.lk import bidirectional_lk
+from .config import TrackerConfig
 from .output import LossReason
 
-__all__ = ["ANCHOR_MARGIN", "ENDS_NOW", "RETRY", "FineMatch", "Step", "one_of", "select_rows"]
+__all__ = ["ANCHOR_MARGIN", "ENDS_NOW", "RETRY", "FineMatch", "Step", "lk_pass", "one_of", "select_rows"]
 
 #: Reasons a failed fine match is retried through the coarse levels and the anchor.
 RETRY = (LossReason.LOW_CONFIDENCE, LossReason.MUTUAL_CHECK, LossReason.OUT_OF_REACH)
@@ -68,6 +71,7 @@ def one_of(reason: torch.Tensor, codes: Sequence[LossReason]) -> torch.Tensor:
 
 
 def select_rows(fine: FineMatch, rows: torch.Tensor) -> FineMatch:
+    """The rows ``rows`` of ``fine`` (indices or a mask)."""
     return FineMatch(
         positions=fine.positions[rows],
         confidence=fine.confidence[rows],
@@ -78,3 +82,42 @@ def select_rows(fine: FineMatch, rows: torch.Tensor) -> FineMatch:
         centres=fine.centres[rows],
         level=fine.level[rows],
     )
+
+
+def lk_pass(
+    gray0: np.ndarray,
+    gray1: np.ndarray,
+    last: torch.Tensor,
+    predicted: torch.Tensor,
+    seen: torch.Tensor,
+    config: TrackerConfig,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The tracker's Lucas-Kanade pass: bidirectional LK (:func:`~kornia_selc.supervision.bidirectional_lk`) of
+    the tracks ``seen`` in ``gray0`` from their ``last`` positions into ``gray1``, started at ``predicted``.
+
+    Returns:
+        ``(easy, positions, fb_error)``: the rows LK follows surely (forward-backward error at most
+        ``config.lk_pass_fb``, and the NCC test of ``config.lk_pass_min_ncc``) :math:`(K,)`, LK's positions
+        :math:`(K,2)` (the prediction where it was not run) and the errors :math:`(K,)` (``inf`` where it failed
+        or was not run).
+    """
+    fb = torch.full_like(last[:, 0], float("inf"))
+    positions = predicted.clone()
+    easy = torch.zeros_like(seen)
+    idx = seen.nonzero().squeeze(1)
+    if idx.numel() == 0:
+        return easy, positions, fb
+    p1, valid, err = bidirectional_lk(
+        gray0,
+        gray1,
+        last[idx].float().cpu(),
+        predicted[idx].float().cpu(),
+        win_size=config.lk_pass_window,
+        levels=config.lk_pass_levels,
+        fb_threshold=config.lk_pass_fb,
+        min_ncc=config.lk_pass_min_ncc,
+    )
+    positions[idx] = p1.to(positions)
+    fb[idx] = err.to(fb)
+    easy[idx] = valid.to(seen.device)
+    return easy, positions, fb

@@ -48,13 +48,12 @@ from ..matching import inside_image, match_level, match_maps
 from ..patches import patch_texture
 from ..photometric import photometric_refine, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
-from ..supervision.lk import bidirectional_lk
 from ..verdict import match_verdict
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
 from .config import TrackerConfig
 from .output import LossReason, TrackerOutput, TrackStatus
 from .redetect import Redetector
-from .step import ANCHOR_MARGIN, ENDS_NOW, RETRY, FineMatch, Step, one_of, select_rows
+from .step import ANCHOR_MARGIN, ENDS_NOW, RETRY, FineMatch, Step, lk_pass, one_of, select_rows
 from .table import TrackTable
 
 __all__ = ["SELCTracker"]
@@ -394,6 +393,13 @@ class SELCTracker:
             centres = res.keypoints1[0]
         return centres
 
+    def _lk_pass(
+        self, previous: Frame, frame: Frame, last: torch.Tensor, predicted: torch.Tensor, seen: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:func:`~kornia_selc.tracker.step.lk_pass` of the tracks ``seen`` in ``previous``, kept inside the frame."""
+        easy, positions, fb = lk_pass(previous.gray_u8(), frame.gray_u8(), last, predicted, seen, self.config)
+        return easy & self._inside(positions), positions, fb
+
     def _describe_at(self, frame: Frame, points: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
         """Fine maps of ``frame``'s patches centred at the whole pixels nearest ``points``, and those centres."""
         centres = points.round()
@@ -465,7 +471,7 @@ class SELCTracker:
         easy = torch.zeros(k, dtype=torch.bool, device=rows.device)
         positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
         if cfg.lk_pass:
-            easy, lk_positions, fb = self._lk_pass(frame, previous, last, predicted, table.missing[rows] == 0)
+            easy, lk_positions, fb = self._lk_pass(previous, frame, last, predicted, table.missing[rows] == 0)
             positions[easy] = lk_positions[easy]
             confidence = 1.0 / (1.0 + fb)
         hard = (~easy).nonzero().squeeze(1)
@@ -545,34 +551,6 @@ class SELCTracker:
         moved = table.velocity[kept]
         motion = moved.median(dim=0).values if moved.shape[0] > 0 else torch.zeros_like(last[0])
         return Step(lost, lost_scores, motion, coarse_rows, reacquired, int((easy & ok).sum()))
-
-    def _lk_pass(
-        self, frame: Frame, previous: Frame, last: torch.Tensor, predicted: torch.Tensor, seen: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Bidirectional Lucas-Kanade from ``previous`` (the tracks ``seen`` there) into ``frame``, started at the
-        prediction. Returns the rows it follows surely (forward-backward error at most ``lk_pass_fb``), its
-        positions and the forward-backward errors (``inf`` where it failed or was not run)."""
-        cfg = self.config
-        fb = torch.full_like(last[:, 0], float("inf"))
-        positions = predicted.clone()
-        idx = seen.nonzero().squeeze(1)
-        if idx.numel() == 0:
-            return torch.zeros_like(seen), positions, fb
-        p1, valid, err = bidirectional_lk(
-            previous.gray_u8(),
-            frame.gray_u8(),
-            last[idx].float().cpu(),
-            predicted[idx].float().cpu(),
-            win_size=cfg.lk_pass_window,
-            levels=cfg.lk_pass_levels,
-            fb_threshold=cfg.lk_pass_fb,
-            min_ncc=cfg.lk_pass_min_ncc,
-        )
-        positions[idx] = p1.to(positions)
-        fb[idx] = err.to(fb)
-        easy = torch.zeros_like(seen)
-        easy[idx] = valid.to(seen.device)
-        return easy & self._inside(positions), positions, fb
 
     def _photometric(self, frame: Frame, matches: FrameMatches, template: torch.Tensor, ok: torch.Tensor) -> None:
         """The final photometric step of the accepted rows, against each track's window from its first frame."""
