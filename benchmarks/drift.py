@@ -22,6 +22,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hpatches_synthetic import RESULTS, choose_descriptor, thread_counts, write_report  # noqa: E402
+from tracking import _tracker_kwargs  # noqa: E402
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -37,6 +38,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--motion", default="moderate")
     parser.add_argument("--degrade", default="low_quality")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--tracker", nargs="*", default=[], metavar="KEY=VALUE", help="SELCTracker arguments")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
@@ -58,6 +60,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         motion=args.motion,
         degrade=args.degrade,
         descriptor_source=source,
+        tracker_kwargs=_tracker_kwargs(args.tracker),
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
     )
     results["threads"] = thread_counts()

@@ -241,20 +241,39 @@ def warmup_seconds(frames: list[np.ndarray], descriptor: torch.nn.Module, points
 def drop_in_pair(
     frames: list[np.ndarray], descriptor: torch.nn.Module, points: int, repeats: int, backend: str
 ) -> dict:
-    """``calc_optical_flow`` vs OpenCV LK forward + backward on one pair, the same points and ``LK_PARAMS``."""
+    """``calc_optical_flow`` (plain and ``lk_pass=True``) vs OpenCV LK forward + backward and vs one
+    ``cv2.calcOpticalFlowPyrLK`` call, on one pair, the same points and ``LK_PARAMS``."""
     h, w = frames[0].shape[:2]
     redetector = Redetector(10, 4, max(6.0, round(min(h, w) / 48.0)))
     pts = redetector(_frame(frames[0]), None, points).numpy().astype(np.float32).reshape(-1, 1, 2)
-    ours, lk = [], []
+    ours, hybrid, lk, single = [], [], [], []
     calc_optical_flow(frames[0], frames[1], pts, None, **LK_PARAMS, descriptor=descriptor, backend=backend)  # prepare
     for _ in range(repeats):
         t0 = time.perf_counter()
         lk_bidirectional(frames[0], frames[1], pts)
         lk.append((time.perf_counter() - t0) * 1000)
         t0 = time.perf_counter()
+        cv2.calcOpticalFlowPyrLK(frames[0], frames[1], pts, None, **LK_PARAMS)
+        single.append((time.perf_counter() - t0) * 1000)
+        t0 = time.perf_counter()
         calc_optical_flow(frames[0], frames[1], pts, None, **LK_PARAMS, descriptor=descriptor, backend=backend)
         ours.append((time.perf_counter() - t0) * 1000)
-    return {"points": int(pts.shape[0]), "drop_in_ms": min(ours), "lk_ms": min(lk), "ratio": min(ours) / min(lk)}
+        t0 = time.perf_counter()
+        _, status, _ = calc_optical_flow(
+            frames[0], frames[1], pts, None, **LK_PARAMS, descriptor=descriptor, backend=backend, lk_pass=True
+        )
+        hybrid.append((time.perf_counter() - t0) * 1000)
+    return {
+        "points": int(pts.shape[0]),
+        "drop_in_ms": min(ours),
+        "lk_ms": min(lk),
+        "ratio": min(ours) / min(lk),
+        "lk_single_ms": min(single),
+        "ratio_single": min(ours) / min(single),
+        "drop_in_lk_pass_ms": min(hybrid),
+        "ratio_lk_pass_single": min(hybrid) / min(single),
+        "lk_pass_status_1": int(status.sum()),
+    }
 
 
 def profile_frames(frames: list[np.ndarray], descriptor: torch.nn.Module, points: int, preset: str) -> list[dict]:
@@ -311,10 +330,25 @@ def rst_table(payload: dict[str, Any]) -> str:
     ]
     for row in cells:
         lines += [f"   * - {row[0]}"] + [f"     - {c}" for c in row[1:]]
-    lines += ["", "``calc_optical_flow`` on one pair against ``cv2.calcOpticalFlowPyrLK`` forward and backward:", ""]
+    lines += [
+        "",
+        "``calc_optical_flow`` on one pair against ``cv2.calcOpticalFlowPyrLK`` with the same arguments (one call, "
+        "and forward + backward); ``lk_pass``: ``calc_optical_flow(..., lk_pass=True)``:",
+        "",
+    ]
     lines += [".. list-table::", "   :header-rows: 1", ""]
-    drop = [["resolution", "calc_optical_flow ms", "LK forward + backward ms", "ratio"]] + [
-        [name, f"{d['drop_in_ms']:.1f}", f"{d['lk_ms']:.1f}", f"{d['ratio']:.2f}"]
+    drop = [
+        ["resolution", "calc_optical_flow ms", "lk_pass ms", "LK ms", "LK fwd + bwd ms", "ratio / LK", "lk_pass / LK"]
+    ] + [
+        [
+            name,
+            f"{d['drop_in_ms']:.1f}",
+            f"{d.get('drop_in_lk_pass_ms', float('nan')):.1f}",
+            f"{d.get('lk_single_ms', float('nan')):.1f}",
+            f"{d['lk_ms']:.1f}",
+            f"{d.get('ratio_single', float('nan')):.2f}",
+            f"{d.get('ratio_lk_pass_single', float('nan')):.2f}",
+        ]
         for name, d in payload["drop_in"].items()
     ]
     for row in drop:
@@ -402,10 +436,13 @@ def main(argv: Optional[list[str]] = None) -> int:
             f"{r['ratio_selc_over_lk_front_end']:.2f} | {r['gflop_per_frame']:.3f} | {r['gflops_achieved']:.1f} | "
             f"{r['described_per_frame']:.0f} | {r['coarse_per_frame']:.0f} |"
         )
-    print("\n| resolution | calc_optical_flow ms | LK forward + backward ms | ratio | points |")
-    print("|---|---|---|---|---|")
+    print("\n| resolution | calc_optical_flow ms | lk_pass ms | LK ms | LK fwd + bwd ms | ratio / LK | lk_pass / LK |")
+    print("|---|---|---|---|---|---|---|")
     for name, d in drop_in.items():
-        print(f"| {name} | {d['drop_in_ms']:.1f} | {d['lk_ms']:.1f} | {d['ratio']:.2f} | {d['points']} |")
+        print(
+            f"| {name} | {d['drop_in_ms']:.1f} | {d['drop_in_lk_pass_ms']:.1f} | {d['lk_single_ms']:.1f} | "
+            f"{d['lk_ms']:.1f} | {d['ratio_single']:.2f} | {d['ratio_lk_pass_single']:.2f} |"
+        )
     eager_ms = warmup.get("eager", 0.0)
     print(
         "\nwarm-up (first two updates of a fresh tracker, 500 points, "

@@ -120,6 +120,7 @@ class TrackerConfig(MatchConfig):
     lk_pass_window: int = 21
     lk_pass_levels: int = 3
     lk_pass_min_ncc: Optional[float] = None
+    lk_pass_refresh: int = 0
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},
@@ -154,6 +155,7 @@ class TrackerConfig(MatchConfig):
         check_positive(self.lk_pass_fb, "lk_pass_fb")
         check_range(self.lk_pass_window, "lk_pass_window", 3, 101, integer=True)
         check_range(self.lk_pass_levels, "lk_pass_levels", 1, 8, integer=True)
+        check_positive(self.lk_pass_refresh, "lk_pass_refresh", integer=True, allow_zero=True)
         for name in ("redetect", "diagnostics", "lk_pass"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")

@@ -472,6 +472,8 @@ class SELCTracker:
         positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
         if cfg.lk_pass:
             easy, lk_positions, fb = self._lk_pass(previous, frame, last, predicted, table.missing[rows] == 0)
+            if cfg.lk_pass_refresh > 0:  # each track through the descriptor (and its anchor) every few frames
+                easy &= (table.ids[rows] + self._frame_index) % cfg.lk_pass_refresh != 0
             positions[easy] = lk_positions[easy]
             confidence = 1.0 / (1.0 + fb)
         hard = (~easy).nonzero().squeeze(1)
