@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from . import losses, supervision
 from .backends import BackendUnavailableError, DenseDescriptor, make_backend
-from .config import MatchConfig
+from .config import MatchConfig, PhotometricConfig
 from .descriptor import SELCDescriptor, default_weights_path
 from .errors import DeviceError, DTypeError, SELCError, ShapeError, ValueRangeError, WeightsError
 from .interop import SELCMatcher
@@ -19,11 +19,12 @@ from .patches import PatchExtractor, antialias_downsample, extract_patches, imag
 from .pyramid import PyramidConfig, SearchLevel, SearchPyramid, build_pyramid
 from .refine import SoftArgmaxRefine, quadratic_refine, refine_peaks, soft_argmax_refine
 from .refiner import SELCRefiner, refine_matches
-from .tracker import LossReason, SELCTracker, TrackerConfig, TrackerOutput, TrackStatus
+from .tracker import AcceptanceConfig, LossReason, SELCTracker, TrackerConfig, TrackerOutput, TrackStatus
 
 __version__ = "0.1.0.dev0"
 
 __all__ = [
+    "AcceptanceConfig",
     "BackendUnavailableError",
     "DTypeError",
     "DenseDescriptor",
@@ -35,6 +36,7 @@ __all__ = [
     "MatchConfig",
     "MultiScaleMaps",
     "PatchExtractor",
+    "PhotometricConfig",
     "PyramidConfig",
     "SELCDescriptor",
     "SELCError",

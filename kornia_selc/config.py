@@ -1,17 +1,19 @@
-"""Matching configuration: one dataclass with presets, shared by every entry point that matches patches.
+"""Matching configuration: checked dataclasses with presets, shared by every entry point that matches patches.
 
 :class:`MatchConfig` holds the search levels (:class:`~kornia_selc.pyramid.PyramidConfig`'s fields), the
-sub-pixel peak and the acceptance of a match. :func:`~kornia_selc.local_match`,
+sub-pixel peak and the acceptance of a match, and nests the final photometric step's settings as a
+:class:`PhotometricConfig` (``MatchConfig.photometric``). :func:`~kornia_selc.local_match`,
 :class:`~kornia_selc.LocalMatcher`, :class:`~kornia_selc.SELCMatcher`, :func:`~kornia_selc.calc_optical_flow`
 and the evaluation take one (or a preset name) plus keyword overrides, merged once by :func:`merge_config`
 (LightGlue's ``default_conf`` pattern); :class:`~kornia_selc.tracker.TrackerConfig` extends it with the
-tracker's own fields. Every value is checked when the config is made, so a bad one fails at construction
-with an error naming it.
+tracker's own fields. A nested config is overridden by a dict of its settings (merged into the current one)
+or replaced by an instance; on the command line its settings are ``--photometric.window`` and so on. Every
+value is checked when the config is made, so a bad one fails at construction with an error naming it.
 
 Example:
-    >>> cfg = merge_config(MatchConfig, "fast", min_confidence=0.5)
-    >>> cfg.patch_size, cfg.min_confidence
-    ((16, 32), 0.5)
+    >>> cfg = merge_config(MatchConfig, "fast", min_confidence=0.5, photometric={"min_ncc": 0.7})
+    >>> cfg.patch_size, cfg.min_confidence, cfg.photometric.max_shift, cfg.photometric.min_ncc
+    ((16, 32), 0.5, 3.0, 0.7)
     >>> merge_config(MatchConfig, None, widow_size=3)
     Traceback (most recent call last):
     ...
@@ -22,24 +24,121 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from dataclasses import dataclass, fields
-from typing import Any, Callable, ClassVar, Optional, TypeVar, Union
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Optional, TypeVar, Union
 
 from ._checks import check_choice, check_odd_positive, check_positive, check_range
 from .errors import DTypeError, ValueRangeError
 from .pyramid import PyramidConfig
 from .refine import SUBPIXEL_METHODS
 
-__all__ = ["COARSE_MODES", "MatchConfig", "add_config_arguments", "config_from_args", "merge_config"]
+__all__ = [
+    "COARSE_MODES",
+    "MatchConfig",
+    "PhotometricConfig",
+    "add_config_arguments",
+    "config_from_args",
+    "merge_config",
+]
 
 #: When the coarse search levels run (:attr:`MatchConfig.coarse`).
 COARSE_MODES = ("auto", "always")
 
 _Config = TypeVar("_Config", bound="MatchConfig")
+_Settings_T = TypeVar("_Settings_T", bound="_Settings")
+
+
+class _Settings:
+    """What every config dataclass shares: checked :meth:`replace`, nested :meth:`to_dict`, and pointers from
+    the names of settings that moved into a nested config (``moved``: old name -> new dotted path)."""
+
+    moved: ClassVar[dict[str, str]] = {}
+
+    def replace(self: _Settings_T, **overrides: Any) -> _Settings_T:
+        """A copy with ``overrides`` (checked like the constructor's arguments; a dict for a nested config is
+        merged into it, an instance replaces it)."""
+        return _merged(type(self), self, overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict, nested configs as nested dicts (e.g. to save with results);
+        ``merge_config(type(cfg), None, **cfg.to_dict())`` gives the config back."""
+        return {
+            f.name: value.to_dict() if isinstance(value, _Settings) else value
+            for f in fields(self)  # type: ignore[arg-type]
+            if f.init
+            for value in (getattr(self, f.name),)
+        }
+
+    if not TYPE_CHECKING:  # a pointer for code that reads a moved setting; invisible to the type checker
+
+        def __getattr__(self, name: str) -> Any:
+            moved = type(self).moved
+            if name in moved:
+                raise AttributeError(f"{type(self).__name__}.{name} is now {type(self).__name__}.{moved[name]}")
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+
+def _nested(kind: type) -> dict[str, type[_Settings]]:
+    """The fields of ``kind`` that hold a nested config: name -> its config class."""
+    return {
+        f.name: f.default_factory  # type: ignore[misc]
+        for f in fields(kind)
+        if f.init and isinstance(f.default_factory, type) and issubclass(f.default_factory, _Settings)
+    }
+
+
+def _check_nested(config: object, names: tuple[str, ...]) -> None:
+    """Refuse a nested config field that holds something else than its config class (e.g. a dict)."""
+    for name, sub in _nested(type(config)).items():
+        if name in names and not isinstance(getattr(config, name), sub):
+            raise DTypeError(
+                f"{name} must be a {sub.__name__}, got {type(getattr(config, name)).__name__} (a dict of its "
+                f"settings is merged by merge_config, replace and the tracker's keyword arguments)"
+            )
 
 
 @dataclass(frozen=True)
-class MatchConfig(PyramidConfig):
+class PhotometricConfig(_Settings):
+    """Settings of the final photometric step (:func:`~kornia_selc.photometric.photometric_refine`:
+    Gauss-Newton on normalised intensities, which takes the descriptor's few-tenths-of-a-pixel match to
+    Lucas-Kanade's precision), nested as :attr:`MatchConfig.photometric`.
+
+    Args:
+        window: odd window side; ``None`` switches the step off and keeps the descriptor's position (e.g. to
+            train through :func:`~kornia_selc.local_match`: gradients reach the descriptor only through that
+            position).
+        iterations: Gauss-Newton iterations.
+        min_ncc: smallest normalised cross-correlation at which the step is kept.
+        max_shift: farthest (pixels) the step may move a match and be kept; it bounds the error of the
+            descriptor's position it corrects (a few tenths of a pixel with 32 px fine patches; 16 px patches
+            pull a match towards the patch centre by up to about a third of its offset, so the ``"fast"``
+            preset allows 3 px).
+
+    Example:
+        >>> PhotometricConfig(window=None).replace(max_shift=2.0)
+        PhotometricConfig(window=None, iterations=5, min_ncc=0.8, max_shift=2.0)
+        >>> PhotometricConfig(window=4)
+        Traceback (most recent call last):
+        ...
+        kornia_selc.errors.ValueRangeError: photometric.window must be odd, got 4
+    """
+
+    window: Optional[int] = 13
+    iterations: int = 5
+    min_ncc: float = 0.8
+    max_shift: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.window is not None:
+            check_odd_positive(self.window, "photometric.window")
+        check_positive(self.iterations, "photometric.iterations", integer=True)
+        check_range(self.min_ncc, "photometric.min_ncc", -1.0, 1.0)
+        check_positive(self.max_shift, "photometric.max_shift")
+
+
+@dataclass(frozen=True)
+class MatchConfig(PyramidConfig, _Settings):
     """Settings of local matching (see the module docstring). Field names are keyword arguments everywhere.
 
     The search-level fields are :class:`~kornia_selc.pyramid.PyramidConfig`'s (a ``MatchConfig`` is one):
@@ -68,17 +167,8 @@ class MatchConfig(PyramidConfig):
         min_texture: smallest standard deviation of the intensities (images in [0, 1]) of the keypoint's fine
             patch and of the target patch of an accepted match (:func:`~kornia_selc.patches.patch_texture`):
             a flat patch (sky, a wall, a black or saturated frame) matches anywhere with a high similarity.
-        photometric_window: odd window side of the final photometric step
-            (:func:`~kornia_selc.photometric.photometric_refine`: Gauss-Newton on normalised intensities, which
-            takes the descriptor's few-tenths-of-a-pixel match to Lucas-Kanade's precision); ``None`` keeps the
-            descriptor's position (e.g. to train through :func:`~kornia_selc.local_match`: gradients reach the
-            descriptor only through that position).
-        photometric_iterations: Gauss-Newton iterations of the photometric step.
-        photometric_min_ncc: smallest normalised cross-correlation at which the photometric step is kept.
-        photometric_max_shift: farthest (pixels) the photometric step may move a match and be kept; it
-            bounds the error of the descriptor's position it corrects (a few tenths of a pixel with 32 px fine
-            patches; 16 px patches pull a match towards the patch centre by up to about a third of its offset,
-            so the ``"fast"`` preset allows 3 px).
+        photometric: the final photometric step (:class:`PhotometricConfig`; ``photometric={"window": None}``
+            switches it off).
     """
 
     coarse: str = "always"
@@ -91,20 +181,20 @@ class MatchConfig(PyramidConfig):
     mutual_threshold: float = 3.0
     min_confidence: float = 0.85
     min_texture: float = 0.01
-    photometric_window: Optional[int] = 13
-    photometric_iterations: int = 5
-    photometric_min_ncc: float = 0.8
-    photometric_max_shift: float = 1.0
+    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
 
-    #: Named presets: overrides of the defaults.
+    #: Named presets: overrides of the defaults (a nested config's as a dict of its settings).
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},
         # 16 px fine patches under 32 px coarse ones: about a quarter of the descriptor work per point.
-        "fast": {"patch_size": (16, 32), "photometric_max_shift": 3.0},
+        "fast": {"patch_size": (16, 32), "photometric": {"max_shift": 3.0}},
         # wide search for pairs with large motion (HPatches-style viewpoint changes at 480x640).
         "wide": {"window_size": 256},
         # full resolution only (motion within a few pixels of the initial guesses).
         "single": {"levels": 1},
+    }
+    moved: ClassVar[dict[str, str]] = {
+        f"photometric_{name}": f"photometric.{name}" for name in ("window", "iterations", "min_ncc", "max_shift")
     }
 
     def __post_init__(self) -> None:
@@ -122,34 +212,69 @@ class MatchConfig(PyramidConfig):
         check_positive(self.mutual_threshold, "mutual_threshold")
         check_range(self.min_confidence, "min_confidence", -1.0, 1.0)
         check_positive(self.min_texture, "min_texture", allow_zero=True)
-        if self.photometric_window is not None:
-            check_odd_positive(self.photometric_window, "photometric_window")
-        check_positive(self.photometric_iterations, "photometric_iterations", integer=True)
-        check_range(self.photometric_min_ncc, "photometric_min_ncc", -1.0, 1.0)
-        check_positive(self.photometric_max_shift, "photometric_max_shift")
-
-    def replace(self: _Config, **overrides: Any) -> _Config:
-        """A copy with ``overrides`` (checked like the constructor's arguments)."""
-        _check_names(type(self), overrides)
-        return dataclasses.replace(self, **overrides)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as a plain dict (e.g. to save with results)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        _check_nested(self, ("photometric",))
 
 
-def _check_names(kind: type, overrides: dict[str, Any]) -> None:
-    known = {f.name for f in fields(kind) if f.init}
-    unknown = sorted(set(overrides) - known)
+def _init_names(kind: type) -> list[str]:
+    return sorted(f.name for f in fields(kind) if f.init)
+
+
+def _check_names(kind: type[_Settings], overrides: Mapping[str, Any], prefix: str = "", owner: str = "") -> None:
+    """Refuse unknown setting names (``prefix``: the dotted path of a nested config inside ``owner``, the
+    outermost config's name); a name that moved into a nested config gets a pointer to its new place."""
+    owner = owner or kind.__name__
+    known = _init_names(kind)
+    unknown = sorted(set(overrides) - set(known))
+    moved = [name for name in unknown if name in kind.moved]
+    if moved:
+        pointers = []
+        for name in moved:
+            sub, _, leaf = kind.moved[name].partition(".")
+            pointers.append(
+                f"{prefix}{name!r} is now {prefix}{kind.moved[name]!r} (pass {sub}={{{leaf!r}: ...}}, or "
+                f"--{(prefix + kind.moved[name]).replace('_', '-')} on the command line)"
+            )
+        raise ValueRangeError(f"{owner} setting(s) moved: {'; '.join(pointers)}")
     if unknown:
+        where = f"known {prefix[:-1]} settings" if prefix else "known settings"
         raise ValueRangeError(
-            f"unknown {kind.__name__} setting(s) {', '.join(repr(u) for u in unknown)}; "
-            f"known settings: {', '.join(sorted(known))}"
+            f"unknown {owner} setting(s) {', '.join(repr(prefix + u) for u in unknown)}; {where}: {', '.join(known)}"
         )
+
+
+def _merged(
+    kind: type[_Settings_T],
+    current: Optional[_Settings_T],
+    overrides: Mapping[str, Any],
+    prefix: str = "",
+    owner: str = "",
+) -> _Settings_T:
+    """``current`` (or the defaults of ``kind``) with ``overrides``: a dict for a nested config is merged into
+    that config, an instance of its class replaces it. A config's names are checked before its values."""
+    owner = owner or kind.__name__
+    _check_names(kind, overrides, prefix, owner)
+    nested = _nested(kind)
+    values = {}
+    for name, value in overrides.items():
+        sub = nested.get(name)
+        if sub is not None and isinstance(value, Mapping):
+            base = getattr(current, name) if current is not None else sub()
+            value = _merged(sub, base, value, f"{prefix}{name}.", owner)
+        elif sub is not None and not isinstance(value, sub):
+            raise DTypeError(
+                f"{prefix}{name} must be a {sub.__name__} or a dict of its settings, got {type(value).__name__}"
+            )
+        values[name] = value
+    if current is None:
+        return kind(**values)
+    return dataclasses.replace(current, **values) if values else current  # type: ignore[type-var]
 
 
 def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, /, **overrides: Any) -> _Config:
     """One merge of defaults, a preset or config, and keyword overrides, checked once.
+
+    A nested config (:attr:`MatchConfig.photometric`, :attr:`~kornia_selc.tracker.TrackerConfig.acceptance`)
+    takes a dict of its settings, merged into the preset's or config's, or an instance, which replaces it.
 
     Args:
         kind: the config class (:class:`MatchConfig` or a subclass).
@@ -157,15 +282,25 @@ def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, 
         overrides: field values that replace the config's.
 
     Raises:
-        ValueRangeError: an unknown preset or field name, or a value out of range.
-        DTypeError: ``config`` is of another type.
+        ValueRangeError: an unknown preset or field name (a nested one is named by its dotted path, e.g.
+            ``photometric.windw``), a setting that moved into a nested config (named with its new place), or
+            a value out of range.
+        DTypeError: ``config`` is of another type, or a nested config's override is neither a dict nor an
+            instance of its class.
+
+    Example:
+        >>> merge_config(MatchConfig, "fast", photometric={"window": None}).photometric
+        PhotometricConfig(window=None, iterations=5, min_ncc=0.8, max_shift=3.0)
+        >>> merge_config(MatchConfig, None, photometric_window=None)
+        Traceback (most recent call last):
+        ...
+        kornia_selc.errors.ValueRangeError: MatchConfig setting(s) moved: 'photometric_window' is now ...
     """
     if config is None:
         config = "default"
     if isinstance(config, str):
         check_choice(config, "preset", tuple(kind.presets))
-        _check_names(kind, overrides)
-        return kind(**{**kind.presets[config], **overrides})
+        return _merged(kind, _merged(kind, None, kind.presets[config]), overrides)
     if not isinstance(config, kind):
         raise DTypeError(f"config must be a {kind.__name__}, a preset name or None, got {type(config).__name__}")
     return config.replace(**overrides) if overrides else config
@@ -218,41 +353,77 @@ def _option_type(name: str, annotation: str, default: Any) -> tuple[Callable[[st
     return parse, metavar
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig], preset: str = "default") -> None:
-    """Add ``--preset NAME`` and one ``--<field>`` option per field of ``kind`` (dashes for underscores).
+def _flag(path: str) -> str:
+    return "--" + path.replace("_", "-")
 
-    :func:`config_from_args` builds the config from them; every value is checked by the config itself, so
-    the command line and the Python API refuse the same things. ``preset`` is the default of ``--preset``.
-    """
-    check_choice(preset, "preset", tuple(kind.presets))
-    parser.add_argument(
-        "--preset", default=preset, choices=sorted(kind.presets), help=f"{kind.__name__} preset (default: {preset})"
-    )
-    group = parser.add_argument_group(f"{kind.__name__} settings (default: the preset's value)")
-    defaults = merge_config(kind, preset)
-    for f in fields(kind):
-        if not f.init:
+
+class _MovedFlag(argparse.Action):
+    """A hidden flag of a setting that moved into a nested config: using it fails with the new flag."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs="?", help=argparse.SUPPRESS, **kwargs)
+        self.new = new
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: Any, values: Any, option_string: Any = None) -> None:
+        parser.error(f"{option_string} is now {self.new}")
+
+
+def _add_options(parser: argparse.ArgumentParser, kind: type[_Settings], defaults: _Settings, path: str) -> None:
+    """One argument group of ``kind``'s fields (``--<path><field>``), then one per nested config, recursively."""
+    title = f"{kind.__name__} settings" if not path else f"{path[:-1]} settings ({kind.__name__})"
+    group = parser.add_argument_group(f"{title} (default: the preset's value)")
+    nested = _nested(kind)
+    for f in fields(kind):  # type: ignore[arg-type]
+        if not f.init or f.name in nested:
             continue
         default = getattr(defaults, f.name)
         parse, metavar = _option_type(f.name, str(f.type), default)
         shown = ",".join(str(v) for v in default) if isinstance(default, tuple) else default
         group.add_argument(
-            "--" + f.name.replace("_", "-"),
-            dest=_DEST + f.name,
-            type=parse,
-            default=None,
-            metavar=metavar,
+            _flag(path + f.name), dest=_DEST + path + f.name, type=parse, default=None, metavar=metavar,
             help=f"(default {shown})",
-        )
+        )  # fmt: skip
+    for old, new in kind.moved.items():
+        parser.add_argument(_flag(path + old), dest=_MOVED + path + old, action=_MovedFlag, new=_flag(path + new))
+    for name, sub in nested.items():
+        _add_options(parser, sub, getattr(defaults, name), f"{path}{name}.")
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig], preset: str = "default") -> None:
+    """Add ``--preset NAME`` and one ``--<field>`` option per field of ``kind`` (dashes for underscores); a
+    nested config's fields are ``--<nested>.<field>`` (e.g. ``--photometric.window``), in a group of their own.
+
+    :func:`config_from_args` builds the config from them; every value is checked by the config itself, so
+    the command line and the Python API refuse the same things. ``preset`` is the default of ``--preset``.
+
+    Example:
+        >>> parser = argparse.ArgumentParser()
+        >>> add_config_arguments(parser, MatchConfig)
+        >>> args = parser.parse_args(["--min-confidence", "0.5", "--photometric.window", "none"])
+        >>> cfg = config_from_args(MatchConfig, args)
+        >>> cfg.min_confidence, cfg.photometric.window
+        (0.5, None)
+    """
+    check_choice(preset, "preset", tuple(kind.presets))
+    parser.add_argument(
+        "--preset", default=preset, choices=sorted(kind.presets), help=f"{kind.__name__} preset (default: {preset})"
+    )
+    _add_options(parser, kind, merge_config(kind, preset), "")
 
 
 def config_from_args(kind: type[_Config], args: argparse.Namespace) -> _Config:
-    """The config of ``--preset`` and the ``--<field>`` options that :func:`add_config_arguments` added."""
-    overrides = {}
+    """The config of ``--preset`` and the ``--<field>`` / ``--<nested>.<field>`` options that
+    :func:`add_config_arguments` added (a nested config's options become a dict merged into the preset's)."""
+    overrides: dict[str, Any] = {}
     for name, value in vars(args).items():
         if name.startswith(_DEST) and value is not None:
-            overrides[name[len(_DEST) :]] = value
+            *path, leaf = name[len(_DEST) :].split(".")
+            node = overrides
+            for part in path:
+                node = node.setdefault(part, {})
+            node[leaf] = value
     return merge_config(kind, getattr(args, "preset", None), **overrides)
 
 
 _DEST = "config__"
+_MOVED = "moved__"

@@ -310,7 +310,7 @@ def local_match(
     first map and correlated with the second map; the peak is refined to sub-pixel precision
     (:func:`~kornia_selc.refine_peaks`). The search levels of the config (:mod:`kornia_selc.pyramid`) run
     coarse to fine, each centred on the previous level's estimate; ``iterations > 1`` repeats the fine level
-    re-centred on its own estimate. A final photometric step (``photometric_window``,
+    re-centred on its own estimate. A final photometric step (``photometric.window``,
     :func:`~kornia_selc.photometric.photometric_refine`) refines the match on the image intensities where it
     is trustworthy. The mutual check matches the found point back into the source patch and
     requires it to land within ``mutual_threshold`` image pixels of the keypoint. Differentiable in the images,
@@ -404,16 +404,16 @@ def match_pyramid(
         steps = list(pyramid.coarse) + fine_steps
         res = _run_levels(pyramid, steps, descriptor, image0, image1, keypoints0, centres, cfg)
     keypoints1 = res.keypoints1
-    if cfg.photometric_window is not None:
+    if cfg.photometric.window is not None:
         gray0 = to_channels(image0, 1, "image0")
-        template = sample_windows(gray0.to(keypoints0.dtype), keypoints0, cfg.photometric_window)
+        template = sample_windows(gray0.to(keypoints0.dtype), keypoints0, cfg.photometric.window)
         refined = photometric_refine(
             image1,
             keypoints1,
             template,
-            cfg.photometric_iterations,
-            cfg.photometric_min_ncc,
-            cfg.photometric_max_shift,
+            cfg.photometric.iterations,
+            cfg.photometric.min_ncc,
+            cfg.photometric.max_shift,
         )
         keypoints1 = refined["points"]
         res = res.replace(keypoints1=keypoints1)

@@ -1,6 +1,7 @@
 """The multi-frame tracker: :class:`SELCTracker`, its config, track table, acceptance parts and re-detection.
 
-- :mod:`~kornia_selc.tracker.config`: :class:`TrackerConfig` (every setting, presets).
+- :mod:`~kornia_selc.tracker.config`: :class:`TrackerConfig` (every setting, presets) and its nested
+  :class:`AcceptanceConfig` (the acceptance parts' settings).
 - :mod:`~kornia_selc.tracker.output`: :class:`TrackerOutput`, :class:`TrackStatus`, :class:`LossReason`.
 - :mod:`~kornia_selc.tracker.table`: :class:`TrackTable`, the per-track state.
 - :mod:`~kornia_selc.tracker.acceptance`: the acceptance parts (:class:`~.acceptance.JumpCheck`,
@@ -14,13 +15,14 @@ from __future__ import annotations
 
 from ..pyramid import auto_window_size as default_window_size
 from .acceptance import FrameMatches, default_acceptance
-from .config import TrackerConfig
+from .config import AcceptanceConfig, TrackerConfig
 from .output import LossReason, TrackerOutput, TrackStatus
 from .redetect import Redetector, default_min_distance
 from .table import TrackTable
 from .tracker import SELCTracker
 
 __all__ = [
+    "AcceptanceConfig",
     "FrameMatches",
     "LossReason",
     "Redetector",

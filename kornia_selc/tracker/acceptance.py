@@ -104,8 +104,8 @@ def geometric_threshold(config: TrackerConfig, image_size: tuple[int, int]) -> f
         >>> geometric_threshold(TrackerConfig(), (480, 640)), geometric_threshold(TrackerConfig(), (144, 176))
         (2.0, 2.0)
     """
-    if config.geometric_threshold is not None:
-        return float(config.geometric_threshold)
+    if config.acceptance.geometric_threshold is not None:
+        return float(config.acceptance.geometric_threshold)
     return max(MIN_GEOMETRIC_THRESHOLD, round(0.0025 * math.hypot(*image_size), 2))
 
 
@@ -151,8 +151,8 @@ class AnchorCheck:
     def __init__(self, config: TrackerConfig, correct: bool) -> None:
         self.config = config
         self.correct = bool(correct)
-        self.threshold = float(config.anchor_threshold)
-        self.min_similarity = float(config.anchor_min_similarity)
+        self.threshold = float(config.acceptance.anchor_threshold)
+        self.min_similarity = float(config.acceptance.anchor_min_similarity)
 
     def locate(
         self, maps: DescriptorMaps, anchor: torch.Tensor, centres: torch.Tensor, level: SearchLevel
@@ -290,14 +290,26 @@ def default_acceptance(config: TrackerConfig, image_size: tuple[int, int]) -> li
         >>> [type(p).__name__ for p in default_acceptance(TrackerConfig(), (480, 640))]
         ['JumpCheck', 'AnchorCheck', 'LocalMotionCheck']
     """
-    parts: list[AcceptanceCheck] = [JumpCheck(config.jump_factor, config.jump_margin)]
-    if config.anchor != "off":
-        parts.append(AnchorCheck(config, correct=config.anchor == "correct"))
+    acc = config.acceptance
+    parts: list[AcceptanceCheck] = [JumpCheck(acc.jump_factor, acc.jump_margin)]
+    if acc.anchor != "off":
+        parts.append(AnchorCheck(config, correct=acc.anchor == "correct"))
     threshold = geometric_threshold(config, image_size)
-    if config.geometric_check == "local":
-        parts.append(LocalMotionCheck(threshold))
-    elif config.geometric_check is not None:
-        parts.append(RansacCheck(config.geometric_check, threshold))
+    if acc.geometric_check == "local":
+        parts.append(
+            LocalMotionCheck(
+                threshold,
+                neighbours=acc.neighbours,
+                min_neighbours=acc.min_neighbours,
+                min_agree=acc.min_agree,
+                radius=acc.radius,
+                relative=acc.relative,
+                adaptive=acc.adaptive,
+                max_growth=acc.max_growth,
+            )
+        )
+    elif acc.geometric_check is not None:
+        parts.append(RansacCheck(acc.geometric_check, threshold))
     return parts
 
 

@@ -2,17 +2,25 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Optional
 
 from .._checks import check_choice, check_positive, check_range
 from ..backends import BACKENDS
-from ..config import COARSE_MODES, MatchConfig
+from ..config import COARSE_MODES, MatchConfig, _check_nested, _Settings
 from ..detection import DETECTORS, check_quality
 from ..errors import DTypeError
 from ..frames import COLOR_ORDERS
 
-__all__ = ["ANCHOR_MODES", "COARSE_MODES", "DETECTORS", "GEOMETRIC_CHECKS", "MOTION_MODELS", "TrackerConfig"]
+__all__ = [
+    "ANCHOR_MODES",
+    "AcceptanceConfig",
+    "COARSE_MODES",
+    "DETECTORS",
+    "GEOMETRIC_CHECKS",
+    "MOTION_MODELS",
+    "TrackerConfig",
+]
 
 ANCHOR_MODES = ("correct", "check", "off")
 MOTION_MODELS = ("constant_velocity", "none")
@@ -20,10 +28,99 @@ GEOMETRIC_CHECKS = (None, "local", "fundamental", "homography")
 
 
 @dataclass(frozen=True)
+class AcceptanceConfig(_Settings):
+    """Settings of the tracker's acceptance parts (:mod:`kornia_selc.tracker.acceptance`), nested as
+    :attr:`TrackerConfig.acceptance`: the jump bound, the anchor, and the geometric check with the knobs of
+    its ``"local"`` kind (:class:`~kornia_selc.tracker.acceptance.LocalMotionCheck`).
+
+    Args:
+        jump_factor: a match may move at most ``jump_factor * |expected motion| + jump_margin`` pixels from
+            the track's last position (a longer jump ends the track as ``JUMP``); the expected motion is the
+            largest of the predicted displacement, the last displacement and the frame's median displacement.
+        jump_margin: see ``jump_factor`` (pixels).
+        anchor: ``"correct"`` (the descriptor of the track's first frame, its *anchor*, is found in every new
+            frame; when it is found near the track, the track moves onto it, so frame-to-frame errors do not
+            accumulate; when it is found far away the track has drifted and ends), ``"check"`` (drift ends the
+            track, no correction) or ``"off"``.
+        anchor_threshold: largest distance in pixels between the anchor's peak and the track.
+        anchor_min_similarity: anchor peak similarity from which the anchor is trusted (both defaults from
+            the per-step curves of ``benchmarks/calibrate.py``).
+        anchor_margin: smallest margin (peak minus second peak similarity) of an anchor peak that re-acquires
+            a track whose own match failed (with ``anchor`` not ``"off"``).
+        geometric_check: ``"local"`` (each track's motion must agree with the motion of its nearest
+            neighbours, so independently moving objects keep their tracks), ``"fundamental"`` /
+            ``"homography"`` (RANSAC between the previous and new positions of the tracked points, OpenCV;
+            only the outliers end) or ``None``.
+        geometric_threshold: largest disagreement in pixels; ``None``: 0.25 % of the image diagonal (2 px at
+            640x480), at least 2 px (``benchmarks/calibrate.py``, synthetic and ``--footage`` real: the
+            disagreement that best separates right from wrong steps is 1.7-1.9 px, in pixels whatever the
+            frame's size); the local check widens it on noisy frames (``adaptive``).
+        neighbours: the local check compares a track with this many nearest tracks (in the previous frame).
+        min_neighbours: accepted neighbours a track needs to be judged; a track with that many neighbours of
+            which fewer were accepted has no support and is rejected; a more isolated track is kept. At most
+            ``neighbours``.
+        min_agree: neighbours whose motion must agree with a judged track's; at most ``min_neighbours``.
+        radius: farthest neighbour, pixels; ``None``: half the image's short side.
+        relative: two motions agree when they differ by at most ``threshold + relative * |motion|`` pixels
+            (rotation and scale change make neighbours' motions differ in proportion to the motion).
+        adaptive: on noisy footage the threshold grows to ``adaptive`` times the frame's median disagreement;
+            0 keeps it fixed.
+        max_growth: the adaptive threshold stays at most ``max_growth`` times the threshold (a frame of garbage
+            matches must not widen it without bound); at least 1.
+
+    Example:
+        >>> AcceptanceConfig(neighbours=6, min_neighbours=3).min_agree
+        2
+        >>> AcceptanceConfig(min_agree=4)
+        Traceback (most recent call last):
+        ...
+        kornia_selc.errors.ValueRangeError: acceptance.min_agree must be in [1, 3], got 4
+    """
+
+    jump_factor: float = 3.0
+    jump_margin: float = 8.0
+    anchor: str = "correct"
+    anchor_threshold: float = 3.0
+    anchor_min_similarity: float = 0.885
+    anchor_margin: float = 0.1
+    geometric_check: Optional[str] = "local"
+    geometric_threshold: Optional[float] = None
+    neighbours: int = 8
+    min_neighbours: int = 3
+    min_agree: int = 2
+    radius: Optional[float] = None
+    relative: float = 0.1
+    adaptive: float = 3.0
+    max_growth: float = 2.0
+
+    def __post_init__(self) -> None:
+        p = "acceptance."
+        check_positive(self.jump_factor, p + "jump_factor", allow_zero=True)
+        check_positive(self.jump_margin, p + "jump_margin")
+        check_choice(self.anchor, p + "anchor", ANCHOR_MODES)
+        check_positive(self.anchor_threshold, p + "anchor_threshold")
+        check_range(self.anchor_min_similarity, p + "anchor_min_similarity", -1.0, 1.0)
+        check_range(self.anchor_margin, p + "anchor_margin", 0.0, 2.0)
+        check_choice(self.geometric_check, p + "geometric_check", GEOMETRIC_CHECKS)
+        if self.geometric_threshold is not None:
+            check_positive(self.geometric_threshold, p + "geometric_threshold")
+        check_positive(self.neighbours, p + "neighbours", integer=True)
+        check_range(self.min_neighbours, p + "min_neighbours", 1, self.neighbours, integer=True)
+        check_range(self.min_agree, p + "min_agree", 1, self.min_neighbours, integer=True)
+        if self.radius is not None:
+            check_positive(self.radius, p + "radius")
+        check_positive(self.relative, p + "relative", allow_zero=True)
+        check_positive(self.adaptive, p + "adaptive", allow_zero=True)
+        check_range(self.max_growth, p + "max_growth", 1.0, float("inf"))
+
+
+@dataclass(frozen=True)
 class TrackerConfig(MatchConfig):
     """Settings of :class:`~kornia_selc.SELCTracker`: the matching fields of
     :class:`~kornia_selc.config.MatchConfig` plus the tracker's own. Every field is also a keyword argument of
-    ``SELCTracker`` and a ``--flag`` of ``kornia-selc track``.
+    ``SELCTracker`` and a ``--flag`` of ``kornia-selc track``; a nested config's fields are set by a dict
+    (``acceptance={"jump_factor": 2.0}``, ``photometric={"window": None}``) or by ``--acceptance.jump-factor``
+    and ``--photometric.window``.
 
     Args:
         coarse: as in :class:`~kornia_selc.config.MatchConfig`, but ``"auto"`` by default: the fine level
@@ -45,28 +142,10 @@ class TrackerConfig(MatchConfig):
             0 (default): a track ends when its match leaves the image (patches repeat the border pixels).
         min_texture: smallest standard deviation of a patch's intensities (images in [0, 1]) that is matched;
             flatter patches (a black or saturated frame) end the track as ``TEXTURELESS``.
-        anchor: ``"correct"`` (the descriptor of the track's first frame, its *anchor*, is found in every new
-            frame; when it is found near the track, the track moves onto it, so frame-to-frame errors do not
-            accumulate; when it is found far away the track has drifted and ends), ``"check"`` (drift ends the
-            track, no correction) or ``"off"``.
-        anchor_threshold: largest distance in pixels between the anchor's peak and the track.
-        anchor_min_similarity: anchor peak similarity from which the anchor is trusted (both defaults from
-            the per-step curves of ``benchmarks/calibrate.py``).
         motion_model: ``"constant_velocity"`` (search around position + last displacement; a new track starts
             with the median displacement of the live tracks) or ``"none"``.
-        jump_factor: a match may move at most ``jump_factor * |expected motion| + jump_margin`` pixels from
-            the track's last position (a longer jump ends the track as ``JUMP``); the expected motion is the
-            largest of the predicted displacement, the last displacement and the frame's median displacement.
-        jump_margin: see ``jump_factor`` (pixels).
-        geometric_check: ``"local"`` (each track's motion must agree with the median motion of its nearest
-            neighbours, so independently moving objects keep their tracks), ``"fundamental"`` /
-            ``"homography"`` (RANSAC between the previous and new positions of the tracked points, OpenCV;
-            only the outliers end) or ``None``.
-        geometric_threshold: largest disagreement in pixels; ``None``: 0.25 % of the image diagonal (2 px at
-            640x480), at least 2 px (``benchmarks/calibrate.py``, synthetic and ``--footage`` real: the
-            disagreement that best separates right from wrong steps is 1.7-1.9 px, in pixels whatever the
-            frame's size); the local check widens it on noisy frames
-            (:class:`~kornia_selc.tracker.acceptance.LocalMotionCheck`).
+        acceptance: the acceptance parts' settings (:class:`AcceptanceConfig`: jump bound, anchor, geometric
+            check), e.g. ``acceptance={"anchor": "check"}``.
         max_missing: frames a track may go unmatched before it ends. A missing track is reported as a
             ``MISSING`` row at its prediction (never as tracked: the tracker never reports a track it cannot see
             as tracked) and searched again in the next frames around its extrapolated position, from its last
@@ -91,14 +170,8 @@ class TrackerConfig(MatchConfig):
     min_fast_threshold: int = 5
     shi_tomasi_quality: float = 0.0003
     border: int = 0
-    anchor: str = "correct"
-    anchor_threshold: float = 3.0
-    anchor_min_similarity: float = 0.885
     motion_model: str = "constant_velocity"
-    jump_factor: float = 3.0
-    jump_margin: float = 8.0
-    geometric_check: Optional[str] = "local"
-    geometric_threshold: Optional[float] = None
+    acceptance: AcceptanceConfig = field(default_factory=AcceptanceConfig)
     max_missing: int = 2
     redetect: bool = True
     redetect_cells: int = 8
@@ -111,7 +184,22 @@ class TrackerConfig(MatchConfig):
         "fast": MatchConfig.presets["fast"],
         "accurate": {"patch_size": 32, "iterations": 2},
         # the paper's pyramid for every point, no anchor and no geometric check
-        "paper": {"coarse": "always", "anchor": "off", "geometric_check": None},
+        "paper": {"coarse": "always", "acceptance": {"anchor": "off", "geometric_check": None}},
+    }
+    moved: ClassVar[dict[str, str]] = {
+        **MatchConfig.moved,
+        **{
+            name: f"acceptance.{name}"
+            for name in (
+                "anchor",
+                "anchor_threshold",
+                "anchor_min_similarity",
+                "jump_factor",
+                "jump_margin",
+                "geometric_check",
+                "geometric_threshold",
+            )
+        },
     }
 
     def __post_init__(self) -> None:
@@ -125,15 +213,8 @@ class TrackerConfig(MatchConfig):
         check_range(self.min_fast_threshold, "min_fast_threshold", 1, self.fast_threshold, integer=True)
         check_quality(self.shi_tomasi_quality, "shi_tomasi_quality")
         check_positive(self.border, "border", integer=True, allow_zero=True)
-        check_choice(self.anchor, "anchor", ANCHOR_MODES)
-        check_positive(self.anchor_threshold, "anchor_threshold")
-        check_range(self.anchor_min_similarity, "anchor_min_similarity", -1.0, 1.0)
         check_choice(self.motion_model, "motion_model", MOTION_MODELS)
-        check_positive(self.jump_factor, "jump_factor", allow_zero=True)
-        check_positive(self.jump_margin, "jump_margin")
-        check_choice(self.geometric_check, "geometric_check", GEOMETRIC_CHECKS)
-        if self.geometric_threshold is not None:
-            check_positive(self.geometric_threshold, "geometric_threshold")
+        _check_nested(self, ("acceptance",))
         for name in ("redetect", "diagnostics"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")

@@ -101,7 +101,8 @@ class SELCTracker:
             :func:`~kornia_selc.tracker.acceptance.default_acceptance` of the config).
         redetector: makes new corners (default: :class:`~kornia_selc.tracker.redetect.Redetector` of the
             config).
-        overrides: config fields, e.g. ``max_points=300``, ``patch_size=(16, 32)``, ``anchor="check"``.
+        overrides: config fields, e.g. ``max_points=300``, ``patch_size=(16, 32)``,
+            ``acceptance={"anchor": "check"}``.
 
     Example:
         >>> import skimage.data
@@ -464,7 +465,7 @@ class SELCTracker:
             fine.take(take, _select(again, passed))
             reason[idx] = verdict  # a track that still fails ends with the reason of its last attempt
             reacquired = int(passed.sum())
-        if cfg.anchor != "off":
+        if cfg.acceptance.anchor != "off":
             reacquired += self._anchor_reacquire(fine, reason, table.anchor[rows])  # type: ignore[index]
         # a track that could not be matched while its prediction left the image has left the view
         reason[(reason != 0) & ~inside_image(predicted, h, w, float(cfg.border))] = int(LossReason.BORDER)
@@ -484,7 +485,7 @@ class SELCTracker:
             gap=gap,
         )
         run_acceptance(self._parts, matches, reason)
-        if cfg.photometric_window is not None and table.template is not None:
+        if cfg.photometric.window is not None and table.template is not None:
             self._photometric(frame, matches, table.template[rows], reason == 0)
         outside = (reason == 0) & ~inside_image(matches.positions, h, w, float(cfg.border))
         reason[outside] = int(LossReason.BORDER)
@@ -532,9 +533,9 @@ class SELCTracker:
                 frame.image,
                 matches.positions[idx][None],
                 template[idx][None],
-                cfg.photometric_iterations,
-                cfg.photometric_min_ncc,
-                cfg.photometric_max_shift,
+                cfg.photometric.iterations,
+                cfg.photometric.min_ncc,
+                cfg.photometric.max_shift,
             )
             matches.positions[idx] = out["points"][0]
             ncc[idx] = out["ncc"][0]
@@ -551,7 +552,8 @@ class SELCTracker:
         pos, peak, margin, inside = check.locate(
             fine.maps.select(idx), anchor[idx], fine.centres[idx], self._fine_level
         )
-        found = inside & (peak >= max(cfg.anchor_min_similarity, cfg.min_confidence)) & (margin >= _ANCHOR_MARGIN)
+        acc = cfg.acceptance
+        found = inside & (peak >= max(acc.anchor_min_similarity, cfg.min_confidence)) & (margin >= acc.anchor_margin)
         good = idx[found]
         fine.positions[good] = pos[found]
         fine.confidence[good] = peak[found]
@@ -608,9 +610,9 @@ class SELCTracker:
         maps = self._describe(patches)
         anchor = maps.sample(points.new_full((q, 2), level.centre))
         template = None
-        if cfg.photometric_window is not None:
+        if cfg.photometric.window is not None:
             gray = to_channels(frame.image, 1).to(points.dtype)
-            template = sample_windows(gray, points[None], cfg.photometric_window)[0]
+            template = sample_windows(gray, points[None], cfg.photometric.window)[0]
         ids = torch.arange(self._next_id, self._next_id + q, device=table.ids.device, dtype=torch.long)
         self._next_id += q
         velocity = motion.expand(q, 2) if cfg.motion_model == "constant_velocity" else torch.zeros_like(points)
@@ -666,10 +668,6 @@ class SELCTracker:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(config={self.config})"
-
-
-#: Smallest margin (peak minus second peak) of an anchor match that re-acquires a track.
-_ANCHOR_MARGIN = 0.1
 
 
 #: Reasons that end a track at once instead of letting it go missing: it left the image. (A track whose anchor
