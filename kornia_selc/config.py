@@ -39,7 +39,9 @@ __all__ = [
     "PhotometricConfig",
     "add_config_arguments",
     "config_from_args",
+    "get_setting",
     "merge_config",
+    "nest_overrides",
 ]
 
 #: When the coarse search levels run (:attr:`MatchConfig.coarse`).
@@ -361,17 +363,19 @@ class _MovedFlag(argparse.Action):
     """A hidden flag of a setting that moved into a nested config: using it fails with the new flag."""
 
     def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
-        super().__init__(option_strings, dest, nargs="?", help=argparse.SUPPRESS, **kwargs)
+        super().__init__(option_strings, dest, nargs="?", default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kwargs)
         self.new = new
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: Any, values: Any, option_string: Any = None) -> None:
         parser.error(f"{option_string} is now {self.new}")
 
 
-def _add_options(parser: argparse.ArgumentParser, kind: type[_Settings], defaults: _Settings, path: str) -> None:
+def _add_options(
+    parser: argparse.ArgumentParser, kind: type[_Settings], defaults: _Settings, path: str, owner: str
+) -> None:
     """One argument group of ``kind``'s fields (``--<path><field>``), then one per nested config, recursively."""
-    title = f"{kind.__name__} settings" if not path else f"{path[:-1]} settings ({kind.__name__})"
-    group = parser.add_argument_group(f"{title} (default: the preset's value)")
+    title = f"{owner} settings" if not path else f"{owner}.{path[:-1]} settings ({kind.__name__})"
+    group = parser.add_argument_group(f"{title}, default: the preset's value")
     nested = _nested(kind)
     for f in fields(kind):  # type: ignore[arg-type]
         if not f.init or f.name in nested:
@@ -380,13 +384,13 @@ def _add_options(parser: argparse.ArgumentParser, kind: type[_Settings], default
         parse, metavar = _option_type(f.name, str(f.type), default)
         shown = ",".join(str(v) for v in default) if isinstance(default, tuple) else default
         group.add_argument(
-            _flag(path + f.name), dest=_DEST + path + f.name, type=parse, default=None, metavar=metavar,
+            _flag(path + f.name), dest=_DEST + path + f.name, type=parse, default=argparse.SUPPRESS, metavar=metavar,
             help=f"(default {shown})",
         )  # fmt: skip
     for old, new in kind.moved.items():
         parser.add_argument(_flag(path + old), dest=_MOVED + path + old, action=_MovedFlag, new=_flag(path + new))
     for name, sub in nested.items():
-        _add_options(parser, sub, getattr(defaults, name), f"{path}{name}.")
+        _add_options(parser, sub, getattr(defaults, name), f"{path}{name}.", owner)
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig], preset: str = "default") -> None:
@@ -408,21 +412,54 @@ def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig
     parser.add_argument(
         "--preset", default=preset, choices=sorted(kind.presets), help=f"{kind.__name__} preset (default: {preset})"
     )
-    _add_options(parser, kind, merge_config(kind, preset), "")
+    _add_options(parser, kind, merge_config(kind, preset), "", kind.__name__)
 
 
 def config_from_args(kind: type[_Config], args: argparse.Namespace) -> _Config:
     """The config of ``--preset`` and the ``--<field>`` / ``--<nested>.<field>`` options that
     :func:`add_config_arguments` added (a nested config's options become a dict merged into the preset's)."""
+    dotted = {name[len(_DEST) :]: value for name, value in vars(args).items() if name.startswith(_DEST)}
+    return merge_config(kind, getattr(args, "preset", None), **nest_overrides(dotted))
+
+
+def nest_overrides(dotted: Mapping[str, Any]) -> dict[str, Any]:
+    """Overrides named by dotted paths (``"acceptance.jump_factor"``) as the nested dicts :func:`merge_config`
+    takes (e.g. to sweep settings by name).
+
+    Example:
+        >>> nest_overrides({"min_confidence": 0.5, "photometric.window": None, "photometric.max_shift": 2.0})
+        {'min_confidence': 0.5, 'photometric': {'window': None, 'max_shift': 2.0}}
+    """
     overrides: dict[str, Any] = {}
-    for name, value in vars(args).items():
-        if name.startswith(_DEST) and value is not None:
-            *path, leaf = name[len(_DEST) :].split(".")
-            node = overrides
-            for part in path:
-                node = node.setdefault(part, {})
-            node[leaf] = value
-    return merge_config(kind, getattr(args, "preset", None), **overrides)
+    for name, value in dotted.items():
+        *path, leaf = name.split(".")
+        node = overrides
+        for part in path:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueRangeError(f"{name!r} sets a setting inside {part!r}, which is also given a value")
+        node[leaf] = value
+    return overrides
+
+
+def get_setting(config: _Settings, name: str) -> Any:
+    """The value of the setting of ``config`` named by its dotted path (``"acceptance.jump_factor"``).
+
+    Example:
+        >>> get_setting(MatchConfig(), "photometric.window"), get_setting(MatchConfig(), "min_confidence")
+        (13, 0.85)
+    """
+    value: Any = config
+    for depth, part in enumerate(name.split(".")):
+        known = _init_names(type(value)) if isinstance(value, _Settings) else []
+        if part not in known:
+            where = ".".join(name.split(".")[:depth])
+            raise ValueRangeError(
+                f"{type(config).__name__} has no setting {name!r}; known {where + ' ' if where else ''}settings: "
+                f"{', '.join(known)}"
+            )
+        value = getattr(value, part)
+    return value
 
 
 _DEST = "config__"

@@ -75,7 +75,7 @@ def test_drop_in_and_tracker_sub_pixel_precision_on_a_pure_shift() -> None:
     p1, st, _ = calc_optical_flow(_GRAY, moved, pts, None)
     ok = st[:, 0] == 1
     assert ok.mean() > 0.9 and np.median(np.linalg.norm(p1[ok, 0] - truth[ok], axis=1)) < 0.1
-    coarse, _, _ = calc_optical_flow(_GRAY, moved, pts, None, photometric_window=None)
+    coarse, _, _ = calc_optical_flow(_GRAY, moved, pts, None, photometric={"window": None})
     assert np.median(np.linalg.norm(coarse[ok, 0] - truth[ok], axis=1)) > np.median(
         np.linalg.norm(p1[ok, 0] - truth[ok], axis=1)
     )
@@ -93,18 +93,18 @@ def test_drop_in_and_tracker_sub_pixel_precision_on_a_pure_shift() -> None:
 
 @pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
 def test_fast_preset_lets_the_photometric_step_undo_the_small_patch_bias() -> None:
-    from kornia_selc.config import MatchConfig, merge_config
+    from kornia_selc.config import MatchConfig, PhotometricConfig, merge_config
 
-    assert merge_config(MatchConfig, "fast").photometric_max_shift == 3.0
-    with pytest.raises(ValueError, match="photometric_max_shift"):
-        MatchConfig(photometric_max_shift=float("nan"))
+    assert merge_config(MatchConfig, "fast").photometric.max_shift == 3.0
+    with pytest.raises(ValueError, match="photometric.max_shift"):
+        MatchConfig(photometric=PhotometricConfig(max_shift=float("nan")))
     pts = _corners().reshape(-1, 1, 2)
     truth = pts[:, 0] + [3.3, -2.1]  # most of a 16 px patch's reach: its peak is pulled towards the centre
     moved = _shifted(3.3, -2.1)
     errors = {}
     for shift in (1.0, 3.0):
         p1, st, _ = calc_optical_flow(
-            _GRAY, moved, pts, None, maxLevel=0, config="fast", photometric_max_shift=shift
+            _GRAY, moved, pts, None, maxLevel=0, config="fast", photometric={"max_shift": shift}
         )
         ok = st[:, 0] == 1
         assert ok.mean() > 0.7

@@ -72,7 +72,7 @@ def _run(tracker: SELCTracker, seq: SyntheticSequence) -> tuple[list[TrackerOutp
 
 
 def test_tracks_synthetic_sequence_within_one_pixel(sequence: SyntheticSequence) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=50, geometric_check="homography")
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=50, acceptance={"geometric_check": "homography"})
     outputs, errors = _run(tracker, sequence)
     first, last = outputs[0], outputs[-1]
     _, visible = sequence.ground_truth(first.positions)
@@ -96,11 +96,13 @@ def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
         return _run(SELCTracker(FilterBankDescriptor(), max_points=30, **settings), sequence)[1]
 
     # descriptor positions only: the anchor correction removes the frame-to-frame drift
-    with_anchor, without = run(anchor="correct", photometric_window=None), run(anchor="off", photometric_window=None)
+    off = {"window": None}
+    with_anchor = run(acceptance={"anchor": "correct"}, photometric=off)
+    without = run(acceptance={"anchor": "off"}, photometric=off)
     assert with_anchor.mean() < 0.5
     assert with_anchor.mean() < 0.75 * without.mean()
     # the photometric step to each track's first window is drift-free too, and more precise
-    photometric = run(anchor="off")
+    photometric = run(acceptance={"anchor": "off"})
     assert photometric.mean() < 0.75 * without.mean() and np.median(photometric) < np.median(with_anchor)
 
 
@@ -174,7 +176,10 @@ def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
     # the scene is a plane: the homography check removes the few look-alike matches of the hand-made
     # descriptor
     tracker = SELCTracker(
-        FilterBankDescriptor(), max_points=40, motion_model="none", geometric_check="homography", jump_margin=30.0
+        FilterBankDescriptor(),
+        max_points=40,
+        motion_model="none",
+        acceptance={"geometric_check": "homography", "jump_margin": 30.0},
     )
     assert tracker.update(camera).positions.shape == first.positions.shape
     out = tracker.update(moved)
@@ -190,7 +195,9 @@ def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
 
 @pytest.mark.parametrize("coarse", ["always", "auto"])
 def test_coarse_modes_agree(camera: np.ndarray, coarse: str) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, coarse=coarse, motion_model="none", jump_margin=12.0)
+    tracker = SELCTracker(
+        FilterBankDescriptor(), max_points=30, coarse=coarse, motion_model="none", acceptance={"jump_margin": 12.0}
+    )
     first = tracker.update(camera)
     out = tracker.update(view(9, -4))
     start = dict(zip(first.ids.tolist(), first.positions.numpy()))
@@ -225,7 +232,7 @@ def test_constant_velocity_prediction(camera: np.ndarray) -> None:
     # 18 px per frame: beyond the fine level's reach, so the first step needs the coarse level; then the
     # constant-velocity prediction centres the fine patches and the coarse level is no longer needed.
     # max_missing=0: a missing track would be searched through the coarse level again
-    kw = {"max_points": 30, "redetect": False, "jump_margin": 20.0, "max_missing": 0}
+    kw = {"max_points": 30, "redetect": False, "acceptance": {"jump_margin": 20.0}, "max_missing": 0}
     tracker = SELCTracker(FilterBankDescriptor(), **kw)
     still = SELCTracker(FilterBankDescriptor(), motion_model="none", **kw)
     coarse, coarse_still = [], []
@@ -288,7 +295,7 @@ def test_colour_order_of_numpy_frames(order: str) -> None:
         bgr = np.zeros((240, 320, 3), np.uint8)
         bgr[..., 2], bgr[..., 0] = view(dx), 90  # OpenCV's BGR layout: red last, blue flat
         frames.append(bgr)
-    tracker = SELCTracker(RedOnly(), max_points=40, color_order=order, photometric_window=None)
+    tracker = SELCTracker(RedOnly(), max_points=40, color_order=order, photometric={"window": None})
     outs = [tracker.update(f) for f in frames]
     start = dict(zip(outs[0].ids.tolist(), outs[0].positions.numpy()))
     good = [
@@ -344,7 +351,7 @@ def test_input_errors(camera: np.ndarray) -> None:
     with pytest.raises(ValueRangeError, match="coarse"):
         SELCTracker(FilterBankDescriptor(), coarse="sometimes")
     with pytest.raises(ValueRangeError, match="anchor"):
-        SELCTracker(FilterBankDescriptor(), anchor="maybe")
+        SELCTracker(FilterBankDescriptor(), acceptance={"anchor": "maybe"})
     with pytest.raises(ValueRangeError, match="window_size"):
         SELCTracker(FilterBankDescriptor(), patch_size=32, window_size=16)
     with pytest.raises(ValueRangeError, match="min_confidence"):
@@ -356,7 +363,7 @@ def test_input_errors(camera: np.ndarray) -> None:
     with pytest.raises(ValueRangeError, match="temperature"):
         SELCTracker(FilterBankDescriptor(), temperature=float("nan"))
     with pytest.raises(ValueRangeError, match="anchor_threshold"):
-        SELCTracker(FilterBankDescriptor(), anchor_threshold=float("nan"))
+        SELCTracker(FilterBankDescriptor(), acceptance={"anchor_threshold": float("nan")})
     with pytest.raises(ValueRangeError, match="max_missing"):
         SELCTracker(FilterBankDescriptor(), max_missing=-1)
     with pytest.raises(ValueRangeError, match="unknown TrackerConfig setting.*'pyramid'"):

@@ -12,7 +12,7 @@ from _handmade import FilterBankDescriptor
 from kornia_selc import SELCDescriptor, default_weights_path
 from kornia_selc.backends import make_backend
 from kornia_selc.pyramid import SearchLevel
-from kornia_selc.tracker import FrameMatches, LossReason, SELCTracker, TrackerConfig, TrackerOutput
+from kornia_selc.tracker import AcceptanceConfig, FrameMatches, LossReason, SELCTracker, TrackerConfig, TrackerOutput
 from kornia_selc.tracker.acceptance import AnchorCheck, JumpCheck, LocalMotionCheck
 
 _CAMERA = skimage.data.camera()
@@ -197,7 +197,7 @@ def test_anchor_check_rejects_drift_and_corrects_small_errors() -> None:
     anchor = maps.sample(torch.full((2, 2), 16.0))  # the descriptors at the patch centres
     positions = centres + torch.tensor([[0.8, 0.0], [6.0, 0.0]])  # 0.8 px off, 6 px off
     m = _matches(centres, positions, maps=maps, centres=centres, anchor=anchor, level=level)
-    rejected = AnchorCheck(TrackerConfig(anchor_threshold=2.0), correct=True)(m)
+    rejected = AnchorCheck(TrackerConfig(acceptance=AcceptanceConfig(anchor_threshold=2.0)), correct=True)(m)
     assert rejected.tolist() == [False, True]
     torch.testing.assert_close(m.positions[0], centres[0], atol=0.05, rtol=0)
     assert bool((m.scores["anchor_similarity"] > 0.9).all())
