@@ -9,8 +9,9 @@ training runs nor the benchmarks use, so the evaluation photos stay unseen by th
    error and its true error. A match is *correct* within 3 px. For every pair of thresholds the precision
    (correct share of the accepted, MMA@3) and the recall (accepted and correct share of all, recall@3) are
    computed per split and averaged; the chosen pair maximises F1 = 2PR / (P + R), the balance of the two.
-2. **Tracks** (the tracker's own thresholds: ``anchor_min_similarity`` / ``anchor_threshold``, the photometric
-   step's ``photometric_min_ncc``, the local motion check's ``geometric_threshold``): realistic sequences
+2. **Tracks** (the tracker's own thresholds, named by their dotted path in ``TrackerConfig``:
+   ``acceptance.anchor_min_similarity`` / ``acceptance.anchor_threshold``, the photometric step's
+   ``photometric.min_ncc``, the local motion check's ``acceptance.geometric_threshold``): realistic sequences
    (hand-held camera, independently moving objects, clean and low quality) tracked with those checks open,
    diagnostics on. Each tracked row is one step of one track; its true step error is the distance between its
    displacement and the true displacement of the point it was at in the previous frame. A step is *right*
@@ -50,6 +51,7 @@ import torch
 
 from kornia_selc import SELCDescriptor, local_match
 from kornia_selc._io import atomic_write, atomic_write_text
+from kornia_selc.config import get_setting, nest_overrides
 from kornia_selc.data import TRAIN_PHOTOS, HPatchesDataset, RealisticSequence, write_hpatches
 from kornia_selc.eval.methods import FastConfig
 from kornia_selc.tracker import SELCTracker, TrackerConfig
@@ -190,12 +192,14 @@ OPEN_CHECKS: dict[str, Any] = dict(
     diagnostics=True,
     min_confidence=-1.0,
     mutual_threshold=1e9,
-    anchor="check",
-    anchor_min_similarity=1.0,  # the anchor is located (scores) but never trusted: no rejection
-    jump_factor=1e3,
-    geometric_check="local",
-    geometric_threshold=1e6,  # residuals computed, nothing rejected
-    photometric_min_ncc=-1.0,
+    acceptance=dict(
+        anchor="check",
+        anchor_min_similarity=1.0,  # the anchor is located (scores) but never trusted: no rejection
+        jump_factor=1e3,
+        geometric_check="local",
+        geometric_threshold=1e6,  # residuals computed, nothing rejected
+    ),
+    photometric=dict(min_ncc=-1.0),
     min_texture=0.0,
 )
 SCORES = (
@@ -254,15 +258,16 @@ def choose_thresholds(tr: dict[str, np.ndarray]) -> dict[str, Any]:
     return choices
 
 
-#: The tracker's acceptance rule over the per-step scores: setting -> (score, direction); a step is refused when
+#: The tracker's acceptance rule over the per-step scores: setting (its dotted path in ``TrackerConfig``) ->
+#: (score, direction); a step is refused when
 #: any test fails; the anchor refuses a step only when its peak is trusted and far (see ``AnchorCheck``).
 JOINT_RULES: dict[str, tuple[str, str]] = {
     "min_texture": ("texture", ">="),
     "min_confidence": ("confidence", ">="),
     "mutual_threshold": ("mutual_error", "<="),
-    "geometric_threshold": ("motion_residual", "<="),
-    "anchor_min_similarity": ("anchor_similarity", "anchor"),
-    "anchor_threshold": ("anchor_distance", "anchor"),
+    "acceptance.geometric_threshold": ("motion_residual", "<="),
+    "acceptance.anchor_min_similarity": ("anchor_similarity", "anchor"),
+    "acceptance.anchor_threshold": ("anchor_distance", "anchor"),
 }
 
 
@@ -276,15 +281,15 @@ def _accepted(tr: dict[str, np.ndarray], values: dict[str, float]) -> np.ndarray
         ok = v >= values[name] if how == ">=" else v <= values[name]
         keep &= ok | ~judged
     sim, dist = tr["anchor_similarity"], tr["anchor_distance"]
-    drift = np.isfinite(sim) & np.isfinite(dist) & (sim >= values["anchor_min_similarity"])
-    drift &= dist > values["anchor_threshold"]
+    drift = np.isfinite(sim) & np.isfinite(dist) & (sim >= values["acceptance.anchor_min_similarity"])
+    drift &= dist > values["acceptance.anchor_threshold"]
     return keep & ~drift
 
 
 #: The settings :func:`joint_thresholds` tunes. The anchor's two stay as they are: the anchor acts over many
 #: frames (it pulls a drifted track back onto its first appearance), and a pseudo-truth step taken from the
 #: previous position counts exactly that correction as a wrong step.
-TUNED = ("min_texture", "min_confidence", "mutual_threshold", "geometric_threshold")
+TUNED = ("min_texture", "min_confidence", "mutual_threshold", "acceptance.geometric_threshold")
 
 
 def _ascend(tr: dict[str, np.ndarray], start: dict[str, float], cost: float, rounds: int) -> dict[str, Any]:
@@ -354,11 +359,12 @@ def score_curve(
     return rows
 
 
-#: The settings swept end to end on round trips of real footage, and the values tried.
+#: The settings swept end to end on round trips of real footage (dotted paths in ``TrackerConfig``), and the
+#: values tried.
 SWEEPS: dict[str, tuple[Any, ...]] = {
     "min_confidence": (0.6, 0.7, 0.8, 0.85, 0.9),
-    "anchor_min_similarity": (0.885, 0.95),
-    "anchor_threshold": (3.0, 5.0),
+    "acceptance.anchor_min_similarity": (0.885, 0.95),
+    "acceptance.anchor_threshold": (3.0, 5.0),
     "mutual_threshold": (3.0, 1e9),
 }
 
@@ -386,11 +392,11 @@ def round_trip_sweep(
     for key, values in sweeps.items():
         rows = []
         for value in values:
-            tag = ("default", None) if value == getattr(defaults, key) else (key, value)
+            tag = ("default", None) if value == get_setting(defaults, key) else (key, value)
             if tag not in seen:
                 started = alive = right = 0
                 for trip in trips:
-                    tracker = SELCTracker(descriptor, max_points=150, **{key: value})
+                    tracker = SELCTracker(descriptor, max_points=150, **nest_overrides({key: value}))
                     m = round_trip_metrics(run_tracker(tracker, trip.frames))
                     started += m["num_tracks"]
                     alive += round(m["alive"] * m["num_tracks"])
@@ -469,11 +475,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         else:
             tr = footage_track_records(descriptor, names, args.frames, args.seed)
         defaults = TrackerConfig()
-        start = {name: float(getattr(defaults, name)) for name in JOINT_RULES if name != "geometric_threshold"}
-        start["geometric_threshold"] = 2.0  # the default's 0.25 % of the diagonal at 640x480
+        geometric = "acceptance.geometric_threshold"
+        start = {name: float(get_setting(defaults, name)) for name in JOINT_RULES if name != geometric}
+        start[geometric] = 2.0  # the default's 0.25 % of the diagonal at 640x480
         joint = joint_thresholds(tr, start)
         for name, value in joint["chosen"].items():
-            print(f"  joint: {name:22s} {start[name]:.3f} -> {value:.3f}")
+            print(f"  joint: {name:32s} {start[name]:.3f} -> {value:.3f}")
         print(
             f"  joint: right kept {100 * joint['start_right_kept']:.1f} -> {100 * joint['right_kept']:.1f} %, "
             f"wrong kept {100 * joint['start_wrong_kept']:.1f} -> {100 * joint['wrong_kept']:.1f} %"

@@ -17,7 +17,7 @@ RANSAC); the SELC tracker runs with its defaults unless ``--tracker`` overrides 
 
     python benchmarks/tracking.py                               # shipped weights, 6 sequences of 40 frames
     python benchmarks/tracking.py --clip my_video.mp4 --round-trip 30
-    python benchmarks/tracking.py --tracker geometric_check=None min_confidence=0.5
+    python benchmarks/tracking.py --tracker acceptance.geometric_check=None min_confidence=0.5
 """
 
 from __future__ import annotations
@@ -43,6 +43,10 @@ LABELS = {
 
 
 def _tracker_kwargs(items: list[str]) -> dict[str, Any]:
+    """``key=value`` pairs as tracker overrides; a nested setting is named by its dotted path
+    (``acceptance.jump_factor=2``)."""
+    from kornia_selc.config import nest_overrides
+
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -52,7 +56,7 @@ def _tracker_kwargs(items: list[str]) -> dict[str, Any]:
             out[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
             out[key] = value
-    return out
+    return nest_overrides(out)
 
 
 def _load_clip(path: Path, count: int) -> list[torch.Tensor]:
