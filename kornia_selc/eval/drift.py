@@ -5,9 +5,10 @@ evaluation photo, with exposure drift, motion blur, noise and JPEG), so the true
 frame 0 is known in every frame. FAST points of frame 0 (those :class:`~kornia_selc.SELCTracker` detects in
 its first frame) are tracked to the end without re-detection by:
 
-- ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift (``anchor="correct"``);
-- ``"selc-check"``: the anchor check only marks drifted tracks lost (``anchor="check"``);
-- ``"selc-noanchor"``: the anchor check switched off (``anchor="off"``), frame-to-frame matching only;
+- ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift
+  (``acceptance.anchor="correct"``);
+- ``"selc-check"``: the anchor check only marks drifted tracks lost (``acceptance.anchor="check"``);
+- ``"selc-noanchor"``: the anchor check switched off (``acceptance.anchor="off"``), frame-to-frame matching only;
 - ``"lk"``: OpenCV pyramidal LK frame to frame, forward-backward checked
   (:func:`~kornia_selc.supervision.bidirectional_lk`); a track is dropped the first time the check fails.
 
@@ -63,16 +64,19 @@ def track_selc(
         frames: :math:`(T,C,H,W)` float in [0, 1].
         descriptor: the dense descriptor module.
         max_points: FAST points detected in frame 0.
-        anchor: the tracker's anchor mode (``"correct"``, ``"check"`` or ``"off"``).
-        tracker_kwargs: further :class:`~kornia_selc.SELCTracker` arguments (re-detection is always off).
+        anchor: the tracker's anchor mode (``"correct"``, ``"check"`` or ``"off"``: its ``acceptance.anchor``).
+        tracker_kwargs: further :class:`~kornia_selc.tracker.TrackerConfig` settings (re-detection is always
+            off).
 
     Returns:
         dict with ``points0 (N,2)`` (frame 0), ``positions (T,N,2)`` (NaN once a track is lost),
         ``alive (T,N)`` bool, and ``seconds (T,)`` per update (see :func:`~kornia_selc.eval.tracking.run_tracker`).
     """
-    from ..tracker import SELCTracker
+    from ..config import merge_config
+    from ..tracker import SELCTracker, TrackerConfig
 
-    tracker = SELCTracker(descriptor, max_points=max_points, anchor=anchor, redetect=False, **tracker_kwargs)
+    config = merge_config(TrackerConfig, None, max_points=max_points, redetect=False, **tracker_kwargs)
+    tracker = SELCTracker(descriptor, config.replace(acceptance={"anchor": anchor}))
     return _as_dict(run_tracker(tracker, frames))
 
 

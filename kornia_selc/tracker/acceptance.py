@@ -3,7 +3,7 @@
 The matching step already refuses a match on its own evidence (no texture, low peak similarity, failed
 mutual check, peak out of reach, border). The parts here look beyond one match: how far it jumped from the
 track, whether the track's anchor agrees, whether its motion agrees with the other tracks'. Each part is a
-small callable, passed to :class:`~kornia_selc.SELCTracker` in order (``acceptance=[...]``; by default
+small callable, passed to :class:`~kornia_selc.SELCTracker` in order (``checks=[...]``; by default
 :func:`default_acceptance` builds them from the config); it returns the rows it rejects and may move the
 accepted ones (the anchor correction does). A part sees a :class:`FrameMatches`.
 """

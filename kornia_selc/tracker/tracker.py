@@ -97,7 +97,7 @@ class SELCTracker:
             weights.
         config: a :class:`~kornia_selc.tracker.TrackerConfig` or a preset name (``"default"``, ``"fast"``,
             ``"accurate"``, ``"paper"``).
-        acceptance: the acceptance parts, in order (default:
+        checks: the acceptance parts, in order (default:
             :func:`~kornia_selc.tracker.acceptance.default_acceptance` of the config).
         redetector: makes new corners (default: :class:`~kornia_selc.tracker.redetect.Redetector` of the
             config).
@@ -118,7 +118,7 @@ class SELCTracker:
         self,
         descriptor: Optional[object] = None,
         config: Union[TrackerConfig, str, None] = None,
-        acceptance: Optional[Sequence[Callable[[FrameMatches], torch.Tensor]]] = None,
+        checks: Optional[Sequence[Callable[[FrameMatches], torch.Tensor]]] = None,
         redetector: Optional[Redetector] = None,
         **overrides: Any,
     ) -> None:
@@ -130,7 +130,7 @@ class SELCTracker:
         self.descriptor = descriptor
         self._desc: DenseDescriptor = make_backend(descriptor, self.config.backend)
         cfg = self.config
-        self._acceptance = None if acceptance is None else list(acceptance)
+        self._acceptance = None if checks is None else list(checks)
         if redetector is None:
             redetector = Redetector.from_config(cfg)
         self.redetector = redetector
