@@ -56,6 +56,8 @@ def test_nested_config_of_another_type_is_refused() -> None:
         merge_config(MatchConfig, None, photometric=AcceptanceConfig())
     with pytest.raises(DTypeError, match="acceptance must be a AcceptanceConfig, got dict"):
         TrackerConfig(acceptance={"jump_factor": 2.0})  # type: ignore[arg-type]
+    with pytest.raises(DTypeError, match="photometric must be a PhotometricConfig, got dict"):
+        MatchConfig(photometric={"window": 5})  # type: ignore[arg-type]
 
 
 def test_unknown_nested_setting_is_named_with_its_path() -> None:
