@@ -90,10 +90,10 @@ def _nested(kind: type) -> dict[str, type[_Settings]]:
     }
 
 
-def _check_nested(config: object, names: tuple[str, ...]) -> None:
+def _check_nested(config: object) -> None:
     """Refuse a nested config field that holds something else than its config class (e.g. a dict)."""
     for name, sub in _nested(type(config)).items():
-        if name in names and not isinstance(getattr(config, name), sub):
+        if not isinstance(getattr(config, name), sub):
             raise DTypeError(
                 f"{name} must be a {sub.__name__}, got {type(getattr(config, name)).__name__} (a dict of its "
                 f"settings is merged by merge_config, replace and the tracker's keyword arguments)"
@@ -214,7 +214,7 @@ class MatchConfig(PyramidConfig, _Settings):
         check_positive(self.mutual_threshold, "mutual_threshold")
         check_range(self.min_confidence, "min_confidence", -1.0, 1.0)
         check_positive(self.min_texture, "min_texture", allow_zero=True)
-        _check_nested(self, ("photometric",))
+        _check_nested(self)  # photometric, and a subclass's nested configs
 
 
 def _init_names(kind: type) -> list[str]:

@@ -7,7 +7,7 @@ from typing import Any, ClassVar, Optional
 
 from .._checks import check_choice, check_positive, check_range
 from ..backends import BACKENDS
-from ..config import COARSE_MODES, MatchConfig, _check_nested, _Settings
+from ..config import COARSE_MODES, MatchConfig, _Settings
 from ..detection import DETECTORS, check_quality
 from ..errors import DTypeError
 from ..frames import COLOR_ORDERS
@@ -214,7 +214,6 @@ class TrackerConfig(MatchConfig):
         check_quality(self.shi_tomasi_quality, "shi_tomasi_quality")
         check_positive(self.border, "border", integer=True, allow_zero=True)
         check_choice(self.motion_model, "motion_model", MOTION_MODELS)
-        _check_nested(self, ("acceptance",))
         for name in ("redetect", "diagnostics"):
             if not isinstance(getattr(self, name), bool):
                 raise DTypeError(f"{name} must be True or False, got {getattr(self, name)!r}")
