@@ -255,7 +255,7 @@ def test_empty_table() -> None:
 
 # ------------------------------------------------------------------------------------------- the LK pass
 def _hybrid(**kwargs: object) -> SELCTracker:
-    return SELCTracker(FilterBankDescriptor(), "hybrid", max_points=80, redetect=False, **kwargs)
+    return SELCTracker(FilterBankDescriptor(), "lk-first", max_points=80, redetect=False, **kwargs)
 
 
 def test_lk_pass_follows_easy_tracks_without_the_descriptor() -> None:
@@ -276,7 +276,7 @@ def test_lk_pass_hands_unsure_tracks_to_the_descriptor_with_a_fresh_source_patch
     """Frame 1 is easy (LK keeps the tracks, so their maps are stale); frame 2 is noisy: the tracks LK is unsure
     of go through the descriptor, which needs a source patch cut in frame 1 around their frame-1 position.
     (Frame 2 is blurred and its contrast halved: LK's forward-backward check fails on most tracks.)"""
-    tracker = _hybrid(min_confidence=0.5, geometric_check=None)
+    tracker = _hybrid(min_confidence=0.5, acceptance={"geometric_check": None})
     first = tracker.update(_view(0.0))
     tracker.update(_view(2.0, 0.0))
     hard = cv2.GaussianBlur(_view(4.0, 1.0), (0, 0), 2.0)
@@ -301,7 +301,7 @@ def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_
     """Frame 1: LK follows every track (no maps of frame 1). Frame 2 is black: every track goes missing and keeps
     a patch of frame 1 as its source. Frame 3: the tracks come back at the right place (no anchor, which would
     hide a wrong source position by pulling the track back onto its first descriptor)."""
-    tracker = _hybrid(anchor="off")
+    tracker = _hybrid(acceptance={"anchor": "off"})
     first = tracker.update(_view(0.0))
     tracker.update(_view(2.0, 0.0))
     assert tracker.stats["lk"] > 50
@@ -312,3 +312,29 @@ def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_
     assert int(back.sum()) > 0.8 * int(first.new.sum())
     truth = first.positions[: back.shape[0]][back] + torch.tensor([6.0, 0.0])
     assert float((out.positions[back] - truth).norm(dim=-1).median()) < 0.5
+
+
+def test_lk_pass_refresh_sends_every_track_through_the_descriptor_every_few_frames() -> None:
+    tracker = SELCTracker(FilterBankDescriptor(), "hybrid", max_points=80, redetect=False)
+    assert tracker.config.lk_pass.refresh == 4
+    first = tracker.update(_view(0.0))
+    described = []
+    for k in range(1, 9):
+        tracker.update(_view(0.5 * k))
+        described.append(tracker.stats["described"])
+        assert tracker.stats["tracked"] > 50
+    n = int(first.new.sum())
+    # a quarter of the tracks per frame (staggered by id), each one twice in 8 frames
+    assert all(0.15 * n <= d <= 0.45 * n for d in described), (n, described)
+    assert 1.8 * n <= sum(described) <= 2.6 * n
+
+
+def test_lk_pass_settings_are_checked() -> None:
+    from kornia_selc import LKPassConfig, ValueRangeError
+
+    with pytest.raises(ValueRangeError, match="lk_pass.fb"):
+        SELCTracker(FilterBankDescriptor(), lk_pass={"enabled": True, "fb": -1.0})
+    with pytest.raises(ValueRangeError, match="lk_pass.refresh"):
+        LKPassConfig(refresh=-2)
+    with pytest.raises(ValueRangeError, match="lk_pass.window"):
+        LKPassConfig(window=1)

@@ -5,11 +5,13 @@ evaluation photo, with exposure drift, motion blur, noise and JPEG), so the true
 frame 0 is known in every frame. FAST points of frame 0 (those :class:`~kornia_selc.SELCTracker` detects in
 its first frame) are tracked to the end without re-detection by:
 
-- ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift (``anchor="correct"``);
-- ``"selc-check"``: the anchor check only marks drifted tracks lost (``anchor="check"``);
-- ``"selc-noanchor"``: the anchor check switched off (``anchor="off"``), frame-to-frame matching only;
-- ``"selc-hybrid"``: preset ``"hybrid"`` (``lk_pass=True``): Lucas-Kanade for the tracks it follows surely, the
-  descriptor (with the anchor correction) for the others;
+- ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift
+  (``acceptance.anchor="correct"``);
+- ``"selc-check"``: the anchor check only marks drifted tracks lost (``acceptance.anchor="check"``);
+- ``"selc-noanchor"``: the anchor check switched off (``acceptance.anchor="off"``), frame-to-frame matching only;
+- ``"selc-hybrid"``: preset ``"hybrid"`` (the Lucas-Kanade pass, :class:`~kornia_selc.tracker.LKPassConfig`):
+  Lucas-Kanade for the tracks it follows surely, the descriptor (with the anchor correction) for the others and
+  for every track every few frames;
 - ``"lk"``: OpenCV pyramidal LK frame to frame, forward-backward checked
   (:func:`~kornia_selc.supervision.bidirectional_lk`); a track is dropped the first time the check fails.
 
@@ -39,12 +41,12 @@ __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
 #: Methods :func:`evaluate_drift` can run.
 DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "selc-hybrid", "lk")
 
-#: The tracker settings of each SELC method.
-_SETTINGS: dict[str, dict[str, Any]] = {
-    "selc": {"anchor": "correct"},
-    "selc-check": {"anchor": "check"},
-    "selc-noanchor": {"anchor": "off"},
-    "selc-hybrid": {"anchor": "correct", "lk_pass": True},
+#: The anchor mode and further tracker settings of each SELC method.
+_SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
+    "selc": ("correct", {}),
+    "selc-check": ("check", {}),
+    "selc-noanchor": ("off", {}),
+    "selc-hybrid": ("correct", {"lk_pass": {"enabled": True, "refresh": 4}}),
 }
 _LABELS = {
     "selc": "SELC tracker (anchor correct)",
@@ -72,16 +74,19 @@ def track_selc(
         frames: :math:`(T,C,H,W)` float in [0, 1].
         descriptor: the dense descriptor module.
         max_points: FAST points detected in frame 0.
-        anchor: the tracker's anchor mode (``"correct"``, ``"check"`` or ``"off"``).
-        tracker_kwargs: further :class:`~kornia_selc.SELCTracker` arguments (re-detection is always off).
+        anchor: the tracker's anchor mode (``"correct"``, ``"check"`` or ``"off"``: its ``acceptance.anchor``).
+        tracker_kwargs: further :class:`~kornia_selc.tracker.TrackerConfig` settings (re-detection is always
+            off).
 
     Returns:
         dict with ``points0 (N,2)`` (frame 0), ``positions (T,N,2)`` (NaN once a track is lost),
         ``alive (T,N)`` bool, and ``seconds (T,)`` per update (see :func:`~kornia_selc.eval.tracking.run_tracker`).
     """
-    from ..tracker import SELCTracker
+    from ..config import merge_config
+    from ..tracker import SELCTracker, TrackerConfig
 
-    tracker = SELCTracker(descriptor, max_points=max_points, anchor=anchor, redetect=False, **tracker_kwargs)
+    config = merge_config(TrackerConfig, None, max_points=max_points, redetect=False, **tracker_kwargs)
+    tracker = SELCTracker(descriptor, config.replace(acceptance={"anchor": anchor}))
     return _as_dict(run_tracker(tracker, frames))
 
 
@@ -234,7 +239,8 @@ def evaluate_drift(
                         first_points = track_selc(frames[:1], detector, max_points, **kwargs)["points0"]
                     runs[m] = track_lk(frames, first_points, fb_threshold=lk_fb_threshold)
                 else:
-                    runs[m] = track_selc(frames, descriptor, max_points, **{**kwargs, **_SETTINGS[m]})  # type: ignore[arg-type]
+                    anchor, settings = _SETTINGS[m]
+                    runs[m] = track_selc(frames, descriptor, max_points, anchor, **{**kwargs, **settings})
                     first_points = runs[m]["points0"] if first_points is None else first_points
                 run = runs[m]
                 truth, visible = seq.ground_truth(run["points0"])

@@ -13,7 +13,7 @@ from ..supervision.lk import bidirectional_lk
 from .config import TrackerConfig
 from .output import LossReason
 
-__all__ = ["ANCHOR_MARGIN", "ENDS_NOW", "RETRY", "FineMatch", "Step", "lk_pass", "one_of", "select_rows"]
+__all__ = ["ENDS_NOW", "RETRY", "FineMatch", "Step", "lk_pass", "one_of", "select_rows"]
 
 #: Reasons a failed fine match is retried through the coarse levels and the anchor.
 RETRY = (LossReason.LOW_CONFIDENCE, LossReason.MUTUAL_CHECK, LossReason.OUT_OF_REACH)
@@ -50,10 +50,6 @@ class Step:
     coarse: int  # tracks that ran the coarse levels
     reacquired: int  # of those, tracks kept
     lk: int  # tracks the Lucas-Kanade pass followed
-
-
-#: Smallest margin (peak minus second peak) of an anchor match that re-acquires a track.
-ANCHOR_MARGIN = 0.1
 
 
 #: Reasons that end a track at once instead of letting it go missing: it left the image. (A track whose anchor
@@ -97,7 +93,7 @@ def lk_pass(
 
     Returns:
         ``(easy, positions, fb_error)``: the rows LK follows surely (forward-backward error at most
-        ``config.lk_pass_fb``, and the NCC test of ``config.lk_pass_min_ncc``) :math:`(K,)`, LK's positions
+        ``config.lk_pass.fb``, and the NCC test of ``config.lk_pass.min_ncc``) :math:`(K,)`, LK's positions
         :math:`(K,2)` (the prediction where it was not run) and the errors :math:`(K,)` (``inf`` where it failed
         or was not run).
     """
@@ -112,10 +108,10 @@ def lk_pass(
         gray1,
         last[idx].float().cpu(),
         predicted[idx].float().cpu(),
-        win_size=config.lk_pass_window,
-        levels=config.lk_pass_levels,
-        fb_threshold=config.lk_pass_fb,
-        min_ncc=config.lk_pass_min_ncc,
+        win_size=config.lk_pass.window,
+        levels=config.lk_pass.levels,
+        fb_threshold=config.lk_pass.fb,
+        min_ncc=config.lk_pass.min_ncc,
     )
     positions[idx] = p1.to(positions)
     fb[idx] = err.to(fb)

@@ -53,7 +53,7 @@ from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_accep
 from .config import TrackerConfig
 from .output import LossReason, TrackerOutput, TrackStatus
 from .redetect import Redetector
-from .step import ANCHOR_MARGIN, ENDS_NOW, RETRY, FineMatch, Step, lk_pass, one_of, select_rows
+from .step import ENDS_NOW, RETRY, FineMatch, Step, lk_pass, one_of, select_rows
 from .table import TrackTable
 
 __all__ = ["SELCTracker"]
@@ -74,11 +74,12 @@ class SELCTracker:
             weights.
         config: a :class:`~kornia_selc.tracker.TrackerConfig` or a preset name (``"default"``, ``"fast"``,
             ``"accurate"``, ``"paper"``).
-        acceptance: the acceptance parts, in order (default:
+        checks: the acceptance parts, in order (default:
             :func:`~kornia_selc.tracker.acceptance.default_acceptance` of the config).
         redetector: makes new corners (default: :class:`~kornia_selc.tracker.redetect.Redetector` of the
             config).
-        overrides: config fields, e.g. ``max_points=300``, ``patch_size=(16, 32)``, ``anchor="check"``.
+        overrides: config fields, e.g. ``max_points=300``, ``patch_size=(16, 32)``,
+            ``acceptance={"anchor": "check"}``.
 
     Example:
         >>> import skimage.data
@@ -94,14 +95,14 @@ class SELCTracker:
         self,
         descriptor: Optional[object] = None,
         config: Union[TrackerConfig, str, None] = None,
-        acceptance: Optional[Sequence[Callable[[FrameMatches], torch.Tensor]]] = None,
+        checks: Optional[Sequence[Callable[[FrameMatches], torch.Tensor]]] = None,
         redetector: Optional[Redetector] = None,
         **overrides: Any,
     ) -> None:
         self.config = merge_config(TrackerConfig, config, **overrides)
         self.descriptor, self._desc = _resolve_descriptor(descriptor, backend=self.config.backend)
         cfg = self.config
-        self._acceptance = None if acceptance is None else list(acceptance)
+        self._acceptance = None if checks is None else list(checks)
         if redetector is None:
             redetector = Redetector.from_config(cfg)
         self.redetector = redetector
@@ -453,7 +454,7 @@ class SELCTracker:
             fine.take(take, select_rows(again, passed))
             reason[idx] = verdict  # a track that still fails ends with the reason of its last attempt
             reacquired = int(passed.sum())
-        if cfg.anchor != "off":
+        if cfg.acceptance.anchor != "off":
             reacquired += self._anchor_reacquire(fine, reason, self._table.anchor[rows])  # type: ignore[index]
         return fine, reason, (source, source_centres), coarse_rows, reacquired
 
@@ -470,10 +471,10 @@ class SELCTracker:
         # 4. the Lucas-Kanade pass (lk_pass) keeps the tracks it follows surely, the network matches the others
         easy = torch.zeros(k, dtype=torch.bool, device=rows.device)
         positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
-        if cfg.lk_pass:
+        if cfg.lk_pass.enabled:
             easy, lk_positions, fb = self._lk_pass(previous, frame, last, predicted, table.missing[rows] == 0)
-            if cfg.lk_pass_refresh > 0:  # each track through the descriptor (and its anchor) every few frames
-                easy &= (table.ids[rows] + self._frame_index) % cfg.lk_pass_refresh != 0
+            if cfg.lk_pass.refresh > 0:  # each track through the descriptor (and its anchor) every few frames
+                easy &= (table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh != 0
             positions[easy] = lk_positions[easy]
             confidence = 1.0 / (1.0 + fb)
         hard = (~easy).nonzero().squeeze(1)
@@ -503,7 +504,7 @@ class SELCTracker:
             described=None if fine is not None and hard.numel() == k else ~easy,
         )
         run_acceptance(self._parts, matches, reason)
-        if cfg.photometric_window is not None and table.template is not None:
+        if cfg.photometric.window is not None and table.template is not None:
             self._photometric(frame, matches, table.template[rows], (reason == 0) & ~easy)
         reason[(reason == 0) & ~self._inside(matches.positions)] = int(LossReason.BORDER)
         ok = reason == 0
@@ -564,9 +565,9 @@ class SELCTracker:
                 frame.image,
                 matches.positions[idx][None],
                 template[idx][None],
-                cfg.photometric_iterations,
-                cfg.photometric_min_ncc,
-                cfg.photometric_max_shift,
+                cfg.photometric.iterations,
+                cfg.photometric.min_ncc,
+                cfg.photometric.max_shift,
             )
             matches.positions[idx] = out["points"][0]
             ncc[idx] = out["ncc"][0]
@@ -582,7 +583,8 @@ class SELCTracker:
         pos, peak, margin, inside = AnchorCheck(cfg, correct=True).locate(
             fine.maps.select(idx), anchor[idx], fine.centres[idx], self._fine_level
         )
-        found = inside & (peak >= max(cfg.anchor_min_similarity, cfg.min_confidence)) & (margin >= ANCHOR_MARGIN)
+        acc = cfg.acceptance
+        found = inside & (peak >= max(acc.anchor_min_similarity, cfg.min_confidence)) & (margin >= acc.anchor_margin)
         good = idx[found]
         fine.positions[good] = pos[found]
         fine.confidence[good] = peak[found]
@@ -636,9 +638,9 @@ class SELCTracker:
         maps = self._describe(patches)
         anchor = maps.sample(points.new_full((q, 2), level.centre))
         template = None
-        if cfg.photometric_window is not None:
+        if cfg.photometric.window is not None:
             gray = to_channels(frame.image, 1).to(points.dtype)
-            template = sample_windows(gray, points[None], cfg.photometric_window)[0]
+            template = sample_windows(gray, points[None], cfg.photometric.window)[0]
         ids = torch.arange(self._next_id, self._next_id + q, device=table.ids.device, dtype=torch.long)
         self._next_id += q
         velocity = motion.expand(q, 2) if cfg.motion_model == "constant_velocity" else torch.zeros_like(points)
