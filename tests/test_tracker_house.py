@@ -169,7 +169,9 @@ def test_local_motion_needs_exactly_min_agree_agreeing_neighbours(min_agree: int
 # ------------------------------------------------------------------------------------------- the tracker
 def test_velocity_after_a_missing_frame_is_per_frame() -> None:
     """A track found again after one missing frame moved two frames' worth: its velocity is half of that."""
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=40, redetect=False, geometric_check=None, anchor="off")
+    tracker = SELCTracker(
+        FilterBankDescriptor(), max_points=40, redetect=False, acceptance={"geometric_check": None, "anchor": "off"}
+    )
     tracker.update(_view(0.0))
     tracker.update(_view(2.0))
     black = np.zeros_like(IMAGE)
@@ -324,9 +326,11 @@ def test_lk_pass_refresh_sends_every_track_through_the_descriptor_every_few_fram
         described.append(tracker.stats["described"])
         assert tracker.stats["tracked"] > 50
     n = int(first.new.sum())
-    # a quarter of the tracks per frame (staggered by id), each one twice in 8 frames
-    assert all(0.15 * n <= d <= 0.45 * n for d in described), (n, described)
-    assert 1.8 * n <= sum(described) <= 2.6 * n
+    # a quarter of the tracks per frame (staggered by id), each one twice in 8 frames; each costs two patches (a
+    # fresh source patch of the previous frame, which LK followed it into, and the new one)
+    matched = [d / 2 for d in described[1:]]
+    assert all(0.2 * n <= m <= 0.3 * n for m in matched), (n, described)
+    assert described[0] == n // 4  # frame 1: the sources are the maps of the first frame
 
 
 def test_lk_pass_settings_are_checked() -> None:
