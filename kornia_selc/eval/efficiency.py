@@ -521,15 +521,11 @@ def benchmark_efficiency(
         "xfeat": _xfeat_parameters(xfeat) if xfeat is not None else 0,
         **{m: _peer_parameters(peer) for m, peer in peers.items()},
     }
-    table: dict[str, dict[str, Any]] = {
-        m: {
-            "label": labels[m],
-            "params": params[m],
-            "not_run": [r for r in resolutions if m in only and r not in only[m]],
-            "per_resolution": {},
-        }
-        for m in methods
-    }
+    table: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        not_run = [r for r in resolutions if m in only and r not in only[m]]
+        label = labels[m] + (f" (not run at {', '.join(not_run)})" if not_run else "")
+        table[m] = {"label": label, "params": params[m], "not_run": not_run, "per_resolution": {}}
     for res in resolutions:
         h, w = RESOLUTIONS[res]
         frames = make_benchmark_pair(h, w)
