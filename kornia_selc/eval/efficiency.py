@@ -40,7 +40,7 @@ import os
 import platform
 import statistics
 import time
-from typing import Any, Callable, Mapping, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence, Union
 
 import cv2
 import numpy as np
@@ -58,6 +58,9 @@ from ..pyramid import SearchPyramid, build_pyramid
 from ..supervision import bidirectional_lk
 from .hpatches import describe_descriptor
 from .methods import SELCMethod
+
+if TYPE_CHECKING:
+    from ..peers import PeerMatcher
 
 __all__ = [
     "EFFICIENCY_METHODS",
@@ -379,7 +382,7 @@ def _bench_xfeat(
     return cell
 
 
-def _peer_networks(matcher: nn.Module) -> dict[str, nn.Module]:
+def _peer_networks(matcher: PeerMatcher) -> dict[str, nn.Module]:
     """The networks of a :class:`~kornia_selc.peers.PeerMatcher` by the counter's module names."""
     features = matcher.features
     inner = "unet" if hasattr(features, "unet") else "net"
@@ -389,7 +392,7 @@ def _peer_networks(matcher: nn.Module) -> dict[str, nn.Module]:
     return nets
 
 
-def _peer_parameters(matcher: nn.Module) -> int:
+def _peer_parameters(matcher: PeerMatcher) -> int:
     """Parameters a peer's pair uses: the feature network (XFeat's without its fine matcher) and LightGlue."""
     features = matcher.features
     own = count_parameters(features) if hasattr(features, "unet") else _xfeat_parameters(features)
@@ -397,7 +400,7 @@ def _peer_parameters(matcher: nn.Module) -> int:
 
 
 def _bench_peer(
-    matcher: nn.Module, frames: tuple[torch.Tensor, torch.Tensor], repetitions: int, budget: float
+    matcher: PeerMatcher, frames: tuple[torch.Tensor, torch.Tensor], repetitions: int, budget: float
 ) -> dict[str, Any]:
     """One pretrained peer on the pair: both frames detected and described, then matched."""
     frame0, frame1 = frames
@@ -491,7 +494,7 @@ def benchmark_efficiency(
     bad = [m for m in only if m not in EFFICIENCY_METHODS]
     if bad:
         raise ValueRangeError(f"method_resolutions names unknown method(s) {bad}; choose from {EFFICIENCY_METHODS}")
-    peers: dict[str, nn.Module] = {}
+    peers: dict[str, PeerMatcher] = {}
     for m in methods:
         if m in _PEERS:
             from ..peers import PeerMatcher
