@@ -30,7 +30,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
 
-from kornia_selc.eval.efficiency import EFFICIENCY_METHODS  # noqa: E402
+from kornia_selc.eval.efficiency import EFFICIENCY_METHODS, PEER_EFFICIENCY_METHODS  # noqa: E402
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -40,7 +40,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         "--weights", type=Path, default=None, help="SELC weights file (overrides --descriptor)"
     )
     parser.add_argument("--resolutions", default="480p,720p,1080p,2K")
-    parser.add_argument("--methods", default=",".join(EFFICIENCY_METHODS))
+    parser.add_argument("--methods", default=",".join(EFFICIENCY_METHODS + PEER_EFFICIENCY_METHODS))
     parser.add_argument("--all-resolutions", action="store_true", help="DISK + LightGlue at every resolution too")
     parser.add_argument("--keypoints", type=int, default=500)
     parser.add_argument("--repetitions", type=int, default=5)

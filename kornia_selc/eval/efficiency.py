@@ -66,6 +66,7 @@ __all__ = [
     "EFFICIENCY_METHODS",
     "METHOD_RESOLUTIONS",
     "PAPER_PATCH_SIZES",
+    "PEER_EFFICIENCY_METHODS",
     "RESOLUTIONS",
     "benchmark_efficiency",
     "count_flops",
@@ -85,24 +86,15 @@ RESOLUTIONS: dict[str, tuple[int, int]] = {
 #: Single-patch side (and pyramid window) per resolution, as in the paper (Sec. VI-D).
 PAPER_PATCH_SIZES: dict[str, int] = {"480p": 32, "720p": 64, "1080p": 128, "2K": 256}
 
-#: Entries :func:`benchmark_efficiency` can run.
-EFFICIENCY_METHODS: tuple[str, ...] = (
-    "selc-single",
-    "selc-pyramid",
-    "lk",
-    "lk-bidirectional",
-    "xfeat",
-    "disk-lightglue",
-    "xfeat-mnn",
-    "xfeat-lighterglue",
-)
+#: Entries :func:`benchmark_efficiency` runs by default.
+EFFICIENCY_METHODS: tuple[str, ...] = ("selc-single", "selc-pyramid", "lk", "lk-bidirectional", "xfeat")
+
+#: The pretrained peers it can run too (names of :data:`kornia_selc.peers.PEER_MATCHERS`; their wheels needed).
+PEER_EFFICIENCY_METHODS: tuple[str, ...] = ("disk-lightglue", "xfeat-mnn", "xfeat-lighterglue")
 
 #: The resolutions a method runs at by default, where not all of them (DISK's U-Net: about 15 s per 480p pair
 #: and 40 s per 720p pair on one CPU thread, growing with the area).
 METHOD_RESOLUTIONS: dict[str, tuple[str, ...]] = {"disk-lightglue": ("480p", "720p")}
-
-#: The pretrained peers among :data:`EFFICIENCY_METHODS` (names of :data:`kornia_selc.peers.PEER_MATCHERS`).
-_PEERS: tuple[str, ...] = ("disk-lightglue", "xfeat-mnn", "xfeat-lighterglue")
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -444,7 +436,7 @@ def benchmark_efficiency(
         descriptor: the SELC descriptor (default :meth:`~kornia_selc.SELCDescriptor.from_pretrained`);
             its cost does not depend on its weights.
         resolutions: keys of :data:`RESOLUTIONS`.
-        methods: entries of :data:`EFFICIENCY_METHODS`.
+        methods: entries of :data:`EFFICIENCY_METHODS` and :data:`PEER_EFFICIENCY_METHODS`.
         num_keypoints: keypoints per frame.
         repetitions: most timed runs per entry.
         time_budget: seconds after which an entry stops repeating.
@@ -473,9 +465,10 @@ def benchmark_efficiency(
     unknown = [r for r in resolutions if r not in RESOLUTIONS]
     if unknown:
         raise ValueRangeError(f"unknown resolution(s) {unknown}; choose from {tuple(RESOLUTIONS)}")
-    bad = [m for m in methods if m not in EFFICIENCY_METHODS]
+    known = EFFICIENCY_METHODS + PEER_EFFICIENCY_METHODS
+    bad = [m for m in methods if m not in known]
     if bad:
-        raise ValueRangeError(f"unknown method(s) {bad}; choose from {EFFICIENCY_METHODS}")
+        raise ValueRangeError(f"unknown method(s) {bad}; choose from {known}")
     check_positive(num_keypoints, "num_keypoints", integer=True)
     check_positive(repetitions, "repetitions", integer=True)
     check_positive(time_budget, "time_budget")
@@ -491,12 +484,12 @@ def benchmark_efficiency(
     if descriptor is not None:
         descriptor = descriptor.eval()
     only = dict(METHOD_RESOLUTIONS if method_resolutions is None else method_resolutions)
-    bad = [m for m in only if m not in EFFICIENCY_METHODS]
+    bad = [m for m in only if m not in known]
     if bad:
-        raise ValueRangeError(f"method_resolutions names unknown method(s) {bad}; choose from {EFFICIENCY_METHODS}")
+        raise ValueRangeError(f"method_resolutions names unknown method(s) {bad}; choose from {known}")
     peers: dict[str, PeerMatcher] = {}
     for m in methods:
-        if m in _PEERS:
+        if m in PEER_EFFICIENCY_METHODS:
             from ..peers import PeerMatcher
 
             peers[m] = PeerMatcher.from_pretrained(m, num_features=num_keypoints)
