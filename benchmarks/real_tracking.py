@@ -52,8 +52,10 @@ from hpatches_synthetic import RESULTS, choose_descriptor  # noqa: E402
 from tracking import _tracker_kwargs  # noqa: E402
 
 CAMERAS = ("clean", "low_quality")
-#: Tracker names of ``--methods`` besides the pretrained peers.
-OWN_METHODS = ("selc", "lk")
+#: Tracker names of ``--methods`` besides the pretrained peers: ``selc-<preset>`` is the SELC tracker with a
+#: :class:`~kornia_selc.tracker.TrackerConfig` preset (``selc-hybrid``, ``selc-lk-first``).
+PRESET_METHODS = {"selc-hybrid": "hybrid", "selc-lk-first": "lk-first"}
+OWN_METHODS = ("selc", "lk", *PRESET_METHODS)
 #: The pseudo-truth comparison's key: the distorted clip, scored against LK on its pristine twin.
 PSEUDO = "carphone_distorted vs LK on pristine"
 
@@ -201,9 +203,16 @@ def main(argv: Optional[list[str]] = None) -> int:
         tracker_kwargs=kwargs,
         lk_kwargs={"redetect": kwargs.get("redetect", True)},
     )
+    from kornia_selc import SELCTracker
+
+    def preset_tracker(preset: str) -> Any:
+        return lambda start: SELCTracker(descriptor, preset, max_points=args.max_points, **kwargs)
+
+    for m, preset in PRESET_METHODS.items():
+        trackers[m] = preset_tracker(preset)
     if args.start == "user":
-        make_selc = trackers["selc"]
-        trackers["selc"] = lambda start: StartAtUserCorners(make_selc(start), args.max_points)
+        for m in ("selc", *PRESET_METHODS):
+            trackers[m] = (lambda make: lambda start: StartAtUserCorners(make(start), args.max_points))(trackers[m])
     from kornia_selc.eval.peer_tracker import peer_tracker_factory
 
     for m in methods:
