@@ -13,12 +13,17 @@ attribute, 1 when absent, says what it takes), or an object that already follows
 
 - ``"eager"``: plain PyTorch. For :class:`~kornia_selc.SELCDescriptor` the batch normalisations are folded
   into the convolutions first (:func:`torch.nn.utils.fusion.fuse_conv_bn_eval`; same values to rounding).
-- ``"compile"``: :func:`torch.compile` (inductor, dynamic shapes). It generates C++ on the first call of a
-  shape family, which needs a C++ compiler; seconds to a minute of warm-up (25 s for a fresh tracker on the
-  2-core CPU of ``benchmarks/tracker_speed.py``), cached on disk by torch.
+- ``"compile"``: :func:`torch.compile` (inductor, static shapes). The batch of patches is padded to the
+  next bucket size (:func:`compile_bucket`: powers of two from 32 to 1024, then multiples of 1024) and the
+  output cut back, so a run compiles once per bucket and patch shape, never again for a batch size seen in
+  a bucket before. Each compile generates C++, which needs a C++ compiler; seconds to a minute each, cached
+  on disk by torch, and logged (``kornia_selc.backends`` logger, level INFO).
 - ``"onnxruntime"``: the network exported to ONNX once per patch size and channel count (dynamic batch),
-  run by ONNX Runtime on the CPU (3.7 s of export there). Needs the optional extra:
-  ``pip install kornia-selc[onnx]``.
+  run by ONNX Runtime on the CPU. The export (seconds) is cached on disk, in ``$KORNIA_SELC_CACHE`` or
+  ``~/.cache/kornia_selc`` (:func:`cache_dir`), under a name made from the weights, the patch shape, the
+  opset and the package and exporter versions: a later run with the same weights loads it. Exports and
+  cache loads are logged; an unreadable cache file is exported again with a warning naming it. Needs the
+  optional extra: ``pip install kornia-selc[onnx]``.
 - ``"auto"`` (default): ``"eager"``, which needs nothing beyond the package's dependencies and no warm-up,
   and whose frame time the other two do not beat by more than the machine's noise in the tracker (the
   descriptor is a third of a frame; :doc:`/benchmarks`); the environment variable ``KORNIA_SELC_BACKEND``
@@ -32,13 +37,15 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 import importlib.util
 import io
 import itertools
+import logging
 import os
 import shutil
-import tempfile
 import threading
+import time
 import warnings
 from pathlib import Path
 from typing import Any, Callable, Optional, Protocol, Sequence, runtime_checkable
@@ -48,6 +55,7 @@ from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from ._checks import check_choice, check_tensor
+from ._io import atomic_write
 from .errors import DeviceError, DTypeError, SELCError, ShapeError
 from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
 
@@ -57,6 +65,8 @@ __all__ = [
     "DenseDescriptor",
     "ModuleDescriptor",
     "as_descriptor",
+    "cache_dir",
+    "compile_bucket",
     "default_backend",
     "make_backend",
 ]
@@ -66,6 +76,14 @@ BACKENDS = ("auto", "eager", "compile", "onnxruntime")
 
 #: Environment variable that sets what ``backend="auto"`` means.
 BACKEND_ENV = "KORNIA_SELC_BACKEND"
+
+#: Environment variable of the folder of the ONNX exports (default ``~/.cache/kornia_selc``).
+CACHE_ENV = "KORNIA_SELC_CACHE"
+
+#: ONNX opset of the exports (part of their cache key).
+ONNX_OPSET = 20
+
+logger = logging.getLogger(__name__)
 
 
 class BackendUnavailableError(SELCError, RuntimeError):
@@ -263,6 +281,70 @@ def _have_cxx_compiler() -> bool:
     return any(shutil.which(cc) for cc in (os.environ.get("CXX", ""), "g++", "c++", "clang++") if cc)
 
 
+def compile_bucket(batch: int) -> int:
+    """The batch size ``backend="compile"`` pads ``batch`` patches to: the next power of two from 32 to
+    1024, then the next multiple of 1024 (few sizes, so few compiles; at most 2x the work of the batch).
+
+    Example:
+        >>> [compile_bucket(n) for n in (1, 32, 33, 500, 1024, 1025, 3000)]
+        [32, 32, 64, 512, 1024, 2048, 3072]
+    """
+    if batch <= 32:
+        return 32
+    if batch <= 1024:
+        return 1 << (batch - 1).bit_length()
+    return -(-batch // 1024) * 1024
+
+
+class _BucketedRun:
+    """Runs a module compiled with static shapes on batches padded to :func:`compile_bucket` sizes.
+
+    The padding rows are zeros and are cut from every output (the network treats each patch on its own: in
+    eval mode no layer mixes the batch). A shape not seen before is compiled, and the compile is logged.
+    """
+
+    def __init__(self, module: nn.Module) -> None:
+        self.module = module
+        self.compiled = torch.compile(module, dynamic=False)
+        self.shapes: set[tuple[Any, ...]] = set()
+        self._lock = threading.Lock()
+
+    def __call__(self, patches: torch.Tensor) -> Any:
+        n = int(patches.shape[0])
+        if n == 0:
+            return self.module(patches)
+        size = compile_bucket(n)
+        if size > n:
+            patches = torch.cat([patches, patches.new_zeros((size - n, *patches.shape[1:]))])
+        key = (tuple(patches.shape), patches.dtype, patches.device)
+        if key in self.shapes:
+            out = self._run(patches)
+        else:
+            with self._lock:
+                first = key not in self.shapes
+                if first:
+                    logger.info(
+                        "compiling the descriptor with torch.compile for patch batches of shape %s (%s); "
+                        "first use of this bucket, seconds to a minute",
+                        tuple(patches.shape),
+                        str(patches.dtype).replace("torch.", ""),
+                    )
+                t0 = time.perf_counter()
+                out = self._run(patches)
+                if first:
+                    logger.info("compiled in %.1f s", time.perf_counter() - t0)
+                    self.shapes.add(key)
+        if isinstance(out, (tuple, list)):
+            return tuple(t[:n] for t in out)
+        return out[:n]
+
+    def _run(self, patches: torch.Tensor) -> Any:
+        # one entry per bucket and patch shape: more than torch's default of 8 recompilations of one function
+        limit = max(64, 2 * len(self.shapes) + 8)
+        with torch._dynamo.config.patch(recompile_limit=limit):
+            return self.compiled(patches)
+
+
 def _compiled(descriptor: DenseDescriptor) -> DenseDescriptor:
     module = _inference_module(descriptor)
     if module is None:
@@ -275,11 +357,38 @@ def _compiled(descriptor: DenseDescriptor) -> DenseDescriptor:
             stacklevel=3,
         )
         return ModuleDescriptor(module.eval())
-    return ModuleDescriptor(module.eval(), run=torch.compile(module, dynamic=True))
+    compiled = ModuleDescriptor(module.eval(), run=_BucketedRun(module))
+    compiled._dim = descriptor.descriptor_dim  # known: no probe through the compiler
+    return compiled
+
+
+def cache_dir() -> Path:
+    """The folder of the package's on-disk caches (the ONNX exports): ``$KORNIA_SELC_CACHE`` when set, else
+    ``~/.cache/kornia_selc``. It is made when first written to.
+
+    Example:
+        >>> cache_dir().name in ("kornia_selc", Path(os.environ.get("KORNIA_SELC_CACHE", "x")).name)
+        True
+    """
+    chosen = os.environ.get(CACHE_ENV, "").strip()
+    return Path(chosen).expanduser() if chosen else Path.home() / ".cache" / "kornia_selc"
+
+
+def _weights_digest(module: nn.Module) -> str:
+    """A hash of what the exported graph depends on: the module's layers (its repr) and every tensor of its
+    state, with names, shapes and dtypes."""
+    digest = hashlib.sha256(f"{type(module).__module__}.{type(module).__qualname__}\n{module!r}".encode())
+    for name, value in module.state_dict().items():
+        if not isinstance(value, torch.Tensor):
+            continue
+        t = value.detach().to("cpu").contiguous()
+        digest.update(f"{name}:{tuple(t.shape)}:{t.dtype}".encode())
+        digest.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
 
 
 class _OnnxRun:
-    """Runs an exported module in ONNX Runtime; one export and session per (patch size, dtype)."""
+    """Runs an exported module in ONNX Runtime; one export and session per patch size, cached on disk."""
 
     def __init__(self, module: nn.Module, in_channels: int) -> None:
         if importlib.util.find_spec("onnxruntime") is None or importlib.util.find_spec("onnx") is None:
@@ -288,34 +397,103 @@ class _OnnxRun:
         self.in_channels = in_channels
         self._sessions: dict[tuple[int, int], Any] = {}
         self._lock = threading.Lock()
+        self._digest: Optional[str] = None
 
     def _session(self, height: int, width: int) -> Any:
         key = (height, width)
         with self._lock:
             if key not in self._sessions:
-                self._sessions[key] = self._export(height, width)
+                self._sessions[key] = self._load_or_export(height, width)
             return self._sessions[key]
 
-    def _export(self, height: int, width: int) -> Any:
+    def cache_path(self, height: int, width: int) -> Path:
+        """The cache file of the export for ``(height, width)`` patches."""
+        import onnx
+
+        from . import __version__
+
+        if self._digest is None:
+            self._digest = _weights_digest(self.module)
+        signature = (
+            f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|opset {ONNX_OPSET}|"
+            f"kornia_selc {__version__}|torch {torch.__version__}|onnx {onnx.__version__}"
+        )
+        name = hashlib.sha256(signature.encode()).hexdigest()[:32]
+        return cache_dir() / "onnx" / f"descriptor-{self.in_channels}x{height}x{width}-{name}.onnx"
+
+    def _load_or_export(self, height: int, width: int) -> Any:
+        path = self.cache_path(height, width)
+        if path.is_file():
+            try:
+                session = self._open(path, height, width)
+            except Exception as exc:  # ONNX Runtime raises its own exception classes for an unreadable model
+                reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                warnings.warn(
+                    f"the cached ONNX export {path} cannot be loaded ({reason[:200]}); exporting it again",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            else:
+                logger.info("loaded the ONNX export of the descriptor from the cache: %s", path)
+                return session
+        logger.info(
+            "exporting the descriptor to ONNX for (B,%d,%d,%d) patches to %s (first use of this patch shape, "
+            "a few seconds)",
+            self.in_channels,
+            height,
+            width,
+            path,
+        )
+        t0 = time.perf_counter()
+        try:
+            atomic_write(path, lambda tmp: self._export(tmp, height, width))
+        except OSError as exc:  # no cache folder to write to: run this export without keeping it
+            warnings.warn(
+                f"cannot write the ONNX cache file {path} ({exc}); the export is not kept", RuntimeWarning, stacklevel=2
+            )
+            data = io.BytesIO()
+            self._export(data, height, width)
+            logger.info("exported in %.1f s", time.perf_counter() - t0)
+            return self._open(data.getvalue(), height, width)
+        logger.info("exported in %.1f s", time.perf_counter() - t0)
+        return self._open(path, height, width)
+
+    def _export(self, target: Any, height: int, width: int) -> None:
+        example = torch.zeros(2, self.in_channels, height, width)
+        module = copy.deepcopy(self.module).to("cpu", torch.float32).eval()
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore")
+            program = torch.onnx.export(
+                module,
+                (example,),
+                None,
+                input_names=["patches"],
+                dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+                opset_version=ONNX_OPSET,
+                dynamo=True,
+            )
+        if program is None:
+            raise SELCError("torch.onnx.export returned no ONNX program")
+        import onnx
+
+        proto = program.model_proto
+        if isinstance(target, io.BytesIO):
+            target.write(proto.SerializeToString())
+        else:
+            onnx.save_model(proto, str(target), save_as_external_data=False)
+
+    def _open(self, model: Any, height: int, width: int) -> Any:
+        """An ONNX Runtime session of ``model`` (a path or the bytes), checked to take these patches."""
         import onnxruntime
 
-        example = torch.zeros(2, self.in_channels, height, width)
-        with tempfile.TemporaryDirectory() as folder:
-            path = Path(folder) / "descriptor.onnx"
-            module = copy.deepcopy(self.module).to("cpu", torch.float32).eval()
-            with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
-                warnings.simplefilter("ignore")
-                torch.onnx.export(
-                    module,
-                    (example,),
-                    str(path),
-                    input_names=["patches"],
-                    dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
-                    dynamo=True,
-                )
-            options = onnxruntime.SessionOptions()
-            options.intra_op_num_threads = max(1, torch.get_num_threads())
-            return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        options = onnxruntime.SessionOptions()
+        options.intra_op_num_threads = max(1, torch.get_num_threads())
+        source = str(model) if isinstance(model, Path) else model
+        session = onnxruntime.InferenceSession(source, options, providers=["CPUExecutionProvider"])
+        inputs = [(i.name, list(i.shape[1:])) for i in session.get_inputs()]
+        if inputs != [("patches", [self.in_channels, height, width])]:
+            raise ShapeError(f"the model takes {inputs}, not (B,{self.in_channels},{height},{width}) patches")
+        return session
 
     def __call__(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
         if patches.shape[0] == 0:

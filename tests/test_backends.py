@@ -1,7 +1,10 @@
-"""Inference backends agree with eager; a missing optional backend names the extra to install."""
+"""Inference backends agree with eager; a missing optional backend names the extra to install; the compiled
+backend compiles once per bucket; the ONNX export is cached on disk."""
 
 import importlib.util
+import logging
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,8 +16,34 @@ from kornia_selc.backends import (
     DenseDescriptor,
     ModuleDescriptor,
     as_descriptor,
+    cache_dir,
+    compile_bucket,
     default_backend,
 )
+
+HAVE_ONNX = importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
+
+
+@pytest.fixture(autouse=True)
+def onnx_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Each test's own ONNX cache folder (never the user's)."""
+    folder = tmp_path_factory.mktemp("cache")
+    monkeypatch.setenv("KORNIA_SELC_CACHE", str(folder))
+    return folder
+
+
+class TinyDescriptor(torch.nn.Module):
+    """A one-convolution dense descriptor: fast to compile and to export."""
+
+    in_channels = 1
+    descriptor_dim = 4
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.conv = torch.nn.Conv2d(1, 4, 3, padding=1)
+
+    def forward(self, patches: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.conv(patches))
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +75,7 @@ def test_eager_folds_batch_norm_and_agrees(net: SELCDescriptor) -> None:
     _agree(backend, net, patch=32)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None, reason="the onnx extra is not installed")
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
 def test_onnxruntime_agrees_and_exports_once_per_patch_size(net: SELCDescriptor) -> None:
     backend = make_backend(net, "onnxruntime")
     _agree(backend, net)
@@ -112,3 +141,103 @@ def test_device_and_dtype_follow_the_module_after_wrapping() -> None:
     maps = desc.describe(torch.rand(2, 1, 16, 16, dtype=torch.float64))
     assert maps.dtype == torch.float64
     assert ModuleDescriptor(torch.nn.Identity()).dtype == torch.float32  # no parameters: the defaults
+
+
+def test_compile_buckets_are_few_and_cover_the_batch() -> None:
+    sizes = [compile_bucket(n) for n in range(1, 5000)]
+    assert all(b >= n for n, b in zip(range(1, 5000), sizes))
+    assert sorted(set(sizes)) == [32, 64, 128, 256, 512, 1024, 2048, 3072, 4096, 5120]
+    assert [compile_bucket(n) for n in (1, 32, 33, 64, 65, 600, 1024, 1025)] == [32, 32, 64, 64, 128, 1024, 1024, 2048]
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="torch.compile needs a C++ compiler")
+def test_compile_does_not_recompile_within_its_buckets(caplog: pytest.LogCaptureFixture) -> None:
+    from torch._dynamo.utils import counters
+
+    torch.manual_seed(0)
+    net = TinyDescriptor().eval()
+    backend = make_backend(net, "compile")
+    graphs = lambda: counters["stats"]["unique_graphs"]  # noqa: E731
+    before = graphs()
+    with caplog.at_level(logging.INFO, logger="kornia_selc.backends"), torch.inference_mode():
+        for n in (5, 40):  # warm-up: buckets 32 and 64
+            backend.describe(torch.rand(n, 1, 12, 12))
+        warm = graphs()
+        assert warm - before == 2
+        for n in (1, 7, 31, 32, 33, 50, 64, 17, 2):
+            x = torch.rand(n, 1, 12, 12)
+            got = backend.describe(x).dense()
+            assert got.shape == (n, 4, 12, 12)
+            torch.testing.assert_close(got, net(x), atol=1e-5, rtol=0)
+        assert graphs() == warm  # no new compile
+        backend.describe(torch.rand(0, 1, 12, 12))  # an empty batch runs eagerly
+        assert graphs() == warm
+    compiles = [r.getMessage() for r in caplog.records if r.getMessage().startswith("compiling")]
+    assert len(compiles) == 2 and "(32, 1, 12, 12)" in compiles[0] and "(64, 1, 12, 12)" in compiles[1]
+
+
+def _count_exports(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    calls: list[int] = []
+    real = torch.onnx.export
+
+    def counting(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(torch.onnx, "export", counting)
+    return calls
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_onnx_export_is_cached_on_disk(
+    onnx_cache: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    assert cache_dir() == onnx_cache
+    exports = _count_exports(monkeypatch)
+    torch.manual_seed(0)
+    net = TinyDescriptor().eval()
+    x = torch.rand(5, 1, 12, 12)
+    with caplog.at_level(logging.INFO, logger="kornia_selc.backends"):
+        first = make_backend(net, "onnxruntime").describe(x).dense()
+        assert len(exports) == 1 and "exporting the descriptor to ONNX" in caplog.text
+        files = sorted((onnx_cache / "onnx").iterdir())
+        assert len(files) == 1 and files[0].suffix == ".onnx"  # no temporary file left
+        assert str(files[0]) in caplog.text
+        caplog.clear()
+        again = make_backend(net, "onnxruntime").describe(x).dense()  # a new backend, as in a new run
+        assert len(exports) == 1 and "from the cache" in caplog.text
+    torch.testing.assert_close(first, net(x).detach(), atol=1e-5, rtol=0)
+    torch.testing.assert_close(again, first, atol=0, rtol=0)
+    make_backend(net, "onnxruntime").describe(torch.rand(3, 1, 16, 16))  # another patch size: its own export
+    with torch.no_grad():
+        net.conv.bias.add_(0.5)  # other weights: their own export
+    moved = make_backend(net, "onnxruntime").describe(x).dense()
+    assert len(exports) == 3 and len(list((onnx_cache / "onnx").iterdir())) == 3
+    torch.testing.assert_close(moved, net(x).detach(), atol=1e-5, rtol=0)
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_corrupt_onnx_cache_file_is_exported_again(onnx_cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    exports = _count_exports(monkeypatch)
+    net = TinyDescriptor().eval()
+    x = torch.rand(4, 1, 12, 12)
+    make_backend(net, "onnxruntime").describe(x)
+    (path,) = (onnx_cache / "onnx").iterdir()
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 3])  # a truncated file
+    with pytest.warns(RuntimeWarning, match=f"cached ONNX export {path}.*exporting it again"):
+        got = make_backend(net, "onnxruntime").describe(x).dense()
+    assert len(exports) == 2 and path.read_bytes() == good
+    torch.testing.assert_close(got, net(x).detach(), atol=1e-5, rtol=0)
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_unwritable_onnx_cache_still_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("KORNIA_SELC_CACHE", str(blocker))
+    net = TinyDescriptor().eval()
+    x = torch.rand(4, 1, 12, 12)
+    with pytest.warns(RuntimeWarning, match="cannot write the ONNX cache file"):
+        got = make_backend(net, "onnxruntime").describe(x).dense()
+    torch.testing.assert_close(got, net(x).detach(), atol=1e-5, rtol=0)
