@@ -6,7 +6,8 @@ The public names follow kornia's conventions: images ``(B,C,H,W)`` in [0, 1], ke
 
 from __future__ import annotations
 
-from . import losses, supervision
+# _startup first: a Ctrl-C while the command line imports torch (seconds) exits with one line, no traceback
+from . import _startup, losses, supervision  # noqa: F401
 from .backends import BackendUnavailableError, DenseDescriptor, make_backend
 from .config import MatchConfig
 from .descriptor import SELCDescriptor, default_weights_path

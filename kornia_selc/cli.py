@@ -2,23 +2,28 @@
 
 Each sub-command lives in its own module under :mod:`kornia_selc.commands` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` to the function that runs it.
+
+Errors are one line on stderr (exit code 1; usage errors 2), Ctrl-C one line (exit code 130, also while the
+program starts: :mod:`kornia_selc._startup`). The package's log messages (``kornia_selc`` logger: a backend
+compiling or exporting, a training run resuming) go to stderr as ``kornia-selc: ...`` lines, unless
+``--quiet``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
 import sys
-from typing import NoReturn, Optional, Sequence
+from typing import Iterator, NoReturn, Optional, Sequence
 
+from ._startup import EXIT_INTERRUPTED, end_cli_startup
 from .errors import SELCError
 
-__all__ = ["build_parser", "main"]
+__all__ = ["EXIT_INTERRUPTED", "build_parser", "main"]
 
 COMMANDS = ("demo", "track", "train", "eval", "bench")
-
-#: Exit code of a run stopped with Ctrl-C (128 + SIGINT), as shells report it.
-EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,20 +48,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _log_to_stderr(quiet: bool) -> Iterator[None]:
+    """The package's INFO messages as ``kornia-selc: ...`` lines on stderr (warnings only with ``quiet``),
+    unless the program configured logging itself."""
+    package = logging.getLogger("kornia_selc")
+    if package.handlers or logging.getLogger().handlers:
+        yield
+        return
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("kornia-selc: %(message)s"))
+    level = package.level
+    package.addHandler(handler)
+    package.setLevel(logging.WARNING if quiet else logging.INFO)
+    try:
+        yield
+    finally:
+        package.removeHandler(handler)
+        package.setLevel(level)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``kornia-selc`` executable; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "func", None) is None:
-        parser.print_help()
-        return 2
+    prog = "kornia-selc"
     try:
-        return int(args.func(args) or 0)
+        end_cli_startup()  # from here on Ctrl-C is a KeyboardInterrupt, which the commands handle
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "func", None) is None:
+            parser.print_help()
+            return 2
+        prog = f"kornia-selc {args.command}"
+        with _log_to_stderr(bool(getattr(args, "quiet", False))):
+            return int(args.func(args) or 0)
     except (SELCError, OSError) as exc:  # OSError: missing files, a full disk, a folder that is a file
-        print(f"kornia-selc {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"kornia-selc {args.command}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 
 

@@ -1,10 +1,12 @@
 """Bad command lines get one line on stderr and exit code 1 or 2, never a traceback; Ctrl-C during ``track``
-keeps what was tracked."""
+keeps what was tracked; Ctrl-C while the program starts is one line and exit code 130."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import cv2
@@ -292,3 +294,22 @@ def test_empty_or_huge_output_arguments_fail_before_any_work(argv, words, tmp_pa
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
     assert not list(tmp_path.iterdir())
+
+
+def test_ctrl_c_while_starting_is_one_line_and_exit_code_130(folder: Path, weights: Path, tmp_path: Path) -> None:
+    argv = [sys.executable, "-m", "kornia_selc", "track", str(folder), "--weights", str(weights), "--quiet"]
+    lines = []
+    for delay in (0.5, 1.0, 2.0, 4.0):  # the import of torch takes seconds: most land in the start-up
+        proc = subprocess.Popen(
+            [*argv, "--out", str(tmp_path / f"t{delay}")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        time.sleep(delay)
+        if proc.poll() is not None:  # done before the signal (a fast machine): nothing to interrupt
+            proc.communicate()
+            continue
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, err
+        lines.append(_one_line(err))
+        assert "interrupted" in lines[-1]
+    assert any(line == "kornia-selc: interrupted while starting" for line in lines), lines
