@@ -18,6 +18,8 @@ __all__ = [
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_text",
+    "commit_temp",
+    "new_temp",
     "remove_stale_temps",
     "temp_pattern",
 ]
@@ -60,19 +62,48 @@ def atomic_write(path: PathLike, write: Callable[[Path], object]) -> Path:
         ('hello', ['out.txt'])
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    tmp = Path(name)
+    tmp = new_temp(path)
     try:
         write(tmp)
-        with open(tmp, "rb") as handle:
-            os.fsync(handle.fileno())
-        os.chmod(tmp, _file_mode(path))  # mkstemp makes the file private; keep what a plain write would give
-        os.replace(tmp, path)
+        commit_temp(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    return path
+
+
+def new_temp(path: PathLike) -> Path:
+    """A new, empty temporary file beside ``path`` (its folder made when missing), named after
+    :func:`temp_pattern`: for a writer that streams ``path`` over time; :func:`commit_temp` moves it in place.
+
+    Example:
+        >>> import pathlib, tempfile
+        >>> target = pathlib.Path(tempfile.mkdtemp()) / "video.avi"
+        >>> tmp = new_temp(target)
+        >>> tmp.match(temp_pattern(target)), tmp.stat().st_size
+        (True, 0)
+        >>> _ = tmp.write_bytes(b"frames")
+        >>> commit_temp(tmp, target).read_bytes(), tmp.exists()
+        (b'frames', False)
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    return Path(name)
+
+
+def commit_temp(tmp: PathLike, path: PathLike) -> Path:
+    """Flush the complete temporary file ``tmp`` (from :func:`new_temp`) to disk and rename it to ``path``.
+
+    Raises:
+        OSError: the flush or the rename fails (``tmp`` is left for the caller to remove).
+    """
+    tmp, path = Path(tmp), Path(path)
+    with open(tmp, "rb") as handle:
+        os.fsync(handle.fileno())
+    os.chmod(tmp, _file_mode(path))  # mkstemp makes the file private; keep what a plain write would give
+    os.replace(tmp, path)
     return path
 
 

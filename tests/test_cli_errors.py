@@ -313,3 +313,58 @@ def test_ctrl_c_while_starting_is_one_line_and_exit_code_130(folder: Path, weigh
         lines.append(_one_line(err))
         assert "interrupted" in lines[-1]
     assert any(line == "kornia-selc: interrupted while starting" for line in lines), lines
+
+
+_REAL_WRITER = cv2.VideoWriter
+
+
+class _FullDiskWriter:
+    """A cv2.VideoWriter on a disk that fills up after ``room`` frames: later frames are dropped without an
+    error (as OpenCV does), or with ``raises``, the write raises ENOSPC."""
+
+    fourcc = staticmethod(_REAL_WRITER.fourcc)
+    room, raises = 0, False
+
+    def __init__(self, *args) -> None:
+        self.inner = _REAL_WRITER(*args)
+
+    def isOpened(self) -> bool:  # noqa: N802 (OpenCV's name)
+        return self.inner.isOpened()
+
+    def write(self, frame: np.ndarray) -> None:
+        if self.room == 0:
+            if self.raises:
+                raise OSError(28, "No space left on device")
+            return
+        self.room -= 1
+        self.inner.write(frame)
+
+    def release(self) -> None:
+        self.inner.release()
+
+
+@pytest.mark.parametrize("raises", [False, True])
+def test_video_onto_a_full_disk_is_an_error(
+    folder: Path, weights: Path, tmp_path: Path, monkeypatch, capsys, raises: bool
+) -> None:
+    monkeypatch.setattr(cv2, "VideoWriter", type("W", (_FullDiskWriter,), {"room": 3, "raises": raises}))
+    prefix, video = tmp_path / "t", tmp_path / "t.avi"
+    argv = ["track", str(folder), "--weights", str(weights), "--out", str(prefix), "--video-out", str(video)]
+    rc, err = _run([*argv, "--max-points", "10", "--quiet"], capsys)
+    assert rc == 1
+    line = _one_line(err)
+    if raises:
+        assert line == f"kornia-selc track: error: cannot write the video {video}: [Errno 28] No space left on device"
+        assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing half written is left
+    else:
+        assert f"the video {video} is incomplete" in line and "holds 3 of the 6 frames" in line and "disk full" in line
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.npz"]  # the rows are fine; no video
+
+
+def test_video_with_room_is_moved_in_place(folder: Path, weights: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.setattr(cv2, "VideoWriter", type("W", (_FullDiskWriter,), {"room": 6}))
+    prefix, video = tmp_path / "t", tmp_path / "t.avi"
+    argv = ["track", str(folder), "--weights", str(weights), "--out", str(prefix), "--video-out", str(video)]
+    rc, _ = _run([*argv, "--max-points", "10", "--quiet"], capsys)
+    assert rc == 0 and sorted(p.name for p in tmp_path.iterdir()) == ["t.avi", "t.csv", "t.npz"]
+    assert int(cv2.VideoCapture(str(video)).get(cv2.CAP_PROP_FRAME_COUNT)) == 6

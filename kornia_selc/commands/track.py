@@ -26,7 +26,7 @@ from typing import IO, Any, Optional, TextIO
 import cv2
 import numpy as np
 
-from .._io import atomic_write
+from .._io import atomic_write, commit_temp, new_temp
 from ..config import add_config_arguments, config_from_args
 from ..errors import SELCError
 from ..tracker.config import TrackerConfig
@@ -80,31 +80,70 @@ def open_frames(source: str, color: bool = True) -> Any:
 
 
 class _VideoOut:
-    """The annotated video: opened on the first frame, always released (also after Ctrl-C)."""
+    """The annotated video, written to a temporary file beside its path (opened on the first frame) and moved
+    under its name by :meth:`finish` once the file is checked to hold every frame; a write that fails (a full
+    disk) raises :class:`OSError` and leaves no video."""
 
     def __init__(self, path: Optional[str], fps: float) -> None:
         self.path = None if path is None else Path(path)
         self.fps = fps
         self.writer: Optional[cv2.VideoWriter] = None
+        self.tmp: Optional[Path] = None
         self.frames = 0
 
     def write(self, canvas: np.ndarray) -> None:
         if self.path is None:
             return
         if self.writer is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = new_temp(self.path)
             codec = "mp4v" if self.path.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"
             size = (canvas.shape[1], canvas.shape[0])
-            self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter.fourcc(*codec), self.fps, size)
+            self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter.fourcc(*codec), self.fps, size)
             if not self.writer.isOpened():
+                self.discard()
                 raise SELCError(f"cannot write the video {self.path} with the {codec} codec; try an .avi path")
-        self.writer.write(canvas)
+        try:
+            self.writer.write(canvas)
+        except (OSError, cv2.error) as exc:
+            raise OSError(f"cannot write the video {self.path}: {exc}") from exc
         self.frames += 1
 
-    def close(self) -> None:
+    def release(self) -> None:
         if self.writer is not None:
             self.writer.release()
             self.writer = None
+
+    def discard(self) -> None:
+        """Release the writer and remove the temporary file (no video)."""
+        self.release()
+        if self.tmp is not None:
+            self.tmp.unlink(missing_ok=True)
+            self.tmp = None
+
+    def finish(self) -> None:
+        """Check that the file holds every frame written, then move it under its name.
+
+        Raises:
+            OSError: the file is short (OpenCV drops what a full disk refuses without an error) or cannot be
+                flushed; it is removed.
+        """
+        self.release()
+        if self.tmp is None or self.path is None:
+            return
+        try:
+            capture = cv2.VideoCapture(str(self.tmp))
+            held = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else 0
+            capture.release()
+            size = self.tmp.stat().st_size
+            if held != self.frames:
+                raise OSError(
+                    f"the video {self.path} is incomplete: its file ({size} bytes) holds {max(held, 0)} of the "
+                    f"{self.frames} frames written (is the disk full?); no video was kept"
+                )
+            commit_temp(self.tmp, self.path)
+            self.tmp = None
+        finally:
+            self.discard()
 
 
 class _TrackFiles:
@@ -252,10 +291,14 @@ def run(args: argparse.Namespace) -> int:
         interrupted = True
     except BaseException:
         files.abort()
+        video.discard()
         raise
-    finally:
-        video.close()
-    npz, csv_path = files.close()
+    try:
+        npz, csv_path = files.close()
+    except BaseException:
+        video.discard()
+        raise
+    video.finish()  # after the rows are safe: a video that did not reach the disk whole is an error
     done = len(seconds)
     written = f"npz={os.fspath(npz)} csv={os.fspath(csv_path)}"
     if video.path is not None and video.frames:
