@@ -1,5 +1,10 @@
 """Recording and drawing tracks: :class:`TrackHistory` collects :class:`~kornia_selc.tracker.TrackerOutput`
-frames into flat arrays (for ``.npz`` / ``.csv`` files), :func:`draw_tracks` draws them with OpenCV."""
+frames into flat arrays (for ``.npz`` / ``.csv`` files), :func:`draw_tracks` draws them with OpenCV,
+:func:`add_caption` adds a title band with a legend, :func:`annotate_frame` both (a video's frames).
+
+One table, :data:`STATUS_COLORS`, gives the colour of each track status: the markers of :func:`draw_tracks`
+and the legend of :func:`add_caption` are drawn from it, by one function, so the legend shows exactly what
+the drawing draws."""
 
 from __future__ import annotations
 
@@ -17,13 +22,31 @@ from ._io import atomic_write
 from .errors import DTypeError, ShapeError
 from .tracker import TrackerOutput, TrackStatus
 
-__all__ = ["TRACK_COLUMNS", "TrackHistory", "add_caption", "draw_tracks", "track_color"]
+__all__ = [
+    "STATUS_COLORS",
+    "TRACK_COLUMNS",
+    "TrackHistory",
+    "add_caption",
+    "annotate_frame",
+    "draw_tracks",
+    "status_counts",
+    "track_color",
+]
 
 #: Columns of :meth:`TrackHistory.arrays` and of the files it writes.
 TRACK_COLUMNS = ("frame", "id", "x", "y", "status", "confidence", "age")
-#: BGR colours of the ring of a new track and the cross of a lost one.
-NEW_BGR = (0, 255, 0)
-LOST_BGR = (0, 0, 255)
+
+#: BGR colour of each track status, in the drawing (:func:`draw_tracks`) and in its legend
+#: (:func:`add_caption`): a tracked point is a blue dot, a new track a green ring, a missing one (searched
+#: for, not seen) an amber open ring, a lost one a red cross. Trails take a colour per track instead.
+STATUS_COLORS: dict[TrackStatus, tuple[int, int, int]] = {
+    TrackStatus.TRACKED: (255, 160, 0),
+    TrackStatus.NEW: (0, 255, 0),
+    TrackStatus.MISSING: (0, 200, 255),
+    TrackStatus.LOST: (0, 0, 255),
+}
+#: Order of the statuses in the legend and the counts line.
+_STATUS_ORDER = (TrackStatus.TRACKED, TrackStatus.NEW, TrackStatus.MISSING, TrackStatus.LOST)
 
 
 def track_color(track_id: int) -> tuple[int, int, int]:
@@ -192,8 +215,9 @@ def draw_tracks(
     radius: int = 2,
 ) -> np.ndarray:
     """Draw one frame's tracks: a fading trail of the last ``tail`` positions of each live track (from
-    ``history``), a dot at its position (colour per id), new tracks as green rings, lost ones as red crosses,
-    missing ones (searched for, not seen) as open rings in their colour.
+    ``history``, a colour per track), and a marker per track in its status's colour (:data:`STATUS_COLORS`):
+    tracked points as dots, new tracks as rings, missing ones (searched for, not seen) as open rings, lost
+    ones as crosses.
 
     Colour frames stay in colour; gray frames are drawn on in colour.
 
@@ -229,22 +253,42 @@ def draw_tracks(
         if path is not None and len(path) > 1:
             trails.append((np.rint(path).astype(np.int32), track_color(int(i))))
     _draw_trails(canvas, trails, int(tail))
-    for i, (x, y), s in zip(arr["ids"], arr["positions"], arr["status"]):
-        centre = (int(round(float(x))), int(round(float(y))))
-        if s == TrackStatus.LOST:
-            cv2.drawMarker(canvas, centre, LOST_BGR, cv2.MARKER_TILTED_CROSS, 2 * radius + 4, 1, cv2.LINE_AA)
-        elif s == TrackStatus.NEW:
-            cv2.circle(canvas, centre, radius + 2, NEW_BGR, 1, cv2.LINE_AA)
-        elif s == TrackStatus.MISSING:  # searched for there, not seen: an open ring in the track's colour
-            cv2.circle(canvas, centre, radius + 1, track_color(int(i)), 1, cv2.LINE_AA)
-        else:
-            cv2.circle(canvas, centre, radius, track_color(int(i)), -1, cv2.LINE_AA)
+    for (x, y), s in zip(arr["positions"], arr["status"]):
+        _draw_marker(canvas, (int(round(float(x))), int(round(float(y)))), TrackStatus(int(s)), radius)
     return canvas
+
+
+def _draw_marker(canvas: np.ndarray, centre: tuple[int, int], status: TrackStatus, radius: int) -> None:
+    """The marker of one track of ``status`` at ``centre``, in its colour of :data:`STATUS_COLORS` (in place)."""
+    color = STATUS_COLORS[status]
+    if status == TrackStatus.LOST:
+        cv2.drawMarker(canvas, centre, color, cv2.MARKER_TILTED_CROSS, 2 * radius + 4, 1, cv2.LINE_AA)
+    elif status == TrackStatus.NEW:
+        cv2.circle(canvas, centre, radius + 2, color, 1, cv2.LINE_AA)
+    elif status == TrackStatus.MISSING:  # searched for there, not seen: an open ring
+        cv2.circle(canvas, centre, radius + 1, color, 1, cv2.LINE_AA)
+    else:
+        cv2.circle(canvas, centre, radius, color, -1, cv2.LINE_AA)
+
+
+def status_counts(output: TrackerOutput) -> dict[str, int]:
+    """How many of the output's tracks have each status, by name (``tracked``, ``new``, ``missing``, ``lost``).
+
+    Example:
+        >>> import skimage.data
+        >>> from kornia_selc.tracker import SELCTracker
+        >>> tracker = SELCTracker(SELCDescriptor(), max_points=10)
+        >>> image = skimage.data.camera()[100:228, 150:406]
+        >>> status_counts(tracker.update(image))
+        {'tracked': 0, 'new': 10, 'missing': 0, 'lost': 0}
+    """
+    status = output.numpy()["status"]
+    return {s.name.lower(): int((status == int(s)).sum()) for s in _STATUS_ORDER}
 
 
 def add_caption(image: np.ndarray, title: str, lines: Sequence[str] = (), legend: bool = True) -> np.ndarray:
     """A copy of a BGR picture with a dark band above it: the title, the ``lines`` and a legend of the
-    symbols :func:`draw_tracks` draws.
+    symbols :func:`draw_tracks` draws, in the same colours (:data:`STATUS_COLORS`).
 
     The text is scaled to fit the picture's width.
 
@@ -262,47 +306,96 @@ def add_caption(image: np.ndarray, title: str, lines: Sequence[str] = (), legend
         >>> add_caption(np.zeros((120, 320, 3), np.uint8), "SELC", ["1 track"]).shape[1:]
         (320, 3)
     """
+    _check_picture(image)
+    return _caption(image, title, lines, legend, _fit_scale(image.shape[1], [title, *lines]))
+
+
+def annotate_frame(
+    image: Union[np.ndarray, torch.Tensor],
+    output: TrackerOutput,
+    history: Optional[TrackHistory] = None,
+    frame: Optional[int] = None,
+    tail: int = 10,
+) -> np.ndarray:
+    """One frame of an annotated video: :func:`draw_tracks` below a band with the frame number, the counts
+    of the tracks per status and the legend.
+
+    The band's height depends only on the frame's width, so every frame of a video has the same size.
+
+    Args:
+        image, output, history, tail: as in :func:`draw_tracks`.
+        frame: the number shown (default ``output.frame_index``).
+
+    Returns:
+        a BGR uint8 ``(H+band)xWx3`` image.
+
+    Example:
+        >>> import skimage.data
+        >>> from kornia_selc.tracker import SELCTracker
+        >>> image = skimage.data.camera()[100:228, 150:406]
+        >>> out = SELCTracker(SELCDescriptor(), max_points=10).update(image)
+        >>> annotate_frame(image, out, frame=0).shape
+        (176, 256, 3)
+    """
+    canvas = draw_tracks(image, output, history, tail=tail)
+    index = output.frame_index if frame is None else int(frame)
+    counts = status_counts(output)
+    title = f"frame {index}"
+    line = "   ".join(f"{name} {n}" for name, n in counts.items())
+    widest = ["frame 8888888", "   ".join(f"{name} 88888" for name in counts)]  # counts up to 5 digits fit
+    return _caption(canvas, title, [line], True, _fit_scale(canvas.shape[1], widest))
+
+
+def _check_picture(image: object) -> None:
     if not (isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3):
         raise ShapeError(f"image must be a BGR uint8 HxWx3 array, got {getattr(image, 'shape', type(image))}")
+
+
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+#: The legend's entries: each status's marker, then a trail.
+_LEGEND = (*((s.name.lower(), s) for s in _STATUS_ORDER), ("recent path", None))
+
+
+def _legend_text() -> str:
+    """A stand-in of the legend line's width (its glyphs as spaces), for the text scale."""
+    return "    ".join("   " + name for name, _ in _LEGEND)
+
+
+def _fit_scale(width: int, texts: Sequence[str]) -> float:
+    """The text scale that fits the widest of ``texts`` and the legend into ``width`` pixels."""
+    widest = max(cv2.getTextSize(t, _FONT, 1.0, 2)[0][0] for t in [*texts, _legend_text()] if t)
+    return float(np.clip((width - 12) / max(widest, 1), 0.3, 0.6))
+
+
+def _caption(image: np.ndarray, title: str, lines: Sequence[str], legend: bool, scale: float) -> np.ndarray:
     width = image.shape[1]
-    font = cv2.FONT_HERSHEY_SIMPLEX
     texts = [title, *lines]
-    legend_items = (
-        ("tracked", "dots"),
-        ("new", "ring"),
-        ("missing", "open"),
-        ("lost", "cross"),
-        ("recent path", "trail"),
-    )
-    legend_text = "    ".join(("      " if glyph == "dots" else "   ") + name for name, glyph in legend_items)
-    widest = max(cv2.getTextSize(t, font, 1.0, 2)[0][0] for t in [*texts, legend_text] if t)
-    scale = float(np.clip((width - 12) / max(widest, 1), 0.3, 0.6))
     line_h = int(np.ceil(32 * scale)) + 4
     rows = len(texts) + (1 if legend else 0)
     band = np.full((rows * line_h + 6, width, 3), 32, np.uint8)
     for k, text in enumerate(texts):
         y = (k + 1) * line_h - 4
-        cv2.putText(band, text, (6, y), font, scale, (255, 255, 255), 2 if k == 0 else 1, cv2.LINE_AA)
+        cv2.putText(band, text, (6, y), _FONT, scale, (255, 255, 255), 2 if k == 0 else 1, cv2.LINE_AA)
     if legend:
-        y = rows * line_h - 4
-        x = 6
-        r = max(2, int(round(5 * scale)))
-        white = (235, 235, 235)
-        for name, glyph in legend_items:
-            cx, cy = x + r, y - r
-            if glyph == "dots":  # a colour per track, as draw_tracks gives them
-                for k in range(3):
-                    cv2.circle(band, (cx + 3 * r * k, cy), r, track_color(k + 1), -1, cv2.LINE_AA)
-                x += 6 * r
-            elif glyph == "ring":
-                cv2.circle(band, (cx, cy), r + 1, NEW_BGR, 1, cv2.LINE_AA)
-            elif glyph == "open":
-                cv2.circle(band, (cx, cy), r + 1, track_color(1), 1, cv2.LINE_AA)
-            elif glyph == "cross":
-                cv2.drawMarker(band, (cx, cy), LOST_BGR, cv2.MARKER_TILTED_CROSS, 2 * r + 2, 1, cv2.LINE_AA)
-            else:
-                cv2.line(band, (x, cy + r), (x + 3 * r, cy - r), track_color(2), 1, cv2.LINE_AA)
-            x += 4 * r
-            cv2.putText(band, name, (x, y), font, scale, white, 1, cv2.LINE_AA)
-            x += cv2.getTextSize(name, font, scale, 1)[0][0] + 5 * r
+        _draw_legend(band, rows * line_h - 4, scale)
     return np.concatenate([band, image], axis=0)
+
+
+def _draw_legend(band: np.ndarray, y: int, scale: float) -> None:
+    """The legend line at baseline ``y``: each status's marker (:func:`_draw_marker`, as the drawing draws
+    it) and name, then a trail in a few track colours."""
+    x = 6
+    r = max(2, int(round(5 * scale)))
+    white = (235, 235, 235)
+    for name, status in _LEGEND:
+        cx, cy = x + r, y - r
+        if status is not None:
+            _draw_marker(band, (cx, cy), status, max(1, r - 1))
+        else:
+            for k in range(3):  # a colour per track, as the trails get them
+                x0 = x + k * r
+                cv2.line(band, (x0, cy + r), (x0 + r, cy - r), track_color(k + 1), 1, cv2.LINE_AA)
+            x += 2 * r
+        x += 4 * r
+        cv2.putText(band, name, (x, y), _FONT, scale, white, 1, cv2.LINE_AA)
+        x += cv2.getTextSize(name, _FONT, scale, 1)[0][0] + 5 * r

@@ -102,14 +102,15 @@ def test_track_video_writes_npz_csv_and_video(video: Path, weights: Path, tmp_pa
     last = data["frame"] == 5
     assert f"rows={len(rows)}" in captured.err and f"tracked={int((data['status'][last] == 0).sum())}" in captured.err
     capture = cv2.VideoCapture(str(annotated))
-    count = 0
+    heights = []
     while True:
         ok, frame = capture.read()
         if not ok:
             break
-        assert frame.shape == (96, 128, 3)
-        count += 1
-    assert count == 6
+        heights.append(frame.shape[0])
+        assert frame.shape[1:] == (128, 3)
+    # six frames, each the picture below a band (frame number, counts, legend) of one height
+    assert len(heights) == 6 and len(set(heights)) == 1 and 96 + 30 < heights[0] < 96 + 90
 
 
 def test_track_video_out_keeps_colour(weights: Path, tmp_path: Path) -> None:
@@ -123,7 +124,8 @@ def test_track_video_out_keeps_colour(weights: Path, tmp_path: Path) -> None:
     argv = ["track", str(path), "--weights", str(weights), "--out", str(tmp_path / "t"), "--quiet"]
     assert main([*argv, "--max-points", "5", "--video-out", str(annotated)]) == 0
     ok, frame = cv2.VideoCapture(str(annotated)).read()
-    assert ok and frame.shape == (96, 128, 3)
+    assert ok and frame.shape[1:] == (128, 3)
+    frame = frame[-96:]  # below the band
     expected = cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR).astype(int)
     assert np.abs(frame[..., 0].astype(int) - frame[..., 2]).mean() > 20  # not gray
     assert np.median(np.abs(frame.astype(int) - expected)) < 12  # the frame's own colours (MJPG twice)

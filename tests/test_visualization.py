@@ -108,10 +108,59 @@ def test_drift_plot_colours_follow_the_method_not_its_position(tmp_path, monkeyp
     assert colours[0]["lk"] == colours[1]["lk"] != colours[0]["selc"]
 
 
-def test_the_legend_shows_what_draw_tracks_draws() -> None:
-    from kornia_selc.visualization import track_color
+def _has_colour(region: np.ndarray, colour, background) -> bool:
+    """Whether some pixel of ``region`` is ``colour`` drawn over ``background`` (anti-aliased edges cover a
+    pixel in part: the pixel lies between the two, on the line from the background to the colour)."""
+    diff = region.reshape(-1, 3).astype(float) - np.asarray(background, float)
+    target = np.asarray(colour, float) - np.asarray(background, float)
+    strong = np.abs(diff).max(axis=1) > 0.5 * np.abs(target).max()
+    cosine = diff @ target / (np.linalg.norm(diff, axis=1) * np.linalg.norm(target) + 1e-9)
+    return bool((strong & (cosine > 0.995)).any())
 
+
+def _one_of_each_status() -> _Output:
+    order = [TrackStatus.TRACKED, TrackStatus.NEW, TrackStatus.MISSING, TrackStatus.LOST]
+    return _Output(12, [1, 2, 3, 4], [[20.0 + 40 * k, 30.0] for k in range(4)], [int(s) for s in order])
+
+
+def test_markers_and_legend_take_their_colours_from_one_table() -> None:
+    from kornia_selc.visualization import STATUS_COLORS
+
+    assert len(set(STATUS_COLORS.values())) == 4 and set(STATUS_COLORS) == set(TrackStatus)
+    canvas = draw_tracks(np.zeros((60, 180, 3), np.uint8), _one_of_each_status())
+    order = [TrackStatus.TRACKED, TrackStatus.NEW, TrackStatus.MISSING, TrackStatus.LOST]
+    for k, status in enumerate(order):  # each marker in its status's colour, and in no other
+        window = canvas[30 - 7 : 30 + 8, 20 + 40 * k - 7 : 20 + 40 * k + 8]
+        for other, colour in STATUS_COLORS.items():
+            assert _has_colour(window, colour, (0, 0, 0)) == (other == status), (status, other)
     picture = np.zeros((60, 640, 3), np.uint8)
     band = add_caption(picture, "SELC tracker")[: -picture.shape[0]]
-    for k in (1, 2, 3):  # tracked points get a colour per track: the legend shows several
-        assert np.all(band == track_color(k), axis=-1).any(), k
+    for status, colour in STATUS_COLORS.items():  # the legend shows each of them, over the band's gray
+        assert _has_colour(band, colour, (32, 32, 32)), status
+    no_legend = add_caption(picture, "SELC tracker", legend=False)[: -picture.shape[0]]
+    assert not any(_has_colour(no_legend, c, (32, 32, 32)) for c in STATUS_COLORS.values())
+
+
+def test_video_frames_show_the_frame_number_counts_and_legend(monkeypatch) -> None:
+    import cv2
+
+    from kornia_selc.visualization import STATUS_COLORS, annotate_frame
+
+    written: list[str] = []
+    real = cv2.putText
+
+    def spy(img, text, *args, **kwargs):
+        written.append(text)
+        return real(img, text, *args, **kwargs)
+
+    monkeypatch.setattr(cv2, "putText", spy)
+    picture = np.zeros((60, 320, 3), np.uint8)
+    frame = annotate_frame(picture, _one_of_each_status(), frame=7)
+    assert written[:2] == ["frame 7", "tracked 1   new 1   missing 1   lost 1"]
+    assert written[2:] == ["tracked", "new", "missing", "lost", "recent path"]
+    band = frame[: -picture.shape[0]]
+    assert all(_has_colour(band, c, (32, 32, 32)) for c in STATUS_COLORS.values())
+    many = _Output(123456, list(range(4000)), np.zeros((4000, 2)), [int(TrackStatus.TRACKED)] * 4000)
+    assert annotate_frame(picture, many).shape == frame.shape  # every frame of a video has one size
+    assert annotate_frame(picture, _one_of_each_status()).shape == frame.shape
+    assert written[-7] == "frame 12"  # the output's own frame index by default

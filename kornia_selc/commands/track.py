@@ -3,12 +3,15 @@
 Writes every (frame, track) row to ``PREFIX.npz`` (one array per column of :data:`COLUMNS`, status and
 reason as codes, with ``status_names`` / ``reason_names``: the name of each code) and ``PREFIX.csv`` (the same
 columns, status and reason by name: ``tracked``, ``new``, ``missing``, ``lost``; ``none``,
-``low_confidence``, ...), and optionally an annotated video (``--video-out``) drawn on the frames in their own
-colours. The rows are streamed to disk as the frames are tracked (memory does not grow with the video's
-length); the files appear under their names at the end. ``PREFIX`` defaults to
-``selc_outputs/<input name>_tracks``. Ctrl-C stops the run after the current frame: what was tracked so far
-is written and the command exits with code 130. ``ms_per_frame`` is the mean time of an update after the first
-frame (the first, a warm-up that may load or compile the backend, is reported apart).
+``low_confidence``, ...), and optionally an annotated video (``--video-out``): the tracks drawn on the
+frames (:func:`~kornia_selc.visualization.annotate_frame`) below a band with the frame number, the counts of
+tracked / new / missing / lost tracks and a legend in the drawing's colours. The rows are streamed to disk as
+the frames are tracked (memory does not grow with the video's length); the files appear under their names at
+the end, the video only once its file is checked to hold every frame (a full disk is an error, exit code 1).
+``PREFIX`` defaults to ``selc_outputs/<input name>_tracks``. Ctrl-C stops the run after the current frame:
+what was tracked so far is written and the command exits with code 130. ``ms_per_frame`` is the mean time of
+an update after the first frame (the first, a warm-up that may load or compile the backend, is reported
+apart).
 """
 
 from __future__ import annotations
@@ -260,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..cli import EXIT_INTERRUPTED
     from ..tracker import SELCTracker
-    from ..visualization import TrackHistory, draw_tracks
+    from ..visualization import TrackHistory, annotate_frame
 
     apply_threads(args.threads)
     frames = open_frames(args.input)
@@ -281,10 +284,11 @@ def run(args: argparse.Namespace) -> int:
                 t0 = time.perf_counter()
                 out = tracker.update(image)
                 seconds.append(time.perf_counter() - t0)
-                files.add(out, int(item.get("index", k)))
+                index = int(item.get("index", k))
+                files.add(out, index)
                 if video.path is not None:
                     history.add(out)
-                    video.write(draw_tracks(image, out, history, tail=args.trail))
+                    video.write(annotate_frame(image, out, history, frame=index, tail=args.trail))
                 bar.set_postfix(rows=files.rows, tracked=int(out.tracked.sum()), missing=int(out.missing.sum()))
                 bar.update(1)
     except KeyboardInterrupt:
