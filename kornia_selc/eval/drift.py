@@ -27,9 +27,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_positive
-from ..errors import DTypeError, ValueRangeError
-from .hpatches import describe_descriptor
+from .._checks import check_floating, check_positive, check_tensor
+from ..errors import DTypeError, ShapeError, ValueRangeError
+from .hpatches import _check_names, describe_descriptor
 from .tracking import LKTracker, TrackRun, run_tracker
 
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
@@ -44,6 +44,15 @@ _LABELS = {
     "selc-noanchor": "SELC tracker (no anchor)",
     "lk": "OpenCV LK (bidirectional, frame to frame)",
 }
+
+
+def _check_frames(frames: object) -> torch.Tensor:
+    """``frames`` as the trackers here take them: a ``(T,C,H,W)`` floating point tensor with ``T >= 1``."""
+    frames = check_tensor(frames, "frames")
+    if frames.dim() != 4 or frames.shape[0] == 0 or frames.shape[1] not in (1, 3):
+        raise ShapeError(f"frames must have shape (T,C,H,W) with T >= 1 and C 1 or 3, got {tuple(frames.shape)}")
+    check_floating(frames, "frames")
+    return frames
 
 
 def _as_dict(run: TrackRun) -> dict[str, torch.Tensor]:
@@ -72,6 +81,7 @@ def track_selc(
     """
     from ..tracker import SELCTracker
 
+    frames = _check_frames(frames)
     tracker = SELCTracker(descriptor, max_points=max_points, anchor=anchor, redetect=False, **tracker_kwargs)
     return _as_dict(run_tracker(tracker, frames))
 
@@ -105,6 +115,11 @@ def track_lk(
         >>> out["alive"].tolist()
         [[True], [True], [True]]
     """
+    frames = _check_frames(frames)
+    points0 = check_tensor(points0, "points0")
+    if points0.dim() != 2 or points0.shape[-1] != 2:
+        raise ShapeError(f"points0 must have shape (N,2), got {tuple(points0.shape)}")
+    check_floating(points0, "points0")
     n = max(1, int(points0.shape[0]))
     tracker = LKTracker(
         max_points=n,
@@ -166,6 +181,21 @@ def evaluate_drift(
     """
     from ..data import EVAL_PHOTOS, SyntheticSequence
 
+    methods = _check_names(methods, "methods")
+    if not isinstance(photos, str):
+        photos = _check_names(photos, "photos")
+    if descriptor is not None and not isinstance(descriptor, nn.Module):
+        raise DTypeError(f"descriptor must be a torch.nn.Module or None, got {type(descriptor).__name__}")
+    if not isinstance(seeds, (list, tuple)):
+        raise DTypeError(f"seeds must be a list of ints, got {type(seeds).__name__}")
+    for seed in seeds:
+        check_positive(seed, "seeds", integer=True, allow_zero=True)
+    if tracker_kwargs is not None and not isinstance(tracker_kwargs, dict):
+        raise DTypeError(f"tracker_kwargs must be a dict or None, got {type(tracker_kwargs).__name__}")
+    if descriptor_source is not None and not isinstance(descriptor_source, str):
+        raise DTypeError(f"descriptor_source must be a str or None, got {type(descriptor_source).__name__}")
+    if progress is not None and not callable(progress):
+        raise DTypeError(f"progress must be a callable or None, got {type(progress).__name__}")
     bad = [m for m in methods if m not in DRIFT_METHODS]
     if bad:
         raise ValueRangeError(f"unknown method(s) {bad}; choose from {DRIFT_METHODS}")

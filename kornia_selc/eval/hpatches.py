@@ -25,11 +25,11 @@ from typing import Any, Callable, Optional, Sequence, Union
 import torch
 from torch import nn
 
-from .._checks import check_positive
+from .._checks import check_path, check_positive
 from ..config import MatchConfig
-from ..errors import ValueRangeError
+from ..errors import DTypeError, ValueRangeError
 from .methods import REFINED_SUFFIX, FastConfig, build_methods
-from .metrics import DEFAULT_THRESHOLDS, MatchingAccuracy, points_in_image
+from .metrics import DEFAULT_THRESHOLDS, MatchingAccuracy, _check_thresholds, points_in_image
 
 __all__ = ["DEFAULT_METHODS", "SPLIT_NAMES", "describe_descriptor", "evaluate_hpatches"]
 
@@ -54,11 +54,26 @@ def describe_descriptor(descriptor: Optional[nn.Module], source: Optional[str] =
     """
     if descriptor is None:
         return "none"
+    _check_module(descriptor, "descriptor")
+    if source is not None and not isinstance(source, str):
+        raise DTypeError(f"source must be a str or None, got {type(source).__name__}")
     params = sum(p.numel() for p in descriptor.parameters())
     text = type(descriptor).__name__
     if source:
         text += f" ({source})"
     return f"{text}, {params:,} parameters"
+
+
+def _check_module(value: object, name: str) -> None:
+    if not isinstance(value, nn.Module):
+        raise DTypeError(f"{name} must be a torch.nn.Module, got {type(value).__name__}")
+
+
+def _check_names(value: object, name: str) -> list[str]:
+    """A sequence of names (not one string) as a list."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not all(isinstance(v, str) for v in value):
+        raise DTypeError(f"{name} must be a sequence of names (str), got {value!r:.80}")
+    return list(value)
 
 
 def _uses_selc(name: str) -> bool:
@@ -150,7 +165,22 @@ def evaluate_hpatches(
     check_positive(max_keypoints, "max_keypoints", integer=True)
     if max_sequences is not None:
         check_positive(max_sequences, "max_sequences", integer=True)
+    if descriptor is not None:
+        _check_module(descriptor, "descriptor")
+    if kornia_weights is not None:
+        check_path(kornia_weights, "kornia_weights")
+    if descriptor_source is not None and not isinstance(descriptor_source, str):
+        raise DTypeError(f"descriptor_source must be a str or None, got {type(descriptor_source).__name__}")
+    if progress is not None and not callable(progress):
+        raise DTypeError(f"progress must be a callable or None, got {type(progress).__name__}")
+    ts = _check_thresholds(thresholds)
+    if isinstance(methods, Mapping):
+        for key, module in methods.items():
+            _check_module(module, f"methods[{key!r}]")
+    else:
+        methods = _check_names(methods, "methods")
     if splits is not None:
+        splits = _check_names(splits, "splits")
         bad = [s for s in splits if s not in SPLIT_NAMES]
         if bad:
             raise ValueRangeError(f"splits must be among {tuple(SPLIT_NAMES)}, got {list(splits)}")
@@ -180,7 +210,6 @@ def evaluate_hpatches(
         module.eval()
 
     dataset = HPatchesDataset(root, split="all", exclude_oversize=exclude_oversize)
-    ts = tuple(float(t) for t in thresholds)
     accs: dict[str, dict[str, MatchingAccuracy]] = {n: {} for n in runners}
     seconds = dict.fromkeys(runners, 0.0)
     num_sequences: dict[str, int] = {}

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_image, check_positive, check_same_device, check_single_pair
+from .._checks import check_choice, check_image, check_path, check_positive, check_same_device, check_single_pair
 from ..errors import ShapeError, ValueRangeError, WeightsError
 from ..frames import gray_u8, to_channels
 
@@ -80,12 +80,12 @@ def find_kornia_weights(name: str, directory: Optional[PathLike] = None) -> Opti
         >>> find_kornia_weights("xfeat", folder) == folder / "xfeat.pt"
         True
     """
-    if name not in KORNIA_WEIGHT_FILES:
-        raise ValueRangeError(f"name must be one of {tuple(KORNIA_WEIGHT_FILES)}, got {name!r}")
+    check_choice(name, "name", tuple(KORNIA_WEIGHT_FILES))
     file = KORNIA_WEIGHT_FILES[name]
     folders: list[Path] = []
     if directory is not None:
-        folders += [Path(directory), Path(directory) / "checkpoints"]
+        directory = check_path(directory, "directory")
+        folders += [directory, directory / "checkpoints"]
     folders.append(Path(torch.hub.get_dir()) / "checkpoints")
     for folder in folders:
         if (folder / file).is_file():
@@ -102,8 +102,7 @@ def load_kornia_feature(name: str, directory: Optional[PathLike] = None) -> nn.M
     Raises:
         WeightsError: no weights file is on disk, or it does not fit the model.
     """
-    if name not in KORNIA_FEATURES:
-        raise ValueRangeError(f"name must be one of {tuple(KORNIA_FEATURES)}, got {name!r}")
+    check_choice(name, "name", KORNIA_FEATURES)
     model: nn.Module
     target: nn.Module
     if name == "xfeat":

@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 
 import torch
 
-from .._checks import check_keypoints, check_same_device, check_tensor
+from .._checks import check_keypoints, check_number, check_positive, check_same_device, check_tensor
 from ..errors import DTypeError, ShapeError, ValueRangeError
 
 __all__ = [
@@ -37,7 +37,9 @@ DEFAULT_THRESHOLDS: tuple[int, ...] = tuple(range(1, 11))
 
 
 def _check_thresholds(thresholds: Sequence[float]) -> tuple[float, ...]:
-    values = tuple(float(t) for t in thresholds)
+    if isinstance(thresholds, (str, bytes, torch.Tensor)) or not isinstance(thresholds, Sequence):
+        raise DTypeError(f"thresholds must be a sequence of numbers, got {type(thresholds).__name__}")
+    values = tuple(check_number(t, "thresholds") for t in thresholds)
     if not values:
         raise ValueRangeError("thresholds must hold at least one value")
     if any(not math.isfinite(t) or t < 0 for t in values):
@@ -62,6 +64,8 @@ def points_in_image(points: torch.Tensor, height: int, width: int) -> torch.Tens
         tensor([[ True,  True, False]])
     """
     points = check_keypoints(points, "points")
+    check_positive(height, "height", integer=True)
+    check_positive(width, "width", integer=True)
     x, y = points[..., 0], points[..., 1]
     finite = torch.isfinite(points).all(dim=-1)
     return finite & (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
