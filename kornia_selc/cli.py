@@ -18,7 +18,7 @@ import logging
 import sys
 from typing import Iterator, NoReturn, Optional, Sequence
 
-from ._startup import EXIT_INTERRUPTED, end_cli_startup
+from ._startup import EXIT_INTERRUPTED, end_cli_startup, ignore_interrupts
 from .errors import SELCError
 
 __all__ = ["EXIT_INTERRUPTED", "build_parser", "main"]
@@ -50,35 +50,39 @@ def build_parser() -> argparse.ArgumentParser:
 
 @contextlib.contextmanager
 def _log_to_stderr(quiet: bool) -> Iterator[None]:
-    """The package's INFO messages as ``kornia-selc: ...`` lines on stderr (warnings only with ``quiet``),
-    unless the program configured logging itself."""
+    """While a command runs, the package's INFO messages are ``kornia-selc: ...`` lines on stderr (warnings
+    only with ``quiet``), and only there (not passed on to the root logger), unless a handler is already set
+    on the package's logger."""
     package = logging.getLogger("kornia_selc")
-    if package.handlers or logging.getLogger().handlers:
+    if package.handlers:
         yield
         return
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("kornia-selc: %(message)s"))
-    level = package.level
+    level, propagate = package.level, package.propagate
     package.addHandler(handler)
     package.setLevel(logging.WARNING if quiet else logging.INFO)
+    package.propagate = False
     try:
         yield
     finally:
         package.removeHandler(handler)
         package.setLevel(level)
+        package.propagate = propagate
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``kornia-selc`` executable; returns the exit code."""
     prog = "kornia-selc"
+    own_process = False
     try:
-        end_cli_startup()  # from here on Ctrl-C is a KeyboardInterrupt, which the commands handle
         parser = build_parser()
         args = parser.parse_args(argv)
         if getattr(args, "func", None) is None:
             parser.print_help()
             return 2
         prog = f"kornia-selc {args.command}"
+        own_process = end_cli_startup()  # from here on Ctrl-C is a KeyboardInterrupt, which the commands handle
         with _log_to_stderr(bool(getattr(args, "quiet", False))):
             return int(args.func(args) or 0)
     except (SELCError, OSError) as exc:  # OSError: missing files, a full disk, a folder that is a file
@@ -87,6 +91,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if own_process:
+            ignore_interrupts()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -299,9 +299,15 @@ def test_empty_or_huge_output_arguments_fail_before_any_work(argv, words, tmp_pa
 def test_ctrl_c_while_starting_is_one_line_and_exit_code_130(folder: Path, weights: Path, tmp_path: Path) -> None:
     argv = [sys.executable, "-m", "kornia_selc", "track", str(folder), "--weights", str(weights), "--quiet"]
     lines = []
-    for delay in (0.5, 1.0, 2.0, 4.0):  # the import of torch takes seconds: most land in the start-up
+    # the import of torch takes seconds: most delays land in it (Python's own start-up, before the package,
+    # takes well under 1 s); a later one lands in the tracking, which is one line and 130 as well
+    for delay in (1.0, 2.0, 3.0, 5.0):
         proc = subprocess.Popen(
-            [*argv, "--out", str(tmp_path / f"t{delay}")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            [*argv, "--out", str(tmp_path / f"t{delay}")],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # not ignored, as in a terminal
         )
         time.sleep(delay)
         if proc.poll() is not None:  # done before the signal (a fast machine): nothing to interrupt
@@ -309,6 +315,10 @@ def test_ctrl_c_while_starting_is_one_line_and_exit_code_130(folder: Path, weigh
             continue
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
+        assert "Traceback" not in err
+        if proc.returncode == 0:  # the signal came as the finished command was exiting: nothing left to stop
+            assert (tmp_path / f"t{delay}.npz").is_file() and err == ""
+            continue
         assert proc.returncode == 130, err
         lines.append(_one_line(err))
         assert "interrupted" in lines[-1]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 from pathlib import Path
 
 import cv2
@@ -267,3 +268,42 @@ def test_video_out_with_an_unknown_ending_fails_before_any_work(tmp_path: Path, 
     err = capsys.readouterr().err
     assert "--video-out" in err and ".avi" in err and "x.gif" in err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow  # two exports of the descriptor: a minute on a loaded 2-core CPU
+@pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None, reason="the onnx extra is not installed")
+def test_track_says_when_it_exports_and_when_it_loads_the_cache(
+    folder: Path, weights: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.setenv("KORNIA_SELC_CACHE", str(tmp_path / "cache"))
+    argv = ["track", str(folder), "--weights", str(weights), "--max-points", "10", "--backend", "onnxruntime"]
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0
+    first = capsys.readouterr().err
+    assert "kornia-selc: exporting the descriptor to ONNX" in first and str(tmp_path / "cache") in first
+    assert "from the cache" not in first
+    assert main([*argv, "--out", str(tmp_path / "b")]) == 0
+    second = capsys.readouterr().err
+    assert "kornia-selc: loaded the ONNX export of the descriptor from the cache" in second
+    assert "exporting" not in second
+    assert main([*argv, "--out", str(tmp_path / "c"), "--quiet"]) == 0
+    assert "kornia-selc:" not in capsys.readouterr().err  # --quiet: no log lines
+    assert np.load(tmp_path / "a.npz")["x"].tolist() == np.load(tmp_path / "b.npz")["x"].tolist()
+
+
+def test_the_package_log_is_one_line_each_on_stderr_unless_quiet(folder: Path, monkeypatch, capsys) -> None:
+    import logging
+
+    import kornia_selc.commands.track as track_module
+
+    def run(args) -> int:
+        logging.getLogger("kornia_selc.backends").info("compiling the descriptor (test)")
+        logging.getLogger("kornia_selc.backends").debug("not shown")
+        return 0
+
+    monkeypatch.setattr(track_module, "run", run)
+    assert main(["track", str(folder)]) == 0
+    assert capsys.readouterr().err == "kornia-selc: compiling the descriptor (test)\n"
+    assert main(["track", str(folder), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    logging.getLogger("kornia_selc.backends").info("after the command")  # the handler is gone again
+    assert capsys.readouterr().err == ""
