@@ -14,7 +14,7 @@ attribute, 1 when absent, says what it takes), or an object that already follows
 - ``"eager"``: plain PyTorch. For :class:`~kornia_selc.SELCDescriptor` the batch normalisations are folded
   into the convolutions first (:func:`torch.nn.utils.fusion.fuse_conv_bn_eval`; same values to rounding).
 - ``"compile"``: :func:`torch.compile` (inductor, static shapes). The batch of patches is padded to the
-  next bucket size (:func:`compile_bucket`: powers of two from 32 to 1024, then multiples of 1024) and the
+  next bucket size (:func:`compile_bucket`: powers of two from 128 to 1024, then multiples of 1024) and the
   output cut back, so a run compiles once per bucket and patch shape, never again for a batch size seen in
   a bucket before. Each compile generates C++, which needs a C++ compiler; seconds to a minute each, cached
   on disk by torch, and logged (``kornia_selc.backends`` logger, level INFO).
@@ -282,15 +282,16 @@ def _have_cxx_compiler() -> bool:
 
 
 def compile_bucket(batch: int) -> int:
-    """The batch size ``backend="compile"`` pads ``batch`` patches to: the next power of two from 32 to
-    1024, then the next multiple of 1024 (few sizes, so few compiles; at most 2x the work of the batch).
+    """The batch size ``backend="compile"`` pads ``batch`` patches to: the next power of two from 128 to
+    1024, then the next multiple of 1024. Few sizes, so few compiles (a tracker meets three or four, in its
+    first frames); at most twice the work of the batch, and a small batch (re-detection) costs little.
 
     Example:
-        >>> [compile_bucket(n) for n in (1, 32, 33, 500, 1024, 1025, 3000)]
-        [32, 32, 64, 512, 1024, 2048, 3072]
+        >>> [compile_bucket(n) for n in (1, 128, 129, 500, 1024, 1025, 3000)]
+        [128, 128, 256, 512, 1024, 2048, 3072]
     """
-    if batch <= 32:
-        return 32
+    if batch <= 128:
+        return 128
     if batch <= 1024:
         return 1 << (batch - 1).bit_length()
     return -(-batch // 1024) * 1024

@@ -146,8 +146,13 @@ def test_device_and_dtype_follow_the_module_after_wrapping() -> None:
 def test_compile_buckets_are_few_and_cover_the_batch() -> None:
     sizes = [compile_bucket(n) for n in range(1, 5000)]
     assert all(b >= n for n, b in zip(range(1, 5000), sizes))
-    assert sorted(set(sizes)) == [32, 64, 128, 256, 512, 1024, 2048, 3072, 4096, 5120]
-    assert [compile_bucket(n) for n in (1, 32, 33, 64, 65, 600, 1024, 1025)] == [32, 32, 64, 64, 128, 1024, 1024, 2048]
+    assert sorted(set(sizes)) == [128, 256, 512, 1024, 2048, 3072, 4096, 5120]
+    assert [compile_bucket(n) for n in (1, 128, 129, 256, 257, 600, 1024, 1025)] == [128] * 2 + [256] * 2 + [
+        512,
+        1024,
+        1024,
+        2048,
+    ]
 
 
 @pytest.mark.skipif(shutil.which("g++") is None, reason="torch.compile needs a C++ compiler")
@@ -160,11 +165,11 @@ def test_compile_does_not_recompile_within_its_buckets(caplog: pytest.LogCapture
     graphs = lambda: counters["stats"]["unique_graphs"]  # noqa: E731
     before = graphs()
     with caplog.at_level(logging.INFO, logger="kornia_selc.backends"), torch.inference_mode():
-        for n in (5, 40):  # warm-up: buckets 32 and 64
+        for n in (5, 200):  # warm-up: buckets 128 and 256
             backend.describe(torch.rand(n, 1, 12, 12))
         warm = graphs()
         assert warm - before == 2
-        for n in (1, 7, 31, 32, 33, 50, 64, 17, 2):
+        for n in (1, 7, 127, 128, 129, 200, 256, 17, 2):
             x = torch.rand(n, 1, 12, 12)
             got = backend.describe(x).dense()
             assert got.shape == (n, 4, 12, 12)
@@ -173,7 +178,7 @@ def test_compile_does_not_recompile_within_its_buckets(caplog: pytest.LogCapture
         backend.describe(torch.rand(0, 1, 12, 12))  # an empty batch runs eagerly
         assert graphs() == warm
     compiles = [r.getMessage() for r in caplog.records if r.getMessage().startswith("compiling")]
-    assert len(compiles) == 2 and "(32, 1, 12, 12)" in compiles[0] and "(64, 1, 12, 12)" in compiles[1]
+    assert len(compiles) == 2 and "(128, 1, 12, 12)" in compiles[0] and "(256, 1, 12, 12)" in compiles[1]
 
 
 def _count_exports(monkeypatch: pytest.MonkeyPatch) -> list[int]:

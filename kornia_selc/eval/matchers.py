@@ -102,7 +102,7 @@ def load_kornia_feature(name: str, directory: Optional[PathLike] = None) -> nn.M
     Raises:
         WeightsError: no weights file is on disk, or it does not fit the model.
     """
-    check_choice(name, "name", KORNIA_FEATURES)
+    check_choice(name, "name", tuple(KORNIA_FEATURES))
     model: nn.Module
     target: nn.Module
     if name == "xfeat":
