@@ -371,23 +371,42 @@ def _caption(image: np.ndarray, title: str, lines: Sequence[str], legend: bool, 
     width = image.shape[1]
     texts = [title, *lines]
     line_h = int(np.ceil(32 * scale)) + 4
-    rows = len(texts) + (1 if legend else 0)
+    layout = _legend_layout(width, scale) if legend else []
+    rows = len(texts) + (1 + max(row for row, _ in layout) if layout else 0)
     band = np.full((rows * line_h + 6, width, 3), 32, np.uint8)
     for k, text in enumerate(texts):
         y = (k + 1) * line_h - 4
         cv2.putText(band, text, (6, y), _FONT, scale, (255, 255, 255), 2 if k == 0 else 1, cv2.LINE_AA)
     if legend:
-        _draw_legend(band, rows * line_h - 4, scale)
+        _draw_legend(band, [((len(texts) + row + 1) * line_h - 4, x) for row, x in layout], scale)
     return np.concatenate([band, image], axis=0)
 
 
-def _draw_legend(band: np.ndarray, y: int, scale: float) -> None:
-    """The legend line at baseline ``y``: each status's marker (:func:`_draw_marker`, as the drawing draws
-    it) and name, then a trail in a few track colours."""
-    x = 6
-    r = max(2, int(round(5 * scale)))
-    white = (235, 235, 235)
+def _legend_radius(scale: float) -> int:
+    return max(2, int(round(5 * scale)))
+
+
+def _legend_layout(width: int, scale: float) -> list[tuple[int, int]]:
+    """Where each legend entry starts: ``(row, x)``; entries that would pass the right edge start a new row
+    (a narrow picture gets a legend of several rows, every entry visible)."""
+    r = _legend_radius(scale)
+    row, x = 0, 6
+    layout = []
     for name, status in _LEGEND:
+        entry = (4 * r if status is not None else 6 * r) + cv2.getTextSize(name, _FONT, scale, 1)[0][0]
+        if x > 6 and x + entry > width - 4:
+            row, x = row + 1, 6
+        layout.append((row, x))
+        x += entry + 5 * r
+    return layout
+
+
+def _draw_legend(band: np.ndarray, starts: list[tuple[int, int]], scale: float) -> None:
+    """The legend entries at their ``(baseline y, x)``: each status's marker (:func:`_draw_marker`, as the
+    drawing draws it) and name, then a trail in a few track colours."""
+    r = _legend_radius(scale)
+    white = (235, 235, 235)
+    for (name, status), (y, x) in zip(_LEGEND, starts):
         cx, cy = x + r, y - r
         if status is not None:
             _draw_marker(band, (cx, cy), status, max(1, r - 1))
@@ -398,4 +417,3 @@ def _draw_legend(band: np.ndarray, y: int, scale: float) -> None:
             x += 2 * r
         x += 4 * r
         cv2.putText(band, name, (x, y), _FONT, scale, white, 1, cv2.LINE_AA)
-        x += cv2.getTextSize(name, _FONT, scale, 1)[0][0] + 5 * r

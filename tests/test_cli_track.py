@@ -221,6 +221,12 @@ def test_demo_runs_once_weights_exist(tmp_path: Path, weights: Path, monkeypatch
     assert image is not None and image.shape[1:] == (128, 3) and image.shape[0] > 96 + 40
     band = image[: image.shape[0] - 96]
     assert band.std() > 10  # text was drawn on the band
+    # the legend shows each status in the colour the drawing gives it (the PNG keeps the exact pixels)
+    from test_visualization import _has_colour
+
+    from kornia_selc.visualization import STATUS_COLORS
+
+    assert all(_has_colour(band, c, (32, 32, 32)) for c in STATUS_COLORS.values())
     out = tmp_path / "sub" / "demo.png"
     assert main(["demo", "--frames", "3", "--size", "64x80", "--max-points", "5", "--out", str(out)]) == 0
     assert cv2.imread(str(out)).shape[1:] == (80, 3)

@@ -137,6 +137,10 @@ def test_markers_and_legend_take_their_colours_from_one_table() -> None:
     band = add_caption(picture, "SELC tracker")[: -picture.shape[0]]
     for status, colour in STATUS_COLORS.items():  # the legend shows each of them, over the band's gray
         assert _has_colour(band, colour, (32, 32, 32)), status
+    narrow = add_caption(picture[:, :128], "SELC")[: -picture.shape[0]]  # a legend in rows: every entry shows
+    assert narrow.shape[0] > band.shape[0] and narrow.shape[1] == 128
+    for status, colour in STATUS_COLORS.items():
+        assert _has_colour(narrow, colour, (32, 32, 32)), status
     no_legend = add_caption(picture, "SELC tracker", legend=False)[: -picture.shape[0]]
     assert not any(_has_colour(no_legend, c, (32, 32, 32)) for c in STATUS_COLORS.values())
 
