@@ -1,5 +1,5 @@
 """Test configuration: the test helpers' folder on the path, one torch thread, the device, test image and
-untrained weights fixtures."""
+untrained weights fixtures, a temporary cache folder."""
 
 import sys
 from pathlib import Path
@@ -44,3 +44,11 @@ def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("weights") / "selc.pt"
     SELCDescriptor().eval().save(path)
     return path
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _temporary_cache(tmp_path_factory: pytest.TempPathFactory):
+    """The ONNX exports of the tests (and of the commands they start) go to a temporary folder, not the user's."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("KORNIA_SELC_CACHE", str(tmp_path_factory.mktemp("kornia_selc_cache")))
+        yield

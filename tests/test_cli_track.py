@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 from pathlib import Path
 
 import cv2
@@ -93,14 +94,15 @@ def test_track_video_writes_npz_csv_and_video(video: Path, weights: Path, tmp_pa
     last = data["frame"] == 5
     assert f"rows={len(rows)}" in captured.err and f"tracked={int((data['status'][last] == 0).sum())}" in captured.err
     capture = cv2.VideoCapture(str(annotated))
-    count = 0
+    heights = []
     while True:
         ok, frame = capture.read()
         if not ok:
             break
-        assert frame.shape == (96, 128, 3)
-        count += 1
-    assert count == 6
+        heights.append(frame.shape[0])
+        assert frame.shape[1:] == (128, 3)
+    # six frames, each the picture below a band (frame number, counts, legend) of one height
+    assert len(heights) == 6 and len(set(heights)) == 1 and 96 + 30 < heights[0] < 96 + 90
 
 
 def test_track_video_out_keeps_colour(weights: Path, tmp_path: Path) -> None:
@@ -114,7 +116,8 @@ def test_track_video_out_keeps_colour(weights: Path, tmp_path: Path) -> None:
     argv = ["track", str(path), "--weights", str(weights), "--out", str(tmp_path / "t"), "--quiet"]
     assert main([*argv, "--max-points", "5", "--video-out", str(annotated)]) == 0
     ok, frame = cv2.VideoCapture(str(annotated)).read()
-    assert ok and frame.shape == (96, 128, 3)
+    assert ok and frame.shape[1:] == (128, 3)
+    frame = frame[-96:]  # below the band
     expected = cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR).astype(int)
     assert np.abs(frame[..., 0].astype(int) - frame[..., 2]).mean() > 20  # not gray
     assert np.median(np.abs(frame.astype(int) - expected)) < 12  # the frame's own colours (MJPG twice)
@@ -209,6 +212,12 @@ def test_demo_runs_once_weights_exist(tmp_path: Path, weights: Path, monkeypatch
     assert image is not None and image.shape[1:] == (128, 3) and image.shape[0] > 96 + 40
     band = image[: image.shape[0] - 96]
     assert band.std() > 10  # text was drawn on the band
+    # the legend shows each status in the colour the drawing gives it (the PNG keeps the exact pixels)
+    from test_visualization import _has_colour
+
+    from kornia_selc.visualization import STATUS_COLORS
+
+    assert all(_has_colour(band, c, (32, 32, 32)) for c in STATUS_COLORS.values())
     out = tmp_path / "sub" / "demo.png"
     assert main(["demo", "--frames", "3", "--size", "64x80", "--max-points", "5", "--out", str(out)]) == 0
     assert cv2.imread(str(out)).shape[1:] == (80, 3)
@@ -256,3 +265,42 @@ def test_video_out_with_an_unknown_ending_fails_before_any_work(tmp_path: Path, 
     err = capsys.readouterr().err
     assert "--video-out" in err and ".avi" in err and "x.gif" in err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow  # two exports of the descriptor: a minute on a loaded 2-core CPU
+@pytest.mark.skipif(importlib.util.find_spec("onnxruntime") is None, reason="the onnx extra is not installed")
+def test_track_says_when_it_exports_and_when_it_loads_the_cache(
+    folder: Path, weights: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.setenv("KORNIA_SELC_CACHE", str(tmp_path / "cache"))
+    argv = ["track", str(folder), "--weights", str(weights), "--max-points", "10", "--backend", "onnxruntime"]
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0
+    first = capsys.readouterr().err
+    assert "kornia-selc: exporting the descriptor to ONNX" in first and str(tmp_path / "cache") in first
+    assert "from the cache" not in first
+    assert main([*argv, "--out", str(tmp_path / "b")]) == 0
+    second = capsys.readouterr().err
+    assert "kornia-selc: loaded the ONNX export of the descriptor from the cache" in second
+    assert "exporting" not in second
+    assert main([*argv, "--out", str(tmp_path / "c"), "--quiet"]) == 0
+    assert "kornia-selc:" not in capsys.readouterr().err  # --quiet: no log lines
+    assert np.load(tmp_path / "a.npz")["x"].tolist() == np.load(tmp_path / "b.npz")["x"].tolist()
+
+
+def test_the_package_log_is_one_line_each_on_stderr_unless_quiet(folder: Path, monkeypatch, capsys) -> None:
+    import logging
+
+    import kornia_selc.commands.track as track_module
+
+    def run(args) -> int:
+        logging.getLogger("kornia_selc.backends").info("compiling the descriptor (test)")
+        logging.getLogger("kornia_selc.backends").debug("not shown")
+        return 0
+
+    monkeypatch.setattr(track_module, "run", run)
+    assert main(["track", str(folder)]) == 0
+    assert capsys.readouterr().err == "kornia-selc: compiling the descriptor (test)\n"
+    assert main(["track", str(folder), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    logging.getLogger("kornia_selc.backends").info("after the command")  # the handler is gone again
+    assert capsys.readouterr().err == ""

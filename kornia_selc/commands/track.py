@@ -3,12 +3,15 @@
 Writes every (frame, track) row to ``PREFIX.npz`` (one array per column of :data:`COLUMNS`, status and
 reason as codes, with ``status_names`` / ``reason_names``: the name of each code) and ``PREFIX.csv`` (the same
 columns, status and reason by name: ``tracked``, ``new``, ``missing``, ``lost``; ``none``,
-``low_confidence``, ...), and optionally an annotated video (``--video-out``) drawn on the frames in their own
-colours. The rows are streamed to disk as the frames are tracked (memory does not grow with the video's
-length); the files appear under their names at the end. ``PREFIX`` defaults to
-``selc_outputs/<input name>_tracks``. Ctrl-C stops the run after the current frame: what was tracked so far
-is written and the command exits with code 130. ``ms_per_frame`` is the mean time of an update after the first
-frame (the first, a warm-up that may load or compile the backend, is reported apart).
+``low_confidence``, ...), and optionally an annotated video (``--video-out``): the tracks drawn on the
+frames (:func:`~kornia_selc.visualization.annotate_frame`) below a band with the frame number, the counts of
+tracked / new / missing / lost tracks and a legend in the drawing's colours. The rows are streamed to disk as
+the frames are tracked (memory does not grow with the video's length); the files appear under their names at
+the end, the video only once its file is checked to hold every frame (a full disk is an error, exit code 1).
+``PREFIX`` defaults to ``selc_outputs/<input name>_tracks``. Ctrl-C stops the run after the current frame:
+what was tracked so far is written and the command exits with code 130. ``ms_per_frame`` is the mean time of
+an update after the first frame (the first, a warm-up that may load or compile the backend, is reported
+apart).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from typing import IO, Any, Optional, TextIO
 import cv2
 import numpy as np
 
-from .._io import atomic_write
+from .._io import atomic_write, commit_temp, new_temp
 from ..config import add_config_arguments, config_from_args
 from ..errors import SELCError
 from ..tracker.config import TrackerConfig
@@ -80,31 +83,70 @@ def open_frames(source: str, color: bool = True) -> Any:
 
 
 class _VideoOut:
-    """The annotated video: opened on the first frame, always released (also after Ctrl-C)."""
+    """The annotated video, written to a temporary file beside its path (opened on the first frame) and moved
+    under its name by :meth:`finish` once the file is checked to hold every frame; a write that fails (a full
+    disk) raises :class:`OSError` and leaves no video."""
 
     def __init__(self, path: Optional[str], fps: float) -> None:
         self.path = None if path is None else Path(path)
         self.fps = fps
         self.writer: Optional[cv2.VideoWriter] = None
+        self.tmp: Optional[Path] = None
         self.frames = 0
 
     def write(self, canvas: np.ndarray) -> None:
         if self.path is None:
             return
         if self.writer is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = new_temp(self.path)
             codec = "mp4v" if self.path.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"
             size = (canvas.shape[1], canvas.shape[0])
-            self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter.fourcc(*codec), self.fps, size)
+            self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter.fourcc(*codec), self.fps, size)
             if not self.writer.isOpened():
+                self.discard()
                 raise SELCError(f"cannot write the video {self.path} with the {codec} codec; try an .avi path")
-        self.writer.write(canvas)
+        try:
+            self.writer.write(canvas)
+        except (OSError, cv2.error) as exc:
+            raise OSError(f"cannot write the video {self.path}: {exc}") from exc
         self.frames += 1
 
-    def close(self) -> None:
+    def release(self) -> None:
         if self.writer is not None:
             self.writer.release()
             self.writer = None
+
+    def discard(self) -> None:
+        """Release the writer and remove the temporary file (no video)."""
+        self.release()
+        if self.tmp is not None:
+            self.tmp.unlink(missing_ok=True)
+            self.tmp = None
+
+    def finish(self) -> None:
+        """Check that the file holds every frame written, then move it under its name.
+
+        Raises:
+            OSError: the file is short (OpenCV drops what a full disk refuses without an error) or cannot be
+                flushed; it is removed.
+        """
+        self.release()
+        if self.tmp is None or self.path is None:
+            return
+        try:
+            capture = cv2.VideoCapture(str(self.tmp))
+            held = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else 0
+            capture.release()
+            size = self.tmp.stat().st_size
+            if held != self.frames:
+                raise OSError(
+                    f"the video {self.path} is incomplete: its file ({size} bytes) holds {max(held, 0)} of the "
+                    f"{self.frames} frames written (is the disk full?); no video was kept"
+                )
+            commit_temp(self.tmp, self.path)
+            self.tmp = None
+        finally:
+            self.discard()
 
 
 class _TrackFiles:
@@ -221,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..cli import EXIT_INTERRUPTED
     from ..tracker import SELCTracker
-    from ..visualization import TrackHistory, draw_tracks
+    from ..visualization import TrackHistory, annotate_frame
 
     apply_threads(args.threads)
     frames = open_frames(args.input)
@@ -242,20 +284,25 @@ def run(args: argparse.Namespace) -> int:
                 t0 = time.perf_counter()
                 out = tracker.update(image)
                 seconds.append(time.perf_counter() - t0)
-                files.add(out, int(item.get("index", k)))
+                index = int(item.get("index", k))
+                files.add(out, index)
                 if video.path is not None:
                     history.add(out)
-                    video.write(draw_tracks(image, out, history, tail=args.trail))
+                    video.write(annotate_frame(image, out, history, frame=index, tail=args.trail))
                 bar.set_postfix(rows=files.rows, tracked=int(out.tracked.sum()), missing=int(out.missing.sum()))
                 bar.update(1)
     except KeyboardInterrupt:
         interrupted = True
     except BaseException:
         files.abort()
+        video.discard()
         raise
-    finally:
-        video.close()
-    npz, csv_path = files.close()
+    try:
+        npz, csv_path = files.close()
+    except BaseException:
+        video.discard()
+        raise
+    video.finish()  # after the rows are safe: a video that did not reach the disk whole is an error
     done = len(seconds)
     written = f"npz={os.fspath(npz)} csv={os.fspath(csv_path)}"
     if video.path is not None and video.frames:
