@@ -337,8 +337,8 @@ def calc_optical_flow(
         st[hard] = out["valid"][0].cpu().numpy().astype(np.uint8)
         e[hard] = (1.0 - out["confidence"][0].float()).cpu().numpy()
     e[~np.isfinite(points0).all(axis=1)] = np.inf  # no patch to compare: no error, as for a lost point
-    p1, st, e = p1.reshape(layout), st.reshape(n, 1), e.reshape(n, 1)
-    if isinstance(next_pts, np.ndarray) and next_pts.shape == p1.shape and next_pts.dtype == np.float32:
-        next_pts[...] = p1
-        p1 = next_pts
-    return p1, _fill(status, st), _fill(err, e)
+    result = p1.reshape(layout)
+    if isinstance(next_pts, np.ndarray) and next_pts.shape == result.shape and next_pts.dtype == np.float32:
+        next_pts[...] = result
+        result = next_pts
+    return result, _fill(status, st.reshape(n, 1)), _fill(err, e.reshape(n, 1))

@@ -270,7 +270,9 @@ def evaluate_drift(
                     runs[m] = track_lk(frames, first_points, fb_threshold=lk_fb_threshold)
                 else:
                     anchor, settings = _SETTINGS[m]
-                    runs[m] = track_selc(frames, descriptor, max_points, anchor, **{**kwargs, **settings})
+                    runs[m] = track_selc(
+                        frames, descriptor, max_points, anchor, **{**kwargs, **settings}  # type: ignore[arg-type]
+                    )
                     first_points = runs[m]["points0"] if first_points is None else first_points
                 run = runs[m]
                 truth, visible = seq.ground_truth(run["points0"])
