@@ -316,14 +316,7 @@ _EVAL_NAN_OUTPUTS = frozenset({"track_lk", "track_selc"})
 _EVAL_SLOW = frozenset({"benchmark_efficiency"})
 #: Names of :mod:`kornia_selc.eval` whose arguments are not all checked yet (each still lets some bad value
 #: through to an untyped error); every other name is held to the rule. Remove a name once it passes.
-_EVAL_GAPS = frozenset(
-    {
-        "OpenCVDescriptorMethod",  # kind / max_features / ratio: a tensor, an array or a tuple
-        "build_methods",  # names: an int or an object
-        "count_flops",  # module: not callable
-        "count_parameters",  # module: without .parameters()
-    }
-)
+_EVAL_GAPS: frozenset[str] = frozenset()
 
 
 def test_eval_names_raise_only_typed_errors(tmp_path: Path) -> None:

@@ -52,7 +52,7 @@ from .._checks import check_positive
 from ..backends import DenseDescriptor, make_backend
 from ..config import MatchConfig
 from ..detection import detect_fast
-from ..errors import ValueRangeError
+from ..errors import DTypeError, ValueRangeError
 from ..maps import DescriptorMaps
 from ..pyramid import SearchPyramid, build_pyramid
 from ..supervision import bidirectional_lk
@@ -104,6 +104,8 @@ def count_parameters(module: nn.Module) -> int:
         >>> count_parameters(SELCDescriptor())
         4256
     """
+    if not isinstance(module, nn.Module):
+        raise DTypeError(f"module must be a torch.nn.Module, got {type(module).__name__}")
     return sum(p.numel() for p in module.parameters())
 
 
@@ -132,6 +134,8 @@ def count_flops(fn: Callable[[], Any]) -> int:
         >>> count_flops(lambda: torch.nn.functional.scaled_dot_product_attention(q, q, q))
         3200
     """
+    if not callable(fn):
+        raise DTypeError(f"fn must be a callable (the work to count), got {type(fn).__name__}")
     return _flops_by_module(fn).get("Global", 0)
 
 

@@ -43,7 +43,7 @@ from .._checks import check_image, check_keypoints, check_positive, check_same_d
 from ..backends import make_backend
 from ..config import MatchConfig, merge_config
 from ..detection import detect_fast
-from ..errors import ShapeError, ValueRangeError, WeightsError
+from ..errors import DTypeError, ShapeError, ValueRangeError, WeightsError
 from ..frames import gray_u8, to_channels
 from ..matching import local_match
 from ..refiner import SELCRefiner
@@ -316,9 +316,11 @@ class OpenCVDescriptorMethod(_DescriptorMatchingMethod):
     """
 
     def __init__(self, kind: str = "orb", fast: Optional[FastConfig] = None, keypoint_size: Optional[float] = None):
-        super().__init__(fast)
-        if kind not in ("orb", "sift"):
+        if not isinstance(kind, str) or kind not in ("orb", "sift"):
             raise ValueRangeError(f"kind must be 'orb' or 'sift', got {kind!r}")
+        if keypoint_size is not None:
+            check_positive(keypoint_size, "keypoint_size")
+        super().__init__(fast)
         self.kind = kind
         self.keypoint_size = float(keypoint_size if keypoint_size is not None else (31.0 if kind == "orb" else 12.0))
         self.label = f"FAST + {kind.upper()} (MNN)"
@@ -439,6 +441,8 @@ def build_methods(
         >>> list(methods)
         ['selc', 'lk', 'orb', 'kornia-sift+selc']
     """
+    if isinstance(names, str) or not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+        raise DTypeError(f"names must be a list or tuple of method names (str), got {names!r}")
     unknown = [n for n in names if n not in METHOD_NAMES]
     if unknown:
         raise ValueRangeError(f"unknown method(s) {unknown}; choose from {METHOD_NAMES}")
