@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_floating, check_positive, check_range, check_same_device, check_tensor
+from .._checks import check_bool, check_floating, check_positive, check_range, check_same_device, check_tensor
 from ..detection import (
     FastDetector,
     ImageLike,
@@ -334,6 +334,7 @@ def track_sequence(
     fast = FastDetector(max_points, min_distance, threshold, nms=True)
     cfg = _LKConfig(win_size, levels, fb_threshold, min_ncc=min_ncc).check()
     check_positive(min_length, "min_length", integer=True)
+    check_bool(redetect, "redetect")
     grays, (device, dtype) = _frames_to_gray(frames)
     t_count = grays.shape[0]
     if t_count == 0:
