@@ -144,7 +144,6 @@ def instrument(tracker: SELCTracker, timer: StageTimer) -> Iterator[list[str]]:
     import kornia_selc.maps as maps_mod
     import kornia_selc.matching as matching_mod
     import kornia_selc.pyramid as pyramid_mod
-    import kornia_selc.tracker.acceptance as acceptance_mod
     import kornia_selc.tracker.tracker as tracker_mod
 
     undo: list[Callable[[], None]] = []
@@ -174,10 +173,9 @@ def instrument(tracker: SELCTracker, timer: StageTimer) -> Iterator[list[str]]:
         patch(cls, "sample", "similarity", f"{cls.__name__}.sample")
         patch(cls, "similarity", "similarity", f"{cls.__name__}.similarity")
     patch(pyramid_mod.SearchLevel, "extract", "patches", "SearchLevel.extract")
-    # module-level functions, where the tracker's modules look them up
-    for mod in (matching_mod, acceptance_mod):
-        patch(mod, "find_peaks", "peaks", f"{mod.__name__}.find_peaks")
-        patch(mod, "refine_peaks", "refine", f"{mod.__name__}.refine_peaks")
+    # module-level functions, where the one peak locator (matching.match_descriptors) looks them up
+    patch(matching_mod, "find_peaks", "peaks", "matching.find_peaks")
+    patch(matching_mod, "refine_peaks", "refine", "matching.refine_peaks")
     patch(tracker_mod, "run_acceptance", "acceptance", "tracker.run_acceptance")
     patch(tracker_mod, "sample_windows", "photometric", "tracker.sample_windows")
     redetector = tracker.redetector
