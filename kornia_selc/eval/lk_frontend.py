@@ -20,7 +20,18 @@ from ..frames import gray_u8
 from ..supervision import bidirectional_lk, detect_fast
 from ..tracker import TrackerOutput, TrackStatus
 
-__all__ = ["LKLossReason", "LKTracker", "LKTrackerOutput"]
+__all__ = ["LKLossReason", "LKTracker", "LKTrackerOutput", "append_tracks"]
+
+
+def append_tracks(tracker: Any, positions: torch.Tensor) -> int:
+    """Start tracks at ``positions (N,2)`` in a front end that holds ``_ids``, ``_pos``, ``_age`` and
+    ``_next_id`` (:class:`LKTracker`, :class:`~kornia_selc.eval.peer_tracker.PeerTracker`); returns ``N``."""
+    n = int(positions.shape[0])
+    tracker._ids = torch.cat([tracker._ids, torch.arange(tracker._next_id, tracker._next_id + n, dtype=torch.long)])
+    tracker._next_id += n
+    tracker._pos = torch.cat([tracker._pos, positions.float()])
+    tracker._age = torch.cat([tracker._age, torch.zeros(n, dtype=torch.long)])
+    return n
 
 
 class LKLossReason(enum.IntEnum):
@@ -168,12 +179,7 @@ class LKTracker:
         elif self._frame_index == 0 or self.redetect:
             if self.max_points > tracked:
                 new_pos = self._detect(gray, self.max_points - tracked)
-        n_new = int(new_pos.shape[0])
-        new_ids = torch.arange(self._next_id, self._next_id + n_new, dtype=torch.long)
-        self._next_id += n_new
-        self._ids = torch.cat([self._ids, new_ids])
-        self._pos = torch.cat([self._pos, new_pos.float()])
-        self._age = torch.cat([self._age, torch.zeros(n_new, dtype=torch.long)])
+        n_new = append_tracks(self, new_pos)
         self._gray = gray
         live_fb = torch.cat([fb, torch.zeros(n_new)])
         status = torch.cat(

@@ -40,6 +40,7 @@ from ..errors import ShapeError
 from ..frames import as_image
 from ..peers import PeerMatcher
 from ..tracker import TrackerOutput, TrackStatus
+from .lk_frontend import append_tracks
 
 __all__ = ["PeerLossReason", "PeerTracker", "PeerTrackerOutput", "peer_tracker_factory"]
 
@@ -246,12 +247,7 @@ class PeerTracker:
             new_pos = self.start_points[self._inside(self.start_points, h, w)][: self.max_points]
         elif (self._frame_index == 0 or self.redetect) and self.max_points > tracked:
             new_pos = self._new_points(seen, h, w, self.max_points - tracked)
-        n_new = int(new_pos.shape[0])
-        new_ids = torch.arange(self._next_id, self._next_id + n_new, dtype=torch.long)
-        self._next_id += n_new
-        self._ids = torch.cat([self._ids, new_ids])
-        self._pos = torch.cat([self._pos, new_pos.float()])
-        self._age = torch.cat([self._age, torch.zeros(n_new, dtype=torch.long)])
+        n_new = append_tracks(self, new_pos)
         self._prev = seen
         n_lost = int(lost_ids.numel())
         status = torch.cat(
