@@ -11,8 +11,9 @@ in the same process, one thread:
 - ``selc lk_pass``: both calls swapped for ``calc_optical_flow(..., lk_pass=True)`` (OpenCV's LK where it is
   sure, the descriptor for the other points).
 
-Per clip: ms per frame (the first frame, detection only, untimed), the ratio to the OpenCV run, and the tracks
-alive at the end. The clips are the real footage of :mod:`kornia_selc.data.footage` on this machine.
+Per clip (its first ``--frames`` frames, or all of a shorter clip): ms per frame (the first frame, detection
+only, untimed), the ratio to the OpenCV run, and the tracks alive at the end. The clips are the real footage
+of :mod:`kornia_selc.data.footage` on this machine.
 
 Run::
 
@@ -35,7 +36,7 @@ import numpy as np
 import torch
 
 from kornia_selc import calc_optical_flow
-from kornia_selc.data import available_footage, read_footage
+from kornia_selc.data import FOOTAGE, available_footage, read_footage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, write_results  # noqa: E402  (the shared matmul reference and writer)
@@ -137,7 +138,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     gflops = matmul_gflops()
     rows = []
     for clip in clips:
-        frames = _gray(read_footage(clip, frames=(0, args.frames)))
+        frames = _gray(read_footage(clip, frames=(0, min(args.frames, FOOTAGE[clip].num_frames))))
         calc_optical_flow(frames[0], frames[1], np.float32([[[10.0, 10.0]]]))  # prepare the shipped descriptor
         runs = {
             "opencv": lk_track(frames, cv2.calcOpticalFlowPyrLK),
