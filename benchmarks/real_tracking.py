@@ -266,7 +266,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     report["descriptor"] = describe_descriptor(descriptor, source)
     report["threads"] = {"torch": torch.get_num_threads(), "opencv": cv2.getNumThreads()}
     report["seconds"] = time.perf_counter() - start
-    rows = table(report) if methods == list(OWN_METHODS) else method_table(report)
+    rows = table(report) if methods == ["selc", "lk"] else method_table(report)
     head = (
         f"Held-out real clips ({', '.join(clips)}), round trips 0..{args.length}..0 ({args.windows} windows per "
         f"clip), up to {args.max_points} points of the first frame ("
@@ -274,7 +274,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         + "); "
         f"descriptor: {report['descriptor']}"
         + (f"; SELC tracker arguments {kwargs}" if kwargs else "")
-        + (f"; methods {', '.join(methods)}" if methods != list(OWN_METHODS) else "")
+        + (f"; methods {', '.join(methods)}" if methods != ["selc", "lk"] else "")
         + "".join(f"; {m} on {', '.join(sorted(c))} only" for m, c in only.items())
         + (f"; peers: {args.peer_features} keypoints per frame" if set(methods) - set(OWN_METHODS) else "")
     )
