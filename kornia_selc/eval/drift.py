@@ -12,6 +12,8 @@ its first frame) are tracked to the end without re-detection by:
 - ``"selc-hybrid"``: preset ``"hybrid"`` (the Lucas-Kanade pass, :class:`~kornia_selc.tracker.LKPassConfig`):
   Lucas-Kanade for the tracks it follows surely, the descriptor (with the anchor correction) for the others and
   for every track every few frames;
+- ``"selc-lk-first"``: preset ``"lk-first"``: Lucas-Kanade for the tracks it follows surely, the descriptor only
+  for the others;
 - ``"lk"``: OpenCV pyramidal LK frame to frame, forward-backward checked
   (:func:`~kornia_selc.supervision.bidirectional_lk`); a track is dropped the first time the check fails.
 
@@ -33,26 +35,29 @@ from torch import nn
 
 from .._checks import check_floating, check_positive, check_tensor
 from ..errors import DTypeError, ShapeError, ValueRangeError
+from ..tracker.config import TrackerConfig
 from .hpatches import _check_names, describe_descriptor
 from .tracking import LKTracker, TrackRun, run_tracker
 
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
 
 #: Methods :func:`evaluate_drift` can run.
-DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "selc-hybrid", "lk")
+DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "selc-hybrid", "selc-lk-first", "lk")
 
 #: The anchor mode and further tracker settings of each SELC method.
 _SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "selc": ("correct", {}),
     "selc-check": ("check", {}),
     "selc-noanchor": ("off", {}),
-    "selc-hybrid": ("correct", {"lk_pass": {"enabled": True, "refresh": 4}}),
+    "selc-hybrid": ("correct", TrackerConfig.presets["hybrid"]),
+    "selc-lk-first": ("correct", TrackerConfig.presets["lk-first"]),
 }
 _LABELS = {
     "selc": "SELC tracker (anchor correct)",
     "selc-check": "SELC tracker (anchor check)",
     "selc-noanchor": "SELC tracker (no anchor)",
-    "selc-hybrid": "SELC tracker, preset hybrid (LK pass)",
+    "selc-hybrid": "SELC tracker, preset hybrid (LK pass, refresh 4)",
+    "selc-lk-first": "SELC tracker, preset lk-first (LK pass)",
     "lk": "OpenCV LK (bidirectional, frame to frame)",
 }
 
