@@ -101,3 +101,40 @@ def test_real_speed_figures_match_the_stage_benchmark() -> None:
     rows = _load("tracker_stages.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows]
     assert _numbers(_readme_line("Speed on real footage")) == want
+
+
+def _r3(results: dict, key: str, method: str) -> float:
+    return round(100 * results[key]["methods"][method]["metrics"]["recall@3"], 1)
+
+
+def test_lk_pass_figures_match_the_presets_and_drift_benchmarks() -> None:
+    res = _load("real_tracking_presets.json")["results"]
+    keys = [
+        "carphone_pristine, round trip, clean",
+        "carphone_pristine, round trip, low_quality",
+        "bikes_4, round trip, clean",
+        "bikes_4, round trip, low_quality",
+        "bikes_5, round trip, clean",
+        "carphone_distorted vs LK on pristine",
+    ]
+    want = [_r3(res, k, m) for k in keys for m in ("selc-lk-first", "selc", "lk")]
+    drift = {m: v["summary"]["100"]["mean_error"] for m, v in _load("drift_presets.json")["methods"].items()}
+    want += [round(drift[m], 2) for m in ("selc-lk-first", "selc", "lk", "selc-hybrid")]
+    assert _numbers(_readme_line("The Lucas-Kanade pass on real footage")) == want
+
+
+def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
+    rows = _load("tracker_stages_preset_lk_first.json")["rows"]
+    want = [round(r["ratio_selc_over_lk"], 1) for r in rows]
+    loop = _load("lk_track_loop.json")["rows"]
+    plain, hybrid = [r["selc_ratio"] for r in loop], [r["lk_pass_ratio"] for r in loop]
+    want += [round(min(plain), 1), round(max(plain), 1), round(min(hybrid), 1), round(max(hybrid), 1)]
+    assert _numbers(_readme_line("Speed of the presets on real footage")) == want
+
+
+def test_peer_tracking_figures_match_the_peers_benchmark() -> None:
+    res = _load("real_tracking_peers.json")["results"]
+    carphone, bikes = "carphone_pristine, round trip, clean", "bikes_4, round trip, clean"
+    want = [_r3(res, carphone, m) for m in ("selc", "lk", "disk-lightglue", "xfeat-mnn", "xfeat-lighterglue")]
+    want += [_r3(res, bikes, m) for m in ("selc", "lk", "xfeat-mnn", "xfeat-lighterglue")]
+    assert _numbers(_readme_line("Pretrained peers as trackers")) == want
