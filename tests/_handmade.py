@@ -8,9 +8,14 @@ cross-correlation, whose peaks are smooth enough for sub-pixel refinement. It is
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+if TYPE_CHECKING:
+    from kornia_selc.tracker import FrameMatches
 
 
 def _bank(size: int, step: int, sigma: float) -> torch.Tensor:
@@ -59,3 +64,27 @@ class RedOnly(nn.Module):
 
     def forward(self, patches: torch.Tensor) -> torch.Tensor:
         return self.inner(patches[:, :1])
+
+
+def frame_matches(previous: torch.Tensor, positions: torch.Tensor, **fields: object) -> FrameMatches:
+    """A :class:`~kornia_selc.tracker.FrameMatches` of ``K`` rows for the acceptance parts' tests: every row
+    accepted, confidence 1, no maps, a 32 px fine level on a 320x240 frame; ``fields`` replace any of them."""
+    from kornia_selc.pyramid import SearchLevel
+    from kornia_selc.tracker import FrameMatches
+
+    k = previous.shape[0]
+    base = dict(
+        previous=previous,
+        predicted=previous.clone(),
+        positions=positions,
+        confidence=torch.ones(k),
+        ok=torch.ones(k, dtype=torch.bool),
+        maps=None,
+        centres=previous.round(),
+        anchor=torch.zeros(k, 25),
+        level=SearchLevel(32),
+        image_size=(240, 320),
+        velocity=torch.zeros(k, 2),
+    )
+    base.update(fields)
+    return FrameMatches(**base)  # type: ignore[arg-type]

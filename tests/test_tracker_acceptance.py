@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import skimage.data
 import torch
-from _handmade import FilterBankDescriptor
+from _handmade import FilterBankDescriptor, frame_matches
 
 from kornia_selc import SELCDescriptor, default_weights_path
 from kornia_selc.backends import make_backend
 from kornia_selc.pyramid import SearchLevel
-from kornia_selc.tracker import AcceptanceConfig, FrameMatches, LossReason, SELCTracker, TrackerConfig, TrackerOutput
+from kornia_selc.tracker import AcceptanceConfig, LossReason, SELCTracker, TrackerConfig, TrackerOutput
 from kornia_selc.tracker.acceptance import AnchorCheck, JumpCheck, LocalMotionCheck
 
 _CAMERA = skimage.data.camera()
@@ -139,23 +139,6 @@ def test_velocity_reversal_keeps_the_tracks() -> None:
     assert max(np.linalg.norm(rows[i] - start[i]) for i in alive) < 0.5
 
 
-def _matches(previous: torch.Tensor, positions: torch.Tensor, **fields: object) -> FrameMatches:
-    k = previous.shape[0]
-    base = dict(
-        previous=previous,
-        predicted=previous.clone(),
-        positions=positions,
-        confidence=torch.ones(k),
-        ok=torch.ones(k, dtype=torch.bool),
-        maps=None,
-        centres=previous.round(),
-        anchor=torch.zeros(k, 25),
-        level=SearchLevel(32),
-        image_size=(240, 320),
-        velocity=torch.zeros(k, 2),
-    )
-    base.update(fields)
-    return FrameMatches(**base)  # type: ignore[arg-type]
 
 
 def test_local_motion_keeps_independent_motion_and_rejects_outliers() -> None:
@@ -167,13 +150,13 @@ def test_local_motion_keeps_independent_motion_and_rejects_outliers() -> None:
     outlier = 40
     motion[outlier] = torch.tensor([3.0, 9.0])
     check = LocalMotionCheck(threshold=1.5)
-    rejected = check(_matches(prev, prev + motion))
+    rejected = check(frame_matches(prev, prev + motion))
     assert rejected.nonzero().flatten().tolist() == [outlier]
     assert bool(box.any()) and not bool(rejected[box].any())
     # a neighbourhood where almost every match failed gives no support to the rest
     ok = torch.zeros(prev.shape[0], dtype=torch.bool)
     ok[[5, 77]] = True
-    assert check(_matches(prev, prev + motion, ok=ok))[[5, 77]].all()
+    assert check(frame_matches(prev, prev + motion, ok=ok))[[5, 77]].all()
 
 
 def test_jump_bound_follows_the_expected_motion() -> None:
@@ -182,10 +165,10 @@ def test_jump_bound_follows_the_expected_motion() -> None:
     positions[:3, 0] = torch.tensor([9.0, 30.0, 40.0])
     velocity = torch.zeros(7, 2)
     velocity[1:3, 0] = 10.0  # allowed: 8, 38, 38 px; the frame's median displacement is 0
-    rejected = JumpCheck(3.0, 8.0)(_matches(prev, positions, velocity=velocity))
+    rejected = JumpCheck(3.0, 8.0)(frame_matches(prev, positions, velocity=velocity))
     assert rejected.tolist() == [True, False, True, False, False, False, False]
     positions[3:, 0] = 12.0  # the frame moves 12 px: 3 * 12 + 8 = 44 px allowed
-    assert not bool(JumpCheck(3.0, 8.0)(_matches(prev, positions, velocity=velocity)).any())
+    assert not bool(JumpCheck(3.0, 8.0)(frame_matches(prev, positions, velocity=velocity)).any())
 
 
 def test_anchor_check_rejects_drift_and_corrects_small_errors() -> None:
@@ -196,7 +179,7 @@ def test_anchor_check_rejects_drift_and_corrects_small_errors() -> None:
     maps = net.describe(level.extract(image, centres[None])[0])
     anchor = maps.sample(torch.full((2, 2), 16.0))  # the descriptors at the patch centres
     positions = centres + torch.tensor([[0.8, 0.0], [6.0, 0.0]])  # 0.8 px off, 6 px off
-    m = _matches(centres, positions, maps=maps, centres=centres, anchor=anchor, level=level)
+    m = frame_matches(centres, positions, maps=maps, centres=centres, anchor=anchor, level=level)
     rejected = AnchorCheck(TrackerConfig(acceptance=AcceptanceConfig(anchor_threshold=2.0)), correct=True)(m)
     assert rejected.tolist() == [False, True]
     torch.testing.assert_close(m.positions[0], centres[0], atol=0.05, rtol=0)

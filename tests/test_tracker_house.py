@@ -7,15 +7,13 @@ import numpy as np
 import pytest
 import skimage.data
 import torch
-from _handmade import FilterBankDescriptor
+from _handmade import FilterBankDescriptor, frame_matches
 
 from kornia_selc import LossReason, SELCTracker, local_match
 from kornia_selc import matching as matching_module
 from kornia_selc.config import MatchConfig
 from kornia_selc.maps import DenseMaps
 from kornia_selc.matching import find_peaks, match_descriptors, match_maps
-from kornia_selc.pyramid import SearchLevel
-from kornia_selc.tracker import FrameMatches
 from kornia_selc.tracker.acceptance import JumpCheck, LocalMotionCheck
 from kornia_selc.tracker.table import COLUMNS, TrackTable
 from kornia_selc.verdict import match_verdict
@@ -30,23 +28,6 @@ def _view(dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
     )
 
 
-def _matches(previous: torch.Tensor, positions: torch.Tensor, **fields: object) -> FrameMatches:
-    k = previous.shape[0]
-    base = dict(
-        previous=previous,
-        predicted=previous.clone(),
-        positions=positions,
-        confidence=torch.ones(k),
-        ok=torch.ones(k, dtype=torch.bool),
-        maps=None,
-        centres=previous.round(),
-        anchor=torch.zeros(k, 25),
-        level=SearchLevel(32),
-        image_size=(240, 320),
-        velocity=torch.zeros(k, 2),
-    )
-    base.update(fields)
-    return FrameMatches(**base)  # type: ignore[arg-type]
 
 
 # ------------------------------------------------------------------------------------------- the verdict
@@ -148,7 +129,7 @@ def test_jump_bound_scales_with_the_frames_missed() -> None:
     for gap, rejected in ((3.0, False), (1.0, True)):
         gaps = torch.ones(5)
         gaps[0] = gap
-        out = check(_matches(prev, moved, gap=gaps, velocity=velocity, predicted=prev.clone()))
+        out = check(frame_matches(prev, moved, gap=gaps, velocity=velocity, predicted=prev.clone()))
         assert bool(out[0]) == rejected and not bool(out[1:].any())
 
 
@@ -162,7 +143,7 @@ def test_local_motion_needs_exactly_min_agree_agreeing_neighbours(min_agree: int
             threshold=1.0, neighbours=4, min_neighbours=min(3, 4), min_agree=min_agree, adaptive=0.0
         )
         ok = torch.ones(5, dtype=torch.bool)
-        rejected = check(_matches(prev, prev + motion, ok=ok))
+        rejected = check(frame_matches(prev, prev + motion, ok=ok))
         assert bool(rejected[0]) == (agreeing < min_agree), (min_agree, agreeing)
 
 
