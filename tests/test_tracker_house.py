@@ -28,8 +28,6 @@ def _view(dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
     )
 
 
-
-
 # ------------------------------------------------------------------------------------------- the verdict
 def test_verdict_names_the_first_failing_check_and_fails_nan() -> None:
     cfg = MatchConfig()
@@ -323,3 +321,18 @@ def test_lk_pass_settings_are_checked() -> None:
         LKPassConfig(refresh=-2)
     with pytest.raises(ValueRangeError, match="lk_pass.window"):
         LKPassConfig(window=1)
+
+
+def test_lk_pass_from_the_command_line() -> None:
+    import argparse
+
+    from kornia_selc.config import add_config_arguments, config_from_args
+    from kornia_selc.tracker import TrackerConfig
+
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, TrackerConfig)
+    cfg = config_from_args(TrackerConfig, parser.parse_args(["--preset", "lk-first", "--lk-pass.refresh", "3"]))
+    assert cfg.lk_pass.enabled and cfg.lk_pass.refresh == 3 and cfg.lk_pass.fb == 0.25
+    cfg = config_from_args(TrackerConfig, parser.parse_args(["--lk-pass.enabled", "true", "--lk-pass.min-ncc", "0.9"]))
+    assert cfg.lk_pass.enabled and cfg.lk_pass.min_ncc == 0.9 and cfg.lk_pass.refresh == 0
+    assert not config_from_args(TrackerConfig, parser.parse_args([])).lk_pass.enabled
