@@ -222,3 +222,15 @@ def check_bool(value: object, name: str) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise DTypeError(f"{name} must be True or False, got {type(value).__name__}")
     return bool(value)
+
+
+def check_names(value: object, name: str) -> list[str]:
+    """A sequence of names (str; not one string) as a list.
+
+    Example:
+        >>> check_names(("selc", "lk"), "methods")
+        ['selc', 'lk']
+    """
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not all(isinstance(v, str) for v in value):
+        raise DTypeError(f"{name} must be a sequence of names (str), got {value!r:.80}")
+    return list(value)

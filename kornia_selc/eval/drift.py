@@ -33,10 +33,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_floating, check_positive, check_tensor
+from .._checks import check_floating, check_names, check_positive, check_tensor
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from ..tracker.config import TrackerConfig
-from .hpatches import _check_names, describe_descriptor
+from .hpatches import describe_descriptor
 from .tracking import LKTracker, TrackRun, run_tracker
 
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
@@ -200,9 +200,9 @@ def evaluate_drift(
     """
     from ..data import EVAL_PHOTOS, SyntheticSequence
 
-    methods = _check_names(methods, "methods")
+    methods = check_names(methods, "methods")
     if not isinstance(photos, str):
-        photos = _check_names(photos, "photos")
+        photos = check_names(photos, "photos")
     if descriptor is not None and not isinstance(descriptor, nn.Module):
         raise DTypeError(f"descriptor must be a torch.nn.Module or None, got {type(descriptor).__name__}")
     if not isinstance(seeds, (list, tuple)):

@@ -25,7 +25,7 @@ from typing import Any, Callable, Optional, Sequence, Union
 import torch
 from torch import nn
 
-from .._checks import check_path, check_positive
+from .._checks import check_names, check_path, check_positive
 from ..config import MatchConfig
 from ..errors import DTypeError, ValueRangeError
 from .methods import REFINED_SUFFIX, FastConfig, build_methods
@@ -67,13 +67,6 @@ def describe_descriptor(descriptor: Optional[nn.Module], source: Optional[str] =
 def _check_module(value: object, name: str) -> None:
     if not isinstance(value, nn.Module):
         raise DTypeError(f"{name} must be a torch.nn.Module, got {type(value).__name__}")
-
-
-def _check_names(value: object, name: str) -> list[str]:
-    """A sequence of names (not one string) as a list."""
-    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or not all(isinstance(v, str) for v in value):
-        raise DTypeError(f"{name} must be a sequence of names (str), got {value!r:.80}")
-    return list(value)
 
 
 def _uses_selc(name: str) -> bool:
@@ -178,9 +171,9 @@ def evaluate_hpatches(
         for key, module in methods.items():
             _check_module(module, f"methods[{key!r}]")
     else:
-        methods = _check_names(methods, "methods")
+        methods = check_names(methods, "methods")
     if splits is not None:
-        splits = _check_names(splits, "splits")
+        splits = check_names(splits, "splits")
         bad = [s for s in splits if s not in SPLIT_NAMES]
         if bad:
             raise ValueRangeError(f"splits must be among {tuple(SPLIT_NAMES)}, got {list(splits)}")

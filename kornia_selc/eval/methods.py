@@ -39,11 +39,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._checks import check_image, check_keypoints, check_positive, check_same_device
+from .._checks import check_image, check_keypoints, check_names, check_positive, check_same_device
 from ..backends import make_backend
 from ..config import MatchConfig, merge_config
 from ..detection import detect_fast
-from ..errors import DTypeError, ShapeError, ValueRangeError, WeightsError
+from ..errors import ShapeError, ValueRangeError, WeightsError
 from ..frames import gray_u8, to_channels
 from ..matching import local_match
 from ..refiner import SELCRefiner
@@ -441,8 +441,7 @@ def build_methods(
         >>> list(methods)
         ['selc', 'lk', 'orb', 'kornia-sift+selc']
     """
-    if isinstance(names, str) or not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
-        raise DTypeError(f"names must be a list or tuple of method names (str), got {names!r}")
+    names = check_names(names, "names")
     unknown = [n for n in names if n not in METHOD_NAMES]
     if unknown:
         raise ValueRangeError(f"unknown method(s) {unknown}; choose from {METHOD_NAMES}")
