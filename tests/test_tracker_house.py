@@ -295,21 +295,37 @@ def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_
     assert float((out.positions[back] - truth).norm(dim=-1).median()) < 0.5
 
 
-def test_lk_pass_refresh_sends_every_track_through_the_descriptor_every_few_frames() -> None:
+def test_lk_pass_refresh_describes_a_quarter_of_the_tracks_per_frame() -> None:
     tracker = SELCTracker(FilterBankDescriptor(), "hybrid", max_points=80, redetect=False)
     assert tracker.config.lk_pass.refresh == 4
     first = tracker.update(_view(0.0))
     described = []
     for k in range(1, 9):
         tracker.update(_view(0.5 * k))
-        described.append(tracker.stats["described"])
-        assert tracker.stats["tracked"] > 50
+        stats = tracker.stats
+        assert stats["tracked"] > 50 and stats["lk"] >= stats["tracked"] - 2
+        described.append(stats["described"] - 3 * (stats["tracked"] - stats["lk"]))  # less the unsure ones' patches
     n = int(first.new.sum())
-    # a quarter of the tracks per frame (staggered by id), each one twice in 8 frames; each costs two patches (a
-    # fresh source patch of the previous frame, which LK followed it into, and the new one)
-    matched = [d / 2 for d in described[1:]]
-    assert all(0.2 * n <= m <= 0.3 * n for m in matched), (n, described)
-    assert described[0] == n // 4  # frame 1: the sources are the maps of the first frame
+    # staggered by id: a quarter of the tracks per frame, one patch each (its anchor is looked for around LK's result)
+    assert all(0.2 * n <= d <= 0.3 * n for d in described), (n, described)
+
+
+@pytest.mark.parametrize("refresh", [0, 1])
+def test_lk_pass_refresh_moves_a_drifted_track_back_onto_its_anchor(refresh: int) -> None:
+    """Every track is pushed 1.5 px off; LK follows the wrong point, the refresh finds the anchor and moves back."""
+    tracker = SELCTracker(
+        FilterBankDescriptor(), "lk-first", max_points=60, redetect=False, lk_pass={"refresh": refresh}
+    )
+    first = tracker.update(_view(0.0))
+    tracker.update(_view(1.0))
+    with torch.inference_mode():
+        tracker._table.positions += torch.tensor([1.5, 0.0])  # noqa: SLF001 - a drift of known size
+    out = tracker.update(_view(2.0))
+    tracked = out.tracked
+    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([2.0, 0.0])
+    err = float((out.positions[tracked] - truth).norm(dim=-1).median())
+    assert int(tracked.sum()) > 30
+    assert (err < 0.4) if refresh else (err > 1.2), err
 
 
 def test_lk_pass_settings_are_checked() -> None:

@@ -134,8 +134,10 @@ class LKPassConfig(_Settings):
         window: LK window side.
         levels: LK pyramid levels (OpenCV ``maxLevel = levels - 1``).
         min_ncc: also require this normalised cross-correlation of the two LK windows (``None``: no test).
-        refresh: every track goes through the descriptor at least every ``refresh`` frames (staggered by id),
-            so its anchor check and correction bound LK's drift; 0: only when LK is unsure.
+        refresh: every ``refresh`` frames (staggered by id) a track LK keeps is described in its patch around
+            LK's result and moves onto its anchor's peak where that is trusted and within ``anchor_threshold``
+            (with ``acceptance.anchor="correct"``), so the anchor bounds LK's drift at the cost of one patch per
+            refreshed track; 0: the anchor only sees the tracks LK is unsure of.
 
     Example:
         >>> LKPassConfig(enabled=True, refresh=4).refresh
@@ -236,7 +238,7 @@ class TrackerConfig(MatchConfig):
         # the paper's pyramid for every point, no anchor and no geometric check
         "paper": {"coarse": "always", "acceptance": {"anchor": "off", "geometric_check": None}},
         # Lucas-Kanade for the tracks it follows surely, the descriptor for the others and, every fourth frame,
-        # for each track (its anchor bounds LK's drift)
+        # the anchor correction of each track (it bounds LK's drift)
         "hybrid": {"lk_pass": {"enabled": True, "refresh": 4}},
         # Lucas-Kanade for the tracks it follows surely, the descriptor only for the others
         "lk-first": {"lk_pass": {"enabled": True}},

@@ -38,10 +38,9 @@ from typing import Any, Callable, Optional, Sequence, Union
 import numpy as np
 import torch
 
-from .._checks import check_floating, check_tensor
 from ..backends import _resolve_descriptor
 from ..config import merge_config
-from ..errors import DeviceError, DTypeError, ShapeError, ValueRangeError
+from ..errors import DeviceError, ShapeError
 from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
 from ..matching import inside_image, match_level, match_maps
@@ -51,6 +50,7 @@ from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
 from ..verdict import match_verdict
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
 from .config import TrackerConfig
+from .inputs import check_points, check_predicted
 from .output import LossReason, TrackerOutput, TrackStatus
 from .redetect import Redetector
 from .step import ENDS_NOW, RETRY, FineMatch, Step, lk_pass, one_of, select_rows
@@ -290,39 +290,11 @@ class SELCTracker:
         parts = self._acceptance if self._acceptance is not None else default_acceptance(self.config, frame.size)
         self._parts = list(parts)
 
-    def _floating_tensor(self, value: object, name: str) -> torch.Tensor:
-        """``value`` (a float tensor on the tracks' device, or a float numpy array) as a tensor there."""
-        device = self._table.ids.device
-        if isinstance(value, np.ndarray):
-            if not np.issubdtype(value.dtype, np.floating):
-                raise DTypeError(f"{name} must be a floating point array, got dtype {value.dtype}")
-            value = torch.from_numpy(np.ascontiguousarray(value)).to(device)
-        value = check_tensor(value, name)
-        check_floating(value, name)
-        if value.device != device:
-            raise DeviceError(f"{name} is on {value.device} but the tracks are on {device}")
-        return value
-
     def _check_predicted(self, predicted: object, k: int) -> torch.Tensor:
-        predicted = self._floating_tensor(predicted, "predicted")
-        if predicted.shape != (k, 2):
-            raise ShapeError(
-                f"predicted must have shape ({k},2), one row per live track in the order of tracker.ids, "
-                f"got {tuple(predicted.shape)}"
-            )
-        return predicted.to(self._table.positions.dtype)
+        return check_predicted(predicted, k, self._table.positions)
 
     def _check_points(self, points: object) -> torch.Tensor:
-        """The caller's start points as an :math:`(N,2)` tensor in the tracks' device and dtype."""
-        points = self._floating_tensor(points, "points")
-        if points.dim() == 3 and points.shape[0] == 1:
-            points = points[0]
-        if points.dim() != 2 or points.shape[-1] != 2:
-            raise ShapeError(f"points must have shape (N,2) or (1,N,2) (x, y), got {tuple(points.shape)}")
-        if not bool(torch.isfinite(points).all()):
-            row = int((~torch.isfinite(points).all(dim=1)).nonzero()[0, 0])
-            raise ValueRangeError(f"points must be finite, row {row} is {points[row].tolist()}")
-        return points.to(self._table.positions.dtype)
+        return check_points(points, self._table.positions)
 
     def _describe(self, patches: torch.Tensor) -> DescriptorMaps:
         self._described += int(patches.shape[0])
@@ -401,6 +373,22 @@ class SELCTracker:
         easy, positions, fb = lk_pass(previous.gray_u8(), frame.gray_u8(), last, predicted, seen, self.config)
         return easy & self._inside(positions), positions, fb
 
+    def _refresh(
+        self, frame: Frame, idx: torch.Tensor, positions: torch.Tensor, anchor: torch.Tensor
+    ) -> tuple[torch.Tensor, DescriptorMaps, torch.Tensor]:
+        """Anchor correction of the rows ``idx`` that the Lucas-Kanade pass keeps (``lk_pass.refresh``): their
+        patches of ``frame`` are described, and a row moves onto its anchor's peak where that is trusted and within
+        ``anchor_threshold`` (in place, in ``positions``). Returns the rows, their maps and the patch centres."""
+        acc = self.config.acceptance
+        maps, centres = self._describe_at(frame, positions[idx])
+        found, peak, _, inside = AnchorCheck(self.config, correct=True).locate(
+            maps, anchor[idx], centres, self._fine_level
+        )
+        near = (found - positions[idx]).norm(dim=-1) <= acc.anchor_threshold
+        move = inside & (peak >= acc.anchor_min_similarity) & near
+        positions[idx[move]] = found[move].to(positions.dtype)
+        return idx, maps, centres
+
     def _describe_at(self, frame: Frame, points: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
         """Fine maps of ``frame``'s patches centred at the whole pixels nearest ``points``, and those centres."""
         centres = points.round()
@@ -471,12 +459,15 @@ class SELCTracker:
         # 4. the Lucas-Kanade pass (lk_pass) keeps the tracks it follows surely, the network matches the others
         easy = torch.zeros(k, dtype=torch.bool, device=rows.device)
         positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
+        refreshed: Optional[tuple[torch.Tensor, DescriptorMaps, torch.Tensor]] = None
         if cfg.lk_pass.enabled:
             easy, lk_positions, fb = self._lk_pass(previous, frame, last, predicted, table.missing[rows] == 0)
-            if cfg.lk_pass.refresh > 0:  # each track through the descriptor (and its anchor) every few frames
-                easy &= (table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh != 0
             positions[easy] = lk_positions[easy]
             confidence = 1.0 / (1.0 + fb)
+            if cfg.lk_pass.refresh > 0 and cfg.acceptance.anchor == "correct":  # LK's drift, bounded by the anchor
+                due = easy & ((table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh == 0)
+                if bool(due.any()):
+                    refreshed = self._refresh(frame, due.nonzero().squeeze(1), positions, table.anchor[rows])  # type: ignore[index]
         hard = (~easy).nonzero().squeeze(1)
         reason = torch.zeros(k, dtype=torch.uint8, device=rows.device)
         fine, source, coarse_rows, reacquired = None, None, 0, 0
@@ -536,6 +527,12 @@ class SELCTracker:
             table.maps.assign(slots, fresh)  # type: ignore[union-attr]
             table.centres[slots], table.described[slots] = centres, True
         table.described[rows[easy & ok]] = False
+        if refreshed is not None:  # the refreshed tracks keep this frame's patches as their next source
+            idx, maps, centres = refreshed
+            good = ok[idx]
+            slots = rows[idx[good]]
+            table.maps.assign(slots, maps.select(good.nonzero().squeeze(1)))  # type: ignore[union-attr]
+            table.centres[slots], table.described[slots] = centres[good], True
         table.confidence[rows] = torch.where(missing, torch.full_like(confidence, float("nan")), confidence)
         gone = rows[ends]
         lost = {
