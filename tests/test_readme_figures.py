@@ -118,6 +118,7 @@ def test_lk_pass_figures_match_the_presets_and_drift_benchmarks() -> None:
         "carphone_distorted vs LK on pristine",
     ]
     want = [_r3(res, k, m) for k in keys for m in ("selc-lk-first", "selc", "lk")]
+    want += [_r3(res, k, "selc-hybrid") for k in (keys[2], keys[3], keys[1])]
     drift = {m: v["summary"]["100"]["mean_error"] for m, v in _load("drift_presets.json")["methods"].items()}
     want += [round(drift[m], 2) for m in ("selc-lk-first", "selc", "lk", "selc-hybrid")]
     assert _numbers(_readme_line("The Lucas-Kanade pass on real footage")) == want
