@@ -185,6 +185,13 @@ class TrackTable:
         else:
             self.maps.assign(rows, maps)
 
+    def set_source(self, rows: torch.Tensor, maps: DescriptorMaps, centres: torch.Tensor) -> None:
+        """The patches the next match of the slots ``rows`` (sorted indices) starts from: their ``maps``, centred
+        at ``centres``, around the tracks' last positions (so ``described`` is set)."""
+        self.set_maps(rows, maps)
+        self.centres[rows] = centres
+        self.described[rows] = True
+
     def set_scores(self, rows: torch.Tensor, values: dict[str, torch.Tensor]) -> None:
         """This frame's diagnostics: ``values[name] (K,)`` for the slots ``rows``, NaN for every other slot."""
         self.scores = {}

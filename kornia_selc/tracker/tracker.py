@@ -517,22 +517,15 @@ class SELCTracker:
                 idx = kept_maps.nonzero().squeeze(1)
                 fine.maps.assign(idx, source[0].select(idx))
                 fine.centres[idx] = source[1][idx]
-            table.centres[rows[hard]] = fine.centres
-            table.set_maps(rows[hard], fine.maps)
-            table.described[rows[hard]] = True
+            table.set_source(rows[hard], fine.maps, fine.centres)
         stale = missing & easy & ~table.described[rows]  # followed by LK, then refused: the patch it was seen in
         if bool(stale.any()):
-            slots = rows[stale]
-            fresh, centres = self._describe_at(previous, last[stale])
-            table.maps.assign(slots, fresh)  # type: ignore[union-attr]
-            table.centres[slots], table.described[slots] = centres, True
+            table.set_source(rows[stale], *self._describe_at(previous, last[stale]))
         table.described[rows[easy & ok]] = False
         if refreshed is not None:  # the refreshed tracks keep this frame's patches as their next source
             idx, maps, centres = refreshed
-            good = ok[idx]
-            slots = rows[idx[good]]
-            table.maps.assign(slots, maps.select(good.nonzero().squeeze(1)))  # type: ignore[union-attr]
-            table.centres[slots], table.described[slots] = centres[good], True
+            good = ok[idx].nonzero().squeeze(1)
+            table.set_source(rows[idx[good]], maps.select(good), centres[good])
         table.confidence[rows] = torch.where(missing, torch.full_like(confidence, float("nan")), confidence)
         gone = rows[ends]
         lost = {
