@@ -203,13 +203,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         tracker_kwargs=kwargs,
         lk_kwargs={"redetect": kwargs.get("redetect", True)},
     )
-    from kornia_selc import SELCTracker
-
-    def preset_tracker(preset: str) -> Any:
-        return lambda start: SELCTracker(descriptor, preset, max_points=args.max_points, **kwargs)
-
-    for m, preset in PRESET_METHODS.items():
-        trackers[m] = preset_tracker(preset)
+    for m, preset in PRESET_METHODS.items():  # the SELC factory of default_trackers with the preset's config
+        trackers[m] = default_trackers(descriptor, args.max_points, {**kwargs, "config": preset})["selc"]
     if args.start == "user":
         for m in ("selc", *PRESET_METHODS):
             trackers[m] = (lambda make: lambda start: StartAtUserCorners(make(start), args.max_points))(trackers[m])
