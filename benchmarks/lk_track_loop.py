@@ -37,6 +37,7 @@ import torch
 
 from kornia_selc import calc_optical_flow
 from kornia_selc.data import FOOTAGE, available_footage, read_footage
+from kornia_selc.frames import gray_u8
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, write_results  # noqa: E402  (the shared matmul reference and writer)
@@ -90,11 +91,6 @@ def lk_track(frames: list[np.ndarray], flow: Flow) -> tuple[list[float], int]:
     return times, len(tracks)
 
 
-def _gray(frames: torch.Tensor) -> list[np.ndarray]:
-    gray = frames.mean(dim=1) if frames.shape[1] == 3 else frames[:, 0]
-    return [np.ascontiguousarray((g * 255).round().clamp(0, 255).to(torch.uint8).numpy()) for g in gray]
-
-
 def rst_table(payload: dict[str, Any]) -> str:
     rows = payload["rows"]
     head = (
@@ -138,7 +134,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     gflops = matmul_gflops()
     rows = []
     for clip in clips:
-        frames = _gray(read_footage(clip, frames=(0, min(args.frames, FOOTAGE[clip].num_frames))))
+        frames = list(gray_u8(read_footage(clip, frames=(0, min(args.frames, FOOTAGE[clip].num_frames)))))
         calc_optical_flow(frames[0], frames[1], np.float32([[[10.0, 10.0]]]))  # prepare the shipped descriptor
         runs = {
             "opencv": lk_track(frames, cv2.calcOpticalFlowPyrLK),
