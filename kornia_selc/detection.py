@@ -23,6 +23,7 @@ import cv2
 import kornia.feature as KF
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from torch import nn
 
 from ._checks import check_bool, check_floating, check_positive, check_range, check_tensor
@@ -137,16 +138,30 @@ def _stamp(mask: np.ndarray, x: int, y: int, disk: np.ndarray, r: int) -> None:
         mask[y0:y1, x0:x1] |= disk[y0 - (y - r) : y1 - (y - r), x0 - (x - r) : x1 - (x - r)]
 
 
+def _free_of(ixy: np.ndarray, blockers: np.ndarray, min_distance: float) -> np.ndarray:
+    """Which integer points ``ixy (M,2)`` have no ``blockers (K,2)`` closer than ``min_distance``, exactly.
+
+    A k-d tree gives each point its nearest blocker (float distances are monotone in the exact integer squared
+    distance, so the nearest one has the smallest); the test is made on that pair's integer squared distance.
+    """
+    free = np.ones(len(ixy), dtype=bool)
+    if len(blockers) == 0 or len(ixy) == 0:
+        return free
+    dist, nearest = cKDTree(blockers).query(ixy, k=1, distance_upper_bound=min_distance + 1.0)
+    close = np.isfinite(dist)
+    d2 = ((ixy[close] - blockers[nearest[close]]) ** 2).sum(axis=1)
+    free[close] = d2 >= min_distance**2
+    return free
+
+
 def _spread_stencil(
     ixy: np.ndarray, shape: tuple[int, int], min_distance: float, max_points: int, blockers: np.ndarray
 ) -> list[int]:
     """Greedy keep-away with a stencil painted into an image-sized mask (small ``min_distance``)."""
     taken = np.zeros(shape, dtype=bool)
     disk, r = _disk(min_distance)
-    for x, y in blockers:
-        _stamp(taken, int(x), int(y), disk, r)
     keep: list[int] = []
-    for i in np.flatnonzero(~taken[ixy[:, 1], ixy[:, 0]]):  # the candidates the blockers leave free
+    for i in np.flatnonzero(_free_of(ixy, blockers, min_distance)):  # the candidates the blockers leave free
         x, y = ixy[i]
         if taken[y, x]:
             continue
@@ -164,12 +179,8 @@ def _spread_pairwise(ixy: np.ndarray, min_distance: float, max_points: int, bloc
     distances of the rounded points are integers, exact in float64, so the test is exact.
     """
     limit = min_distance**2
-    ixy, blockers = ixy.astype(np.float64), blockers.astype(np.float64)  # exact for integer pixels
-    free = np.ones(len(ixy), dtype=bool)
-    for a in range(0, len(ixy), 1024):  # candidates too close to an existing point, in blocks
-        for b in range(0, len(blockers), 4096):
-            d2 = ((ixy[a : a + 1024, None, :] - blockers[None, b : b + 4096]) ** 2).sum(-1)
-            free[a : a + 1024] &= ~(d2 < limit).any(axis=1)
+    free = _free_of(ixy, blockers, min_distance)
+    ixy = ixy.astype(np.float64)  # exact for integer pixels
     kept = np.zeros((min(max_points, len(ixy)), 2), np.float64)
     keep: list[int] = []
     for i in np.flatnonzero(free):

@@ -106,13 +106,26 @@ def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
     assert photometric.mean() < 0.75 * without.mean() and np.median(photometric) < np.median(with_anchor)
 
 
-def test_reuses_dense_maps_one_patch_per_track(camera: np.ndarray) -> None:
+def test_reuses_dense_maps_one_patch_per_track_in_one_call(camera: np.ndarray) -> None:
     tracker = SELCTracker(FilterBankDescriptor(), max_points=50)
+    calls: list[int] = []
+    describe = tracker._desc.describe  # noqa: SLF001
+
+    def counted(patches: torch.Tensor) -> object:
+        calls.append(int(patches.shape[0]))
+        return describe(patches)
+
+    tracker._desc.describe = counted  # type: ignore[method-assign]  # noqa: SLF001
     tracker.update(camera)
-    out = tracker.update(view(1))
+    assert tracker.stats["new"] == 50 and tracker.stats["described"] == 0 and calls == []  # described when needed
+    tracker.update(view(1))
+    # the new tracks' birth patches (their anchors and sources) and their fine patches: one call
+    assert tracker.stats["described"] == 100 and calls == [100]
+    out = tracker.update(view(2))
     # steady state: no coarse retry, no new corner, so one fine patch per track goes through the descriptor
     assert tracker.stats["coarse"] == 0 and tracker.stats["new"] == 0
     assert tracker.stats["described"] == tracker.stats["tracked"] == int(out.tracked.sum()) == 50
+    assert calls == [100, 50]
 
 
 def test_lost_tracks_are_reported_once_and_never_as_tracked(camera: np.ndarray) -> None:
@@ -385,7 +398,9 @@ def test_config_presets_and_sixteen_pixel_fine_patches(camera: np.ndarray) -> No
     out = tracker.update(view(2, 1))
     assert tracker.pyramid is not None
     assert [lv.patch_size for lv in tracker.pyramid.levels] == [32, 16]
-    assert tracker.stats["described"] == int(out.tracked.sum()) + tracker.stats["new"] + 2 * tracker.stats["coarse"]
+    # the first frame's corners (anchors and sources), the fine patches, and two patches per coarse retry
+    born = int(tracker.stats["tracked"] + tracker.stats["missing"])
+    assert tracker.stats["described"] == born + int(out.tracked.sum()) + 2 * tracker.stats["coarse"]
     assert SELCTracker(FilterBankDescriptor(), "fast").config.patch_size == (16, 32)
     assert SELCTracker(FilterBankDescriptor(), "paper").config.coarse == "always"
     assert SELCTracker(FilterBankDescriptor(), cfg, max_points=7).config.max_points == 7

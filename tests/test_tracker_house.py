@@ -208,10 +208,14 @@ def test_table_grows_and_compacts_every_column_alike() -> None:
     n = 150
     maps = DenseMaps(torch.nn.functional.normalize(torch.rand(n, 4, 8, 8), dim=1))
     positions = torch.rand(n, 2) * 100
-    slots = table.add(torch.arange(n), positions, torch.zeros(n, 2), torch.rand(n, 4), maps, capacity=500)
+    patches = torch.rand(n, 1, 8, 8)
+    slots = table.add(torch.arange(n), positions, torch.zeros(n, 2), patches, capacity=500)
     assert slots.tolist() == list(range(n)) and table.slots > n
+    assert table.maps is None and not bool(table.described[slots].any() | table.anchored[slots].any())
+    table.set_anchor(slots[1::2], torch.rand(n // 2, 4))
+    table.set_source(slots[::2], maps.select(slice(0, n, 2)), positions[::2])
+    assert table.maps is not None and table.maps.num == table.slots
     table.confidence[slots] = torch.arange(n, dtype=torch.float32)
-    table.described[slots[::2]] = False
     table.set_scores(slots, {"jump": torch.arange(n, dtype=torch.float32)})
     keep = torch.arange(n) % 3 == 0
     table.release(slots[~keep])
@@ -220,13 +224,15 @@ def test_table_grows_and_compacts_every_column_alike() -> None:
     assert torch.equal(table.ids, torch.arange(n)[keep])
     assert torch.equal(table.confidence, torch.arange(n, dtype=torch.float32)[keep])
     assert torch.equal(table.scores["jump"], table.confidence)
-    assert torch.equal(table.described, torch.arange(n)[keep] % 2 == 1)
+    assert torch.equal(table.described, torch.arange(n)[keep] % 2 == 0)
+    assert torch.equal(table.anchored, torch.arange(n)[keep] % 2 == 1)
+    assert torch.equal(torch.isnan(table.anchor).all(1), ~table.anchored)
     assert torch.equal(table.positions, positions[keep])
-    again = table.add(
-        torch.tensor([900]), torch.zeros(1, 2), torch.zeros(1, 2), torch.rand(1, 4), maps.select(slice(0, 1)), 500
-    )
-    assert float(table.confidence[again]) == 1.0 and bool(table.described[again])
+    assert table.birth is not None and torch.equal(table.birth, patches[keep])
+    again = table.add(torch.tensor([900]), torch.zeros(1, 2), torch.zeros(1, 2), patches[:1], 500)
+    assert float(table.confidence[again]) == 1.0 and not bool(table.described[again] | table.anchored[again])
     assert bool(torch.isnan(table.scores["jump"][again]))
+    assert bool(torch.isnan(table.anchor[again]).all())
 
 
 def test_empty_table() -> None:
@@ -271,6 +277,39 @@ def test_lk_pass_hands_unsure_tracks_to_the_descriptor_with_a_fresh_source_patch
     assert float(err.median()) < 0.6 and float((err < 2.0).float().mean()) > 0.9
 
 
+def test_new_tracks_are_described_when_the_network_first_needs_them_with_their_birth_anchor() -> None:
+    """The corners of frame 0 are not described while LK follows them (frame 1); on frame 2 the unsure ones go
+    to the network, which describes their birth patches then, in that frame's one descriptor call: their anchors
+    are the descriptors of frame 0 at their first positions, not of a later frame."""
+    tracker = _hybrid(min_confidence=0.5, acceptance={"geometric_check": None})
+    calls: list[int] = []
+    describe = tracker._desc.describe  # noqa: SLF001
+
+    def counted(patches: torch.Tensor) -> object:
+        calls.append(int(patches.shape[0]))
+        return describe(patches)
+
+    tracker._desc.describe = counted  # type: ignore[method-assign]  # noqa: SLF001
+    first = tracker.update(_view(0.0))
+    table = tracker._table  # noqa: SLF001
+    assert calls == [] and tracker.stats["described"] == 0  # frame 0: corners only
+    tracker.update(_view(2.0, 0.0))
+    followed = tracker.stats["lk"]
+    assert followed > 50 and int(table.anchored[table.live].sum()) <= len(table) - followed
+    before = len(calls)
+    hard = cv2.GaussianBlur(_view(4.0, 1.0), (0, 0), 2.0)
+    tracker.update((hard * 0.5 + 60).astype(np.uint8))
+    anchored = (table.anchored & table.live).nonzero().squeeze(1)
+    assert anchored.numel() > 10 + len(table) - followed and sum(calls[before:]) == tracker.stats["described"]
+    assert bool(torch.isnan(table.anchor[table.live & ~table.anchored]).all())
+    level = tracker.pyramid.fine  # type: ignore[union-attr]
+    image0 = torch.from_numpy(_view(0.0)).float()[None, None] / 255.0
+    slots = table.ids[anchored]  # ids are the slots' first-frame order
+    patches = level.extract(image0, first.positions[slots][None])[0]
+    expected = describe(patches).sample(torch.full((len(slots), 2), level.centre))
+    assert torch.allclose(table.anchor[anchored], expected, atol=1e-5)
+
+
 def test_lk_pass_default_off_keeps_the_network_for_every_track() -> None:
     tracker = SELCTracker(FilterBankDescriptor(), max_points=40, redetect=False)
     tracker.update(_view(0.0))
@@ -306,8 +345,10 @@ def test_lk_pass_refresh_describes_a_quarter_of_the_tracks_per_frame() -> None:
         assert stats["tracked"] > 50 and stats["lk"] >= stats["tracked"] - 2
         described.append(stats["described"] - 3 * (stats["tracked"] - stats["lk"]))  # less the unsure ones' patches
     n = int(first.new.sum())
-    # staggered by id: a quarter of the tracks per frame, one patch each (its anchor is looked for around LK's result)
-    assert all(0.2 * n <= d <= 0.3 * n for d in described), (n, described)
+    # staggered by id: a quarter of the tracks per frame, one patch each (its anchor is looked for around LK's
+    # result); in the first round also the birth patch each, which gives the anchor
+    assert all(0.4 * n <= d <= 0.6 * n for d in described[:4]), (n, described)
+    assert all(0.2 * n <= d <= 0.3 * n for d in described[4:]), (n, described)
 
 
 @pytest.mark.parametrize("refresh", [0, 1])

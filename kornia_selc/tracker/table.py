@@ -30,6 +30,7 @@ COLUMNS: dict[str, tuple[tuple[int, ...], str, float]] = {
     "reason": ((), "uint8", 0),
     "confidence": ((), "float", 1.0),
     "described": ((), "bool", 1),
+    "anchored": ((), "bool", 0),
 }
 
 
@@ -49,8 +50,13 @@ class TrackTable:
             (:class:`~kornia_selc.tracker.LossReason` values, 0 for a track that was matched).
         confidence: the confidence reported for the last frame :math:`(S,)` (NaN for a missing track).
         described: whether ``maps`` hold the patch around the track's last position :math:`(S,)` bool (a
-            track followed by the Lucas-Kanade pass was not described in its last frame).
-        anchor: descriptor at detection :math:`(S,D)` (``None`` before the first track).
+            track followed by the Lucas-Kanade pass was not described in its last frame, nor a new one: its
+            patch waits in ``birth``).
+        anchored: whether ``anchor`` holds the track's descriptor :math:`(S,)` bool (set the first time the
+            network needs the track: its birth patch is described then, in the batch of that frame).
+        anchor: descriptor at detection :math:`(S,D)`, NaN until ``anchored``.
+        birth: the patch a track started on :math:`(S,C,P,P)`, centred on its first position (``None`` before
+            the first track): the source of its anchor and, until the track is first seen again, of its match.
         template: intensity window at detection :math:`(S,W,W)` for the photometric step (``None`` without).
         maps: the fine descriptor maps of the last frame's patches, the source of the next match.
         scores: per-slot diagnostics of the last frame (name -> :math:`(S,)`, NaN where not measured), kept
@@ -72,12 +78,14 @@ class TrackTable:
     reason: torch.Tensor
     confidence: torch.Tensor
     described: torch.Tensor
+    anchored: torch.Tensor
 
-    def __init__(self, device: torch.device, dtype: torch.dtype) -> None:
+    def __init__(self, device: torch.device, dtype: torch.dtype, anchor_dim: int = 0) -> None:
         self._device, self._dtype = device, dtype
         for name in COLUMNS:
             setattr(self, name, self._column(name, 0))
-        self.anchor: Optional[torch.Tensor] = None
+        self.anchor = torch.zeros((0, int(anchor_dim)), dtype=dtype, device=device)
+        self.birth: Optional[torch.Tensor] = None
         self.template: Optional[torch.Tensor] = None
         self.maps: Optional[DescriptorMaps] = None
         self.scores: dict[str, torch.Tensor] = {}
@@ -108,15 +116,15 @@ class TrackTable:
 
     def _tensors(self) -> list[torch.Tensor]:
         """Every tensor of the state (the columns, anchor, template, scores and the maps' own tensors)."""
-        out = [getattr(self, name) for name in COLUMNS] + list(self.scores.values())
-        out += [t for t in (self.anchor, self.template) if t is not None]
+        out = [getattr(self, name) for name in COLUMNS] + list(self.scores.values()) + [self.anchor]
+        out += [t for t in (self.birth, self.template) if t is not None]
         if self.maps is not None:
             out += self.maps.tensors()
         return out
 
     def nbytes(self) -> int:
-        """Bytes of the state the tracker keeps between frames (every column, the anchors, templates, scores
-        and descriptor maps)."""
+        """Bytes of the state the tracker keeps between frames (every column, the anchors, birth patches,
+        templates, scores and descriptor maps)."""
         return int(sum(t.numel() * t.element_size() for t in self._tensors()))
 
     def add(
@@ -124,12 +132,14 @@ class TrackTable:
         ids: torch.Tensor,
         positions: torch.Tensor,
         velocity: torch.Tensor,
-        anchor: torch.Tensor,
-        maps: DescriptorMaps,
+        patches: torch.Tensor,
         capacity: int,
         template: Optional[torch.Tensor] = None,
     ) -> torch.Tensor:
         """Start tracks in free slots, growing the table (up to a quarter spare, at most ``capacity``).
+
+        A new track is neither ``described`` nor ``anchored``: ``patches`` :math:`(Q,C,P,P)`, centred on
+        ``positions``, are kept in ``birth`` until the network first needs the track.
 
         Returns:
             the slots that received the tracks, in the order of ``ids``.
@@ -137,9 +147,10 @@ class TrackTable:
         q = int(ids.shape[0])
         free = (~self.live).nonzero().squeeze(1)
         extra = q - min(q, int(free.numel()))
-        if self.maps is None or self.anchor is None:
-            self.maps, self.anchor = maps.empty_like(0), anchor[:0]
-            self.template = None if template is None else template[:0]
+        if self.birth is None:
+            self.birth = patches.new_zeros((self.slots, *patches.shape[1:]))
+        if self.template is None and template is not None:
+            self.template = template.new_zeros((self.slots, *template.shape[1:]))
         if extra > 0:
             needed = self.slots + extra
             self._grow(max(needed, min(capacity, -(-5 * needed // 4))) - self.slots)
@@ -154,34 +165,47 @@ class TrackTable:
         self.velocity[target] = velocity
         self.centres[target] = positions
         self.searched[target] = positions
-        self.anchor[target] = anchor.to(self.anchor.dtype)
-        self.maps.assign(target, maps)
+        self.described[target] = False
+        self.anchor[target] = float("nan")
+        self.birth[target] = patches.to(self.birth.dtype)
         if self.template is not None and template is not None:
             self.template[target] = template.to(self.template.dtype)
         return target
+
+    def set_anchor(self, rows: torch.Tensor, anchor: torch.Tensor) -> None:
+        """The anchor descriptors :math:`(K,D)` of the slots ``rows``, from their described birth patches."""
+        if self.anchor.shape[1] != anchor.shape[1]:  # the first anchors fix the descriptor's dimension
+            if self.anchored.any():
+                raise ValueError(f"anchors of dimension {anchor.shape[1]} for a table of {self.anchor.shape[1]}")
+            self.anchor = anchor.new_full((self.slots, int(anchor.shape[1])), float("nan"))
+        self.anchor[rows] = anchor.to(self.anchor.dtype)
+        self.anchored[rows] = True
 
     def _grow(self, n: int) -> None:
         for name in COLUMNS:
             setattr(self, name, torch.cat([getattr(self, name), self._column(name, n)]))
         self.scores = {k: torch.cat([v, v.new_full((n,), float("nan"))]) for k, v in self.scores.items()}
-        if self.anchor is not None and self.maps is not None:
-            self.anchor = torch.cat([self.anchor, self.anchor.new_zeros((n, self.anchor.shape[1]))])
+        self.anchor = torch.cat([self.anchor, self.anchor.new_full((n, self.anchor.shape[1]), float("nan"))])
+        if self.maps is not None:
             self.maps = type(self.maps).cat([self.maps, self.maps.empty_like(n)])
-        if self.template is not None:
-            self.template = torch.cat([self.template, self.template.new_zeros((n, *self.template.shape[1:]))])
+        for name in ("birth", "template"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, torch.cat([value, value.new_zeros((n, *value.shape[1:]))]))
 
     def maps_of(self, rows: torch.Tensor) -> DescriptorMaps:
-        """The maps of the slots ``rows`` (sorted indices); no copy when they are all the slots."""
+        """The maps of the slots ``rows`` (sorted indices, ``described`` ones); no copy when they are all the slots."""
         if self.maps is None:
-            raise RuntimeError("the table holds no maps before its first track")
+            raise RuntimeError("the table holds no maps before a track is described")
         return self.maps if int(rows.numel()) == self.slots else self.maps.select(rows)
 
     def set_maps(self, rows: torch.Tensor, maps: DescriptorMaps) -> None:
         """Store ``maps`` for the slots ``rows`` (sorted indices); taken by reference when they are all the slots."""
-        if self.maps is None:
-            raise RuntimeError("the table holds no maps before its first track")
         if int(rows.numel()) == self.slots:
             self.maps = maps
+        elif self.maps is None:  # the first maps: room for every slot
+            self.maps = maps.empty_like(self.slots)
+            self.maps.assign(rows, maps)
         else:
             self.maps.assign(rows, maps)
 
@@ -221,8 +245,11 @@ class TrackTable:
         for name in COLUMNS:
             setattr(self, name, getattr(self, name)[keep])
         self.scores = {k: v[keep] for k, v in self.scores.items()}
-        if self.anchor is not None and self.maps is not None:
-            self.anchor, self.maps = self.anchor[keep], self.maps.select(keep)
-        if self.template is not None:
-            self.template = self.template[keep]
+        self.anchor = self.anchor[keep]
+        if self.maps is not None:
+            self.maps = self.maps.select(keep)
+        for name in ("birth", "template"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, value[keep])
         return keep

@@ -7,6 +7,11 @@ numbered steps):
   are the source patches of frame ``t + 1``: their maps are kept, and each track's position inside them
   (generally not the patch centre) is where its descriptor is sampled. Each frame therefore runs the
   descriptor once per track, on the new frame only.
+* **One descriptor call per step.** A new corner's patch is kept, not described: it is described the first
+  time the network needs the track (its anchor and first source), in the batch of that frame, with the
+  fine patches and the patches the Lucas-Kanade pass left stale (``lk_pass``). A call has a fixed cost
+  whatever its batch, so a frame costs one call (and one per coarse retry), and a corner that LK follows
+  costs none.
 * **Search levels.** The fine level matches around the motion prediction (constant velocity, or positions
   given by the caller, e.g. from an IMU). A track whose fine match fails is *re-acquired* through the coarse
   levels of the search pyramid (:mod:`kornia_selc.pyramid`; centred half way between its last position and
@@ -57,6 +62,11 @@ from .step import ENDS_NOW, RETRY, FineMatch, Step, lk_pass, one_of, select_rows
 from .table import TrackTable
 
 __all__ = ["SELCTracker"]
+
+
+def _rows_of(maps: DescriptorMaps, mask: torch.Tensor) -> DescriptorMaps:
+    """The maps of the rows ``mask`` selects (the maps themselves, no copy, when it selects all)."""
+    return maps if bool(mask.all()) else maps.select(mask)
 
 
 class SELCTracker:
@@ -301,13 +311,23 @@ class SELCTracker:
         return self._desc.describe(patches)
 
     def _fine(
-        self, frame: Frame, centres: torch.Tensor, source: DescriptorMaps, points0: torch.Tensor, level_index: int
+        self,
+        frame: Frame,
+        centres: torch.Tensor,
+        source: DescriptorMaps,
+        points0: torch.Tensor,
+        level_index: int,
+        described: Optional[tuple[torch.Tensor, DescriptorMaps]] = None,
     ) -> FineMatch:
-        """Fine match of ``K`` tracks into patches of ``frame`` centred at the integer ``centres``."""
+        """Fine match of ``K`` tracks into patches of ``frame`` centred at the integer ``centres`` (``described``:
+        those patches and their maps, when this step's batch described them already)."""
         cfg = self.config
         level = self._fine_level
-        patches = level.extract(frame.image, centres[None], frame.cache)[0]
-        maps = self._describe(patches)
+        if described is None:
+            patches = level.extract(frame.image, centres[None], frame.cache)[0]
+            maps = self._describe(patches)
+        else:
+            patches, maps = described
         res = match_maps(source, points0, maps, cfg, mutual=True)
         back = (res["points0_back"] - points0).norm(dim=-1) * level.scale
         return FineMatch(
@@ -374,13 +394,18 @@ class SELCTracker:
         return easy & self._inside(positions), positions, fb
 
     def _refresh(
-        self, frame: Frame, idx: torch.Tensor, positions: torch.Tensor, anchor: torch.Tensor
+        self,
+        idx: torch.Tensor,
+        positions: torch.Tensor,
+        anchor: torch.Tensor,
+        described: tuple[DescriptorMaps, torch.Tensor],
     ) -> tuple[torch.Tensor, DescriptorMaps, torch.Tensor]:
-        """Anchor correction of the rows ``idx`` that the Lucas-Kanade pass keeps (``lk_pass.refresh``): their
-        patches of ``frame`` are described, and a row moves onto its anchor's peak where that is trusted and within
-        ``anchor_threshold`` (in place, in ``positions``). Returns the rows, their maps and the patch centres."""
+        """Anchor correction of the rows ``idx`` that the Lucas-Kanade pass keeps (``lk_pass.refresh``): with the
+        maps of their patches of this frame and those patches' centres (``described``), a row moves onto its
+        anchor's peak where that is trusted and within ``anchor_threshold`` (in place, in ``positions``).
+        Returns the rows, their maps and the patch centres."""
         acc = self.config.acceptance
-        maps, centres = self._describe_at(frame, positions[idx])
+        maps, centres = described
         found, peak, _, inside = AnchorCheck(self.config, correct=True).locate(
             maps, anchor[idx], centres, self._fine_level
         )
@@ -395,37 +420,114 @@ class SELCTracker:
         level = self._fine_level
         return self._describe(level.extract(frame.image, centres[None], frame.cache)[0]), centres
 
-    def _sources(
-        self, previous: Frame, rows: torch.Tensor, last: torch.Tensor
-    ) -> tuple[DescriptorMaps, torch.Tensor, torch.Tensor]:
-        """The source maps of the slots ``rows``, their centres and each track's position in them; a track that
-        the Lucas-Kanade pass followed into ``previous`` gets a patch of ``previous`` around its position there."""
+    def _describe_batch(self, groups: Sequence[Optional[torch.Tensor]]) -> list[Optional[DescriptorMaps]]:
+        """The maps of several groups of patches (``None``: no patch) from one descriptor call: a call has a
+        fixed cost whatever its batch."""
+        filled = [g for g in groups if g is not None]
+        if not filled:
+            return [None] * len(groups)
+        maps = self._describe(filled[0] if len(filled) == 1 else torch.cat(filled))
+        out: list[Optional[DescriptorMaps]] = []
+        start = 0
+        for g in groups:
+            if g is None:
+                out.append(None)
+                continue
+            n = int(g.shape[0])
+            out.append(maps if n == len(maps) else maps.select(slice(start, start + n)))
+            start += n
+        return out
+
+    def _network_inputs(
+        self,
+        frame: Frame,
+        previous: Frame,
+        rows: torch.Tensor,
+        last: torch.Tensor,
+        hard: torch.Tensor,
+        due: torch.Tensor,
+        unseen: torch.Tensor,
+        positions: torch.Tensor,
+        fine_centres: Optional[torch.Tensor],
+    ) -> tuple[Optional[tuple[DescriptorMaps, torch.Tensor]], Optional[tuple[torch.Tensor, DescriptorMaps]]]:
+        """What the network needs this step, from one descriptor call, before it matches (rows index ``rows``):
+
+        - the birth patches of the tracks it needs (``hard``, ``due``) that have no anchor yet: their anchors,
+          and the source maps of the ``hard`` ones not seen since their first frame (``unseen``);
+        - the patches of ``previous`` around the other ``hard`` tracks not described there (the Lucas-Kanade pass
+          followed them into it): their source maps (the anchors and sources go into the table);
+        - the patches of ``frame`` around the ``due`` tracks' ``positions`` (the refresh), and around the ``hard``
+          tracks' ``fine_centres`` (the fine match; ``None``: matched later, after the coarse levels).
+
+        Returns the refresh's maps and centres and the fine match's patches and maps (``None`` where not asked).
+        """
+        table, level = self._table, self._fine_level
+        k = int(rows.numel())
+        is_hard = torch.zeros(k, dtype=torch.bool, device=rows.device)
+        is_hard[hard] = True
+        to_source = is_hard & ~table.described[rows]
+        needs_anchor = is_hard.clone()
+        needs_anchor[due] = True
+        needs_anchor &= ~table.anchored[rows]
+        births = needs_anchor | (to_source & unseen)
+        need_idx, stale_idx = births.nonzero().squeeze(1), (to_source & ~unseen).nonzero().squeeze(1)
+        anchor_of, source_of = needs_anchor[births], (to_source & unseen)[births]  # of the ``births`` rows
+
+        def cut(image: Frame, centres: torch.Tensor) -> Optional[torch.Tensor]:
+            return level.extract(image.image, centres[None], image.cache)[0] if centres.shape[0] > 0 else None
+
+        stale_centres = last[stale_idx].round()
+        refresh_centres = positions[due].round()
+        fine_patches = None if fine_centres is None else cut(frame, fine_centres)
+        patches = table.birth[rows[need_idx]] if need_idx.numel() > 0 and table.birth is not None else None
+        birth_maps, stale_maps, refresh_maps, fine_maps = self._describe_batch(
+            [patches, cut(previous, stale_centres), cut(frame, refresh_centres), fine_patches]
+        )
+        if birth_maps is not None:
+            if bool(anchor_of.any()):
+                on = need_idx[anchor_of]
+                centre = last.new_full((int(on.numel()), 2), level.centre)
+                table.set_anchor(rows[on], _rows_of(birth_maps, anchor_of).sample(centre))
+            if bool(source_of.any()):
+                on = need_idx[source_of]
+                table.set_source(rows[on], _rows_of(birth_maps, source_of), table.centres[rows[on]])
+        if stale_maps is not None:
+            table.set_source(rows[stale_idx], stale_maps, stale_centres)
+        refresh = None if refresh_maps is None else (refresh_maps, refresh_centres)
+        fine = None if fine_maps is None or fine_patches is None else (fine_patches, fine_maps)
+        return refresh, fine
+
+    def _sources(self, rows: torch.Tensor, last: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor, torch.Tensor]:
+        """The source maps of the slots ``rows`` (described ones), their centres and each track's position in them."""
         table = self._table
-        source, centres = table.maps_of(rows), table.centres[rows]
-        stale = ~table.described[rows]
-        if bool(stale.any()):
-            idx = stale.nonzero().squeeze(1)
-            fresh, fresh_centres = self._describe_at(previous, last[idx])
-            source = source.select(torch.arange(int(rows.numel()), device=rows.device))  # a copy to write into
-            source.assign(idx, fresh)
-            centres = centres.clone()
-            centres[idx] = fresh_centres
-        return source, centres, self._fine_level.to_patch(last, centres)
+        centres = table.centres[rows]
+        return table.maps_of(rows), centres, self._fine_level.to_patch(last, centres)
+
+    def _coarse_first(self) -> bool:
+        """Whether every track runs the coarse levels before its fine match (``coarse="always"``)."""
+        return self.config.coarse == "always" and bool(self._levels.coarse)
 
     def _match(
-        self, frame: Frame, previous: Frame, rows: torch.Tensor, last: torch.Tensor, predicted: torch.Tensor
+        self,
+        frame: Frame,
+        previous: Frame,
+        rows: torch.Tensor,
+        last: torch.Tensor,
+        predicted: torch.Tensor,
+        described: Optional[tuple[torch.Tensor, DescriptorMaps]],
     ) -> tuple[FineMatch, torch.Tensor, tuple[DescriptorMaps, torch.Tensor], int, int]:
-        """Steps 4-5 for the slots ``rows``: the fine match around the prediction, then the re-acquisition of the
-        failed ones through the coarse levels and their anchor. Returns the matches, their reason codes, their
-        source maps with their centres, and the counts of tracks that ran the coarse levels and were
-        re-acquired."""
+        """Steps 4-5 for the slots ``rows``: the fine match around the prediction (``described``: its patches and
+        their maps, from this step's batch), then the re-acquisition of the failed ones through the coarse levels
+        and their anchor. Returns the matches, their reason codes, their source maps with their centres, and the
+        counts of tracks that ran the coarse levels and were re-acquired."""
         cfg, pyramid = self.config, self._levels
-        source, source_centres, points0 = self._sources(previous, rows, last)
+        source, source_centres, points0 = self._sources(rows, last)
         centres, coarse_rows = predicted, 0
-        if cfg.coarse == "always" and pyramid.coarse:
+        if self._coarse_first():
             centres = self._coarse(frame, previous, last, predicted)
             coarse_rows = int(rows.numel())
-        fine = self._fine(frame, centres.round(), source, points0, 0 if cfg.coarse == "always" else len(pyramid) - 1)
+        level_index = 0 if cfg.coarse == "always" else len(pyramid) - 1
+        fine = self._fine(frame, centres.round(), source, points0, level_index, described)
         reason = self._verdict(fine)
         retry = one_of(reason, RETRY)
         reacquired = 0
@@ -460,20 +562,27 @@ class SELCTracker:
         easy = torch.zeros(k, dtype=torch.bool, device=rows.device)
         positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
         refreshed: Optional[tuple[torch.Tensor, DescriptorMaps, torch.Tensor]] = None
+        due = rows[:0]
         if cfg.lk_pass.enabled:
             easy, lk_positions, fb = self._lk_pass(previous, frame, last, predicted, table.missing[rows] == 0)
             positions[easy] = lk_positions[easy]
             confidence = 1.0 / (1.0 + fb)
             if cfg.lk_pass.refresh > 0 and cfg.acceptance.anchor == "correct":  # LK's drift, bounded by the anchor
-                due = easy & ((table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh == 0)
-                if bool(due.any()):
-                    refreshed = self._refresh(frame, due.nonzero().squeeze(1), positions, table.anchor[rows])  # type: ignore[index]
+                due = (easy & ((table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh == 0)).nonzero().squeeze(1)
         hard = (~easy).nonzero().squeeze(1)
+        unseen = table.age[rows] == table.missing[rows]  # not seen since its first frame: its source is its birth patch
+        # one descriptor call for the anchors and sources the step needs, the refresh and the fine match
+        fine_centres = None if self._coarse_first() else predicted[hard].round()
+        refresh_maps, described = self._network_inputs(
+            frame, previous, rows, last, hard, due, unseen, positions, fine_centres
+        )
+        if refresh_maps is not None:
+            refreshed = self._refresh(due, positions, table.anchor[rows], refresh_maps)
         reason = torch.zeros(k, dtype=torch.uint8, device=rows.device)
         fine, source, coarse_rows, reacquired = None, None, 0, 0
         if hard.numel() > 0:  # 4.-5. fine match, re-acquisition through the coarse levels and the anchor
             fine, reason[hard], source, coarse_rows, reacquired = self._match(
-                frame, previous, rows[hard], last[hard], predicted[hard]
+                frame, previous, rows[hard], last[hard], predicted[hard], described
             )
             positions[hard], confidence[hard] = fine.positions, fine.confidence
         # a track that could not be matched while its prediction left the image has left the view
@@ -518,7 +627,9 @@ class SELCTracker:
                 fine.maps.assign(idx, source[0].select(idx))
                 fine.centres[idx] = source[1][idx]
             table.set_source(rows[hard], fine.maps, fine.centres)
-        stale = missing & easy & ~table.described[rows]  # followed by LK, then refused: the patch it was seen in
+        # followed by LK, then refused: the patch it was seen in (a track not seen since its first frame keeps
+        # its birth patch)
+        stale = missing & easy & ~table.described[rows] & ~unseen
         if bool(stale.any()):
             table.set_source(rows[stale], *self._describe_at(previous, last[stale]))
         table.described[rows[easy & ok]] = False
@@ -623,10 +734,8 @@ class SELCTracker:
         q = int(points.shape[0])
         if q == 0:
             return None, started
-        level = self._fine_level
-        patches = level.extract(frame.image, points[None], frame.cache)[0]
-        maps = self._describe(patches)
-        anchor = maps.sample(points.new_full((q, 2), level.centre))
+        # their patches are described when the network first needs them (with that frame's batch)
+        patches = self._fine_level.extract(frame.image, points[None], frame.cache)[0]
         template = None
         if cfg.photometric.window is not None:
             gray = to_channels(frame.image, 1).to(points.dtype)
@@ -634,7 +743,7 @@ class SELCTracker:
         ids = torch.arange(self._next_id, self._next_id + q, device=table.ids.device, dtype=torch.long)
         self._next_id += q
         velocity = motion.expand(q, 2) if cfg.motion_model == "constant_velocity" else torch.zeros_like(points)
-        slots = table.add(ids, points, velocity, anchor, maps, cfg.max_points, template)
+        slots = table.add(ids, points, velocity, patches, cfg.max_points, template)
         mask = torch.zeros(table.slots, dtype=torch.bool, device=table.ids.device)
         mask[slots] = True
         return mask, started
