@@ -266,6 +266,27 @@ class _SELCInference(nn.Module):
         return self.net.scale_maps(patches)
 
 
+class _WithInverseNorm(nn.Module):
+    """A per-scale descriptor module whose graph also computes the maps' norm map
+    (:attr:`~kornia_selc.maps.MultiScaleMaps.inverse_norm`): a runtime that runs the whole graph saves the
+    dozen small operations of the norm, which a small batch pays per call in eager mode."""
+
+    def __init__(self, module: nn.Module) -> None:
+        super().__init__()
+        self.module = module
+        norms: Sequence[Any] = module.level_squared_norms  # type: ignore[assignment]
+        self.level_squared_norms = tuple(norms)
+
+    def forward(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        levels = tuple(self.module(patches))
+        return (*levels, MultiScaleMaps(list(levels), squared_norms=self.level_squared_norms).inverse_norm)
+
+    def maps(self, outputs: Sequence[torch.Tensor]) -> MultiScaleMaps:
+        """The maps of the graph's ``outputs`` (the levels, then the inverse norm)."""
+        *levels, inverse = outputs
+        return MultiScaleMaps(levels, inverse_norm=inverse, squared_norms=self.level_squared_norms)
+
+
 def _inference_module(descriptor: DenseDescriptor) -> Optional[nn.Module]:
     """The module a backend runs for ``descriptor``, or ``None`` when it is not a module."""
     from .descriptor import SELCDescriptor
@@ -395,6 +416,8 @@ class _OnnxRun:
         if importlib.util.find_spec("onnxruntime") is None or importlib.util.find_spec("onnx") is None:
             raise BackendUnavailableError("backend='onnxruntime' needs ONNX Runtime: pip install kornia-selc[onnx]")
         self.module = module
+        #: the graph that is exported: with the norm map when the maps are per scale with known norms
+        self.graph: nn.Module = _WithInverseNorm(module) if hasattr(module, "level_squared_norms") else module
         self.in_channels = in_channels
         self._sessions: dict[tuple[int, int], Any] = {}
         self._lock = threading.Lock()
@@ -417,6 +440,7 @@ class _OnnxRun:
             self._digest = _weights_digest(self.module)
         signature = (
             f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|opset {ONNX_OPSET}|"
+            f"graph {type(self.graph).__name__}|"
             f"kornia_selc {__version__}|torch {torch.__version__}|onnx {onnx.__version__}"
         )
         name = hashlib.sha256(signature.encode()).hexdigest()[:32]
@@ -461,7 +485,7 @@ class _OnnxRun:
 
     def _export(self, target: Any, height: int, width: int) -> None:
         example = torch.zeros(2, self.in_channels, height, width)
-        module = copy.deepcopy(self.module).to("cpu", torch.float32).eval()
+        module = copy.deepcopy(self.graph).to("cpu", torch.float32).eval()
         with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
             warnings.simplefilter("ignore")
             program = torch.onnx.export(
@@ -494,17 +518,21 @@ class _OnnxRun:
         inputs = [(i.name, list(i.shape[1:])) for i in session.get_inputs()]
         if inputs != [("patches", [self.in_channels, height, width])]:
             raise ShapeError(f"the model takes {inputs}, not (B,{self.in_channels},{height},{width}) patches")
+        if isinstance(self.graph, _WithInverseNorm):  # the levels and the norm map
+            wanted = len(self.graph.level_squared_norms) + 1
+            if len(session.get_outputs()) != wanted:
+                raise ShapeError(f"the model gives {len(session.get_outputs())} outputs, not {wanted}")
         return session
 
-    def __call__(self, patches: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def __call__(self, patches: torch.Tensor) -> Any:
         if patches.shape[0] == 0:
             with torch.inference_mode():
                 out = self.module(patches)
             return tuple(out) if isinstance(out, (tuple, list)) else (out,)
         session = self._session(int(patches.shape[-2]), int(patches.shape[-1]))
         feed = {"patches": patches.detach().to("cpu", torch.float32).contiguous().numpy()}
-        outputs = session.run(None, feed)
-        return tuple(torch.from_numpy(o).to(patches.device, patches.dtype) for o in outputs)
+        outputs = tuple(torch.from_numpy(o).to(patches.device, patches.dtype) for o in session.run(None, feed))
+        return self.graph.maps(outputs) if isinstance(self.graph, _WithInverseNorm) else outputs
 
 
 def _onnx(descriptor: DenseDescriptor) -> DenseDescriptor:

@@ -15,7 +15,7 @@ from torch import nn
 from ._checks import check_bool, check_choice, check_floating, check_path, check_range, check_tensor
 from ._io import atomic_torch_save
 from .errors import DeviceError, ShapeError, ValueRangeError, WeightsError
-from .maps import MultiScaleMaps
+from .maps import MultiScaleMaps, in_graph
 
 __all__ = ["SELCDescriptor", "default_weights_path"]
 
@@ -48,16 +48,10 @@ def _half(x: torch.Tensor) -> torch.Tensor:
     """``F.avg_pool2d(x, 2)`` as the mean of four strided views: the same values, about three times faster in
     eager mode on CPU for these small maps (a compiled or exported graph keeps the pooling, which its own
     kernels run faster)."""
-    if _in_graph():
+    if in_graph():
         return F.avg_pool2d(x, 2)
     h, w = (x.shape[-2] // 2) * 2, (x.shape[-1] // 2) * 2
     return (x[..., 0:h:2, 0:w:2] + x[..., 1:h:2, 0:w:2] + x[..., 0:h:2, 1:w:2] + x[..., 1:h:2, 1:w:2]) * 0.25
-
-
-def _in_graph() -> bool:
-    """Whether ``torch.compile`` or ``torch.export`` (the ONNX exporter) is tracing the code."""
-    compiler = getattr(torch, "compiler", None)
-    return any(bool(getattr(compiler, name, lambda: False)()) for name in ("is_compiling", "is_exporting"))
 
 
 class _ConvBlock(nn.Module):

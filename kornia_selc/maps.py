@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import abc
 import functools
-from typing import Optional, Sequence, TypeVar, Union
+from typing import Callable, Optional, Sequence, TypeVar, Union, cast
 
 import torch
 import torch.nn.functional as F
@@ -30,6 +30,28 @@ import torch.nn.functional as F
 from ._checks import check_descriptor_maps, check_tensor
 from .errors import DTypeError, ShapeError
 from .patches import _pixel_to_grid
+
+
+def in_graph() -> bool:
+    """Whether ``torch.compile`` or ``torch.export`` (the ONNX exporter) is tracing the code."""
+    compiler = getattr(torch, "compiler", None)
+    return any(bool(getattr(compiler, name, lambda: False)()) for name in ("is_compiling", "is_exporting"))
+
+
+_F = TypeVar("_F", bound=Callable[..., object])
+
+
+def _cached(fn: _F) -> _F:
+    """:func:`functools.lru_cache` of ``fn`` in eager mode; a traced graph (compile, export) computes it anew,
+    so that no traced tensor is cached and later met outside the graph."""
+    cached = functools.lru_cache(maxsize=64)(fn)
+
+    @functools.wraps(fn)
+    def call(*args: object) -> object:
+        return fn(*args) if in_graph() else cached(*args)
+
+    call.cache_clear = cached.cache_clear  # type: ignore[attr-defined]
+    return cast(_F, call)
 
 __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_descriptors", "similarity_map"]
 
@@ -249,7 +271,7 @@ def _resize_index(
     return first.long().clamp(max=in_size - 1), src - first
 
 
-@functools.lru_cache(maxsize=64)
+@_cached
 def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """The ``(out_size, in_size)`` matrix of a 1-D bilinear resize with ``align_corners=False``.
 
@@ -272,7 +294,7 @@ def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: tor
     return matrix
 
 
-@functools.lru_cache(maxsize=64)
+@_cached
 def _stacked_resize(out_size: int, in_sizes: tuple[int, ...], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """The resize matrices of :func:`_resize_matrix` from each of ``in_sizes`` side by side, ``(out, sum(in))``.
 
@@ -286,7 +308,7 @@ def _stacked_resize(out_size: int, in_sizes: tuple[int, ...], device: torch.devi
         return torch.cat([_resize_matrix(out_size, n, device, dtype) for n in in_sizes], dim=1)
 
 
-@functools.lru_cache(maxsize=64)
+@_cached
 def _norm_weights(
     out_size: int, in_size: int, device: torch.device, dtype: torch.dtype
 ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -11,6 +11,7 @@ import torch
 from _handmade import FilterBankDescriptor
 
 from kornia_selc import DTypeError, SELCDescriptor, ShapeError, ValueRangeError, make_backend
+from kornia_selc import maps as maps_module
 from kornia_selc.backends import (
     BackendUnavailableError,
     DenseDescriptor,
@@ -81,6 +82,22 @@ def test_onnxruntime_agrees_and_exports_once_per_patch_size(net: SELCDescriptor)
     _agree(backend, net)
     _agree(backend, net)
     assert len(backend.run._sessions) == 1  # type: ignore[attr-defined]
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_onnxruntime_graph_gives_the_norm_map_and_leaves_no_traced_tensor_in_the_caches(
+    net: SELCDescriptor, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("KORNIA_SELC_CACHE", str(tmp_path))
+    for cached in (maps_module._resize_matrix, maps_module._stacked_resize, maps_module._norm_weights):
+        cached.cache_clear()  # type: ignore[attr-defined]  # the export is the first to build the resize matrices
+    x = torch.rand(5, 1, 24, 24)
+    with torch.inference_mode():
+        got = make_backend(net, "onnxruntime").describe(x)
+        assert got._inv_norm is not None  # type: ignore[attr-defined]  # computed in the graph, not afterwards
+        ref = net.describe(x)  # eager, after the export: from matrices made outside any traced graph
+        torch.testing.assert_close(got.inverse_norm, ref.inverse_norm, atol=1e-5, rtol=0)
+        assert isinstance(float(ref.inverse_norm.sum()), float)
 
 
 @pytest.mark.skipif(shutil.which("g++") is None, reason="torch.compile needs a C++ compiler")
