@@ -1,9 +1,15 @@
-"""Shared pytest configuration: doctest namespace and the opt-in ``slow`` marker."""
+"""Shared pytest configuration: doctest namespace, the opt-in ``slow`` marker and the suite's backend."""
+
+import os
 
 import pytest
 import torch
 
 import kornia_selc
+
+# The suite runs the descriptors eagerly unless a test picks a backend: ``backend="auto"`` would export each
+# random-weight network of the tests to ONNX (seconds each); the backends' own tests cover the other choices.
+os.environ.setdefault("KORNIA_SELC_BACKEND", "eager")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -24,10 +24,12 @@ attribute, 1 when absent, says what it takes), or an object that already follows
   opset and the package and exporter versions: a later run with the same weights loads it. Exports and
   cache loads are logged; an unreadable cache file is exported again with a warning naming it. Needs the
   optional extra: ``pip install kornia-selc[onnx]``.
-- ``"auto"`` (default): ``"eager"``, which needs nothing beyond the package's dependencies and no warm-up,
-  and whose frame time the other two do not beat by more than the machine's noise in the tracker (the
-  descriptor is a third of a frame; :doc:`/benchmarks`); the environment variable ``KORNIA_SELC_BACKEND``
-  changes the default for a whole program (e.g. ``compile`` in a long-running front end).
+- ``"auto"`` (default, :func:`default_backend`): ``"onnxruntime"`` for the SELC network on the CPU when the
+  ``onnx`` extra is installed: its exported graph computes the maps and their norm map in one call, which
+  costs a small batch (the tracker's unsure tracks, the coarse retries) a quarter of eager's time and a large
+  one about three quarters (:doc:`/benchmarks`); otherwise ``"eager"``, which needs nothing beyond the
+  package's dependencies and no warm-up. The environment variable ``KORNIA_SELC_BACKEND`` sets the choice for
+  a whole program (e.g. ``eager`` to skip the first run's export, ``compile`` in a long-running front end).
 
 All backends agree with eager to 1e-4 (tested). Each backend describes patches with the descriptor's
 dtype and on its device; patches are cast to that dtype.
@@ -69,6 +71,7 @@ __all__ = [
     "compile_bucket",
     "default_backend",
     "make_backend",
+    "onnx_installed",
 ]
 
 #: Values of every ``backend=`` option.
@@ -235,16 +238,33 @@ def as_descriptor(descriptor: object) -> DenseDescriptor:
     )
 
 
-def default_backend() -> str:
-    """What ``backend="auto"`` means here: ``$KORNIA_SELC_BACKEND`` when set, else ``"eager"``.
+def onnx_installed() -> bool:
+    """Whether the ``onnx`` extra (ONNX and ONNX Runtime) is installed."""
+    return importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
+
+
+def default_backend(descriptor: Optional[object] = None) -> str:
+    """What ``backend="auto"`` means for ``descriptor``: ``$KORNIA_SELC_BACKEND`` when set; else
+    ``"onnxruntime"`` when the ``onnx`` extra is installed and the descriptor is a
+    :class:`~kornia_selc.SELCDescriptor` on the CPU in float32 (``None``: such a one), the network whose whole
+    graph (maps and norm map) is exported; else ``"eager"``.
 
     Example:
         >>> default_backend() in BACKENDS
         True
     """
-    chosen = os.environ.get(BACKEND_ENV, "").strip().lower() or "eager"
-    check_choice(chosen, BACKEND_ENV, BACKENDS[1:])
-    return chosen
+    chosen = os.environ.get(BACKEND_ENV, "").strip().lower()
+    if chosen:
+        check_choice(chosen, BACKEND_ENV, BACKENDS[1:])
+        return chosen
+    from .descriptor import SELCDescriptor
+
+    exportable = descriptor is None or (
+        isinstance(descriptor, SELCDescriptor)
+        and descriptor.device.type == "cpu"
+        and descriptor.dtype == torch.float32
+    )
+    return "onnxruntime" if exportable and onnx_installed() else "eager"
 
 
 class _SELCInference(nn.Module):
@@ -413,7 +433,7 @@ class _OnnxRun:
     """Runs an exported module in ONNX Runtime; one export and session per patch size, cached on disk."""
 
     def __init__(self, module: nn.Module, in_channels: int) -> None:
-        if importlib.util.find_spec("onnxruntime") is None or importlib.util.find_spec("onnx") is None:
+        if not onnx_installed():
             raise BackendUnavailableError("backend='onnxruntime' needs ONNX Runtime: pip install kornia-selc[onnx]")
         self.module = module
         #: the graph that is exported: with the norm map when the maps are per scale with known norms
@@ -513,6 +533,8 @@ class _OnnxRun:
 
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = max(1, torch.get_num_threads())
+        # idle workers sleep instead of spinning: a front end shares its CPU with other threads
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         source = str(model) if isinstance(model, Path) else model
         session = onnxruntime.InferenceSession(source, options, providers=["CPUExecutionProvider"])
         inputs = [(i.name, list(i.shape[1:])) for i in session.get_inputs()]
@@ -555,7 +577,7 @@ def make_backend(descriptor: object, backend: str = "auto") -> DenseDescriptor:
         'MultiScaleMaps'
     """
     check_choice(backend, "backend", BACKENDS)
-    chosen = default_backend() if backend == "auto" else backend
+    chosen = default_backend(descriptor) if backend == "auto" else backend
     base = as_descriptor(descriptor)
     if chosen == "compile":
         return _compiled(base)

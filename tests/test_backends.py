@@ -122,7 +122,15 @@ def test_compile_without_a_compiler_warns_and_runs_eager(net: SELCDescriptor, mo
 
 def test_default_backend_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("KORNIA_SELC_BACKEND", raising=False)
-    assert default_backend() == "eager"
+    fastest = "onnxruntime" if HAVE_ONNX else "eager"
+    assert default_backend() == default_backend(SELCDescriptor()) == fastest  # the shipped network's whole graph
+    assert default_backend(SELCDescriptor().double()) == "eager"  # ONNX Runtime runs float32
+    assert default_backend(FilterBankDescriptor()) == "eager"  # another module: not exported unasked
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
+    assert default_backend(SELCDescriptor()) == "eager"  # the onnx extra not installed
+    monkeypatch.undo()
+    monkeypatch.setenv("KORNIA_SELC_BACKEND", "eager")
+    assert default_backend(SELCDescriptor()) == "eager"
     monkeypatch.setenv("KORNIA_SELC_BACKEND", "onnxruntime")
     assert default_backend() == "onnxruntime"
     monkeypatch.setenv("KORNIA_SELC_BACKEND", "tpu")
