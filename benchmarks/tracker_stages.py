@@ -55,6 +55,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from kornia_selc import SELCDescriptor, SELCTracker
+from kornia_selc.backends import BACKENDS, default_backend
 from kornia_selc.data import available_footage, read_footage
 from kornia_selc.eval.tracking import LKTracker
 
@@ -215,8 +216,8 @@ def _clip_length(name: str) -> int:
 
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
-    tracker = SELCTracker(descriptor, args.preset, max_points=args.points)
-    for frame in frames[:3]:  # warm-up: first-call allocations and caches
+    tracker = SELCTracker(descriptor, args.preset, max_points=args.points, backend=args.backend)
+    for frame in frames[:3]:  # warm-up: first-call allocations and caches (and a backend's export or load)
         tracker.update(frame)
     tracker.reset()
     clock = CLOCKS[args.clock]
@@ -256,11 +257,11 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
         tracker.update(frame)
     profiler.disable()
     calls = pstats.Stats(profiler).total_calls / max(1, len(frames) - 1)  # type: ignore[attr-defined]
-    # FLOPs of one frame (the last pair again)
-    tracker.reset()
-    tracker.update(frames[-2])
+    # FLOPs of one frame (the last pair again), on an eager twin: the counter sees torch operators only
+    twin = SELCTracker(descriptor, args.preset, max_points=args.points, backend="eager")
+    twin.update(frames[-2])
     with FlopCounterMode(display=False) as counter:
-        tracker.update(frames[-1])
+        twin.update(frames[-1])
     flops = float(counter.get_total_flops())
     mean = statistics.fmean
     stage_ms = {k: mean(s[k] for s in stages_per_frame) for k in STAGES}
@@ -292,7 +293,8 @@ def rst_table(payload: dict[str, Any]) -> str:
     rows = payload["rows"]
     cfg = payload["config"]
     head = (
-        f"Preset ``{cfg.get('preset', 'default')}``, up to {cfg['points']} points (the tracker's own corners), "
+        f"Preset ``{cfg.get('preset', 'default')}``, backend ``{cfg.get('resolved_backend', 'eager')}``, up to "
+        f"{cfg['points']} points (the tracker's own corners), "
         f"{cfg['threads']} thread(s), "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
         "time; 2048x2048 float32 "
@@ -327,6 +329,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--points", type=int, default=300, help="most tracked points")
     parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
     parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")
+    parser.add_argument("--backend", default="auto", choices=BACKENDS, help="the descriptor's inference backend")
     parser.add_argument(
         "--clock",
         choices=("auto", "cpu", "wall"),
@@ -349,6 +352,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     load_before = os.getloadavg()[0]
     gflops_mm = matmul_gflops()
     descriptor = SELCDescriptor.from_pretrained()
+    args.resolved_backend = default_backend(descriptor) if args.backend == "auto" else args.backend
     rows = []
     for size in sizes:
         row = run_size(size, args, descriptor)
@@ -359,7 +363,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             file=sys.stderr,
         )
     print(
-        f"\nSELCTracker stages vs LK front end, {args.threads} thread(s), {args.clock} time; "
+        f"\nSELCTracker stages ({args.preset}, {args.resolved_backend}) vs LK front end, {args.threads} thread(s), "
+        f"{args.clock} time; "
         f"matmul {gflops_mm:.1f} GFLOP/s; "
         f"load {load_before:.1f} -> {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)\n"
     )

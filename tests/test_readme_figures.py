@@ -98,7 +98,7 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
 
 
 def test_real_speed_figures_match_the_stage_benchmark() -> None:
-    rows = _load("tracker_stages.json")["rows"]
+    rows = _load("tracker_stages_batched_default_onnxruntime.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows]
     assert _numbers(_readme_line("Speed on real footage")) == want
 
@@ -125,8 +125,8 @@ def test_lk_pass_figures_match_the_presets_and_drift_benchmarks() -> None:
 
 
 def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
-    rows = _load("tracker_stages_preset_lk_first.json")["rows"]
-    want = [round(r["ratio_selc_over_lk"], 1) for r in rows]
+    rows = _load("tracker_stages_batched_lk_first_onnxruntime.json")["rows"]
+    want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(rows[0]["selc_ms"], 1)]
     loop = _load("lk_track_loop.json")["rows"]
     plain, hybrid = [r["selc_ratio"] for r in loop], [r["lk_pass_ratio"] for r in loop]
     want += [round(min(plain), 1), round(max(plain), 1), round(min(hybrid), 1), round(max(hybrid), 1)]
