@@ -33,6 +33,7 @@ Run::
 
     python benchmarks/tracker_stages.py                          # 1 thread, 20 frames, all sizes
     python benchmarks/tracker_stages.py --threads 2 --frames 40 --sizes 176x144,640x480
+    python benchmarks/tracker_stages.py --preset lk-first --busy 1    # another process keeps a core busy
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import multiprocessing
 import os
 import platform
 import pstats
@@ -295,7 +297,7 @@ def rst_table(payload: dict[str, Any]) -> str:
     head = (
         f"Preset ``{cfg.get('preset', 'default')}``, backend ``{cfg.get('resolved_backend', 'eager')}``, up to "
         f"{cfg['points']} points (the tracker's own corners), "
-        f"{cfg['threads']} thread(s), "
+        f"{cfg['threads']} thread(s), {cfg.get('busy', 0)} busy process(es) beside, "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
         "time; 2048x2048 float32 "
         f"matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run; 1-min load average "
@@ -322,10 +324,30 @@ def rst_table(payload: dict[str, Any]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def _spin() -> None:  # pragma: no cover - runs in a child process
+    while True:
+        pass
+
+
+@contextlib.contextmanager
+def busy(processes: int) -> Iterator[None]:
+    """``processes`` child processes that each keep a core busy while the block runs (other work on the machine)."""
+    children = [multiprocessing.Process(target=_spin, daemon=True) for _ in range(processes)]
+    for child in children:
+        child.start()
+    try:
+        yield
+    finally:
+        for child in children:
+            child.terminate()
+            child.join()
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads")
     parser.add_argument("--frames", type=int, default=20, help="frames per size (the first one untimed)")
+    parser.add_argument("--busy", type=int, default=0, help="processes that keep a core busy beside the run")
     parser.add_argument("--points", type=int, default=300, help="most tracked points")
     parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
     parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")
@@ -354,17 +376,18 @@ def main(argv: Optional[list[str]] = None) -> int:
     descriptor = SELCDescriptor.from_pretrained()
     args.resolved_backend = default_backend(descriptor) if args.backend == "auto" else args.backend
     rows = []
-    for size in sizes:
-        row = run_size(size, args, descriptor)
-        rows.append(row)
+    with busy(args.busy):
+        for size in sizes:
+            rows.append(run_size(size, args, descriptor))
+    for row in rows:
         print(
-            f"# {size} ({row['clip']}, {row['points']} points): SELC {row['selc_ms']:.1f} ms, "
+            f"# {row['size']} ({row['clip']}, {row['points']} points): SELC {row['selc_ms']:.1f} ms, "
             f"LK {row['lk_ms']:.1f} ms, {row['ratio_selc_over_lk']:.1f}x",
             file=sys.stderr,
         )
     print(
         f"\nSELCTracker stages ({args.preset}, {args.resolved_backend}) vs LK front end, {args.threads} thread(s), "
-        f"{args.clock} time; "
+        f"{args.busy} busy process(es) beside, {args.clock} time; "
         f"matmul {gflops_mm:.1f} GFLOP/s; "
         f"load {load_before:.1f} -> {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)\n"
     )
