@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 if TYPE_CHECKING:
+    from kornia_selc import SELCTracker
     from kornia_selc.tracker import FrameMatches
 
 
@@ -88,3 +89,16 @@ def frame_matches(previous: torch.Tensor, positions: torch.Tensor, **fields: obj
     )
     base.update(fields)
     return FrameMatches(**base)  # type: ignore[arg-type]
+
+
+def count_describe_calls(tracker: SELCTracker) -> list[int]:
+    """Record the batch size of each call of ``tracker``'s descriptor backend (the list grows as it runs)."""
+    calls: list[int] = []
+    describe = tracker._desc.describe  # noqa: SLF001
+
+    def counted(patches: torch.Tensor) -> object:
+        calls.append(int(patches.shape[0]))
+        return describe(patches)
+
+    tracker._desc.describe = counted  # type: ignore[method-assign]  # noqa: SLF001
+    return calls

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import skimage.data
 import torch
-from _handmade import FilterBankDescriptor, RedOnly
+from _handmade import FilterBankDescriptor, RedOnly, count_describe_calls
 
 from kornia_selc import (
     DenseMaps,
@@ -108,14 +108,7 @@ def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
 
 def test_reuses_dense_maps_one_patch_per_track_in_one_call(camera: np.ndarray) -> None:
     tracker = SELCTracker(FilterBankDescriptor(), max_points=50)
-    calls: list[int] = []
-    describe = tracker._desc.describe  # noqa: SLF001
-
-    def counted(patches: torch.Tensor) -> object:
-        calls.append(int(patches.shape[0]))
-        return describe(patches)
-
-    tracker._desc.describe = counted  # type: ignore[method-assign]  # noqa: SLF001
+    calls = count_describe_calls(tracker)
     tracker.update(camera)
     assert tracker.stats["new"] == 50 and tracker.stats["described"] == 0 and calls == []  # described when needed
     tracker.update(view(1))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import skimage.data
 import torch
-from _handmade import FilterBankDescriptor, frame_matches
+from _handmade import FilterBankDescriptor, count_describe_calls, frame_matches
 
 from kornia_selc import LossReason, SELCTracker, local_match
 from kornia_selc import matching as matching_module
@@ -282,14 +282,7 @@ def test_new_tracks_are_described_when_the_network_first_needs_them_with_their_b
     to the network, which describes their birth patches then, in that frame's one descriptor call: their anchors
     are the descriptors of frame 0 at their first positions, not of a later frame."""
     tracker = _hybrid(min_confidence=0.5, acceptance={"geometric_check": None})
-    calls: list[int] = []
-    describe = tracker._desc.describe  # noqa: SLF001
-
-    def counted(patches: torch.Tensor) -> object:
-        calls.append(int(patches.shape[0]))
-        return describe(patches)
-
-    tracker._desc.describe = counted  # type: ignore[method-assign]  # noqa: SLF001
+    calls = count_describe_calls(tracker)
     first = tracker.update(_view(0.0))
     table = tracker._table  # noqa: SLF001
     assert calls == [] and tracker.stats["described"] == 0  # frame 0: corners only
@@ -306,7 +299,7 @@ def test_new_tracks_are_described_when_the_network_first_needs_them_with_their_b
     image0 = torch.from_numpy(_view(0.0)).float()[None, None] / 255.0
     slots = table.ids[anchored]  # ids are the slots' first-frame order
     patches = level.extract(image0, first.positions[slots][None])[0]
-    expected = describe(patches).sample(torch.full((len(slots), 2), level.centre))
+    expected = tracker._desc.describe(patches).sample(torch.full((len(slots), 2), level.centre))  # noqa: SLF001
     assert torch.allclose(table.anchor[anchored], expected, atol=1e-5)
 
 
