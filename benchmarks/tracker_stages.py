@@ -60,6 +60,7 @@ from kornia_selc import SELCDescriptor, SELCTracker
 from kornia_selc.backends import BACKENDS, default_backend
 from kornia_selc.data import available_footage, read_footage
 from kornia_selc.eval.tracking import LKTracker
+from kornia_selc.tracker import TrackerConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
@@ -218,7 +219,9 @@ def _clip_length(name: str) -> int:
 
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
-    tracker = SELCTracker(descriptor, args.preset, max_points=args.points, backend=args.backend)
+    tracker = SELCTracker(
+        descriptor, args.preset, max_points=args.points, backend=args.backend, torch_threads=args.torch_threads
+    )
     for frame in frames[:3]:  # warm-up: first-call allocations and caches (and a backend's export or load)
         tracker.update(frame)
     tracker.reset()
@@ -297,7 +300,8 @@ def rst_table(payload: dict[str, Any]) -> str:
     head = (
         f"Preset ``{cfg.get('preset', 'default')}``, backend ``{cfg.get('resolved_backend', 'eager')}``, up to "
         f"{cfg['points']} points (the tracker's own corners), "
-        f"{cfg['threads']} thread(s), {cfg.get('busy', 0)} busy process(es) beside, "
+        f"{cfg['threads']} thread(s) (the tracker's ``torch_threads``: {cfg.get('torch_threads', cfg['threads'])}), "
+        f"{cfg.get('busy', 0)} busy process(es) beside, "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
         "time; 2048x2048 float32 "
         f"matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run; 1-min load average "
@@ -348,6 +352,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads")
     parser.add_argument("--frames", type=int, default=20, help="frames per size (the first one untimed)")
     parser.add_argument("--busy", type=int, default=0, help="processes that keep a core busy beside the run")
+    parser.add_argument(
+        "--torch-threads",
+        type=lambda v: None if v == "none" else int(v),
+        default=TrackerConfig().torch_threads,
+        help="the tracker's torch_threads (default: the config's; 'none': torch's count, --threads)",
+    )
     parser.add_argument("--points", type=int, default=300, help="most tracked points")
     parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
     parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")
@@ -386,7 +396,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             file=sys.stderr,
         )
     print(
-        f"\nSELCTracker stages ({args.preset}, {args.resolved_backend}) vs LK front end, {args.threads} thread(s), "
+        f"\nSELCTracker stages ({args.preset}, {args.resolved_backend}, torch_threads {args.torch_threads}) vs LK "
+        f"front end, {args.threads} thread(s), "
         f"{args.busy} busy process(es) beside, {args.clock} time; "
         f"matmul {gflops_mm:.1f} GFLOP/s; "
         f"load {load_before:.1f} -> {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)\n"

@@ -10,12 +10,13 @@ training therefore run one thread unless told otherwise (``--threads N``, the tr
 
 from __future__ import annotations
 
+import contextlib
 import os
-from typing import Optional
+from typing import Iterator, Optional
 
 from ._checks import check_range
 
-__all__ = ["default_threads", "max_threads", "set_threads"]
+__all__ = ["default_threads", "max_threads", "set_threads", "torch_threads"]
 
 
 def max_threads() -> int:
@@ -74,3 +75,30 @@ def set_threads(threads: Optional[int], name: str = "threads") -> int:
     torch.set_num_threads(int(count))
     cv2.setNumThreads(int(count))
     return int(count)
+
+
+@contextlib.contextmanager
+def torch_threads(threads: Optional[int]) -> Iterator[None]:
+    """torch's intra-op thread count set to ``threads`` inside the block and restored after it (``None``: left as
+    it is). The count is process-wide: torch work of other threads during the block runs with it too.
+
+    Example:
+        >>> import torch
+        >>> before = torch.get_num_threads()
+        >>> with torch_threads(1):
+        ...     torch.get_num_threads()
+        1
+        >>> torch.get_num_threads() == before
+        True
+    """
+    import torch
+
+    if threads is None or int(threads) == torch.get_num_threads():
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

@@ -418,8 +418,13 @@ def add_config_arguments(parser: argparse.ArgumentParser, kind: type[MatchConfig
 def config_from_args(kind: type[_Config], args: argparse.Namespace) -> _Config:
     """The config of ``--preset`` and the ``--<field>`` / ``--<nested>.<field>`` options that
     :func:`add_config_arguments` added (a nested config's options become a dict merged into the preset's)."""
-    dotted = {name[len(_DEST) :]: value for name, value in vars(args).items() if name.startswith(_DEST)}
+    dotted = {name: getattr(args, _DEST + name) for name in given_settings(args)}
     return merge_config(kind, getattr(args, "preset", None), **nest_overrides(dotted))
+
+
+def given_settings(args: argparse.Namespace) -> set[str]:
+    """The dotted names of the settings given on the command line (the options of :func:`add_config_arguments`)."""
+    return {name[len(_DEST) :] for name in vars(args) if name.startswith(_DEST)}
 
 
 def nest_overrides(dotted: Mapping[str, Any]) -> dict[str, Any]:

@@ -29,7 +29,9 @@ import cv2
 import numpy as np
 import torch
 
-from ._checks import check_bool, check_device, check_positive, check_writable
+from ._checks import check_bool, check_device, check_positive, check_range, check_writable
+from ._threads import max_threads
+from ._threads import torch_threads as _torch_threads
 from .backends import BACKENDS, DenseDescriptor, make_backend
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
@@ -215,6 +217,7 @@ def calc_optical_flow(
     device: Optional[Union[str, torch.device]] = None,
     lk_pass: bool = False,
     lk_pass_fb: float = 0.25,
+    torch_threads: Optional[int] = 1,
     **overrides: Any,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Track ``prev_pts`` from ``prev_img`` into ``next_img``, with the call and results of OpenCV's LK.
@@ -265,6 +268,9 @@ def calc_optical_flow(
         device: where to run; default: the descriptor's device (CPU for the shipped one).
         lk_pass: follow the points with bidirectional LK first and match only the unsure ones (see above).
         lk_pass_fb: largest forward-backward error (pixels) of a point LK's pass keeps.
+        torch_threads: torch's intra-op threads during the call, restored after it (``None``: torch's setting);
+            one by default, as :class:`~kornia_selc.tracker.TrackerConfig`'s (many small operators, which more
+            threads slow down when other work shares the cores).
         overrides: config fields, e.g. ``patch_size=(16, 32)``, ``min_confidence=0.6``.
 
     Returns:
@@ -285,6 +291,8 @@ def calc_optical_flow(
     _check_lk_args(winSize, maxLevel, flags)
     check_bool(lk_pass, "lk_pass")
     check_positive(lk_pass_fb, "lk_pass_fb")
+    if torch_threads is not None:
+        check_range(torch_threads, "torch_threads", 1, max_threads(), integer=True)
     for name, array in (("next_pts", next_pts), ("status", status), ("err", err)):
         check_writable(array, name)
     cfg = merge_config(MatchConfig, config, **overrides)
@@ -306,39 +314,44 @@ def calc_optical_flow(
                 f"{name} must be a numpy image (uint8 gray or BGR, as for cv2.calcOpticalFlowPyrLK), "
                 f"got {type(image).__name__}"
             )
-    dev = _device(device, descriptor)
-    run = _backend(descriptor, dev, backend)
-    image0 = as_image(prev_img, "prev_img", "bgr", run.in_channels, dev, run.dtype)
-    image1 = as_image(next_img, "next_img", "bgr", run.in_channels, dev, run.dtype)
-    if image0.shape != image1.shape:
-        raise ShapeError(f"prev_img {tuple(prev_img.shape)} and next_img {tuple(next_img.shape)} must have one size")
-    if n == 0:
-        return (
-            np.zeros(layout, np.float32),
-            _fill(status, np.zeros((0, 1), np.uint8)),
-            _fill(err, np.zeros((0, 1), np.float32)),
-        )
-    size = (int(image0.shape[-2]), int(image0.shape[-1]))
-    pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
-    p1 = np.zeros((n, 2), np.float32)
-    st = np.zeros(n, np.uint8)
-    e = np.full(n, np.inf, np.float32)
-    hard = np.arange(n)
-    if lk_pass:
-        lk_p1, lk_ok, lk_fb = _lk_pass(prev_img, next_img, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb)
-        p1[lk_ok], st[lk_ok], e[lk_ok] = lk_p1[lk_ok], 1, lk_fb[lk_ok]
-        hard = np.flatnonzero(~lk_ok)
-    if hard.size > 0:
-        kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype
-        init = None if guess is None else torch.from_numpy(guess[hard]).to(dev)[None]
-        with torch.inference_mode():
-            out = match_pyramid(pyramid, run, image0, image1, kps0, init, cfg)
-        p1[hard] = out["keypoints1"][0].float().cpu().numpy()
-        st[hard] = out["valid"][0].cpu().numpy().astype(np.uint8)
-        e[hard] = (1.0 - out["confidence"][0].float()).cpu().numpy()
-    e[~np.isfinite(points0).all(axis=1)] = np.inf  # no patch to compare: no error, as for a lost point
-    result = p1.reshape(layout)
-    if isinstance(next_pts, np.ndarray) and next_pts.shape == result.shape and next_pts.dtype == np.float32:
-        next_pts[...] = result
-        result = next_pts
-    return result, _fill(status, st.reshape(n, 1)), _fill(err, e.reshape(n, 1))
+    with _torch_threads(torch_threads):  # the backend's preparation too (its probe, its session)
+        dev = _device(device, descriptor)
+        run = _backend(descriptor, dev, backend)
+        image0 = as_image(prev_img, "prev_img", "bgr", run.in_channels, dev, run.dtype)
+        image1 = as_image(next_img, "next_img", "bgr", run.in_channels, dev, run.dtype)
+        if image0.shape != image1.shape:
+            raise ShapeError(
+                f"prev_img {tuple(prev_img.shape)} and next_img {tuple(next_img.shape)} must have one size"
+            )
+        if n == 0:
+            return (
+                np.zeros(layout, np.float32),
+                _fill(status, np.zeros((0, 1), np.uint8)),
+                _fill(err, np.zeros((0, 1), np.float32)),
+            )
+        size = (int(image0.shape[-2]), int(image0.shape[-1]))
+        pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
+        p1 = np.zeros((n, 2), np.float32)
+        st = np.zeros(n, np.uint8)
+        e = np.full(n, np.inf, np.float32)
+        hard = np.arange(n)
+        if lk_pass:
+            lk_p1, lk_ok, lk_fb = _lk_pass(
+                prev_img, next_img, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb
+            )
+            p1[lk_ok], st[lk_ok], e[lk_ok] = lk_p1[lk_ok], 1, lk_fb[lk_ok]
+            hard = np.flatnonzero(~lk_ok)
+        if hard.size > 0:
+            kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype
+            init = None if guess is None else torch.from_numpy(guess[hard]).to(dev)[None]
+            with torch.inference_mode():
+                out = match_pyramid(pyramid, run, image0, image1, kps0, init, cfg)
+            p1[hard] = out["keypoints1"][0].float().cpu().numpy()
+            st[hard] = out["valid"][0].cpu().numpy().astype(np.uint8)
+            e[hard] = (1.0 - out["confidence"][0].float()).cpu().numpy()
+        e[~np.isfinite(points0).all(axis=1)] = np.inf  # no patch to compare: no error, as for a lost point
+        result = p1.reshape(layout)
+        if isinstance(next_pts, np.ndarray) and next_pts.shape == result.shape and next_pts.dtype == np.float32:
+            next_pts[...] = result
+            result = next_pts
+        return result, _fill(status, st.reshape(n, 1)), _fill(err, e.reshape(n, 1))

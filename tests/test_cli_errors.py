@@ -268,6 +268,19 @@ def test_commands_run_one_thread_unless_told_and_the_count_is_bounded(monkeypatc
         torch.set_num_threads(before)
 
 
+def test_the_commands_thread_count_is_the_trackers_unless_torch_threads_is_given() -> None:
+    from kornia_selc._threads import max_threads
+    from kornia_selc.cli import build_parser
+    from kornia_selc.commands._common import tracker_config
+
+    parser = build_parser()
+    n = max_threads()
+    assert tracker_config(parser.parse_args(["track", "clip.mp4"]), n).torch_threads == n
+    given = parser.parse_args(["track", "clip.mp4", "--torch-threads", "none", "--preset", "lk-first"])
+    config = tracker_config(given, n)
+    assert config.torch_threads is None and config.lk_pass.enabled
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [

@@ -67,6 +67,29 @@ def test_accuracy_and_status(points: np.ndarray, net) -> None:
     assert ((err >= 0) & (err <= 2)).all() and float(np.median(err[good])) < 0.1  # err = 1 - similarity
 
 
+def test_runs_with_its_torch_threads_and_restores_the_count(points: np.ndarray) -> None:
+    seen: list[int] = []
+
+    class Recording(FilterBankDescriptor):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            seen.append(torch.get_num_threads())
+            return super().forward(x)
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        net = Recording()
+        calc_optical_flow(view(), view(1.0), points, None, descriptor=net)  # default: one thread
+        assert set(seen) == {1} and torch.get_num_threads() == 2
+        seen.clear()
+        calc_optical_flow(view(), view(1.0), points, None, descriptor=net, torch_threads=None)
+        assert set(seen) == {2}
+        with pytest.raises(ValueRangeError, match="torch_threads"):
+            calc_optical_flow(view(), view(1.0), points, None, descriptor=net, torch_threads=0)
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_use_initial_flow(points: np.ndarray, net) -> None:
     shift = np.array([30.0, 0.0], np.float32)  # beyond the fine level's reach
     prev, nxt = view(), view(*shift)

@@ -20,6 +20,7 @@ from kornia_selc import (
 )
 from kornia_selc.data import SyntheticSequence
 from kornia_selc.tracker import (
+    FrameMatches,
     SELCTracker,
     TrackerConfig,
     TrackerOutput,
@@ -376,6 +377,27 @@ def test_input_errors(camera: np.ndarray) -> None:
         SELCTracker(FilterBankDescriptor(), pyramid=False)
     with pytest.raises(ValueRangeError, match="frame must hold values in \\[0, 1\\]"):
         tracker.update(camera.astype(np.float32))  # OpenCV's 0..255 float convention
+
+
+def test_update_runs_with_its_torch_threads_and_restores_the_count(camera: np.ndarray) -> None:
+    seen: list[int] = []
+
+    def record(matches: FrameMatches) -> torch.Tensor:  # an acceptance part that only looks
+        seen.append(torch.get_num_threads())
+        return torch.zeros_like(matches.ok)
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        for threads, want in ((1, 1), (None, 2)):
+            tracker = SELCTracker(FilterBankDescriptor(), max_points=10, checks=[record], torch_threads=threads)
+            tracker.update(camera)
+            tracker.update(view(1))
+            assert seen[-1] == want and torch.get_num_threads() == 2
+        with pytest.raises(ValueRangeError, match="torch_threads"):
+            TrackerConfig(torch_threads=0)
+    finally:
+        torch.set_num_threads(before)
 
 
 def test_device_mismatch(camera: np.ndarray) -> None:

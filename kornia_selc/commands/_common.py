@@ -8,6 +8,7 @@ Every check here turns bad input into a one-line message: the argparse types rai
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -17,7 +18,9 @@ import torch
 from torch import nn
 
 from .._threads import max_threads, set_threads
+from ..config import config_from_args, given_settings
 from ..errors import DeviceError, WeightsError
+from ..tracker.config import TrackerConfig
 
 __all__ = [
     "OUTPUT_ROOT",
@@ -27,6 +30,7 @@ __all__ = [
     "add_report_arguments",
     "benchmark_kwargs",
     "apply_threads",
+    "tracker_config",
     "csv_list",
     "int_at_least",
     "load_descriptor",
@@ -275,9 +279,19 @@ def thread_count(text: str) -> int:
     return value
 
 
-def apply_threads(threads: Optional[int]) -> None:
-    """Set torch's and OpenCV's CPU thread counts (``None``: :func:`kornia_selc._threads.default_threads`)."""
-    set_threads(threads, "--threads")
+def apply_threads(threads: Optional[int]) -> int:
+    """Set torch's and OpenCV's CPU thread counts (``None``: :func:`kornia_selc._threads.default_threads`);
+    returns the count."""
+    return set_threads(threads, "--threads")
+
+
+def tracker_config(args: argparse.Namespace, threads: int) -> TrackerConfig:
+    """The tracker's settings of the command line; the tracker's ``torch_threads`` is the command's thread
+    count (``--threads``) unless ``--torch-threads`` is given."""
+    config = config_from_args(TrackerConfig, args)
+    if "torch_threads" in given_settings(args):
+        return config
+    return dataclasses.replace(config, torch_threads=threads)
 
 
 def progress_printer(quiet: bool) -> Optional[Callable[[str], None]]:

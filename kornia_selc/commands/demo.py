@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from .._io import atomic_write
-from ..config import add_config_arguments, config_from_args
+from ..config import add_config_arguments
 from ..data import PHOTO_NAMES, SEQUENCE_DEGRADATIONS, TRAJECTORY_PRESETS
 from ..errors import SELCError
 from ..tracker.config import TrackerConfig
@@ -42,6 +42,7 @@ from ._common import (
     load_descriptor,
     output_file,
     parse_device,
+    tracker_config,
 )
 
 __all__ = ["register", "run"]
@@ -129,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
     from ..tracker import SELCTracker, TrackStatus
     from ..visualization import TrackHistory, add_caption, draw_tracks
 
-    apply_threads(args.threads)
+    threads = apply_threads(args.threads)
     descriptor, _ = load_descriptor(args.weights, "demo")
     seq = SyntheticSequence(
         args.photo,
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     )
     frames = seq.frames.to(args.device)
     homographies = seq.homographies.numpy()
-    tracker = SELCTracker(descriptor.to(args.device), config_from_args(TrackerConfig, args))
+    tracker = SELCTracker(descriptor.to(args.device), tracker_config(args, threads))
     history = TrackHistory()
     births: dict[int, tuple[int, np.ndarray]] = {}
     errors = []

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from .._io import atomic_write, commit_temp, new_temp
-from ..config import add_config_arguments, config_from_args
+from ..config import add_config_arguments
 from ..errors import SELCError
 from ..tracker.config import TrackerConfig
 from ..tracker.output import LossReason, TrackerOutput, TrackStatus
@@ -44,6 +44,7 @@ from ._common import (
     output_file,
     parse_device,
     positive_int,
+    tracker_config,
 )
 
 __all__ = ["COLUMNS", "open_frames", "register", "run"]
@@ -265,10 +266,10 @@ def run(args: argparse.Namespace) -> int:
     from ..tracker import SELCTracker
     from ..visualization import TrackHistory, annotate_frame
 
-    apply_threads(args.threads)
+    threads = apply_threads(args.threads)
     frames = open_frames(args.input)
     descriptor, _ = load_descriptor(args.weights, "track")
-    tracker = SELCTracker(descriptor.to(args.device), config_from_args(TrackerConfig, args))
+    tracker = SELCTracker(descriptor.to(args.device), tracker_config(args, threads))
     total = len(frames) if args.max_frames is None else min(len(frames), args.max_frames)
     prefix = Path(args.out) if args.out is not None else OUTPUT_ROOT / f"{Path(args.input).stem}_tracks"
     history = TrackHistory(rows=False, trail=args.trail)  # the video's trails only: the rows go to disk

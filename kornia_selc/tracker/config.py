@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Optional
 
 from .._checks import check_choice, check_positive, check_range
+from .._threads import max_threads
 from ..backends import BACKENDS
 from ..config import COARSE_MODES, MatchConfig, _Settings
 from ..detection import DETECTORS, check_quality
@@ -208,6 +209,11 @@ class TrackerConfig(MatchConfig):
             (:class:`~kornia_selc.tracker.redetect.Redetector`); 0 searches the whole image every frame.
         color_order: channel order of ``HxWx3`` numpy frames, ``"rgb"`` (default) or ``"bgr"`` (OpenCV).
         backend: inference backend of the descriptor (:mod:`kornia_selc.backends`).
+        torch_threads: torch's intra-op threads while :meth:`~kornia_selc.SELCTracker.update` runs (and of the
+            ONNX Runtime session it opens), restored after each call; ``None``: torch's setting as it stands.
+            One by default: a frame is many small operators, which more threads do not speed up on an idle
+            machine and slow down many times when other work holds a core (``lk-first`` at 1920x1080 beside one
+            busy process: 62.7 ms per frame with one thread, 1010 ms with two).
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
         lk_pass: the Lucas-Kanade pass (:class:`LKPassConfig`; off by default, presets ``"hybrid"`` and
             ``"lk-first"``).
@@ -228,6 +234,7 @@ class TrackerConfig(MatchConfig):
     redetect_cells: int = 8
     color_order: str = "rgb"
     backend: str = "auto"
+    torch_threads: Optional[int] = 1
     diagnostics: bool = False
     lk_pass: LKPassConfig = field(default_factory=LKPassConfig)
 
@@ -278,3 +285,5 @@ class TrackerConfig(MatchConfig):
         check_positive(self.max_missing, "max_missing", integer=True, allow_zero=True)
         check_choice(self.color_order, "color_order", COLOR_ORDERS)
         check_choice(self.backend, "backend", BACKENDS)
+        if self.torch_threads is not None:
+            check_range(self.torch_threads, "torch_threads", 1, max_threads(), integer=True)

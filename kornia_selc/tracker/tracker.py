@@ -43,6 +43,7 @@ from typing import Any, Callable, Optional, Sequence, Union
 import numpy as np
 import torch
 
+from .._threads import torch_threads
 from ..backends import _resolve_descriptor
 from ..config import merge_config
 from ..errors import DeviceError, ShapeError
@@ -224,7 +225,7 @@ class SELCTracker:
             >>> tracker.point_ids.tolist(), out.ids.tolist(), out.new.tolist()
             ([0, -1], [0], [True])
         """
-        with self._lock, torch.inference_mode():
+        with self._lock, torch.inference_mode(), torch_threads(self.config.torch_threads):
             return self._update(frame, predicted, points)
 
     def _update(
