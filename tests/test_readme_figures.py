@@ -133,6 +133,12 @@ def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
     assert _numbers(_readme_line("Speed of the presets on real footage")) == want
 
 
+def test_busy_machine_figures_match_the_stage_benchmark() -> None:
+    name = "tracker_stages_batched_lk_first_onnxruntime_busy_threads2"
+    want = [round(r["selc_ms"], 1) for n in (name, name + "_torch2") for r in _load(n + ".json")["rows"]]
+    assert _numbers(_readme_line("Speed beside other work")) == want
+
+
 def test_peer_tracking_figures_match_the_peers_benchmark() -> None:
     res = _load("real_tracking_peers.json")["results"]
     carphone, bikes = "carphone_pristine, round trip, clean", "bikes_4, round trip, clean"
