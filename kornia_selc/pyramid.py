@@ -23,10 +23,12 @@ Example:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Optional, Union
 
 import torch
+import torch.nn.functional as F
 
 from ._checks import check_choice, check_positive
 from .errors import DTypeError, ShapeError, ValueRangeError
@@ -144,6 +146,45 @@ class SearchLevel:
             cache[key] = filtered
         return filtered
 
+    def _extract_cropped(self, image: torch.Tensor, centres: torch.Tensor, k: int) -> Optional[torch.Tensor]:
+        """:meth:`extract` of a few patches of a large image from crops box-filtered on their own, or ``None``
+        when the crops would cover more than a quarter of the image (then filtering it whole is cheaper).
+
+        Each crop is a square of whole filter cells around its patch (the patch's samples and one cell more),
+        moved inside the image where it would cross its edge: its cells are those of the whole filtered image,
+        and a sample beyond the image's edge meets the crop's edge there, as it would meet the image's.
+        """
+        b, n = int(centres.shape[0]), int(centres.shape[1])
+        hf, wf = int(image.shape[-2]) // k, int(image.shape[-1]) // k
+        step = self.scale / k
+        half = int(math.ceil((self.patch_size // 2) * step)) + 2
+        side = 2 * half + 1
+        if n == 0 or side > hf or side > wf or 4 * b * n * (side * k) ** 2 > int(image.shape[-2] * image.shape[-1]):
+            return None
+        level = level_coordinates(centres.to(torch.promote_types(image.dtype, torch.float32)), k)  # (B,N,2)
+        corner = level.detach().floor().long() - half
+        ox = corner[..., 0].clamp(0, wf - side)
+        oy = corner[..., 1].clamp(0, hf - side)
+        size = side * k  # full-resolution pixels of a crop's side
+        crops = torch.stack(
+            [
+                image[i, :, y * k : y * k + size, x * k : x * k + size]
+                for i, (xs, ys) in enumerate(zip(ox.tolist(), oy.tolist()))
+                for x, y in zip(xs, ys)
+            ]
+        )  # (B*N,C,L,L): few crops, so slices of the image, one copy
+        filtered = F.avg_pool2d(crops, kernel_size=k, stride=k)  # the cells of the whole filtered image
+        local = level - torch.stack([ox, oy], dim=-1).to(level.dtype)
+        patches = extract_patches(
+            filtered,
+            local.reshape(b * n, 1, 2),
+            self.patch_size,
+            scale=step,
+            antialias=False,
+            padding_mode=self.padding_mode,
+        )
+        return patches.reshape(b, n, *patches.shape[2:])
+
     def extract(self, image: torch.Tensor, centres: torch.Tensor, cache: Optional[dict] = None) -> torch.Tensor:
         """Patches ``(B,N,C,P,P)`` of ``image (B,C,H,W)`` centred at ``centres (B,N,2)``.
 
@@ -153,6 +194,11 @@ class SearchLevel:
             cache: a per-image dict (e.g. :attr:`kornia_selc.frames.Frame.cache`) that keeps the
                 box-filtered image for the other levels and later calls on the same image.
         """
+        k = _box_factor(self.scale) if self.antialias and self.scale >= 2.0 else 1
+        if k > 1 and (cache is None or ("box", k) not in cache):
+            cropped = self._extract_cropped(image, centres, k)
+            if cropped is not None:
+                return cropped
         filtered, k = self._filtered(image, cache)
         if k == 1:
             return extract_patches(

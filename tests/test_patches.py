@@ -11,7 +11,7 @@ from kornia_selc import (
     image_to_patch,
     patch_to_image,
 )
-from kornia_selc.patches import _box_factor, _pixel_to_grid
+from kornia_selc.patches import _box_factor, _pixel_to_grid, level_coordinates
 from kornia_selc.pyramid import SearchLevel
 
 
@@ -245,3 +245,27 @@ def test_box_factor_is_the_whole_scale_and_serves_patches_and_levels() -> None:
         cache: dict = {}
         SearchLevel(16, scale).extract(image, torch.full((1, 3, 2), 30.0), cache)
         assert list(cache) == [("box", _box_factor(scale))]
+
+
+@pytest.mark.parametrize("padding_mode", ["border", "zeros"])
+def test_few_coarse_patches_of_a_large_image_come_from_their_own_filtered_crops(padding_mode: str) -> None:
+    """A few patches of a large frame are cut from crops box-filtered on their own, not from the whole filtered
+    frame; they are the same patches, also at and beyond the frame's edges."""
+    torch.manual_seed(0)
+    h, w = 720, 1296
+    image = torch.rand(2, 1, h, w)
+    centres = torch.stack([torch.rand(2, 4) * (w + 120) - 60, torch.rand(2, 4) * (h + 120) - 60], dim=-1)
+    centres[0, :2] = torch.tensor([[0.0, 0.0], [w - 1.0, h - 1.0]])
+    for scale in (2.0, 3.0, 4.0):
+        level = SearchLevel(32, scale, padding_mode=padding_mode)
+        cache: dict = {}
+        got = level.extract(image, centres, cache)
+        assert cache == {}  # the whole frame was not filtered
+        filtered, k = antialias_downsample(image, scale)
+        want = extract_patches(
+            filtered, level_coordinates(centres, k), 32, scale=scale / k, antialias=False, padding_mode=padding_mode
+        )
+        torch.testing.assert_close(got, want, atol=1e-4, rtol=0)
+        many = torch.rand(2, 200, 2) * torch.tensor([w, h])
+        level.extract(image, many, cache)  # many patches: the whole frame, kept for the next calls
+        assert list(cache) == [("box", k)]
