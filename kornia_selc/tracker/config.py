@@ -212,8 +212,9 @@ class TrackerConfig(MatchConfig):
         torch_threads: torch's intra-op threads while :meth:`~kornia_selc.SELCTracker.update` runs (and of the
             ONNX Runtime session it opens), restored after each call; ``None``: torch's setting as it stands.
             One by default: a frame is many small operators, which more threads do not speed up on an idle
-            machine and slow down many times when other work holds a core (``lk-first`` at 1920x1080 beside one
-            busy process: 62.7 ms per frame with one thread, 1010 ms with two).
+            machine and which stall when other work holds a core (``lk-first`` at 176x144 beside one busy
+            process, three runs: 38.4-46.9 ms per frame with one thread, 53.1-121.0 ms with two; at 1296x720 one
+            run of two threads took 904.8 ms per frame).
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
         lk_pass: the Lucas-Kanade pass (:class:`LKPassConfig`; off by default, presets ``"hybrid"`` and
             ``"lk-first"``).
