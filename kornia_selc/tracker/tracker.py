@@ -325,7 +325,7 @@ class SELCTracker:
         cfg = self.config
         level = self._fine_level
         if described is None:
-            patches = level.extract(frame.image, centres[None], frame.cache)[0]
+            patches = self._patches(frame, centres)
             maps = self._describe(patches)
         else:
             patches, maps = described
@@ -418,8 +418,11 @@ class SELCTracker:
     def _describe_at(self, frame: Frame, points: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
         """Fine maps of ``frame``'s patches centred at the whole pixels nearest ``points``, and those centres."""
         centres = points.round()
-        level = self._fine_level
-        return self._describe(level.extract(frame.image, centres[None], frame.cache)[0]), centres
+        return self._describe(self._patches(frame, centres)), centres
+
+    def _patches(self, frame: Frame, centres: torch.Tensor) -> torch.Tensor:
+        """Fine-level patches :math:`(K,C,P,P)` of ``frame`` centred at ``centres`` :math:`(K,2)`."""
+        return self._fine_level.extract(frame.image, centres[None], frame.cache)[0]
 
     def _describe_batch(self, groups: Sequence[Optional[torch.Tensor]]) -> list[Optional[DescriptorMaps]]:
         """The maps of several groups of patches (``None``: no patch) from one descriptor call: a call has a
@@ -475,7 +478,7 @@ class SELCTracker:
         anchor_of, source_of = needs_anchor[births], (to_source & unseen)[births]  # of the ``births`` rows
 
         def cut(image: Frame, centres: torch.Tensor) -> Optional[torch.Tensor]:
-            return level.extract(image.image, centres[None], image.cache)[0] if centres.shape[0] > 0 else None
+            return self._patches(image, centres) if centres.shape[0] > 0 else None
 
         stale_centres = last[stale_idx].round()
         refresh_centres = positions[due].round()
@@ -495,7 +498,7 @@ class SELCTracker:
         if stale_maps is not None:
             table.set_source(rows[stale_idx], stale_maps, stale_centres)
         refresh = None if refresh_maps is None else (refresh_maps, refresh_centres)
-        fine = None if fine_maps is None or fine_patches is None else (fine_patches, fine_maps)
+        fine = None if fine_patches is None or fine_maps is None else (fine_patches, fine_maps)
         return refresh, fine
 
     def _sources(self, rows: torch.Tensor, last: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor, torch.Tensor]:
@@ -736,7 +739,7 @@ class SELCTracker:
         if q == 0:
             return None, started
         # their patches are described when the network first needs them (with that frame's batch)
-        patches = self._fine_level.extract(frame.image, points[None], frame.cache)[0]
+        patches = self._patches(frame, points)
         template = None
         if cfg.photometric.window is not None:
             gray = to_channels(frame.image, 1).to(points.dtype)
