@@ -9,7 +9,7 @@ import skimage.data
 import torch
 from _handmade import FilterBankDescriptor, count_describe_calls, frame_matches
 
-from kornia_selc import LossReason, SELCTracker, local_match
+from kornia_selc import LossReason, SELCTracker, ShapeError, local_match
 from kornia_selc import matching as matching_module
 from kornia_selc.config import MatchConfig
 from kornia_selc.maps import DenseMaps
@@ -204,7 +204,7 @@ def test_table_columns_follow_the_tracker_and_count_their_bytes() -> None:
 
 
 def test_table_grows_and_compacts_every_column_alike() -> None:
-    table = TrackTable(torch.device("cpu"), torch.float32)
+    table = TrackTable(torch.device("cpu"), torch.float32, anchor_dim=4)
     n = 150
     maps = DenseMaps(torch.nn.functional.normalize(torch.rand(n, 4, 8, 8), dim=1))
     positions = torch.rand(n, 2) * 100
@@ -213,6 +213,8 @@ def test_table_grows_and_compacts_every_column_alike() -> None:
     assert slots.tolist() == list(range(n)) and table.slots > n
     assert table.maps is None and not bool(table.described[slots].any() | table.anchored[slots].any())
     table.set_anchor(slots[1::2], torch.rand(n // 2, 4))
+    with pytest.raises(ShapeError, match="dimension 5"):
+        table.set_anchor(slots[:1], torch.rand(1, 5))
     table.set_source(slots[::2], maps.select(slice(0, n, 2)), positions[::2])
     assert table.maps is not None and table.maps.num == table.slots
     table.confidence[slots] = torch.arange(n, dtype=torch.float32)

@@ -13,6 +13,7 @@ from typing import Optional
 
 import torch
 
+from ..errors import ShapeError
 from ..maps import DescriptorMaps
 
 __all__ = ["COLUMNS", "TrackTable"]
@@ -29,13 +30,18 @@ COLUMNS: dict[str, tuple[tuple[int, ...], str, float]] = {
     "searched": ((2,), "float", 0.0),
     "reason": ((), "uint8", 0),
     "confidence": ((), "float", 1.0),
-    "described": ((), "bool", 1),
+    "described": ((), "bool", 0),
     "anchored": ((), "bool", 0),
 }
 
 
 class TrackTable:
     """Per-slot track state.
+
+    Args:
+        device: where the state lives.
+        dtype: the floating dtype of positions, velocities and the other float columns.
+        anchor_dim: ``D`` of the anchors, the descriptor's dimension.
 
     Attributes:
         ids: track id per slot :math:`(S,)` int64, ``-1`` for a free slot.
@@ -165,7 +171,6 @@ class TrackTable:
         self.velocity[target] = velocity
         self.centres[target] = positions
         self.searched[target] = positions
-        self.described[target] = False
         self.anchor[target] = float("nan")
         self.birth[target] = patches.to(self.birth.dtype)
         if self.template is not None and template is not None:
@@ -174,10 +179,8 @@ class TrackTable:
 
     def set_anchor(self, rows: torch.Tensor, anchor: torch.Tensor) -> None:
         """The anchor descriptors :math:`(K,D)` of the slots ``rows``, from their described birth patches."""
-        if self.anchor.shape[1] != anchor.shape[1]:  # the first anchors fix the descriptor's dimension
-            if self.anchored.any():
-                raise ValueError(f"anchors of dimension {anchor.shape[1]} for a table of {self.anchor.shape[1]}")
-            self.anchor = anchor.new_full((self.slots, int(anchor.shape[1])), float("nan"))
+        if anchor.shape[1] != self.anchor.shape[1]:
+            raise ShapeError(f"anchors of dimension {anchor.shape[1]} for a table of {self.anchor.shape[1]}")
         self.anchor[rows] = anchor.to(self.anchor.dtype)
         self.anchored[rows] = True
 

@@ -139,7 +139,7 @@ class SELCTracker:
         self._parts: list[Callable[[FrameMatches], torch.Tensor]] = []
         self._frame_index = -1
         self._next_id = 0
-        self._table = TrackTable(self._desc.device, self._desc.dtype)
+        self._table = TrackTable(self._desc.device, self._desc.dtype, self._desc.descriptor_dim)
         reset = getattr(self.redetector, "reset", None)
         if callable(reset):
             reset()
