@@ -16,7 +16,7 @@ from typing import Iterator, Optional
 
 from ._checks import check_range
 
-__all__ = ["default_threads", "max_threads", "set_threads", "torch_threads"]
+__all__ = ["check_threads", "default_threads", "max_threads", "set_threads", "torch_threads"]
 
 
 def max_threads() -> int:
@@ -45,6 +45,17 @@ def default_threads() -> int:
     return 1
 
 
+def check_threads(threads: object, name: str) -> int:
+    """Check a thread count: a whole number in ``[1, max_threads()]`` (more threads than CPUs only slow the work
+    down, and a huge count crashes OpenMP). Returns it as an int.
+
+    Example:
+        >>> check_threads(1, "threads")
+        1
+    """
+    return int(check_range(threads, name, 1, max_threads(), integer=True))
+
+
 def set_threads(threads: Optional[int], name: str = "threads") -> int:
     """Set torch's intra-op and OpenCV's thread counts to ``threads`` (``None``: :func:`default_threads`).
 
@@ -70,11 +81,10 @@ def set_threads(threads: Optional[int], name: str = "threads") -> int:
     import cv2
     import torch
 
-    count = default_threads() if threads is None else threads
-    check_range(count, name, 1, max_threads(), integer=True)
-    torch.set_num_threads(int(count))
-    cv2.setNumThreads(int(count))
-    return int(count)
+    count = check_threads(default_threads() if threads is None else threads, name)
+    torch.set_num_threads(count)
+    cv2.setNumThreads(count)
+    return count
 
 
 @contextlib.contextmanager

@@ -29,8 +29,8 @@ import cv2
 import numpy as np
 import torch
 
-from ._checks import check_bool, check_device, check_positive, check_range, check_writable
-from ._threads import max_threads
+from ._checks import check_bool, check_device, check_positive, check_writable
+from ._threads import check_threads
 from ._threads import torch_threads as _torch_threads
 from .backends import BACKENDS, DenseDescriptor, make_backend
 from .config import MatchConfig, merge_config
@@ -292,7 +292,7 @@ def calc_optical_flow(
     check_bool(lk_pass, "lk_pass")
     check_positive(lk_pass_fb, "lk_pass_fb")
     if torch_threads is not None:
-        check_range(torch_threads, "torch_threads", 1, max_threads(), integer=True)
+        check_threads(torch_threads, "torch_threads")
     for name, array in (("next_pts", next_pts), ("status", status), ("err", err)):
         check_writable(array, name)
     cfg = merge_config(MatchConfig, config, **overrides)

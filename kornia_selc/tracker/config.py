@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Optional
 
 from .._checks import check_choice, check_positive, check_range
-from .._threads import max_threads
+from .._threads import check_threads
 from ..backends import BACKENDS
 from ..config import COARSE_MODES, MatchConfig, _Settings
 from ..detection import DETECTORS, check_quality
@@ -287,4 +287,4 @@ class TrackerConfig(MatchConfig):
         check_choice(self.color_order, "color_order", COLOR_ORDERS)
         check_choice(self.backend, "backend", BACKENDS)
         if self.torch_threads is not None:
-            check_range(self.torch_threads, "torch_threads", 1, max_threads(), integer=True)
+            check_threads(self.torch_threads, "torch_threads")
