@@ -24,8 +24,6 @@ Run::
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -40,7 +38,7 @@ from kornia_selc.data import FOOTAGE, available_footage, read_footage
 from kornia_selc.frames import gray_u8
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tracker_speed import matmul_gflops, write_results  # noqa: E402  (the shared matmul reference and writer)
+from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402  (the shared matmul reference and writer)
 
 #: The sample's parameters.
 LK_PARAMS: dict[str, Any] = {
@@ -163,14 +161,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         "config": vars(args),
         "matmul_gflops": gflops,
         "rows": rows,
-        "load_average_1_5_15_at_end": list(os.getloadavg()),
-        "torch": torch.__version__,
-        "opencv": cv2.__version__,
-        "machine": platform.platform(),
+        **run_environment(),
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_results(payload, out, rst_table)
+    write_results(payload, Path(args.out), rst_table)
     return 0
 
 

@@ -473,11 +473,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             print(f"  {item['op']:32s} {item['self_cpu_ms_per_frame']:8.1f} ms  {100 * item['share']:5.1f} %")
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"\npeak resident memory of the benchmark process: {peak_mb:.0f} MB")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "config": vars(args),
-        "load_average_1_5_15_at_end": list(os.getloadavg()),
         "load_average_1min_at_start": load_before,
         "descriptor": note,
         "matmul_gflops": gflops_mm,
@@ -487,17 +484,26 @@ def main(argv: Optional[list[str]] = None) -> int:
         "profile_1080p": profile,
         "peak_rss_mb": peak_mb,
         "rows": rows,
+        **run_environment(),
+    }
+    write_results(payload, Path(args.out), rst_table)
+    return 0
+
+
+def run_environment() -> dict[str, Any]:
+    """What a results file records of the machine it was measured on (beside its own load average at the start)."""
+    return {
+        "load_average_1_5_15_at_end": list(os.getloadavg()),
         "torch": torch.__version__,
         "opencv": cv2.__version__,
         "machine": platform.platform(),
         "cpu_count": os.cpu_count(),
     }
-    write_results(payload, out, rst_table)
-    return 0
 
 
 def write_results(payload: dict[str, Any], out: Path, table: Callable[[dict[str, Any]], str]) -> None:
-    """Write ``payload`` as JSON to ``out`` and ``table(payload)`` beside it (``<stem>_table.rst``)."""
+    """Write ``payload`` as JSON to ``out`` and ``table(payload)`` beside it (``<stem>_table.rst``); the folder
+    is made when missing."""
     from kornia_selc._io import atomic_write_text
 
     atomic_write_text(out, json.dumps(payload, indent=2))

@@ -43,7 +43,6 @@ import contextlib
 import cProfile
 import multiprocessing
 import os
-import platform
 import pstats
 import statistics
 import sys
@@ -63,7 +62,7 @@ from kornia_selc.eval.tracking import LKTracker
 from kornia_selc.tracker import TrackerConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tracker_speed import matmul_gflops, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
+from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
 
 #: Sizes (W x H) and the clip each reads: (name, clip, resized).
 SIZES = {
@@ -424,17 +423,11 @@ def main(argv: Optional[list[str]] = None) -> int:
     payload = {
         "config": vars(args),
         "load_average_1min_at_start": load_before,
-        "load_average_1_5_15_at_end": list(os.getloadavg()),
         "matmul_gflops": gflops_mm,
         "rows": rows,
-        "torch": torch.__version__,
-        "opencv": cv2.__version__,
-        "machine": platform.platform(),
-        "cpu_count": os.cpu_count(),
+        **run_environment(),
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_results(payload, out, rst_table)
+    write_results(payload, Path(args.out), rst_table)
     return 0
 
 
