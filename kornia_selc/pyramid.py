@@ -134,10 +134,15 @@ class SearchLevel:
         """Which patch positions ``(...,2)`` lie at least ``margin`` pixels inside the patch."""
         return self.peak_offset(points) <= self.patch_size // 2 - self.margin
 
+    @property
+    def _box(self) -> int:
+        """The box-filter factor of the level's image (1: sampled unfiltered)."""
+        return _box_factor(self.scale) if self.antialias and self.scale >= 2.0 else 1
+
     def _filtered(self, image: torch.Tensor, cache: Optional[dict]) -> tuple[torch.Tensor, int]:
-        if not self.antialias or self.scale < 2.0:
+        k = self._box
+        if k == 1:
             return image, 1
-        k = _box_factor(self.scale)
         key = ("box", k)
         if cache is not None and key in cache:
             return cache[key]
@@ -194,7 +199,7 @@ class SearchLevel:
             cache: a per-image dict (e.g. :attr:`kornia_selc.frames.Frame.cache`) that keeps the
                 box-filtered image for the other levels and later calls on the same image.
         """
-        k = _box_factor(self.scale) if self.antialias and self.scale >= 2.0 else 1
+        k = self._box
         if k > 1 and (cache is None or ("box", k) not in cache):
             cropped = self._extract_cropped(image, centres, k)
             if cropped is not None:
