@@ -8,6 +8,7 @@ from __future__ import annotations
 
 # _startup first: a Ctrl-C while the command line imports torch (seconds) exits with one line, no traceback
 from . import _startup, losses, supervision  # noqa: F401
+from ._checks import checks, checks_enabled
 from .backends import BackendUnavailableError, DenseDescriptor, make_backend
 from .config import MatchConfig, PhotometricConfig
 from .descriptor import SELCDescriptor, default_weights_path
@@ -58,6 +59,8 @@ __all__ = [
     "antialias_downsample",
     "build_pyramid",
     "calc_optical_flow",
+    "checks",
+    "checks_enabled",
     "default_weights_path",
     "extract_patches",
     "find_peaks",

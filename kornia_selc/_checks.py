@@ -1,12 +1,20 @@
-"""Input checks shared by every public entry point. Each raises a typed error naming the argument."""
+"""Input checks shared by every public entry point. Each raises a typed error naming the argument.
+
+The checks of tensors and scalars can be turned off for a block (:func:`checks`), as inside
+:meth:`SELCTracker.update <kornia_selc.SELCTracker.update>` once the frame and the caller's points are
+checked: the tracker's own tensors need no second look on every call of every frame. A check that is off still
+returns what it returns when on (the tensor, the number as a float).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 import numbers
 import os
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, Iterator, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -32,11 +40,61 @@ __all__ = [
     "check_similarity_maps",
     "check_tensor",
     "check_writable",
+    "checks",
+    "checks_enabled",
 ]
+
+#: Whether the checks run in this thread / task (see :func:`checks`).
+_ENABLED: contextvars.ContextVar[bool] = contextvars.ContextVar("kornia_selc_checks", default=True)
+
+
+def checks_enabled() -> bool:
+    """Whether the argument checks run here (``True`` unless inside ``checks(False)``).
+
+    Example:
+        >>> checks_enabled()
+        True
+    """
+    return _ENABLED.get()
+
+
+@contextlib.contextmanager
+def checks(enabled: bool) -> Iterator[None]:
+    """Turn the argument checks of the package's functions on or off inside a block (this thread only).
+
+    Off, a function skips the checks of its tensor and number arguments (shapes, dtypes, devices, finite
+    values, ranges) and trusts them, as a hot loop that calls it on tensors it made itself can: the time of a
+    few microseconds per check and the device syncs of the value checks are saved. A wrong argument then
+    fails inside torch, or silently gives a wrong answer: turn them off only around calls whose arguments
+    are known to be right. The setting is restored on leaving the block, also on an error; blocks nest.
+    :meth:`SELCTracker.update <kornia_selc.SELCTracker.update>` checks its frame and points, then runs its own
+    steps with the checks off.
+
+    Args:
+        enabled: ``False`` to skip the checks in the block, ``True`` to run them (inside an outer ``False``).
+
+    Example:
+        >>> import torch
+        >>> from kornia_selc import find_peaks
+        >>> sim = torch.rand(2, 9, 9)
+        >>> with checks(False):
+        ...     peaks = find_peaks(sim, 3)
+        >>> checks_enabled(), peaks["positions"].shape
+        (True, torch.Size([2, 3, 2]))
+    """
+    if not isinstance(enabled, (bool, np.bool_)):
+        raise DTypeError(f"enabled must be True or False, got {type(enabled).__name__}")
+    token = _ENABLED.set(bool(enabled))
+    try:
+        yield
+    finally:
+        _ENABLED.reset(token)
 
 
 def check_tensor(x: object, name: str) -> torch.Tensor:
     """Check that ``x`` is a tensor."""
+    if not _ENABLED.get():
+        return x  # type: ignore[return-value]
     if not isinstance(x, torch.Tensor):
         raise DTypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     if x.device.type == "meta":
@@ -45,6 +103,8 @@ def check_tensor(x: object, name: str) -> torch.Tensor:
 
 
 def check_floating(x: torch.Tensor, name: str) -> None:
+    if not _ENABLED.get():
+        return
     if not x.is_floating_point():
         raise DTypeError(f"{name} must be a floating point tensor, got dtype {x.dtype}")
 
@@ -55,6 +115,8 @@ def _shape_str(shape: Sequence[Union[int, str]]) -> str:
 
 def check_image(image: object, name: str = "image", channels: Optional[Sequence[int]] = None) -> torch.Tensor:
     """Check a ``(B,C,H,W)`` floating point image batch."""
+    if not _ENABLED.get():
+        return image  # type: ignore[return-value]
     image = check_tensor(image, name)
     if image.dim() != 4:
         raise ShapeError(f"{name} must have shape (B,C,H,W), got {tuple(image.shape)}")
@@ -79,6 +141,8 @@ def check_keypoints(
     keypoints: object, name: str = "keypoints", batch: Optional[int] = None, num: Optional[int] = None
 ) -> torch.Tensor:
     """Check a ``(B,N,2)`` floating point keypoint tensor in (x, y) order."""
+    if not _ENABLED.get():
+        return keypoints  # type: ignore[return-value]
     keypoints = check_tensor(keypoints, name)
     if keypoints.dim() != 3 or keypoints.shape[-1] != 2:
         expected = _shape_str(["B" if batch is None else batch, "N" if num is None else num, 2])
@@ -103,6 +167,8 @@ def check_similarity_maps(similarity: object, name: str = "similarity") -> torch
 
 def _check_floating_rank(x: object, name: str, layout: str) -> torch.Tensor:
     """Check a floating point tensor with one axis per letter of ``layout`` (e.g. ``"(M,H,W)"``)."""
+    if not _ENABLED.get():
+        return x  # type: ignore[return-value]
     x = check_tensor(x, name)
     if x.dim() != layout.count(",") + 1:
         raise ShapeError(f"{name} must have shape {layout}, got {tuple(x.shape)}")
@@ -112,6 +178,8 @@ def _check_floating_rank(x: object, name: str, layout: str) -> torch.Tensor:
 
 def check_same_device(*named: tuple[str, torch.Tensor]) -> None:
     """Check that all tensors live on one device."""
+    if not _ENABLED.get():
+        return
     if not named:
         return
     first_name, first = named[0]
@@ -125,6 +193,8 @@ def check_same_device(*named: tuple[str, torch.Tensor]) -> None:
 
 def check_number(value: object, name: str, integer: bool = False) -> float:
     """Check a finite real (or integer) scalar; NaN and infinity are refused. Returns it as a float."""
+    if not _ENABLED.get():
+        return float(value)  # type: ignore[arg-type]
     kinds = (numbers.Integral,) if integer else (numbers.Real,)
     if isinstance(value, bool) or not isinstance(value, kinds):
         kind = "an int" if integer else "a number"
@@ -136,6 +206,8 @@ def check_number(value: object, name: str, integer: bool = False) -> float:
 
 def check_positive(value: object, name: str, integer: bool = False, allow_zero: bool = False) -> float:
     """Check a finite positive scalar argument (``> 0``, or ``>= 0`` with ``allow_zero``). Returns it as a float."""
+    if not _ENABLED.get():
+        return float(value)  # type: ignore[arg-type]
     number = check_number(value, name, integer)
     if number < 0 or (number == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
@@ -145,6 +217,8 @@ def check_positive(value: object, name: str, integer: bool = False, allow_zero: 
 
 def check_range(value: object, name: str, low: float, high: float, integer: bool = False) -> float:
     """Check a finite scalar in the closed interval ``[low, high]``. Returns it as a float."""
+    if not _ENABLED.get():
+        return float(value)  # type: ignore[arg-type]
     number = check_number(value, name, integer)
     if not low <= number <= high:
         raise ValueRangeError(f"{name} must be in [{low}, {high}], got {value}")
@@ -167,6 +241,8 @@ def check_count(value: object, name: str, minimum: int = 1) -> int:
 
 def check_choice(value: Any, name: str, choices: Sequence[Any]) -> None:
     """Check that ``value`` is one of ``choices``."""
+    if not _ENABLED.get():
+        return
     if isinstance(value, (torch.Tensor, np.ndarray)) or value not in tuple(choices):
         options = ", ".join(repr(c) for c in choices)
         raise ValueRangeError(f"{name} must be one of {options}; got {value!r}")
@@ -174,6 +250,8 @@ def check_choice(value: Any, name: str, choices: Sequence[Any]) -> None:
 
 def check_odd_positive(value: object, name: str) -> None:
     """Check a positive odd integer (a window size)."""
+    if not _ENABLED.get():
+        return
     check_positive(value, name, integer=True)
     if int(value) % 2 != 1:  # type: ignore[call-overload]
         raise ValueRangeError(f"{name} must be odd, got {value}")
@@ -212,6 +290,8 @@ def check_writable(array: object, name: str) -> None:
 
 def check_finite(x: torch.Tensor, name: str) -> None:
     """Refuse a tensor holding NaN or infinite values."""
+    if not _ENABLED.get():
+        return
     if x.numel() and not bool(torch.isfinite(x.detach()).all()):
         bad = int((~torch.isfinite(x.detach())).sum())
         raise ValueRangeError(f"{name} must be finite, got {bad} NaN or infinite values; drop or replace them first")
@@ -219,6 +299,8 @@ def check_finite(x: torch.Tensor, name: str) -> None:
 
 def check_bool(value: object, name: str) -> bool:
     """Check a ``True`` / ``False`` flag (numpy booleans too; a tensor or a number is refused)."""
+    if not _ENABLED.get():
+        return bool(value)
     if not isinstance(value, (bool, np.bool_)):
         raise DTypeError(f"{name} must be True or False, got {type(value).__name__}")
     return bool(value)

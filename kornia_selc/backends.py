@@ -56,7 +56,7 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from ._checks import check_bool, check_choice, check_tensor
+from ._checks import check_bool, check_choice, check_tensor, checks_enabled
 from ._io import atomic_write
 from .errors import DeviceError, DTypeError, SELCError, ShapeError
 from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
@@ -204,6 +204,8 @@ def _wrap(output: object, squared_norms: Optional[Sequence[Any]] = None) -> Desc
 
 
 def _check_patches(patches: object, descriptor: DenseDescriptor) -> torch.Tensor:
+    if not checks_enabled():
+        return patches.to(descriptor.dtype)  # type: ignore[attr-defined]
     patches = check_tensor(patches, "patches")
     if patches.dim() != 4 or patches.shape[1] != descriptor.in_channels:
         raise ShapeError(

@@ -25,7 +25,7 @@ import kornia.color
 import numpy as np
 import torch
 
-from ._checks import check_choice, check_image
+from ._checks import check_choice, check_image, checks_enabled
 from .errors import DTypeError, ShapeError, ValueRangeError
 
 __all__ = [
@@ -57,7 +57,7 @@ def check_unit_range(image: torch.Tensor, name: str) -> None:
         ...
         kornia_selc.errors.ValueRangeError: frame must hold values in [0, 1], got values in [200, 200]; ...
     """
-    if image.numel() == 0:
+    if image.numel() == 0 or not checks_enabled():
         return
     low, high = (float(v) for v in torch.aminmax(image.detach()))
     if not (-_RANGE_TOLERANCE <= low and high <= 1.0 + _RANGE_TOLERANCE):

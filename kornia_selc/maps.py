@@ -27,7 +27,7 @@ from typing import Callable, Optional, Sequence, TypeVar, Union, cast
 import torch
 import torch.nn.functional as F
 
-from ._checks import check_descriptor_maps, check_tensor
+from ._checks import check_descriptor_maps, check_tensor, checks_enabled
 from .errors import DTypeError, ShapeError
 from .patches import _pixel_to_grid
 
@@ -192,6 +192,8 @@ class DescriptorMaps(abc.ABC):
         return self.num
 
     def _check_rows_of(self, tensor: torch.Tensor, name: str, trailing: tuple[int, ...]) -> torch.Tensor:
+        if not checks_enabled():
+            return tensor.to(self.dtype)
         tensor = check_tensor(tensor, name)
         if tensor.shape != (self.num, *trailing):
             shape = ",".join(str(s) for s in (self.num, *trailing))

@@ -24,6 +24,7 @@ from ._checks import (
     check_positive,
     check_same_device,
     check_similarity_maps,
+    checks_enabled,
 )
 from .backends import DenseDescriptor, _resolve_descriptor, as_descriptor
 from .config import MatchConfig, merge_config
@@ -307,6 +308,8 @@ def match_level(
 def _check_pair(
     image0: object, image1: object, keypoints0: object, keypoints1_init: object
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Optional[torch.Tensor]]:
+    if not checks_enabled():
+        return image0, image1, keypoints0, keypoints1_init  # type: ignore[return-value]
     image0 = check_image(image0, "image0")
     image1 = check_image(image1, "image1")
     if image0.shape[:2] != image1.shape[:2]:

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 import torch
 
-from ._checks import check_bool, check_device, check_positive, check_writable
+from ._checks import check_bool, check_device, check_positive, check_writable, checks
 from ._threads import check_threads
 from ._threads import torch_threads as _torch_threads
 from .backends import BACKENDS, DenseDescriptor, make_backend
@@ -344,7 +344,7 @@ def calc_optical_flow(
         if hard.size > 0:
             kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype
             init = None if guess is None else torch.from_numpy(guess[hard]).to(dev)[None]
-            with torch.inference_mode():
+            with torch.inference_mode(), checks(False):  # the arguments are checked above
                 out = match_pyramid(pyramid, run, image0, image1, kps0, init, cfg)
             p1[hard] = out["keypoints1"][0].float().cpu().numpy()
             st[hard] = out["valid"][0].cpu().numpy().astype(np.uint8)

@@ -27,6 +27,7 @@ from ._checks import (
     check_range,
     check_same_device,
     check_tensor,
+    checks_enabled,
 )
 from .errors import ShapeError, ValueRangeError
 
@@ -72,6 +73,8 @@ def patch_to_image(points: torch.Tensor, centers: torch.Tensor, patch_size: int,
 
 
 def _check_mapping(points: object, centers: object, patch_size: object, scale: object) -> None:
+    if not checks_enabled():
+        return
     shapes = []
     for name, value in (("points", points), ("centers", centers)):
         tensor = check_tensor(value, name)

@@ -43,6 +43,7 @@ from typing import Any, Callable, Optional, Sequence, Union
 import numpy as np
 import torch
 
+from .._checks import checks
 from .._threads import torch_threads
 from ..backends import _resolve_descriptor
 from ..config import merge_config
@@ -249,24 +250,25 @@ class SELCTracker:
         self._frame_index += 1
         rows = table.live.nonzero().squeeze(1)
         pred = None if predicted is None else self._check_predicted(predicted, int(rows.numel()))
-        table.scores = {}
-        # 3.-7. follow the live tracks (prediction, LK pass, fine match, re-acquisition, acceptance, state update)
-        step, tracked, missing = None, 0, 0
-        motion = torch.zeros(2, device=table.ids.device, dtype=table.positions.dtype)
-        if rows.numel() > 0 and self._previous is not None:
-            step = self._track(frame, self._previous, rows, pred)
-            motion = step.motion
-            alive = table.ids[rows] >= 0
-            tracked = int((alive & (table.missing[rows] == 0)).sum())
-            missing = int((alive & (table.missing[rows] > 0)).sum())
-        # 8. start the caller's points and refill with new corners
-        detect = cfg.redetect or (self._previous is None and points is None)
-        new, started = self._birth(frame, motion, points, detect)
-        self._previous = frame
-        # 9. compact the table when many slots are free, then report
-        keep = table.compact_if_sparse()
-        if keep is not None and new is not None:
-            new = new[keep]
+        with checks(False):  # the inputs are checked: the steps run on the tracker's own tensors
+            table.scores = {}
+            # 3.-7. follow the live tracks (prediction, LK pass, fine match, re-acquisition, acceptance, update)
+            step, tracked, missing = None, 0, 0
+            motion = torch.zeros(2, device=table.ids.device, dtype=table.positions.dtype)
+            if rows.numel() > 0 and self._previous is not None:
+                step = self._track(frame, self._previous, rows, pred)
+                motion = step.motion
+                alive = table.ids[rows] >= 0
+                tracked = int((alive & (table.missing[rows] == 0)).sum())
+                missing = int((alive & (table.missing[rows] > 0)).sum())
+            # 8. start the caller's points and refill with new corners
+            detect = cfg.redetect or (self._previous is None and points is None)
+            new, started = self._birth(frame, motion, points, detect)
+            self._previous = frame
+            # 9. compact the table when many slots are free, then report
+            keep = table.compact_if_sparse()
+            if keep is not None and new is not None:
+                new = new[keep]
         out = self._output(new, step)
         lost = None if step is None else step.lost
         self.stats = {
