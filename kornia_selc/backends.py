@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import functools
 import hashlib
 import importlib.util
 import io
@@ -56,7 +57,7 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from ._checks import check_bool, check_choice, check_tensor, checks_enabled
+from ._checks import check_bool, check_choice, check_tensor, checks, checks_enabled
 from ._io import atomic_write
 from .errors import DeviceError, DTypeError, SELCError, ShapeError
 from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
@@ -183,6 +184,14 @@ class ModuleDescriptor:
     def describe(self, patches: torch.Tensor) -> DescriptorMaps:
         patches = _check_patches(patches, self)
         return _wrap(self.run(patches), getattr(self.module, "level_squared_norms", None))
+
+    def match(
+        self, maps0: DescriptorMaps, points0: torch.Tensor, maps1: DescriptorMaps, config: Any, mutual: bool
+    ) -> Optional[dict[str, torch.Tensor]]:
+        """The match of two sets of this descriptor's maps where the backend runs it itself (ONNX Runtime),
+        else ``None`` (:func:`~kornia_selc.matching.run_match` then matches them in torch)."""
+        runner = getattr(self.run, "match", None)
+        return runner(maps0, points0, maps1, config, mutual) if callable(runner) else None
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({type(self.module).__name__})"
@@ -431,8 +440,139 @@ def _weights_digest(module: nn.Module) -> str:
     return digest.hexdigest()
 
 
+def _onnx_session(model: Any) -> Any:
+    """An ONNX Runtime session of ``model`` (a path or the bytes) on the CPU, with torch's thread count; its idle
+    workers sleep instead of spinning (a front end shares its CPU with other threads)."""
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = max(1, torch.get_num_threads())
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    source = str(model) if isinstance(model, Path) else model
+    return onnxruntime.InferenceSession(source, options, providers=["CPUExecutionProvider"])
+
+
+def _onnx_cache_path(kind: str, shape: str, signature: str) -> Path:
+    """The cache file of an export: ``kind`` and ``shape`` name it, ``signature`` (everything the graph
+    depends on, with the versions of the package, torch and onnx) is hashed into it."""
+    import onnx
+
+    from . import __version__
+
+    text = f"{signature}|opset {ONNX_OPSET}|kornia_selc {__version__}|torch {torch.__version__}|onnx {onnx.__version__}"
+    return cache_dir() / "onnx" / f"{kind}-{shape}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.onnx"
+
+
+def _export_onnx(module: nn.Module, args: tuple, names: list[str], dynamic: tuple, target: Any) -> None:
+    """Export ``module`` on the example ``args`` (batch axes ``dynamic``) to ``target`` (a path or a buffer)."""
+    exporter_log = logging.getLogger("torch.onnx")  # its notes (e.g. torchvision's operators not registered)
+    level = exporter_log.level
+    exporter_log.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore")
+            program = torch.onnx.export(
+                module, args, None, input_names=names, dynamic_shapes=dynamic, opset_version=ONNX_OPSET, dynamo=True
+            )
+    finally:
+        exporter_log.setLevel(level)
+    if program is None:
+        raise SELCError("torch.onnx.export returned no ONNX program")
+    import onnx
+
+    proto = program.model_proto
+    if isinstance(target, io.BytesIO):
+        target.write(proto.SerializeToString())
+    else:
+        onnx.save_model(proto, str(target), save_as_external_data=False)
+
+
+def _load_or_export(
+    path: Path, what: str, detail: str, export: Callable[[Any], None], check: Callable[[Any], None]
+) -> Any:
+    """The session of the cached export at ``path``, or of a new export (``export(target)``), written there
+    atomically and logged (``what`` is exported ``detail``); ``check(session)`` refuses a session that does
+    not take the expected inputs."""
+
+    def opened(model: Any) -> Any:
+        session = _onnx_session(model)
+        check(session)
+        return session
+
+    if path.is_file():
+        try:
+            session = opened(path)
+        except Exception as exc:  # ONNX Runtime raises its own exception classes for an unreadable model
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            warnings.warn(
+                f"the cached ONNX export {path} cannot be loaded ({reason[:200]}); exporting it again",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        else:
+            logger.info("loaded the ONNX export of %s %s from the cache: %s", what, detail, path)
+            return session
+    logger.info("exporting %s to ONNX %s to %s (first use of this shape, seconds)", what, detail, path)
+    t0 = time.perf_counter()
+    try:
+        atomic_write(path, export)
+    except OSError as exc:  # no cache folder to write to: run this export without keeping it
+        warnings.warn(
+            f"cannot write the ONNX cache file {path} ({exc}); the export is not kept", RuntimeWarning, stacklevel=3
+        )
+        data = io.BytesIO()
+        export(data)
+        logger.info("exported in %.1f s", time.perf_counter() - t0)
+        return opened(data.getvalue())
+    logger.info("exported in %.1f s", time.perf_counter() - t0)
+    return opened(path)
+
+
+class _MatchGraph(nn.Module):
+    """:func:`~kornia_selc.matching.match_maps` with the mutual check, as a graph to export: per-scale maps with
+    the known norms ``known`` (their levels and norm maps) and source points in, the match out. The peak and
+    refinement settings of ``config`` are constants of the graph."""
+
+    def __init__(self, known: tuple[Any, ...], config: Any) -> None:
+        super().__init__()
+        self.known = known
+        self.config = config
+
+    def forward(
+        self,
+        levels0: list[torch.Tensor],
+        inverse0: torch.Tensor,
+        levels1: list[torch.Tensor],
+        inverse1: torch.Tensor,
+        points0: torch.Tensor,
+    ) -> tuple[torch.Tensor, ...]:
+        from .matching import match_maps
+
+        maps0 = MultiScaleMaps._of(levels0, inverse0, self.known)
+        maps1 = MultiScaleMaps._of(levels1, inverse1, self.known)
+        with checks(False):
+            out = match_maps(maps0, points0, maps1, self.config, mutual=True)
+        return out["points1"], out["confidence"], out["margin"], out["points0_back"]
+
+
+@functools.lru_cache(maxsize=1)
+def _match_code() -> str:
+    """A hash of the source of the modules the match graph runs: an export of other code is not reused."""
+    from . import maps, matching, patches, refine
+
+    digest = hashlib.sha256()
+    for module in (maps, matching, patches, refine):
+        digest.update(Path(str(module.__file__)).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+#: The settings of :class:`~kornia_selc.config.MatchConfig` that the match graph holds as constants.
+_MATCH_SETTINGS = ("subpixel", "refine_window", "temperature", "nms_radius")
+
+
 class _OnnxRun:
-    """Runs an exported module in ONNX Runtime; one export and session per patch size, cached on disk."""
+    """Runs an exported module in ONNX Runtime; one export and session per patch size, cached on disk. It
+    also runs the match of its maps (:meth:`match`): one graph per map layout and peak settings."""
 
     def __init__(self, module: nn.Module, in_channels: int) -> None:
         if not onnx_installed():
@@ -441,7 +581,7 @@ class _OnnxRun:
         #: the graph that is exported: with the norm map when the maps are per scale with known norms
         self.graph: nn.Module = _WithInverseNorm(module) if hasattr(module, "level_squared_norms") else module
         self.in_channels = in_channels
-        self._sessions: dict[tuple[int, int], Any] = {}
+        self._sessions: dict[Any, Any] = {}
         self._lock = threading.Lock()
         self._digest: Optional[str] = None
 
@@ -449,96 +589,30 @@ class _OnnxRun:
         key = (height, width)
         with self._lock:
             if key not in self._sessions:
-                self._sessions[key] = self._load_or_export(height, width)
+                self._sessions[key] = _load_or_export(
+                    self.cache_path(height, width),
+                    "the descriptor",
+                    f"for (B,{self.in_channels},{height},{width}) patches",
+                    lambda target: self._export(target, height, width),
+                    lambda session: self._check(session, height, width),
+                )
             return self._sessions[key]
 
     def cache_path(self, height: int, width: int) -> Path:
         """The cache file of the export for ``(height, width)`` patches."""
-        import onnx
-
-        from . import __version__
-
         if self._digest is None:
             self._digest = _weights_digest(self.module)
         signature = (
-            f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|opset {ONNX_OPSET}|"
-            f"graph {type(self.graph).__name__}|"
-            f"kornia_selc {__version__}|torch {torch.__version__}|onnx {onnx.__version__}"
+            f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|graph {type(self.graph).__name__}"
         )
-        name = hashlib.sha256(signature.encode()).hexdigest()[:32]
-        return cache_dir() / "onnx" / f"descriptor-{self.in_channels}x{height}x{width}-{name}.onnx"
-
-    def _load_or_export(self, height: int, width: int) -> Any:
-        path = self.cache_path(height, width)
-        if path.is_file():
-            try:
-                session = self._open(path, height, width)
-            except Exception as exc:  # ONNX Runtime raises its own exception classes for an unreadable model
-                reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                warnings.warn(
-                    f"the cached ONNX export {path} cannot be loaded ({reason[:200]}); exporting it again",
-                    RuntimeWarning,
-                    stacklevel=2,
-                )
-            else:
-                logger.info("loaded the ONNX export of the descriptor from the cache: %s", path)
-                return session
-        logger.info(
-            "exporting the descriptor to ONNX for (B,%d,%d,%d) patches to %s (first use of this patch shape, "
-            "a few seconds)",
-            self.in_channels,
-            height,
-            width,
-            path,
-        )
-        t0 = time.perf_counter()
-        try:
-            atomic_write(path, lambda tmp: self._export(tmp, height, width))
-        except OSError as exc:  # no cache folder to write to: run this export without keeping it
-            warnings.warn(
-                f"cannot write the ONNX cache file {path} ({exc}); the export is not kept", RuntimeWarning, stacklevel=2
-            )
-            data = io.BytesIO()
-            self._export(data, height, width)
-            logger.info("exported in %.1f s", time.perf_counter() - t0)
-            return self._open(data.getvalue(), height, width)
-        logger.info("exported in %.1f s", time.perf_counter() - t0)
-        return self._open(path, height, width)
+        return _onnx_cache_path("descriptor", f"{self.in_channels}x{height}x{width}", signature)
 
     def _export(self, target: Any, height: int, width: int) -> None:
         example = torch.zeros(2, self.in_channels, height, width)
         module = copy.deepcopy(self.graph).to("cpu", torch.float32).eval()
-        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
-            warnings.simplefilter("ignore")
-            program = torch.onnx.export(
-                module,
-                (example,),
-                None,
-                input_names=["patches"],
-                dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
-                opset_version=ONNX_OPSET,
-                dynamo=True,
-            )
-        if program is None:
-            raise SELCError("torch.onnx.export returned no ONNX program")
-        import onnx
+        _export_onnx(module, (example,), ["patches"], ({0: torch.export.Dim("batch", min=1)},), target)
 
-        proto = program.model_proto
-        if isinstance(target, io.BytesIO):
-            target.write(proto.SerializeToString())
-        else:
-            onnx.save_model(proto, str(target), save_as_external_data=False)
-
-    def _open(self, model: Any, height: int, width: int) -> Any:
-        """An ONNX Runtime session of ``model`` (a path or the bytes), checked to take these patches."""
-        import onnxruntime
-
-        options = onnxruntime.SessionOptions()
-        options.intra_op_num_threads = max(1, torch.get_num_threads())
-        # idle workers sleep instead of spinning: a front end shares its CPU with other threads
-        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        source = str(model) if isinstance(model, Path) else model
-        session = onnxruntime.InferenceSession(source, options, providers=["CPUExecutionProvider"])
+    def _check(self, session: Any, height: int, width: int) -> None:
         inputs = [(i.name, list(i.shape[1:])) for i in session.get_inputs()]
         if inputs != [("patches", [self.in_channels, height, width])]:
             raise ShapeError(f"the model takes {inputs}, not (B,{self.in_channels},{height},{width}) patches")
@@ -546,7 +620,6 @@ class _OnnxRun:
             wanted = len(self.graph.level_squared_norms) + 1
             if len(session.get_outputs()) != wanted:
                 raise ShapeError(f"the model gives {len(session.get_outputs())} outputs, not {wanted}")
-        return session
 
     def __call__(self, patches: torch.Tensor) -> Any:
         if patches.shape[0] == 0:
@@ -557,6 +630,77 @@ class _OnnxRun:
         feed = {"patches": patches.detach().to("cpu", torch.float32).contiguous().numpy()}
         outputs = tuple(torch.from_numpy(o).to(patches.device, patches.dtype) for o in session.run(None, feed))
         return self.graph.maps(outputs) if isinstance(self.graph, _WithInverseNorm) else outputs
+
+    def match(
+        self, maps0: DescriptorMaps, points0: torch.Tensor, maps1: DescriptorMaps, config: Any, mutual: bool
+    ) -> Optional[dict[str, torch.Tensor]]:
+        """:func:`~kornia_selc.matching.match_maps` of ``maps0`` and ``maps1`` in one ONNX Runtime call: its
+        ``points1``, ``confidence``, ``margin`` and, with ``mutual``, ``points0_back`` (not the similarity maps).
+        ``None`` where the graph does not apply (maps that are not per scale with known norms, of another
+        layout or device, no maps, or a gradient to keep): the caller matches them itself."""
+        if not (isinstance(maps0, MultiScaleMaps) and isinstance(maps1, MultiScaleMaps)) or maps0.num == 0:
+            return None
+        layout = tuple(tuple(t.shape[1:]) for t in maps0.levels)
+        if layout != tuple(tuple(t.shape[1:]) for t in maps1.levels) or maps0.num != maps1.num:
+            return None
+        known = maps0._known  # noqa: SLF001
+        if maps1._known != known or any(k is None for k in known):  # noqa: SLF001
+            return None
+        tensors = [*maps0.levels, maps0.inverse_norm, *maps1.levels, maps1.inverse_norm, points0]
+        if any(t.requires_grad or t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
+            return None
+        known_values = tuple(float(k) for k in known)  # type: ignore[arg-type]  # none is None (above)
+        settings = tuple(getattr(config, name) for name in _MATCH_SETTINGS)
+        key = ("match", layout, known_values, settings)
+        with self._lock:
+            if key not in self._sessions:
+                names = [f"input{i}" for i in range(len(tensors))]
+                shape = "_".join("x".join(str(d) for d in level) for level in layout)
+                signature = (
+                    f"match|levels {layout} float32|known {known_values!r}|settings {settings!r}|code {_match_code()}"
+                )
+                self._sessions[key] = _load_or_export(
+                    _onnx_cache_path("match", shape, signature),
+                    "the match",
+                    f"of {shape} maps",
+                    lambda target: self._export_match(target, maps0, maps1, points0, config),
+                    lambda session: self._check_match(session, names),
+                )
+            session = self._sessions[key]
+        feed = {f"input{i}": t.detach().contiguous().numpy() for i, t in enumerate(tensors)}
+        points1, confidence, margin, back = (torch.from_numpy(o) for o in session.run(None, feed))
+        out = {"points1": points1, "confidence": confidence, "margin": margin}
+        if mutual:
+            out["points0_back"] = back
+        return out
+
+    @staticmethod
+    def _export_match(
+        target: Any, maps0: MultiScaleMaps, maps1: MultiScaleMaps, points0: torch.Tensor, config: Any
+    ) -> None:
+        graph = _MatchGraph(maps0._known, config).eval()  # noqa: SLF001
+        batch = torch.export.Dim("batch", min=1)
+        n = len(maps0.levels)
+        dynamic = ([{0: batch}] * n, {0: batch}, [{0: batch}] * n, {0: batch}, {0: batch})
+        with torch.inference_mode(False):  # an export traces outside inference mode, on ordinary tensors
+
+            def rows(t: torch.Tensor) -> torch.Tensor:  # three copies of the first row: a batch of 1 would be fixed
+                return t[:1].detach().clone().expand(3, *t.shape[1:]).contiguous()
+
+            example = (
+                [rows(t) for t in maps0.levels],
+                rows(maps0.inverse_norm),
+                [rows(t) for t in maps1.levels],
+                rows(maps1.inverse_norm),
+                rows(points0),
+            )
+            _export_onnx(graph, example, [f"input{i}" for i in range(2 * n + 3)], dynamic, target)
+
+    @staticmethod
+    def _check_match(session: Any, names: list[str]) -> None:
+        inputs = [i.name for i in session.get_inputs()]
+        if inputs != names or len(session.get_outputs()) != 4:
+            raise ShapeError(f"the match model takes {inputs}, not {names}")
 
 
 def _onnx(descriptor: DenseDescriptor) -> DenseDescriptor:

@@ -13,9 +13,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import check_bool, check_choice, check_floating, check_path, check_range, check_tensor
+from ._graph import in_graph
 from ._io import atomic_torch_save
 from .errors import DeviceError, ShapeError, ValueRangeError, WeightsError
-from .maps import MultiScaleMaps, in_graph
+from .maps import MultiScaleMaps
 
 __all__ = ["SELCDescriptor", "default_weights_path"]
 

@@ -21,37 +21,15 @@ Both support row selection, concatenation and assignment, so the tracker keeps t
 from __future__ import annotations
 
 import abc
-import functools
-from typing import Callable, Optional, Sequence, TypeVar, Union, cast
+from typing import Optional, Sequence, TypeVar, Union
 
 import torch
 import torch.nn.functional as F
 
 from ._checks import check_descriptor_maps, check_tensor, checks_enabled
+from ._graph import eager_cache
 from .errors import DTypeError, ShapeError
 from .patches import _pixel_to_grid
-
-
-def in_graph() -> bool:
-    """Whether ``torch.compile`` or ``torch.export`` (the ONNX exporter) is tracing the code."""
-    compiler = getattr(torch, "compiler", None)
-    return any(bool(getattr(compiler, name, lambda: False)()) for name in ("is_compiling", "is_exporting"))
-
-
-_F = TypeVar("_F", bound=Callable[..., object])
-
-
-def _cached(fn: _F) -> _F:
-    """:func:`functools.lru_cache` of ``fn`` in eager mode; a traced graph (compile, export) computes it anew,
-    so that no traced tensor is cached and later met outside the graph."""
-    cached = functools.lru_cache(maxsize=64)(fn)
-
-    @functools.wraps(fn)
-    def call(*args: object) -> object:
-        return fn(*args) if in_graph() else cached(*args)
-
-    call.cache_clear = cached.cache_clear  # type: ignore[attr-defined]
-    return cast(_F, call)
 
 __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_descriptors", "similarity_map"]
 
@@ -215,7 +193,7 @@ class DenseMaps(DescriptorMaps):
 
     @property
     def num(self) -> int:
-        return int(self.tensor.shape[0])
+        return self.tensor.shape[0]  # no int(): a traced graph keeps the number of maps symbolic
 
     @property
     def size(self) -> tuple[int, int]:
@@ -273,7 +251,7 @@ def _resize_index(
     return first.long().clamp(max=in_size - 1), src - first
 
 
-@_cached
+@eager_cache(maxsize=64)
 def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """The ``(out_size, in_size)`` matrix of a 1-D bilinear resize with ``align_corners=False``.
 
@@ -296,7 +274,7 @@ def _resize_matrix(out_size: int, in_size: int, device: torch.device, dtype: tor
     return matrix
 
 
-@_cached
+@eager_cache(maxsize=64)
 def _stacked_resize(out_size: int, in_sizes: tuple[int, ...], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """The resize matrices of :func:`_resize_matrix` from each of ``in_sizes`` side by side, ``(out, sum(in))``.
 
@@ -310,7 +288,7 @@ def _stacked_resize(out_size: int, in_sizes: tuple[int, ...], device: torch.devi
         return torch.cat([_resize_matrix(out_size, n, device, dtype) for n in in_sizes], dim=1)
 
 
-@_cached
+@eager_cache(maxsize=64)
 def _norm_weights(
     out_size: int, in_size: int, device: torch.device, dtype: torch.dtype
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -401,7 +379,7 @@ class MultiScaleMaps(DescriptorMaps):
 
     @property
     def num(self) -> int:
-        return int(self.levels[0].shape[0])
+        return self.levels[0].shape[0]  # no int(): a traced graph keeps the number of maps symbolic
 
     @property
     def size(self) -> tuple[int, int]:

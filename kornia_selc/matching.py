@@ -10,7 +10,6 @@ tensors) and :func:`match_level` (one search level of :mod:`kornia_selc.pyramid`
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass
 from typing import Any, Optional, Union
 
@@ -26,6 +25,7 @@ from ._checks import (
     check_similarity_maps,
     checks_enabled,
 )
+from ._graph import eager_cache
 from .backends import DenseDescriptor, _resolve_descriptor, as_descriptor
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
@@ -48,6 +48,7 @@ __all__ = [
     "match_level",
     "match_maps",
     "match_pyramid",
+    "run_match",
     "sample_descriptors",
     "similarity_map",
 ]
@@ -99,7 +100,7 @@ def _near_cells(idx: torch.Tensor, height: int, width: int, radius: int) -> torc
     return ((cells // width - rows).abs() <= radius) & ((cells % width - cols).abs() <= radius)
 
 
-@functools.lru_cache(maxsize=8)
+@eager_cache(maxsize=8)
 def _within_radius(height: int, width: int, radius: int, device: torch.device) -> torch.Tensor:
     """:func:`_near_cells` of every cell, ``(H*W, H*W)`` (cached per map size and radius).
 
@@ -135,7 +136,7 @@ def match_maps(
         ``points0_back (M,2)`` (``maps0`` pixels).
     """
     cfg = config if config is not None else MatchConfig()
-    if len(maps0) != len(maps1) or maps0.dim != maps1.dim:
+    if maps0.num != maps1.num or maps0.dim != maps1.dim:
         raise ShapeError(
             f"maps0 ({len(maps0)} maps, D={maps0.dim}) and maps1 ({len(maps1)} maps, D={maps1.dim}) must agree"
         )
@@ -144,6 +145,34 @@ def match_maps(
         back = _at_least_float32(maps0.similarity(maps1.sample(out["points1"].to(points0.dtype))))
         out["points0_back"] = refine_peaks(back, cfg.subpixel, cfg.refine_window, cfg.temperature)
     return out
+
+
+def run_match(
+    descriptor: object,
+    maps0: DescriptorMaps,
+    points0: torch.Tensor,
+    maps1: DescriptorMaps,
+    config: MatchConfig,
+    mutual: bool,
+) -> dict[str, torch.Tensor]:
+    """:func:`match_maps` of maps that ``descriptor`` made, in its backend where that runs the match itself
+    (``backend="onnxruntime"``: the whole match in one call, instead of a few hundred small torch operations),
+    else in torch.
+
+    Returns:
+        dict with ``points1``, ``confidence``, ``margin`` and, with ``mutual``, ``points0_back``, as
+        :func:`match_maps`; its ``similarity`` maps only from torch.
+
+    Example:
+        >>> desc = make_backend(SELCDescriptor(), "eager")
+        >>> maps = desc.describe(torch.rand(2, 1, 16, 16))
+        >>> out = run_match(desc, maps, torch.full((2, 2), 8.0), maps, MatchConfig(), mutual=True)
+        >>> out["points1"].shape, out["points0_back"].shape
+        (torch.Size([2, 2]), torch.Size([2, 2]))
+    """
+    fast = getattr(descriptor, "match", None)
+    out = fast(maps0, points0, maps1, config, mutual) if callable(fast) else None
+    return out if out is not None else match_maps(maps0, points0, maps1, config, mutual)
 
 
 def match_descriptors(
@@ -288,7 +317,7 @@ def match_level(
     else:
         maps1 = descriptor.describe(patches1)
     points0 = keypoints0.new_full((b * n, 2), level.centre)
-    res = match_maps(maps0, points0, maps1, config, mutual)
+    res = run_match(descriptor, maps0, points0, maps1, config, mutual)
     points1 = res["points1"].view(b, n, 2)
     back = None
     if mutual:

@@ -9,7 +9,6 @@ the pyramid) the image is first box-filtered by ``floor(scale)`` so the resample
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Callable, Optional
 
@@ -29,6 +28,7 @@ from ._checks import (
     check_tensor,
     checks_enabled,
 )
+from ._graph import eager_cache
 from .errors import ShapeError, ValueRangeError
 
 __all__ = [
@@ -298,7 +298,7 @@ def _resample(level: torch.Tensor, centers: torch.Tensor, p: int, step: float, p
     return sampled.reshape(b, c, n, p, p).permute(0, 2, 1, 3, 4)
 
 
-@functools.lru_cache(maxsize=16)
+@eager_cache(maxsize=16)
 def _offsets(p: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     """Offsets ``(P,)`` of a patch's pixels from its centre pixel ``P // 2``: ``-(P // 2) .. P - 1 - P // 2``."""
     with torch.inference_mode(False):  # cached: usable outside inference mode when first made inside it

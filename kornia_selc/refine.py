@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Optional, Union, cast
 
 import torch
 from torch import nn
 
 from ._checks import check_bool, check_choice, check_odd_positive, check_positive, check_similarity_maps
+from ._graph import eager_cache
 
 __all__ = ["SUBPIXEL_METHODS", "SoftArgmaxRefine", "quadratic_refine", "refine_peaks", "soft_argmax_refine"]
 
@@ -87,7 +87,7 @@ def soft_argmax_refine(
     return pos, torch.sqrt(var + torch.finfo(dt).eps)
 
 
-@functools.lru_cache(maxsize=16)
+@eager_cache(maxsize=16)
 def _window_offsets(window: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     """Row and column offsets ``(1, window**2)`` of the cells of a ``window x window`` window, row-major.
 

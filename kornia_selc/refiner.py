@@ -44,7 +44,7 @@ from .backends import DenseDescriptor, _resolve_descriptor, as_descriptor
 from .config import MatchConfig, merge_config
 from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from .frames import check_unit_range, to_channels
-from .matching import inside_image, match_maps
+from .matching import inside_image, run_match
 from .pyramid import SearchLevel, build_pyramid
 
 __all__ = ["MATCH_KEYS", "SELCRefiner", "affine_patches", "laf_frames", "refine_matches"]
@@ -328,7 +328,7 @@ def _refine(
             if level is pyramid.fine:
                 fine_maps0 = maps0
         points0 = kp0.new_full((m, 2), level.centre)
-        res = match_maps(maps0, points0, maps1, cfg, mutual)
+        res = run_match(desc, maps0, points0, maps1, cfg, mutual)
         points1 = res["points1"].to(kp0.dtype)
         estimate = centres + level.scale * _apply(frames, points1 - level.centre)
         if i < len(steps) - 1:

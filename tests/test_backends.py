@@ -271,3 +271,49 @@ def test_unwritable_onnx_cache_still_runs(tmp_path: Path, monkeypatch: pytest.Mo
     with pytest.warns(RuntimeWarning, match="cannot write the ONNX cache file"):
         got = make_backend(net, "onnxruntime").describe(x).dense()
     torch.testing.assert_close(got, net(x).detach(), atol=1e-5, rtol=0)
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_onnxruntime_runs_the_match_in_one_graph_and_agrees(
+    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from kornia_selc.config import MatchConfig
+    from kornia_selc.maps import DenseMaps
+    from kornia_selc.matching import match_maps, run_match
+
+    backend = make_backend(net, "onnxruntime")
+    cfg = MatchConfig(temperature=0.05)
+    torch.manual_seed(1)
+    scene = torch.rand(1, 1, 40, 40)
+    exports = _count_exports(monkeypatch)
+    with torch.inference_mode():
+        for k in (1, 6):  # the export's batch is not fixed to the first one
+            x0 = scene[..., 4:20, 4:20].expand(k, 1, 16, 16) + 0.01 * torch.rand(k, 1, 16, 16)
+            x1 = torch.roll(x0, (1, 2), dims=(-2, -1))  # moved by (x=2, y=1): one clear peak
+            maps0, maps1 = backend.describe(x0), backend.describe(x1)
+            points0 = torch.full((k, 2), 7.0) + torch.rand(k, 2)
+            with caplog.at_level(logging.INFO, logger="kornia_selc.backends"):
+                got = run_match(backend, maps0, points0, maps1, cfg, mutual=True)
+            ref = match_maps(maps0, points0, maps1, cfg, mutual=True)  # torch, after the export (no traced cache)
+            assert set(got) == {"points1", "confidence", "margin", "points0_back"}
+            for key in got:
+                torch.testing.assert_close(got[key], ref[key], atol=1e-4, rtol=0)
+            assert isinstance(float(ref["points1"].sum()), float)
+        assert "exporting the match to ONNX" in caplog.text
+        assert len(exports) == 2  # the descriptor and the match, once each
+        no_back = run_match(backend, maps0, points0, maps1, cfg, mutual=False)
+        assert "points0_back" not in no_back and len(exports) == 2
+        torch.testing.assert_close(no_back["points1"], ref["points1"], atol=1e-4, rtol=0)
+        # other peak settings: their own graph; maps it does not take: matched in torch
+        run_match(backend, maps0, points0, maps1, MatchConfig(temperature=0.02), mutual=True)
+        assert len(exports) == 3
+        dense0, dense1 = DenseMaps(maps0.dense()), DenseMaps(maps1.dense())
+        assert backend.match(dense0, points0, dense1, cfg, True) is None  # type: ignore[attr-defined]
+        fallback = run_match(backend, dense0, points0, dense1, cfg, mutual=True)
+        assert "similarity" in fallback
+        torch.testing.assert_close(fallback["points1"], ref["points1"], atol=1e-4, rtol=0)
+    # with a gradient to keep, torch matches
+    source = torch.rand(2, 2, requires_grad=True)
+    with torch.no_grad():
+        m0, m1 = backend.describe(torch.rand(2, 1, 16, 16)), backend.describe(torch.rand(2, 1, 16, 16))
+    assert backend.match(m0, source + 6.0, m1, cfg, True) is None  # type: ignore[attr-defined]

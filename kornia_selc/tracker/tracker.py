@@ -50,7 +50,7 @@ from ..config import merge_config
 from ..errors import DeviceError, ShapeError
 from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
-from ..matching import inside_image, match_level, match_maps
+from ..matching import inside_image, match_level, run_match
 from ..patches import patch_texture
 from ..photometric import photometric_refine, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
@@ -331,7 +331,7 @@ class SELCTracker:
             maps = self._describe(patches)
         else:
             patches, maps = described
-        res = match_maps(source, points0, maps, cfg, mutual=True)
+        res = run_match(self._desc, source, points0, maps, cfg, mutual=True)
         back = (res["points0_back"] - points0).norm(dim=-1) * level.scale
         return FineMatch(
             positions=level.to_image(res["points1"], centres),

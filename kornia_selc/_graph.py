@@ -1,0 +1,49 @@
+"""Whether code runs inside a traced graph, and caches that are kept only outside one."""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable, TypeVar, cast
+
+import torch
+
+__all__ = ["eager_cache", "in_graph"]
+
+
+def in_graph() -> bool:
+    """Whether ``torch.compile`` or ``torch.export`` (the ONNX exporter) is tracing the code.
+
+    Example:
+        >>> in_graph()
+        False
+    """
+    compiler = getattr(torch, "compiler", None)
+    return any(bool(getattr(compiler, name, lambda: False)()) for name in ("is_compiling", "is_exporting"))
+
+
+_F = TypeVar("_F", bound=Callable[..., object])
+
+
+def eager_cache(maxsize: int) -> Callable[[_F], _F]:
+    """:func:`functools.lru_cache` of a function in eager mode; a traced graph (compile, export) computes it
+    anew, so that no traced tensor is cached and later met outside the graph.
+
+    Example:
+        >>> @eager_cache(maxsize=4)
+        ... def ramp(n: int) -> torch.Tensor:
+        ...     return torch.arange(n)
+        >>> ramp(3) is ramp(3)
+        True
+    """
+
+    def wrap(fn: _F) -> _F:
+        cached = functools.lru_cache(maxsize=maxsize)(fn)
+
+        @functools.wraps(fn)
+        def call(*args: object) -> object:
+            return fn(*args) if in_graph() else cached(*args)
+
+        call.cache_clear = cached.cache_clear  # type: ignore[attr-defined]
+        return cast(_F, call)
+
+    return wrap
