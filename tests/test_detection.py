@@ -268,33 +268,3 @@ def test_redetector_detectors_reach_the_count_on_a_low_contrast_frame() -> None:
         TrackerConfig(min_fast_threshold=30)  # above fast_threshold
     with pytest.raises(DTypeError, match="threshold"):
         Redetector(None, 4)  # type: ignore[arg-type]
-
-
-def test_redetector_searches_a_whole_image_with_no_room_once_per_cooldown(monkeypatch) -> None:
-    from kornia_selc.frames import Frame
-
-    frame = Frame.from_input(skimage.data.camera()[100:228, 100:228], 1, None, torch.float32)
-    r = Redetector(20, 0, min_distance=16.0, cells=4, cooldown=3)  # 4x4 cells of 32 px
-    # dense tracks in the top three rows of cells: only the bottom row is short of its share
-    ys, xs = np.mgrid[1:96:3, 1:128:3]
-    existing = torch.from_numpy(np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float32))
-    whole: list[bool] = []
-    detect = r._detect
-
-    def spy(gray, count, spacing, near, boxes):  # type: ignore[no-untyped-def]
-        whole.append(boxes is None)
-        return detect(gray, count, spacing, near, boxes)
-
-    monkeypatch.setattr(r, "_detect", spy)
-    searched_whole = []
-    for _ in range(6):
-        whole.clear()
-        found = int(r(frame, existing, 20).shape[0])
-        assert 0 < found < 20  # the bottom strip has room for fewer than 20 corners 16 px apart
-        searched_whole.append(any(whole))
-    # the whole image follows the short cells on the first call, then rests for 3 calls, then again
-    assert searched_whole == [True, False, False, False, True, False]
-    r.reset()
-    whole.clear()
-    r(frame, existing, 20)
-    assert whole == [False, True]

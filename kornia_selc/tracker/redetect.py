@@ -44,10 +44,8 @@ class Redetector:
     content came into view, so its cost follows the missing tracks rather than the resolution. A searched
     cell that gives no new corner (a flat sky, a wall) is left out for the next ``cooldown`` calls. The whole
     image is searched on the first frame, when most cells are to be searched, and when the cells searched do
-    not give the corners asked for (so the count is refilled whenever the image has room for it). A whole
-    image that gives fewer corners than asked has no room for more: for the next ``cooldown`` calls the cells
-    searched are not followed by a search of the whole image (a small or plain view whose count never fills
-    is not searched twice per frame). ``cells=0`` always searches the whole image.
+    not give the corners asked for (so the count is refilled whenever the image has room for it).
+    ``cells=0`` always searches the whole image.
 
     Args:
         threshold: FAST threshold (0..255 scale).
@@ -134,9 +132,8 @@ class Redetector:
         return detect_fast(gray, count, spacing, self.threshold, existing=near, regions=boxes, min_threshold=low)[0]
 
     def reset(self) -> None:
-        """Forget which cells gave no corner and whether the whole image gave too few (a new sequence)."""
+        """Forget which cells gave no corner (a new sequence)."""
         self._rest: Optional[np.ndarray] = None  # per cell: calls left before it is searched again
-        self._whole_rest = 0  # calls left before a short search of the cells is followed by the whole image
 
     def _grid(self, size: tuple[int, int]) -> tuple[int, int, int]:
         side = max(1, min(size) // self.cells)
@@ -186,14 +183,8 @@ class Redetector:
         boxes = self.regions(gray.shape, shifted, count)
         points = self._detect(gray, count, spacing, near, boxes)
         self._rest_cells(gray.shape, boxes, points.numpy())
-        whole = boxes is None
-        if not whole and points.shape[0] < count and self._whole_rest <= 0:  # the short cells: the whole image
+        if boxes is not None and points.shape[0] < count:  # the short cells were not enough: the whole image
             points = self._detect(gray, count, spacing, near, None)
-            whole = True
-        if whole:  # short: the image has no room for more, for a while
-            self._whole_rest = self.cooldown if points.shape[0] < count else 0
-        else:
-            self._whole_rest -= 1
         return points.to(image.device, image.dtype) + b
 
     def _rest_cells(self, size: tuple[int, int], boxes: Optional[list[Box]], found: np.ndarray) -> None:
