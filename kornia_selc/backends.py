@@ -193,6 +193,12 @@ class ModuleDescriptor:
         runner = getattr(self.run, "match", None)
         return runner(maps0, points0, maps1, config, mutual) if callable(runner) else None
 
+    def locate(self, descriptors: torch.Tensor, maps: DescriptorMaps, config: Any) -> Optional[dict[str, torch.Tensor]]:
+        """The peaks of one descriptor per map of this descriptor's where the backend finds them itself (ONNX
+        Runtime), else ``None`` (:func:`~kornia_selc.matching.run_locate` then finds them in torch)."""
+        runner = getattr(self.run, "locate", None)
+        return runner(descriptors, maps, config) if callable(runner) else None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({type(self.module).__name__})"
 
@@ -271,9 +277,7 @@ def default_backend(descriptor: Optional[object] = None) -> str:
     from .descriptor import SELCDescriptor
 
     exportable = descriptor is None or (
-        isinstance(descriptor, SELCDescriptor)
-        and descriptor.device.type == "cpu"
-        and descriptor.dtype == torch.float32
+        isinstance(descriptor, SELCDescriptor) and descriptor.device.type == "cpu" and descriptor.dtype == torch.float32
     )
     return "onnxruntime" if exportable and onnx_installed() else "eager"
 
@@ -465,9 +469,11 @@ def _onnx_cache_path(kind: str, shape: str, signature: str) -> Path:
 
 def _export_onnx(module: nn.Module, args: tuple, names: list[str], dynamic: tuple, target: Any) -> None:
     """Export ``module`` on the example ``args`` (batch axes ``dynamic``) to ``target`` (a path or a buffer)."""
-    exporter_log = logging.getLogger("torch.onnx")  # its notes (e.g. torchvision's operators not registered)
-    level = exporter_log.level
-    exporter_log.setLevel(logging.ERROR)
+    # the exporter's notes (torchvision's operators not registered, attribute types defaulted): not the user's
+    quiet = [logging.getLogger(name) for name in ("torch.onnx", "onnx_ir", "onnxscript")]
+    levels = [log.level for log in quiet]
+    for log in quiet:
+        log.setLevel(logging.ERROR)
     try:
         with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
             warnings.simplefilter("ignore")
@@ -475,7 +481,8 @@ def _export_onnx(module: nn.Module, args: tuple, names: list[str], dynamic: tupl
                 module, args, None, input_names=names, dynamic_shapes=dynamic, opset_version=ONNX_OPSET, dynamo=True
             )
     finally:
-        exporter_log.setLevel(level)
+        for log, level in zip(quiet, levels):
+            log.setLevel(level)
     if program is None:
         raise SELCError("torch.onnx.export returned no ONNX program")
     import onnx
@@ -529,9 +536,9 @@ def _load_or_export(
 
 
 class _MatchGraph(nn.Module):
-    """:func:`~kornia_selc.matching.match_maps` with the mutual check, as a graph to export: per-scale maps with
-    the known norms ``known`` (their levels and norm maps) and source points in, the match out. The peak and
-    refinement settings of ``config`` are constants of the graph."""
+    """:func:`~kornia_selc.matching.match_maps` with the mutual check, as a graph to export: two sets of
+    per-scale maps with the known norms ``known`` (their levels and norm maps) and the source points in, the
+    match out. The peak and refinement settings of ``config`` are constants of the graph."""
 
     def __init__(self, known: tuple[Any, ...], config: Any) -> None:
         super().__init__()
@@ -555,9 +562,28 @@ class _MatchGraph(nn.Module):
         return out["points1"], out["confidence"], out["margin"], out["points0_back"]
 
 
+class _PeakGraph(nn.Module):
+    """:func:`~kornia_selc.matching.match_descriptors` as a graph to export: one descriptor per map and the
+    maps (levels and norm map) in, the peak out (see :class:`_MatchGraph`)."""
+
+    def __init__(self, known: tuple[Any, ...], config: Any) -> None:
+        super().__init__()
+        self.known = known
+        self.config = config
+
+    def forward(
+        self, descriptors: torch.Tensor, levels: list[torch.Tensor], inverse: torch.Tensor
+    ) -> tuple[torch.Tensor, ...]:
+        from .matching import match_descriptors
+
+        with checks(False):
+            out = match_descriptors(descriptors, MultiScaleMaps._of(levels, inverse, self.known), self.config)
+        return out["points1"], out["confidence"], out["margin"]
+
+
 @functools.lru_cache(maxsize=1)
 def _match_code() -> str:
-    """A hash of the source of the modules the match graph runs: an export of other code is not reused."""
+    """A hash of the source of the modules the match and peak graphs run: an export of other code is not reused."""
     from . import maps, matching, patches, refine
 
     digest = hashlib.sha256()
@@ -566,7 +592,7 @@ def _match_code() -> str:
     return digest.hexdigest()[:16]
 
 
-#: The settings of :class:`~kornia_selc.config.MatchConfig` that the match graph holds as constants.
+#: The settings of :class:`~kornia_selc.config.MatchConfig` that the match and peak graphs hold as constants.
 _MATCH_SETTINGS = ("subpixel", "refine_window", "temperature", "nms_radius")
 
 
@@ -636,71 +662,84 @@ class _OnnxRun:
     ) -> Optional[dict[str, torch.Tensor]]:
         """:func:`~kornia_selc.matching.match_maps` of ``maps0`` and ``maps1`` in one ONNX Runtime call: its
         ``points1``, ``confidence``, ``margin`` and, with ``mutual``, ``points0_back`` (not the similarity maps).
-        ``None`` where the graph does not apply (maps that are not per scale with known norms, of another
-        layout or device, no maps, or a gradient to keep): the caller matches them itself."""
-        if not (isinstance(maps0, MultiScaleMaps) and isinstance(maps1, MultiScaleMaps)) or maps0.num == 0:
+        ``None`` where the graph does not apply (:meth:`_layout`): the caller matches them itself."""
+        layout = self._layout(maps0, points0)
+        if layout is None or self._layout(maps1, points0) != layout:
             return None
-        layout = tuple(tuple(t.shape[1:]) for t in maps0.levels)
-        if layout != tuple(tuple(t.shape[1:]) for t in maps1.levels) or maps0.num != maps1.num:
-            return None
-        known = maps0._known  # noqa: SLF001
-        if maps1._known != known or any(k is None for k in known):  # noqa: SLF001
-            return None
-        tensors = [*maps0.levels, maps0.inverse_norm, *maps1.levels, maps1.inverse_norm, points0]
-        if any(t.requires_grad or t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
-            return None
-        known_values = tuple(float(k) for k in known)  # type: ignore[arg-type]  # none is None (above)
-        settings = tuple(getattr(config, name) for name in _MATCH_SETTINGS)
-        key = ("match", layout, known_values, settings)
-        with self._lock:
-            if key not in self._sessions:
-                names = [f"input{i}" for i in range(len(tensors))]
-                shape = "_".join("x".join(str(d) for d in level) for level in layout)
-                signature = (
-                    f"match|levels {layout} float32|known {known_values!r}|settings {settings!r}|code {_match_code()}"
-                )
-                self._sessions[key] = _load_or_export(
-                    _onnx_cache_path("match", shape, signature),
-                    "the match",
-                    f"of {shape} maps",
-                    lambda target: self._export_match(target, maps0, maps1, points0, config),
-                    lambda session: self._check_match(session, names),
-                )
-            session = self._sessions[key]
-        feed = {f"input{i}": t.detach().contiguous().numpy() for i, t in enumerate(tensors)}
-        points1, confidence, margin, back = (torch.from_numpy(o) for o in session.run(None, feed))
+        inputs = ([*maps0.levels], maps0.inverse_norm, [*maps1.levels], maps1.inverse_norm, points0)  # type: ignore[attr-defined]
+        points1, confidence, margin, back = self._run_graph("match", _MatchGraph, layout, config, inputs)
         out = {"points1": points1, "confidence": confidence, "margin": margin}
         if mutual:
             out["points0_back"] = back
         return out
 
-    @staticmethod
-    def _export_match(
-        target: Any, maps0: MultiScaleMaps, maps1: MultiScaleMaps, points0: torch.Tensor, config: Any
-    ) -> None:
-        graph = _MatchGraph(maps0._known, config).eval()  # noqa: SLF001
-        batch = torch.export.Dim("batch", min=1)
-        n = len(maps0.levels)
-        dynamic = ([{0: batch}] * n, {0: batch}, [{0: batch}] * n, {0: batch}, {0: batch})
-        with torch.inference_mode(False):  # an export traces outside inference mode, on ordinary tensors
-
-            def rows(t: torch.Tensor) -> torch.Tensor:  # three copies of the first row: a batch of 1 would be fixed
-                return t[:1].detach().clone().expand(3, *t.shape[1:]).contiguous()
-
-            example = (
-                [rows(t) for t in maps0.levels],
-                rows(maps0.inverse_norm),
-                [rows(t) for t in maps1.levels],
-                rows(maps1.inverse_norm),
-                rows(points0),
-            )
-            _export_onnx(graph, example, [f"input{i}" for i in range(2 * n + 3)], dynamic, target)
+    def locate(self, descriptors: torch.Tensor, maps: DescriptorMaps, config: Any) -> Optional[dict[str, torch.Tensor]]:
+        """:func:`~kornia_selc.matching.match_descriptors` of one descriptor per map in one ONNX Runtime call:
+        its ``points1``, ``confidence`` and ``margin`` (not the similarity maps); ``None`` where the graph does
+        not apply."""
+        layout = self._layout(maps, descriptors)
+        if layout is None or descriptors.shape != (maps.num, maps.dim):
+            return None
+        inputs = (descriptors, [*maps.levels], maps.inverse_norm)  # type: ignore[attr-defined]
+        points1, confidence, margin = self._run_graph("peak", _PeakGraph, layout, config, inputs)
+        return {"points1": points1, "confidence": confidence, "margin": margin}
 
     @staticmethod
-    def _check_match(session: Any, names: list[str]) -> None:
-        inputs = [i.name for i in session.get_inputs()]
-        if inputs != names or len(session.get_outputs()) != 4:
-            raise ShapeError(f"the match model takes {inputs}, not {names}")
+    def _layout(maps: DescriptorMaps, other: torch.Tensor) -> Optional[tuple[Any, ...]]:
+        """The layout of ``maps`` that a graph is exported for (each level's ``(D,h,w)`` and the known norms),
+        or ``None`` where no graph applies: maps that are not per scale with known norms, no maps, or tensors
+        (``other`` too) not float32 on the CPU or with a gradient to keep."""
+        if not isinstance(maps, MultiScaleMaps) or maps.num == 0 or other.shape[0] != maps.num:
+            return None
+        known = maps._known  # noqa: SLF001
+        if any(k is None for k in known):
+            return None
+        for t in (*maps.levels, maps.inverse_norm, other):
+            if t.requires_grad or t.device.type != "cpu" or t.dtype != torch.float32:
+                return None
+        return (tuple(tuple(t.shape[1:]) for t in maps.levels), tuple(float(k) for k in known))  # type: ignore[arg-type]
+
+    def _run_graph(
+        self, kind: str, graph: Callable[..., nn.Module], layout: tuple[Any, ...], config: Any, inputs: tuple
+    ) -> tuple[torch.Tensor, ...]:
+        """Run the ``kind`` graph (``graph(known, config)``) of ``layout`` and ``config``'s peak settings on
+        ``inputs`` (tensors and lists of them, batch first), exported and cached on first use."""
+        levels, known = layout
+        settings = tuple(getattr(config, name) for name in _MATCH_SETTINGS)
+        flat = [t for item in inputs for t in (item if isinstance(item, list) else [item])]
+        names = [f"input{i}" for i in range(len(flat))]
+        key = (kind, layout, settings)
+        with self._lock:
+            if key not in self._sessions:
+                shape = "_".join("x".join(str(d) for d in level) for level in levels)
+                signature = f"{kind}|levels {levels} float32|known {known!r}|settings {settings!r}|code {_match_code()}"
+
+                def export(target: Any) -> None:
+                    batch = torch.export.Dim("batch", min=1)
+                    dynamic = tuple(
+                        [{0: batch}] * len(item) if isinstance(item, list) else {0: batch} for item in inputs
+                    )
+                    with torch.inference_mode(False):  # an export traces outside inference mode, on ordinary tensors
+
+                        def rows(t: torch.Tensor) -> torch.Tensor:  # 3 copies of the first row: a batch of 1 is fixed
+                            return t[:1].detach().clone().expand(3, *t.shape[1:]).contiguous()
+
+                        example = tuple(
+                            [rows(t) for t in item] if isinstance(item, list) else rows(item) for item in inputs
+                        )
+                        _export_onnx(graph(known, config).eval(), example, names, dynamic, target)
+
+                def check(session: Any) -> None:
+                    got = [i.name for i in session.get_inputs()]
+                    if got != names:
+                        raise ShapeError(f"the {kind} model takes {got}, not {names}")
+
+                self._sessions[key] = _load_or_export(
+                    _onnx_cache_path(kind, shape, signature), f"the {kind}", f"of {shape} maps", export, check
+                )
+            session = self._sessions[key]
+        feed = {name: t.detach().contiguous().numpy() for name, t in zip(names, flat)}
+        return tuple(torch.from_numpy(o) for o in session.run(None, feed))
 
 
 def _onnx(descriptor: DenseDescriptor) -> DenseDescriptor:

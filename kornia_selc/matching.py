@@ -48,6 +48,7 @@ __all__ = [
     "match_level",
     "match_maps",
     "match_pyramid",
+    "run_locate",
     "run_match",
     "sample_descriptors",
     "similarity_map",
@@ -173,6 +174,27 @@ def run_match(
     fast = getattr(descriptor, "match", None)
     out = fast(maps0, points0, maps1, config, mutual) if callable(fast) else None
     return out if out is not None else match_maps(maps0, points0, maps1, config, mutual)
+
+
+def run_locate(
+    descriptor: object, descriptors: torch.Tensor, maps: DescriptorMaps, config: MatchConfig
+) -> dict[str, torch.Tensor]:
+    """:func:`match_descriptors` of maps that ``descriptor`` made, in its backend where that finds the peaks
+    itself (``backend="onnxruntime"``, one call), else in torch (``descriptor=None``: in torch).
+
+    Returns:
+        dict with ``points1``, ``confidence`` and ``margin``, as :func:`match_descriptors`; its ``similarity``
+        maps only from torch.
+
+    Example:
+        >>> desc = make_backend(SELCDescriptor(), "eager")
+        >>> maps = desc.describe(torch.rand(2, 1, 16, 16))
+        >>> run_locate(desc, maps.sample(torch.full((2, 2), 8.0)), maps, MatchConfig())["points1"].shape
+        torch.Size([2, 2])
+    """
+    fast = getattr(descriptor, "locate", None)
+    out = fast(descriptors, maps, config) if callable(fast) else None
+    return out if out is not None else match_descriptors(descriptors, maps, config)
 
 
 def match_descriptors(

@@ -274,12 +274,12 @@ def test_unwritable_onnx_cache_still_runs(tmp_path: Path, monkeypatch: pytest.Mo
 
 
 @pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
-def test_onnxruntime_runs_the_match_in_one_graph_and_agrees(
+def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_agrees(
     net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     from kornia_selc.config import MatchConfig
     from kornia_selc.maps import DenseMaps
-    from kornia_selc.matching import match_maps, run_match
+    from kornia_selc.matching import match_descriptors, match_maps, run_locate, run_match
 
     backend = make_backend(net, "onnxruntime")
     cfg = MatchConfig(temperature=0.05)
@@ -292,23 +292,31 @@ def test_onnxruntime_runs_the_match_in_one_graph_and_agrees(
             x1 = torch.roll(x0, (1, 2), dims=(-2, -1))  # moved by (x=2, y=1): one clear peak
             maps0, maps1 = backend.describe(x0), backend.describe(x1)
             points0 = torch.full((k, 2), 7.0) + torch.rand(k, 2)
-            with caplog.at_level(logging.INFO, logger="kornia_selc.backends"):
+            with caplog.at_level(logging.INFO):
                 got = run_match(backend, maps0, points0, maps1, cfg, mutual=True)
+                anchors = maps0.sample(points0)
+                found = run_locate(backend, anchors, maps1, cfg)
             ref = match_maps(maps0, points0, maps1, cfg, mutual=True)  # torch, after the export (no traced cache)
             assert set(got) == {"points1", "confidence", "margin", "points0_back"}
             for key in got:
                 torch.testing.assert_close(got[key], ref[key], atol=1e-4, rtol=0)
             assert isinstance(float(ref["points1"].sum()), float)
-        assert "exporting the match to ONNX" in caplog.text
-        assert len(exports) == 2  # the descriptor and the match, once each
+            expected = match_descriptors(anchors, maps1, cfg)
+            assert set(found) == {"points1", "confidence", "margin"}
+            for key in found:
+                torch.testing.assert_close(found[key], expected[key], atol=1e-4, rtol=0)
+        assert "exporting the match to ONNX" in caplog.text and "exporting the peak to ONNX" in caplog.text
+        assert "WARNING" not in caplog.text  # the exporter's own notes are not passed on
+        assert len(exports) == 3  # the descriptor, the match and the peak search, once each
         no_back = run_match(backend, maps0, points0, maps1, cfg, mutual=False)
-        assert "points0_back" not in no_back and len(exports) == 2
+        assert "points0_back" not in no_back and len(exports) == 3
         torch.testing.assert_close(no_back["points1"], ref["points1"], atol=1e-4, rtol=0)
         # other peak settings: their own graph; maps it does not take: matched in torch
         run_match(backend, maps0, points0, maps1, MatchConfig(temperature=0.02), mutual=True)
-        assert len(exports) == 3
+        assert len(exports) == 4
         dense0, dense1 = DenseMaps(maps0.dense()), DenseMaps(maps1.dense())
         assert backend.match(dense0, points0, dense1, cfg, True) is None  # type: ignore[attr-defined]
+        assert backend.locate(anchors, dense1, cfg) is None  # type: ignore[attr-defined]
         fallback = run_match(backend, dense0, points0, dense1, cfg, mutual=True)
         assert "similarity" in fallback
         torch.testing.assert_close(fallback["points1"], ref["points1"], atol=1e-4, rtol=0)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ..maps import DescriptorMaps
-from ..matching import match_descriptors
+from ..matching import run_locate
 from ..pyramid import SearchLevel
 from .config import TrackerConfig
 from .output import LossReason
@@ -157,9 +157,10 @@ class AnchorCheck:
 
     reason = LossReason.ANCHOR_DRIFT
 
-    def __init__(self, config: TrackerConfig, correct: bool) -> None:
+    def __init__(self, config: TrackerConfig, correct: bool, descriptor: Optional[object] = None) -> None:
         self.config = config
         self.correct = bool(correct)
+        self.descriptor = descriptor  # the maps' descriptor: its backend may find the peaks (run_locate)
         self.threshold = float(config.acceptance.anchor_threshold)
         self.min_similarity = float(config.acceptance.anchor_min_similarity)
 
@@ -167,7 +168,7 @@ class AnchorCheck:
         self, maps: DescriptorMaps, anchor: torch.Tensor, centres: torch.Tensor, level: SearchLevel
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Anchor peaks: image positions :math:`(K,2)`, similarity :math:`(K,)`, margin :math:`(K,)`, trusted."""
-        found = match_descriptors(anchor, maps, self.config)
+        found = run_locate(self.descriptor, anchor, maps, self.config)
         points = found["points1"]
         return level.to_image(points, centres), found["confidence"], found["margin"], level.trusted(points)
 
@@ -297,8 +298,12 @@ class RansacCheck:
         return reject
 
 
-def default_acceptance(config: TrackerConfig, image_size: tuple[int, int]) -> list[AcceptanceCheck]:
-    """The acceptance parts of ``config``, in order: jump, anchor (unless off), geometric check (if any).
+def default_acceptance(
+    config: TrackerConfig, image_size: tuple[int, int], descriptor: Optional[object] = None
+) -> list[AcceptanceCheck]:
+    """The acceptance parts of ``config``, in order: jump, anchor (unless off), geometric check (if any);
+    ``descriptor``: the backend that makes the maps the anchor is searched in
+    (:func:`~kornia_selc.matching.run_locate`).
 
     Example:
         >>> [type(p).__name__ for p in default_acceptance(TrackerConfig(), (480, 640))]
@@ -307,7 +312,7 @@ def default_acceptance(config: TrackerConfig, image_size: tuple[int, int]) -> li
     acc = config.acceptance
     parts: list[AcceptanceCheck] = [JumpCheck(acc.jump_factor, acc.jump_margin)]
     if acc.anchor != "off":
-        parts.append(AnchorCheck(config, correct=acc.anchor == "correct"))
+        parts.append(AnchorCheck(config, correct=acc.anchor == "correct", descriptor=descriptor))
     threshold = geometric_threshold(config, image_size)
     if acc.geometric_check == "local":
         parts.append(

@@ -300,7 +300,8 @@ class SELCTracker:
     def _start(self, frame: Frame) -> None:
         self._size = frame.size
         self._pyramid = build_pyramid(frame.size, self.config)
-        parts = self._acceptance if self._acceptance is not None else default_acceptance(self.config, frame.size)
+        given = self._acceptance
+        parts = given if given is not None else default_acceptance(self.config, frame.size, self._desc)
         self._parts = list(parts)
 
     def _check_predicted(self, predicted: object, k: int) -> torch.Tensor:
@@ -409,7 +410,7 @@ class SELCTracker:
         Returns the rows, their maps and the patch centres."""
         acc = self.config.acceptance
         maps, centres = described
-        found, peak, _, inside = AnchorCheck(self.config, correct=True).locate(
+        found, peak, _, inside = AnchorCheck(self.config, correct=True, descriptor=self._desc).locate(
             maps, anchor[idx], centres, self._fine_level
         )
         near = (found - positions[idx]).norm(dim=-1) <= acc.anchor_threshold
@@ -687,7 +688,7 @@ class SELCTracker:
             return 0
         idx = retry.nonzero().squeeze(1)
         cfg = self.config
-        pos, peak, margin, inside = AnchorCheck(cfg, correct=True).locate(
+        pos, peak, margin, inside = AnchorCheck(cfg, correct=True, descriptor=self._desc).locate(
             fine.maps.select(idx), anchor[idx], fine.centres[idx], self._fine_level
         )
         acc = cfg.acceptance
