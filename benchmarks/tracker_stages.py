@@ -75,7 +75,9 @@ SIZES = {
 #: The clocks of ``--clock``.
 CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
 
-#: Stages in table order; ``bookkeeping`` is the rest of the frame.
+#: Stages in table order; ``bookkeeping`` is the rest of the frame. ``match graph``: the similarity, peaks and
+#: refinement of a match or an anchor's peak search run as one ONNX Runtime graph (``run_match`` /
+#: ``run_locate``), which the ``similarity``, ``peaks`` and ``refine`` stages then do not see.
 STAGES = (
     "frame",
     "lk pass",
@@ -85,6 +87,7 @@ STAGES = (
     "similarity",
     "peaks",
     "refine",
+    "match graph",
     "acceptance",
     "photometric",
     "re-acquisition",
@@ -171,6 +174,9 @@ def instrument(tracker: SELCTracker, timer: StageTimer) -> Iterator[list[str]]:
     patch(tracker, "_verdict", "acceptance", "SELCTracker._verdict")
     patch(tracker, "_photometric", "photometric", "SELCTracker._photometric")
     patch(tracker._desc, "describe", "describe", "backend.describe")  # noqa: SLF001
+    for name in ("match", "locate"):  # the backend's one-graph match and peak search, where it has them
+        if callable(getattr(getattr(tracker._desc, "run", None), name, None)):  # noqa: SLF001
+            patch(tracker._desc, name, "match graph", f"backend.{name}")  # noqa: SLF001
     # class methods of the maps and the search levels
     for cls in (maps_mod.MultiScaleMaps, maps_mod.DenseMaps):
         patch(cls, "sample", "similarity", f"{cls.__name__}.sample")
