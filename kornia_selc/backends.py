@@ -4,7 +4,10 @@ Everything that runs a descriptor (the matchers, the tracker, :func:`~kornia_sel
 evaluation, the CLI) goes through a :class:`DenseDescriptor`, which has:
 
 - ``in_channels`` (1 gray or 3 RGB), ``descriptor_dim``, ``device`` and ``dtype``;
-- ``describe(patches (M,C,P,P)) -> DescriptorMaps`` (:mod:`kornia_selc.maps`).
+- ``describe(patches (M,C,P,P)) -> DescriptorMaps`` (:mod:`kornia_selc.maps`);
+- optionally ``match(maps0, points0, maps1, config, mutual)`` and ``locate(descriptors, maps, config)``: the
+  match and the peak search of its own maps where it runs them itself (a dict, or ``None`` to leave them to
+  torch; :class:`ModuleDescriptor` has both).
 
 :func:`as_descriptor` adapts what users pass: a :class:`~kornia_selc.SELCDescriptor`, any
 :class:`torch.nn.Module` that maps ``(M,C,P,P)`` patches to ``(M,D,P,P)`` maps (its ``in_channels``
@@ -23,7 +26,13 @@ attribute, 1 when absent, says what it takes), or an object that already follows
   ``~/.cache/kornia_selc`` (:func:`cache_dir`), under a name made from the weights, the patch shape, the
   opset and the package and exporter versions: a later run with the same weights loads it. Exports and
   cache loads are logged; an unreadable cache file is exported again with a warning naming it. Needs the
-  optional extra: ``pip install kornia-selc[onnx]``.
+  optional extra: ``pip install kornia-selc[onnx]``. For per-scale maps with known norms (the SELC
+  network's), the backend also runs the match of two sets of maps (:func:`~kornia_selc.matching.run_match`:
+  sampling, Eq. 1, peak, sub-pixel refinement and the mutual check) and the peak search of one descriptor per
+  map (:func:`~kornia_selc.matching.run_locate`, the tracker's anchors) as one graph each, exported once per
+  map layout and peak settings (``subpixel``, ``refine_window``, ``temperature``, ``nms_radius``) and cached
+  the same way: a few hundred small torch operators become one call (0.5-0.7 ms instead of 1.5-2.2 ms for a
+  few tracks). Where a graph does not apply (other maps, a gradient to keep), torch matches.
 - ``"auto"`` (default, :func:`default_backend`): ``"onnxruntime"`` for the SELC network on the CPU when the
   ``onnx`` extra is installed: its exported graph computes the maps and their norm map in one call, which
   costs a small batch (the tracker's unsure tracks, the coarse retries) a quarter of eager's time and a large

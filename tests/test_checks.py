@@ -75,7 +75,7 @@ def test_tracker_checks_its_inputs_then_runs_its_steps_unchecked(camera: np.ndar
     # the same tracks with the checks left on inside
     frames = [np.roll(image, s, axis=1) for s in range(4)]
     unchecked = _run(frames)
-    monkeypatch.setattr(tracker_module, "checks", lambda enabled: contextlib.nullcontext())
+    monkeypatch.setattr(tracker_module, "argument_checks", lambda enabled: contextlib.nullcontext())
     checked = _run(frames)
     for a, b in zip(unchecked, checked):
         for x, y in zip(a, b):

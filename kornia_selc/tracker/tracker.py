@@ -43,7 +43,7 @@ from typing import Any, Callable, Optional, Sequence, Union
 import numpy as np
 import torch
 
-from .._checks import checks
+from .._checks import checks as argument_checks
 from .._threads import torch_threads
 from ..backends import _resolve_descriptor
 from ..config import merge_config
@@ -250,7 +250,7 @@ class SELCTracker:
         self._frame_index += 1
         rows = table.live.nonzero().squeeze(1)
         pred = None if predicted is None else self._check_predicted(predicted, int(rows.numel()))
-        with checks(False):  # the inputs are checked: the steps run on the tracker's own tensors
+        with argument_checks(False):  # the inputs are checked: the steps run on the tracker's own tensors
             table.scores = {}
             # 3.-7. follow the live tracks (prediction, LK pass, fine match, re-acquisition, acceptance, update)
             step, tracked, missing = None, 0, 0
