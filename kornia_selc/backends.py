@@ -208,6 +208,22 @@ class ModuleDescriptor:
         runner = getattr(self.run, "locate", None)
         return runner(descriptors, maps, config) if callable(runner) else None
 
+    def refine_photometric(
+        self,
+        image: torch.Tensor,
+        points: torch.Tensor,
+        template: torch.Tensor,
+        iterations: int,
+        min_ncc: float,
+        max_shift: float,
+    ) -> Optional[dict[str, torch.Tensor]]:
+        """The photometric step where the backend runs it itself (ONNX Runtime), else ``None``
+        (:func:`~kornia_selc.photometric.run_photometric` then runs it in torch)."""
+        runner = getattr(self.run, "refine_photometric", None)
+        if not callable(runner):
+            return None
+        return runner(image, points, template, iterations, min_ncc, max_shift)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({type(self.module).__name__})"
 
@@ -592,13 +608,34 @@ class _PeakGraph(nn.Module):
 
 @functools.lru_cache(maxsize=1)
 def _match_code() -> str:
-    """A hash of the source of the modules the match and peak graphs run: an export of other code is not reused."""
-    from . import maps, matching, patches, refine
+    """A hash of the source of the modules the match, peak and photometric graphs run: an export of other code
+    is not reused."""
+    from . import frames, maps, matching, patches, photometric, refine
 
     digest = hashlib.sha256()
-    for module in (maps, matching, patches, refine):
+    for module in (frames, maps, matching, patches, photometric, refine):
         digest.update(Path(str(module.__file__)).read_bytes())
     return digest.hexdigest()[:16]
+
+
+#: What the log calls each kind of exported graph.
+_GRAPH_NAMES = {"match": "the match", "peak": "the peak search", "photometric": "the photometric step"}
+
+
+class _PhotometricGraph(nn.Module):
+    """:func:`~kornia_selc.photometric.photometric_refine` as a graph to export: a gray image, points and their
+    templates in; its iterations, smallest NCC and largest shift are constants of the graph."""
+
+    def __init__(self, iterations: int, min_ncc: float, max_shift: float) -> None:
+        super().__init__()
+        self.iterations, self.min_ncc, self.max_shift = iterations, min_ncc, max_shift
+
+    def forward(self, gray: torch.Tensor, points: torch.Tensor, template: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        from .photometric import photometric_refine
+
+        with checks(False):
+            out = photometric_refine(gray, points, template, self.iterations, self.min_ncc, self.max_shift)
+        return out["points"], out["ncc"], out["accepted"]
 
 
 #: The settings of :class:`~kornia_selc.config.MatchConfig` that the match and peak graphs hold as constants.
@@ -676,7 +713,7 @@ class _OnnxRun:
         if layout is None or self._layout(maps1, points0) != layout:
             return None
         inputs = ([*maps0.levels], maps0.inverse_norm, [*maps1.levels], maps1.inverse_norm, points0)  # type: ignore[attr-defined]
-        points1, confidence, margin, back = self._run_graph("match", _MatchGraph, layout, config, inputs)
+        points1, confidence, margin, back = self._run_maps_graph("match", _MatchGraph, layout, config, inputs)
         out = {"points1": points1, "confidence": confidence, "margin": margin}
         if mutual:
             out["points0_back"] = back
@@ -690,7 +727,7 @@ class _OnnxRun:
         if layout is None or descriptors.shape != (maps.num, maps.dim):
             return None
         inputs = (descriptors, [*maps.levels], maps.inverse_norm)  # type: ignore[attr-defined]
-        points1, confidence, margin = self._run_graph("peak", _PeakGraph, layout, config, inputs)
+        points1, confidence, margin = self._run_maps_graph("peak", _PeakGraph, layout, config, inputs)
         return {"points1": points1, "confidence": confidence, "margin": margin}
 
     @staticmethod
@@ -708,35 +745,96 @@ class _OnnxRun:
                 return None
         return (tuple(tuple(t.shape[1:]) for t in maps.levels), tuple(float(k) for k in known))  # type: ignore[arg-type]
 
-    def _run_graph(
+    def refine_photometric(
+        self,
+        image: torch.Tensor,
+        points: torch.Tensor,
+        template: torch.Tensor,
+        iterations: int,
+        min_ncc: float,
+        max_shift: float,
+    ) -> Optional[dict[str, torch.Tensor]]:
+        """:func:`~kornia_selc.photometric.photometric_refine` of one image's points in one ONNX Runtime call
+        (one graph per image size, window and settings); ``None`` where it does not apply (a batch of several
+        images, no points, tensors not float32 on the CPU or with a gradient to keep)."""
+        from .frames import to_channels
+
+        if image.dim() != 4 or image.shape[0] != 1 or points.dim() != 3 or points.shape[1] == 0:
+            return None
+        if template.dim() != 4 or template.shape[:2] != points.shape[:2]:
+            return None
+        gray = to_channels(image, 1)
+        for t in (gray, points, template):
+            if t.requires_grad or t.device.type != "cpu" or t.dtype != torch.float32:
+                return None
+        h, w, side = int(gray.shape[-2]), int(gray.shape[-1]), int(template.shape[-1])
+        settings = (int(iterations), float(min_ncc), float(max_shift))
+        refined, ncc, accepted = self._run_graph(
+            ("photometric", (h, w, side), settings),
+            f"{h}x{w}_window{side}",
+            f"photometric|image (1,1,{h},{w}) float32|window {side}|settings {settings!r}|code {_match_code()}",
+            lambda: _PhotometricGraph(*settings),
+            (gray, points, template),
+            (None, 1, 1),
+        )
+        return {"points": refined, "ncc": ncc, "accepted": accepted}
+
+    def _run_maps_graph(
         self, kind: str, graph: Callable[..., nn.Module], layout: tuple[Any, ...], config: Any, inputs: tuple
     ) -> tuple[torch.Tensor, ...]:
-        """Run the ``kind`` graph (``graph(known, config)``) of ``layout`` and ``config``'s peak settings on
-        ``inputs`` (tensors and lists of them, batch first), exported and cached on first use."""
+        """Run the ``kind`` graph of maps (``graph(known, config)``) of ``layout`` and ``config``'s peak settings
+        on ``inputs`` (tensors and lists of them, batch first)."""
         levels, known = layout
         settings = tuple(getattr(config, name) for name in _MATCH_SETTINGS)
+        return self._run_graph(
+            (kind, layout, settings),
+            "_".join("x".join(str(d) for d in level) for level in levels),
+            f"{kind}|levels {levels} float32|known {known!r}|settings {settings!r}|code {_match_code()}",
+            lambda: graph(known, config),
+            inputs,
+            tuple(0 for _ in inputs),
+        )
+
+    def _run_graph(
+        self,
+        key: tuple[Any, ...],
+        shape: str,
+        signature: str,
+        make: Callable[[], nn.Module],
+        inputs: tuple,
+        axes: tuple[Optional[int], ...],
+    ) -> tuple[torch.Tensor, ...]:
+        """Run the graph ``make()`` on ``inputs`` (tensors and lists of tensors), exported on first use (cached
+        on disk under ``key[0]``, ``shape`` and the hash of ``signature``, everything the graph depends on) with
+        the axis ``axes[i]`` of input ``i`` dynamic (``None``: a fixed shape)."""
+        kind = str(key[0])
         flat = [t for item in inputs for t in (item if isinstance(item, list) else [item])]
         names = [f"input{i}" for i in range(len(flat))]
-        key = (kind, layout, settings)
         with self._lock:
             if key not in self._sessions:
-                shape = "_".join("x".join(str(d) for d in level) for level in levels)
-                signature = f"{kind}|levels {levels} float32|known {known!r}|settings {settings!r}|code {_match_code()}"
 
                 def export(target: Any) -> None:
-                    batch = torch.export.Dim("batch", min=1)
+                    size = torch.export.Dim("size", min=1)
+
+                    def spec(axis: Optional[int]) -> Optional[dict[int, Any]]:
+                        return None if axis is None else {axis: size}
+
+                    def grown(t: torch.Tensor, axis: Optional[int]) -> torch.Tensor:  # 3 along the dynamic axis:
+                        t = t.detach().clone()  # a size of 1 would be fixed in the graph
+                        if axis is None:
+                            return t
+                        first = t.narrow(axis, 0, 1)
+                        return first.expand(*t.shape[:axis], 3, *t.shape[axis + 1 :]).contiguous()
+
                     dynamic = tuple(
-                        [{0: batch}] * len(item) if isinstance(item, list) else {0: batch} for item in inputs
+                        [spec(a)] * len(item) if isinstance(item, list) else spec(a) for item, a in zip(inputs, axes)
                     )
                     with torch.inference_mode(False):  # an export traces outside inference mode, on ordinary tensors
-
-                        def rows(t: torch.Tensor) -> torch.Tensor:  # 3 copies of the first row: a batch of 1 is fixed
-                            return t[:1].detach().clone().expand(3, *t.shape[1:]).contiguous()
-
                         example = tuple(
-                            [rows(t) for t in item] if isinstance(item, list) else rows(item) for item in inputs
+                            [grown(t, a) for t in item] if isinstance(item, list) else grown(item, a)
+                            for item, a in zip(inputs, axes)
                         )
-                        _export_onnx(graph(known, config).eval(), example, names, dynamic, target)
+                        _export_onnx(make().eval(), example, names, dynamic, target)
 
                 def check(session: Any) -> None:
                     got = [i.name for i in session.get_inputs()]
@@ -744,7 +842,11 @@ class _OnnxRun:
                         raise ShapeError(f"the {kind} model takes {got}, not {names}")
 
                 self._sessions[key] = _load_or_export(
-                    _onnx_cache_path(kind, shape, signature), f"the {kind}", f"of {shape} maps", export, check
+                    _onnx_cache_path(kind, shape, signature),
+                    _GRAPH_NAMES.get(kind, kind),
+                    f"for {shape}",
+                    export,
+                    check,
                 )
             session = self._sessions[key]
         feed = {name: t.detach().contiguous().numpy() for name, t in zip(names, flat)}

@@ -32,7 +32,7 @@ from .errors import ShapeError
 from .frames import check_unit_range, to_channels
 from .maps import DenseMaps, DescriptorMaps, sample_descriptors, similarity_map
 from .patches import patch_texture
-from .photometric import photometric_refine, sample_windows
+from .photometric import run_photometric, sample_windows
 from .pyramid import SearchLevel, SearchPyramid, build_pyramid
 from .refine import refine_peaks
 from .verdict import match_verdict
@@ -495,7 +495,8 @@ def match_pyramid(
     if cfg.photometric.window is not None:
         gray0 = to_channels(image0, 1, "image0")
         template = sample_windows(gray0.to(keypoints0.dtype), keypoints0, cfg.photometric.window)
-        refined = photometric_refine(
+        refined = run_photometric(
+            descriptor,
             image1,
             keypoints1,
             template,

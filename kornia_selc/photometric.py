@@ -28,7 +28,7 @@ from .errors import ShapeError
 from .frames import to_channels
 from .patches import _resample
 
-__all__ = ["photometric_refine", "sample_windows"]
+__all__ = ["photometric_refine", "run_photometric", "sample_windows"]
 
 
 def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torch.Tensor:
@@ -116,3 +116,30 @@ def photometric_refine(
     accepted = textured & (ncc >= min_ncc) & ((p - start).norm(dim=-1) <= max_shift) & torch.isfinite(p).all(-1)
     refined = torch.where(accepted[..., None], p, start).to(points.dtype)
     return {"points": refined, "ncc": ncc.to(points.dtype), "accepted": accepted}
+
+
+def run_photometric(
+    backend: object,
+    image: torch.Tensor,
+    points: torch.Tensor,
+    template: torch.Tensor,
+    iterations: int = 5,
+    min_ncc: float = 0.8,
+    max_shift: float = 1.0,
+) -> dict[str, torch.Tensor]:
+    """:func:`photometric_refine` in ``backend`` where that runs it itself (a descriptor backend with
+    ``backend="onnxruntime"``: the iterations in one call, one graph per image size), else in torch
+    (``backend=None``: in torch). The same results, to ONNX Runtime's rounding.
+
+    Example:
+        >>> image = torch.rand(1, 1, 40, 40)
+        >>> points = torch.tensor([[[20.0, 18.0]]])
+        >>> out = run_photometric(None, image, points, sample_windows(image, points, 9))
+        >>> out["points"].shape, bool(out["accepted"][0, 0])
+        (torch.Size([1, 1, 2]), True)
+    """
+    fast = getattr(backend, "refine_photometric", None)
+    out = fast(image, points, template, iterations, min_ncc, max_shift) if callable(fast) else None
+    if out is not None:
+        return out
+    return photometric_refine(image, points, template, iterations, min_ncc, max_shift)

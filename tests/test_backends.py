@@ -305,7 +305,7 @@ def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_ag
             assert set(found) == {"points1", "confidence", "margin"}
             for key in found:
                 torch.testing.assert_close(found[key], expected[key], atol=1e-4, rtol=0)
-        assert "exporting the match to ONNX" in caplog.text and "exporting the peak to ONNX" in caplog.text
+        assert "exporting the match to ONNX" in caplog.text and "exporting the peak search to ONNX" in caplog.text
         assert "WARNING" not in caplog.text  # the exporter's own notes are not passed on
         assert len(exports) == 3  # the descriptor, the match and the peak search, once each
         no_back = run_match(backend, maps0, points0, maps1, cfg, mutual=False)
@@ -325,3 +325,32 @@ def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_ag
     with torch.no_grad():
         m0, m1 = backend.describe(torch.rand(2, 1, 16, 16)), backend.describe(torch.rand(2, 1, 16, 16))
     assert backend.match(m0, source + 6.0, m1, cfg, True) is None  # type: ignore[attr-defined]
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_onnxruntime_runs_the_photometric_step_in_one_graph_and_agrees(
+    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from kornia_selc.photometric import photometric_refine, run_photometric, sample_windows
+
+    backend = make_backend(net, "onnxruntime")
+    torch.manual_seed(2)
+    image = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 40, 48), 5, 1, 2)
+    moved = torch.roll(image, (1, -1), dims=(-2, -1))  # moved by (x=-1, y=1)
+    exports = _count_exports(monkeypatch)
+    with torch.inference_mode():
+        for n in (1, 4):
+            points0 = torch.rand(1, n, 2) * torch.tensor([28.0, 20.0]) + 10.0
+            template = sample_windows(image, points0, 9)
+            start = points0 + torch.tensor([-0.7, 1.2])
+            got = run_photometric(backend, moved, start, template, 5, 0.5, 1.0)
+            ref = photometric_refine(moved, start, template, 5, 0.5, 1.0)
+            assert torch.equal(got["accepted"], ref["accepted"]) and bool(ref["accepted"].any())
+            torch.testing.assert_close(got["points"], ref["points"], atol=1e-4, rtol=0)
+            torch.testing.assert_close(got["ncc"], ref["ncc"], atol=1e-4, rtol=0)
+        assert len(exports) == 1  # one graph for this image size, window and settings
+        # what the graph does not take is refined in torch: two images, no points
+        pair = torch.cat([moved, moved])
+        two = run_photometric(backend, pair, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))
+        assert two["points"].shape == (2, n, 2) and len(exports) == 1
+        assert backend.refine_photometric(moved, start[:, :0], template[:, :0], 5, 0.5, 1.0) is None  # type: ignore[attr-defined]

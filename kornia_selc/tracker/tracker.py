@@ -52,7 +52,7 @@ from ..frames import Frame, FrameLike, to_channels
 from ..maps import DescriptorMaps
 from ..matching import inside_image, match_level, run_match
 from ..patches import patch_texture
-from ..photometric import photometric_refine, sample_windows
+from ..photometric import run_photometric, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
 from ..verdict import match_verdict
 from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
@@ -669,7 +669,8 @@ class SELCTracker:
         idx = ok.nonzero().squeeze(1)
         ncc = torch.full_like(matches.confidence, float("nan"))
         if idx.numel() > 0:
-            out = photometric_refine(
+            out = run_photometric(
+                self._desc,
                 frame.image,
                 matches.positions[idx][None],
                 template[idx][None],
