@@ -78,9 +78,9 @@ def checks(enabled: bool) -> Iterator[None]:
         >>> from kornia_selc import find_peaks
         >>> sim = torch.rand(2, 9, 9)
         >>> with checks(False):
-        ...     peaks = find_peaks(sim, 3)
-        >>> checks_enabled(), peaks["positions"].shape
-        (True, torch.Size([2, 3, 2]))
+        ...     peak_xy, peak, second = find_peaks(sim, 2)
+        >>> checks_enabled(), peak_xy.shape
+        (True, torch.Size([2, 2]))
     """
     if not isinstance(enabled, (bool, np.bool_)):
         raise DTypeError(f"enabled must be True or False, got {type(enabled).__name__}")
