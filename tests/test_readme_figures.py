@@ -99,7 +99,7 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
 
 def test_real_speed_figures_match_the_stage_benchmark() -> None:
     rows = _load("tracker_stages_batched_default_onnxruntime.json")["rows"]
-    want = [round(r["ratio_selc_over_lk"], 1) for r in rows]
+    want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(r["selc_ms"], 1) for r in rows]
     assert _numbers(_readme_line("Speed on real footage")) == want
 
 
