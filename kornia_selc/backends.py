@@ -618,6 +618,12 @@ def _match_code() -> str:
     return digest.hexdigest()[:16]
 
 
+def _graph_takes(*tensors: torch.Tensor) -> bool:
+    """Whether an exported graph (float32, run by ONNX Runtime on the CPU) can take ``tensors``: float32 on the
+    CPU, none with a gradient to keep."""
+    return all(not t.requires_grad and t.device.type == "cpu" and t.dtype == torch.float32 for t in tensors)
+
+
 #: What the log calls each kind of exported graph.
 _GRAPH_NAMES = {"match": "the match", "peak": "the peak search", "photometric": "the photometric step"}
 
@@ -740,9 +746,8 @@ class _OnnxRun:
         known = maps._known  # noqa: SLF001
         if any(k is None for k in known):
             return None
-        for t in (*maps.levels, maps.inverse_norm, other):
-            if t.requires_grad or t.device.type != "cpu" or t.dtype != torch.float32:
-                return None
+        if not _graph_takes(*maps.levels, maps.inverse_norm, other):
+            return None
         return (tuple(tuple(t.shape[1:]) for t in maps.levels), tuple(float(k) for k in known))  # type: ignore[arg-type]
 
     def refine_photometric(
@@ -764,9 +769,8 @@ class _OnnxRun:
         if template.dim() != 4 or template.shape[:2] != points.shape[:2]:
             return None
         gray = to_channels(image, 1)
-        for t in (gray, points, template):
-            if t.requires_grad or t.device.type != "cpu" or t.dtype != torch.float32:
-                return None
+        if not _graph_takes(gray, points, template):
+            return None
         h, w, side = int(gray.shape[-2]), int(gray.shape[-1]), int(template.shape[-1])
         settings = (int(iterations), float(min_ncc), float(max_shift))
         refined, ncc, accepted = self._run_graph(
