@@ -760,7 +760,7 @@ class _OnnxRun:
         max_shift: float,
     ) -> Optional[dict[str, torch.Tensor]]:
         """:func:`~kornia_selc.photometric.photometric_refine` of one image's points in one ONNX Runtime call
-        (one graph per image size, window and settings); ``None`` where it does not apply (a batch of several
+        (one graph per window and settings, for every image size); ``None`` where it does not apply (a batch of several
         images, no points, tensors not float32 on the CPU or with a gradient to keep)."""
         from .frames import to_channels
 
@@ -771,15 +771,15 @@ class _OnnxRun:
         gray = to_channels(image, 1)
         if not _graph_takes(gray, points, template):
             return None
-        h, w, side = int(gray.shape[-2]), int(gray.shape[-1]), int(template.shape[-1])
+        side = int(template.shape[-1])
         settings = (int(iterations), float(min_ncc), float(max_shift))
         refined, ncc, accepted = self._run_graph(
-            ("photometric", (h, w, side), settings),
-            f"{h}x{w}_window{side}",
-            f"photometric|image (1,1,{h},{w}) float32|window {side}|settings {settings!r}|code {_match_code()}",
+            ("photometric", side, settings),
+            f"window{side}",
+            f"photometric|image (1,1,H,W) float32|window {side}|settings {settings!r}|code {_match_code()}",
             lambda: _PhotometricGraph(*settings),
             (gray, points, template),
-            (None, 1, 1),
+            ({2: "height", 3: "width"}, {1: "points"}, {1: "points"}),
         )
         return {"points": refined, "ncc": ncc, "accepted": accepted}
 
@@ -796,7 +796,7 @@ class _OnnxRun:
             f"{kind}|levels {levels} float32|known {known!r}|settings {settings!r}|code {_match_code()}",
             lambda: graph(known, config),
             inputs,
-            tuple(0 for _ in inputs),
+            tuple({0: "batch"} for _ in inputs),
         )
 
     def _run_graph(
@@ -806,11 +806,11 @@ class _OnnxRun:
         signature: str,
         make: Callable[[], nn.Module],
         inputs: tuple,
-        axes: tuple[Optional[int], ...],
+        axes: tuple[dict[int, str], ...],
     ) -> tuple[torch.Tensor, ...]:
         """Run the graph ``make()`` on ``inputs`` (tensors and lists of tensors), exported on first use (cached
         on disk under ``key[0]``, ``shape`` and the hash of ``signature``, everything the graph depends on) with
-        the axis ``axes[i]`` of input ``i`` dynamic (``None``: a fixed shape)."""
+        the axes ``axes[i]`` of input ``i`` dynamic (axis -> name; one name is one size across the inputs)."""
         kind = str(key[0])
         flat = [t for item in inputs for t in (item if isinstance(item, list) else [item])]
         names = [f"input{i}" for i in range(len(flat))]
@@ -818,17 +818,17 @@ class _OnnxRun:
             if key not in self._sessions:
 
                 def export(target: Any) -> None:
-                    size = torch.export.Dim("size", min=1)
+                    dims = {n: torch.export.Dim(n, min=1) for a in axes for n in a.values()}
 
-                    def spec(axis: Optional[int]) -> Optional[dict[int, Any]]:
-                        return None if axis is None else {axis: size}
+                    def grown(t: torch.Tensor, dynamic: dict[int, str]) -> torch.Tensor:
+                        t = t.detach().clone()
+                        for axis in dynamic:  # a size of 1 would be fixed in the graph: 3 copies instead
+                            if t.shape[axis] == 1:
+                                t = t.expand(*t.shape[:axis], 3, *t.shape[axis + 1 :]).contiguous()
+                        return t
 
-                    def grown(t: torch.Tensor, axis: Optional[int]) -> torch.Tensor:  # 3 along the dynamic axis:
-                        t = t.detach().clone()  # a size of 1 would be fixed in the graph
-                        if axis is None:
-                            return t
-                        first = t.narrow(axis, 0, 1)
-                        return first.expand(*t.shape[:axis], 3, *t.shape[axis + 1 :]).contiguous()
+                    def spec(a: dict[int, str]) -> Optional[dict[int, Any]]:
+                        return {axis: dims[n] for axis, n in a.items()} or None
 
                     dynamic = tuple(
                         [spec(a)] * len(item) if isinstance(item, list) else spec(a) for item, a in zip(inputs, axes)

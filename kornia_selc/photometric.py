@@ -128,7 +128,7 @@ def run_photometric(
     max_shift: float = 1.0,
 ) -> dict[str, torch.Tensor]:
     """:func:`photometric_refine` in ``backend`` where that runs it itself (a descriptor backend with
-    ``backend="onnxruntime"``: the iterations in one call, one graph per image size), else in torch
+    ``backend="onnxruntime"``: the iterations in one call, one graph for every image size), else in torch
     (``backend=None``: in torch). The same results, to ONNX Runtime's rounding.
 
     Example:

@@ -348,7 +348,14 @@ def test_onnxruntime_runs_the_photometric_step_in_one_graph_and_agrees(
             assert torch.equal(got["accepted"], ref["accepted"]) and bool(ref["accepted"].any())
             torch.testing.assert_close(got["points"], ref["points"], atol=1e-4, rtol=0)
             torch.testing.assert_close(got["ncc"], ref["ncc"], atol=1e-4, rtol=0)
-        assert len(exports) == 1  # one graph for this image size, window and settings
+        assert len(exports) == 1  # one graph for this window and settings
+        big = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 72, 96), 5, 1, 2)  # another image size: the same graph
+        big_points = torch.tensor([[[40.0, 30.0], [60.0, 50.0]]])
+        big_template = sample_windows(torch.roll(big, (-1, 1), dims=(-2, -1)), big_points, 9)
+        got = run_photometric(backend, big, big_points + 0.6, big_template, 5, 0.5, 1.0)
+        ref = photometric_refine(big, big_points + 0.6, big_template, 5, 0.5, 1.0)
+        torch.testing.assert_close(got["points"], ref["points"], atol=1e-4, rtol=0)
+        assert torch.equal(got["accepted"], ref["accepted"]) and len(exports) == 1
         # what the graph does not take is refined in torch: two images, no points
         pair = torch.cat([moved, moved])
         two = run_photometric(backend, pair, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))
