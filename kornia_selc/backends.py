@@ -716,8 +716,8 @@ class _OnnxRun:
         ``points1``, ``confidence``, ``margin`` and, with ``mutual``, ``points0_back`` (not the similarity maps).
         ``None`` where the graph does not apply (:meth:`_layout`): the caller matches them itself."""
         layout = self._layout(maps0, points0)
-        if layout is None or self._layout(maps1, points0) != layout:
-            return None
+        if layout is None or self._layout(maps1, points0) != layout or tuple(points0.shape) != (maps0.num, 2):
+            return None  # other arguments go to torch, whose checks name what is wrong
         inputs = ([*maps0.levels], maps0.inverse_norm, [*maps1.levels], maps1.inverse_norm, points0)  # type: ignore[attr-defined]
         points1, confidence, margin, back = self._run_maps_graph("match", _MatchGraph, layout, config, inputs)
         out = {"points1": points1, "confidence": confidence, "margin": margin}
@@ -764,7 +764,9 @@ class _OnnxRun:
         images, no points, tensors not float32 on the CPU or with a gradient to keep)."""
         from .frames import to_channels
 
-        if image.dim() != 4 or image.shape[0] != 1 or points.dim() != 3 or points.shape[1] == 0:
+        if image.dim() != 4 or image.shape[0] != 1 or points.dim() != 3 or tuple(points.shape[:1]) != (1,):
+            return None
+        if points.shape[1] == 0:
             return None
         if template.dim() != 4 or template.shape[:2] != points.shape[:2]:
             return None

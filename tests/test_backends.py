@@ -317,6 +317,8 @@ def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_ag
         dense0, dense1 = DenseMaps(maps0.dense()), DenseMaps(maps1.dense())
         assert backend.match(dense0, points0, dense1, cfg, True) is None  # type: ignore[attr-defined]
         assert backend.locate(anchors, dense1, cfg) is None  # type: ignore[attr-defined]
+        with pytest.raises(ShapeError, match="points"):  # torch's typed error, not the graph's
+            run_match(backend, maps0, points0[:, :1], maps1, cfg, mutual=True)
         fallback = run_match(backend, dense0, points0, dense1, cfg, mutual=True)
         assert "similarity" in fallback
         torch.testing.assert_close(fallback["points1"], ref["points1"], atol=1e-4, rtol=0)
@@ -361,3 +363,5 @@ def test_onnxruntime_runs_the_photometric_step_in_one_graph_and_agrees(
         two = run_photometric(backend, pair, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))
         assert two["points"].shape == (2, n, 2) and len(exports) == 1
         assert backend.refine_photometric(moved, start[:, :0], template[:, :0], 5, 0.5, 1.0) is None  # type: ignore[attr-defined]
+        with pytest.raises(ShapeError, match="points must have batch size 1"):  # torch's typed error, not the graph's
+            run_photometric(backend, moved, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))
