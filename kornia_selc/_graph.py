@@ -1,13 +1,14 @@
-"""Whether code runs inside a traced graph, and caches that are kept only outside one."""
+"""Whether code runs inside a traced graph, caches that are kept only outside one, and the call of a step that a
+backend runs in a graph of its own."""
 
 from __future__ import annotations
 
 import functools
-from typing import Callable, TypeVar, cast
+from typing import Any, Callable, Optional, TypeVar, cast
 
 import torch
 
-__all__ = ["eager_cache", "in_graph"]
+__all__ = ["backend_call", "eager_cache", "in_graph"]
 
 
 def in_graph() -> bool:
@@ -47,3 +48,19 @@ def eager_cache(maxsize: int) -> Callable[[_F], _F]:
         return cast(_F, call)
 
     return wrap
+
+
+def backend_call(backend: object, name: str, *args: Any) -> Optional[Any]:
+    """What ``backend.<name>(*args)`` gives where ``backend`` has that method, else ``None``: a backend that runs
+    a step in a graph of its own (ONNX Runtime) has it, and returns ``None`` for arguments its graph does not
+    take; the caller then runs the step in torch.
+
+    Example:
+        >>> class Doubler:
+        ...     def twice(self, x):
+        ...         return 2 * x
+        >>> backend_call(Doubler(), "twice", 3), backend_call(None, "twice", 3)
+        (6, None)
+    """
+    method = getattr(backend, name, None)
+    return method(*args) if callable(method) else None

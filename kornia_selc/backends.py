@@ -5,9 +5,10 @@ evaluation, the CLI) goes through a :class:`DenseDescriptor`, which has:
 
 - ``in_channels`` (1 gray or 3 RGB), ``descriptor_dim``, ``device`` and ``dtype``;
 - ``describe(patches (M,C,P,P)) -> DescriptorMaps`` (:mod:`kornia_selc.maps`);
-- optionally ``match(maps0, points0, maps1, config, mutual)`` and ``locate(descriptors, maps, config)``: the
-  match and the peak search of its own maps where it runs them itself (a dict, or ``None`` to leave them to
-  torch; :class:`ModuleDescriptor` has both).
+- optionally ``match(maps0, points0, maps1, config, mutual)``, ``locate(descriptors, maps, config)`` and
+  ``refine_photometric(image, points, template, iterations, min_ncc, max_shift)``: the match and the peak search
+  of its own maps and the photometric step where it runs them itself (a dict, or ``None`` to leave them to
+  torch; :class:`ModuleDescriptor` has all three).
 
 :func:`as_descriptor` adapts what users pass: a :class:`~kornia_selc.SELCDescriptor`, any
 :class:`torch.nn.Module` that maps ``(M,C,P,P)`` patches to ``(M,D,P,P)`` maps (its ``in_channels``
@@ -67,6 +68,7 @@ from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from ._checks import check_bool, check_choice, check_tensor, checks, checks_enabled
+from ._graph import backend_call
 from ._io import atomic_write
 from .errors import DeviceError, DTypeError, SELCError, ShapeError
 from .maps import DenseMaps, DescriptorMaps, MultiScaleMaps
@@ -199,14 +201,12 @@ class ModuleDescriptor:
     ) -> Optional[dict[str, torch.Tensor]]:
         """The match of two sets of this descriptor's maps where the backend runs it itself (ONNX Runtime),
         else ``None`` (:func:`~kornia_selc.matching.run_match` then matches them in torch)."""
-        runner = getattr(self.run, "match", None)
-        return runner(maps0, points0, maps1, config, mutual) if callable(runner) else None
+        return backend_call(self.run, "match", maps0, points0, maps1, config, mutual)  # type: ignore[no-any-return]
 
     def locate(self, descriptors: torch.Tensor, maps: DescriptorMaps, config: Any) -> Optional[dict[str, torch.Tensor]]:
         """The peaks of one descriptor per map of this descriptor's where the backend finds them itself (ONNX
         Runtime), else ``None`` (:func:`~kornia_selc.matching.run_locate` then finds them in torch)."""
-        runner = getattr(self.run, "locate", None)
-        return runner(descriptors, maps, config) if callable(runner) else None
+        return backend_call(self.run, "locate", descriptors, maps, config)  # type: ignore[no-any-return]
 
     def refine_photometric(
         self,
@@ -219,10 +219,8 @@ class ModuleDescriptor:
     ) -> Optional[dict[str, torch.Tensor]]:
         """The photometric step where the backend runs it itself (ONNX Runtime), else ``None``
         (:func:`~kornia_selc.photometric.run_photometric` then runs it in torch)."""
-        runner = getattr(self.run, "refine_photometric", None)
-        if not callable(runner):
-            return None
-        return runner(image, points, template, iterations, min_ncc, max_shift)
+        args = (image, points, template, iterations, min_ncc, max_shift)
+        return backend_call(self.run, "refine_photometric", *args)  # type: ignore[no-any-return]
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({type(self.module).__name__})"
@@ -493,7 +491,7 @@ def _onnx_cache_path(kind: str, shape: str, signature: str) -> Path:
 
 
 def _export_onnx(module: nn.Module, args: tuple, names: list[str], dynamic: tuple, target: Any) -> None:
-    """Export ``module`` on the example ``args`` (batch axes ``dynamic``) to ``target`` (a path or a buffer)."""
+    """Export ``module`` on the example ``args`` (dynamic axes ``dynamic``) to ``target`` (a path or a buffer)."""
     # the exporter's notes (torchvision's operators not registered, attribute types defaulted): not the user's
     quiet = [logging.getLogger(name) for name in ("torch.onnx", "onnx_ir", "onnxscript")]
     levels = [log.level for log in quiet]
@@ -650,7 +648,9 @@ _MATCH_SETTINGS = ("subpixel", "refine_window", "temperature", "nms_radius")
 
 class _OnnxRun:
     """Runs an exported module in ONNX Runtime; one export and session per patch size, cached on disk. It
-    also runs the match of its maps (:meth:`match`): one graph per map layout and peak settings."""
+    also runs the match of its maps (:meth:`match`) and their peak search (:meth:`locate`), one graph per map
+    layout and peak settings, and the photometric step (:meth:`refine_photometric`), one graph per window and
+    settings."""
 
     def __init__(self, module: nn.Module, in_channels: int) -> None:
         if not onnx_installed():
@@ -777,8 +777,10 @@ class _OnnxRun:
         settings = (int(iterations), float(min_ncc), float(max_shift))
         refined, ncc, accepted = self._run_graph(
             ("photometric", side, settings),
-            f"window{side}",
-            f"photometric|image (1,1,H,W) float32|window {side}|settings {settings!r}|code {_match_code()}",
+            lambda: (
+                f"window{side}",
+                f"photometric|image (1,1,H,W) float32|window {side}|settings {settings!r}|code {_match_code()}",
+            ),
             lambda: _PhotometricGraph(*settings),
             (gray, points, template),
             ({2: "height", 3: "width"}, {1: "points"}, {1: "points"}),
@@ -794,8 +796,10 @@ class _OnnxRun:
         settings = tuple(getattr(config, name) for name in _MATCH_SETTINGS)
         return self._run_graph(
             (kind, layout, settings),
-            "_".join("x".join(str(d) for d in level) for level in levels),
-            f"{kind}|levels {levels} float32|known {known!r}|settings {settings!r}|code {_match_code()}",
+            lambda: (
+                "_".join("x".join(str(d) for d in level) for level in levels),
+                f"{kind}|levels {levels} float32|known {known!r}|settings {settings!r}|code {_match_code()}",
+            ),
             lambda: graph(known, config),
             inputs,
             tuple({0: "batch"} for _ in inputs),
@@ -804,15 +808,15 @@ class _OnnxRun:
     def _run_graph(
         self,
         key: tuple[Any, ...],
-        shape: str,
-        signature: str,
+        naming: Callable[[], tuple[str, str]],
         make: Callable[[], nn.Module],
         inputs: tuple,
         axes: tuple[dict[int, str], ...],
     ) -> tuple[torch.Tensor, ...]:
-        """Run the graph ``make()`` on ``inputs`` (tensors and lists of tensors), exported on first use (cached
-        on disk under ``key[0]``, ``shape`` and the hash of ``signature``, everything the graph depends on) with
-        the axes ``axes[i]`` of input ``i`` dynamic (axis -> name; one name is one size across the inputs)."""
+        """Run the graph ``make()`` on ``inputs`` (tensors and lists of tensors), its session found by ``key``;
+        on first use it is exported with the axes ``axes[i]`` of input ``i`` dynamic (axis -> name; one name is
+        one size across the inputs) and cached on disk under ``key[0]``, the shape and the hash of the signature
+        that ``naming()`` gives (everything the graph depends on; made only then)."""
         kind = str(key[0])
         flat = [t for item in inputs for t in (item if isinstance(item, list) else [item])]
         names = [f"input{i}" for i in range(len(flat))]
@@ -847,6 +851,7 @@ class _OnnxRun:
                     if got != names:
                         raise ShapeError(f"the {kind} model takes {got}, not {names}")
 
+                shape, signature = naming()
                 self._sessions[key] = _load_or_export(
                     _onnx_cache_path(kind, shape, signature),
                     _GRAPH_NAMES.get(kind, kind),

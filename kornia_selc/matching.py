@@ -25,7 +25,7 @@ from ._checks import (
     check_similarity_maps,
     checks_enabled,
 )
-from ._graph import eager_cache
+from ._graph import backend_call, eager_cache
 from .backends import DenseDescriptor, _resolve_descriptor, as_descriptor
 from .config import MatchConfig, merge_config
 from .errors import ShapeError
@@ -171,8 +171,7 @@ def run_match(
         >>> out["points1"].shape, out["points0_back"].shape
         (torch.Size([2, 2]), torch.Size([2, 2]))
     """
-    fast = getattr(descriptor, "match", None)
-    out = fast(maps0, points0, maps1, config, mutual) if callable(fast) else None
+    out = backend_call(descriptor, "match", maps0, points0, maps1, config, mutual)
     return out if out is not None else match_maps(maps0, points0, maps1, config, mutual)
 
 
@@ -192,8 +191,7 @@ def run_locate(
         >>> run_locate(desc, maps.sample(torch.full((2, 2), 8.0)), maps, MatchConfig())["points1"].shape
         torch.Size([2, 2])
     """
-    fast = getattr(descriptor, "locate", None)
-    out = fast(descriptors, maps, config) if callable(fast) else None
+    out = backend_call(descriptor, "locate", descriptors, maps, config)
     return out if out is not None else match_descriptors(descriptors, maps, config)
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import torch
 
 from ._checks import check_image, check_keypoints, check_odd_positive, check_positive, check_same_device
+from ._graph import backend_call
 from .errors import ShapeError
 from .frames import to_channels
 from .patches import _resample
@@ -138,8 +139,5 @@ def run_photometric(
         >>> out["points"].shape, bool(out["accepted"][0, 0])
         (torch.Size([1, 1, 2]), True)
     """
-    fast = getattr(backend, "refine_photometric", None)
-    out = fast(image, points, template, iterations, min_ncc, max_shift) if callable(fast) else None
-    if out is not None:
-        return out
-    return photometric_refine(image, points, template, iterations, min_ncc, max_shift)
+    out = backend_call(backend, "refine_photometric", image, points, template, iterations, min_ncc, max_shift)
+    return out if out is not None else photometric_refine(image, points, template, iterations, min_ncc, max_shift)
