@@ -16,6 +16,7 @@ input of kornia's LightGlue without any download.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Optional, Union
 
@@ -124,11 +125,15 @@ def check_fast_args(max_points: object, min_distance: object, threshold: object)
 
 
 # ----------------------------------------------------------------------------------------- keep-away
+@functools.lru_cache(maxsize=8)
 def _disk(min_distance: float) -> tuple[np.ndarray, int]:
-    """Boolean stencil of the integer offsets closer than ``min_distance`` to the centre, and its radius."""
+    """Boolean stencil of the integer offsets closer than ``min_distance`` to the centre, and its radius (shared:
+    read only)."""
     r = max(int(math.ceil(min_distance)) - 1, 0)
     d = np.arange(-r, r + 1)
-    return (d[None, :] ** 2 + d[:, None] ** 2) < min_distance**2, r
+    disk = (d[None, :] ** 2 + d[:, None] ** 2) < min_distance**2
+    disk.setflags(write=False)
+    return disk, r
 
 
 def _stamp(mask: np.ndarray, x: int, y: int, disk: np.ndarray, r: int) -> None:
@@ -138,15 +143,56 @@ def _stamp(mask: np.ndarray, x: int, y: int, disk: np.ndarray, r: int) -> None:
         mask[y0:y1, x0:x1] |= disk[y0 - (y - r) : y1 - (y - r), x0 - (x - r) : x1 - (x - r)]
 
 
-def _free_of(ixy: np.ndarray, blockers: np.ndarray, min_distance: float) -> np.ndarray:
+#: Largest image area times stencil pixels of a keep-away test by a blocker mask (a dilation of the blockers'
+#: pixels by the stencil costs about that many operations: about 0.2 ms at 176x144); a larger test asks a
+#: k-d tree instead.
+_MASK_BUDGET = 8_000_000
+
+#: The last blocker mask: ``(key, mask)``. The re-detection of one frame tests several candidate sets (its
+#: cells, the whole image, two thresholds) against the same blockers, which then are dilated once.
+_last_mask: tuple[Optional[tuple], Optional[np.ndarray]] = (None, None)
+
+
+def _blocker_mask(blockers: np.ndarray, shape: tuple[int, int], min_distance: float) -> Optional[np.ndarray]:
+    """The pixels of a ``shape`` image closer than ``min_distance`` to one of the integer ``blockers (K,2)``
+    (the blockers' pixels dilated by the stencil of :func:`_disk`: exact), or ``None`` when the dilation
+    would cost more than ``_MASK_BUDGET``."""
+    global _last_mask
+    disk, r = _disk(min_distance)
+    h, w = shape
+    if h * w * int(disk.sum()) > _MASK_BUDGET:
+        return None
+    key = (blockers.tobytes(), len(blockers), (h, w), float(min_distance))
+    cached_key, cached = _last_mask
+    if cached_key == key and cached is not None:
+        return cached
+    # the blockers up to r pixels outside the image still reach into it: dilate a canvas padded by r
+    seeds = np.zeros((h + 2 * r, w + 2 * r), np.uint8)
+    x, y = blockers[:, 0] + r, blockers[:, 1] + r
+    on = (x >= 0) & (x < w + 2 * r) & (y >= 0) & (y < h + 2 * r)
+    seeds[y[on], x[on]] = 1
+    mask = cv2.dilate(seeds, disk.astype(np.uint8))[r : r + h, r : r + w].astype(bool)
+    _last_mask = (key, mask)
+    return mask
+
+
+def _free_of(
+    ixy: np.ndarray, blockers: np.ndarray, min_distance: float, shape: Optional[tuple[int, int]] = None
+) -> np.ndarray:
     """Which integer points ``ixy (M,2)`` have no ``blockers (K,2)`` closer than ``min_distance``, exactly.
 
-    A k-d tree gives each point its nearest blocker (float distances are monotone in the exact integer squared
-    distance, so the nearest one has the smallest); the test is made on that pair's integer squared distance.
+    With the image ``shape`` (the points inside it) and a small enough stencil, the blockers' stencils are
+    painted into a mask once and each point looks up its pixel. Otherwise a k-d tree gives each point its
+    nearest blocker (float distances are monotone in the exact integer squared distance, so the nearest one
+    has the smallest); the test is made on that pair's integer squared distance.
     """
     free = np.ones(len(ixy), dtype=bool)
     if len(blockers) == 0 or len(ixy) == 0:
         return free
+    if shape is not None and bool((ixy >= 0).all() and (ixy[:, 0] < shape[1]).all() and (ixy[:, 1] < shape[0]).all()):
+        mask = _blocker_mask(blockers, shape, min_distance)
+        if mask is not None:
+            return ~mask[ixy[:, 1], ixy[:, 0]]
     dist, nearest = cKDTree(blockers).query(ixy, k=1, distance_upper_bound=min_distance + 1.0)
     close = np.isfinite(dist)
     d2 = ((ixy[close] - blockers[nearest[close]]) ** 2).sum(axis=1)
@@ -161,7 +207,7 @@ def _spread_stencil(
     taken = np.zeros(shape, dtype=bool)
     disk, r = _disk(min_distance)
     keep: list[int] = []
-    for i in np.flatnonzero(_free_of(ixy, blockers, min_distance)):  # the candidates the blockers leave free
+    for i in np.flatnonzero(_free_of(ixy, blockers, min_distance, shape)):  # the candidates the blockers leave free
         x, y = ixy[i]
         if taken[y, x]:
             continue
@@ -294,12 +340,17 @@ def _detect_one(
     regions: Optional[list[Box]] = None,
     min_threshold: Optional[int] = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    found = _spread(*_fast_candidates(gray, threshold, nms, regions), gray.shape, max_points, min_distance, existing)
-    if min_threshold is not None and min_threshold < threshold and found[0].shape[0] < max_points:
+    candidates = _fast_candidates(gray, threshold, nms, regions)
+    low = min_threshold if min_threshold is not None and min_threshold < threshold else None
+    if low is not None and candidates[0].shape[0] < max_points:
+        found = candidates  # too few to fill max_points, whatever the spread keeps: the lower threshold decides
+    else:
+        found = _spread(*candidates, gray.shape, max_points, min_distance, existing)
+    if low is not None and found[0].shape[0] < max_points:
         # A corner's FAST response does not depend on the threshold, so the corners of a lower threshold,
         # strongest first, begin with those of the higher one: one search at the floor gives what lowering
         # the threshold step by step gives.
-        candidates = _fast_candidates(gray, min_threshold, nms, regions)
+        candidates = _fast_candidates(gray, low, nms, regions)
         found = _spread(*candidates, gray.shape, max_points, min_distance, existing)
     return found
 

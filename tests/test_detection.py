@@ -7,6 +7,8 @@ import torch
 from kornia_selc import DTypeError, ShapeError, ValueRangeError
 from kornia_selc.detection import (
     FastDetector,
+    _blocker_mask,
+    _free_of,
     detect_fast,
     detect_shi_tomasi,
     gray_batch,
@@ -113,19 +115,42 @@ def _squares() -> np.ndarray:
     return cv2.GaussianBlur(gray, (0, 0), 1.0)  # FAST's NMS needs graded responses
 
 
-@pytest.mark.parametrize("min_distance", [7.5, 30.0, 40.0, 90.0, 200.0])
-@pytest.mark.parametrize("image", ["camera", "squares"])
+@pytest.mark.parametrize(
+    ("image", "min_distance"),
+    [(i, d) for i in ("camera", "squares") for d in (7.5, 30.0, 40.0, 90.0, 200.0)]
+    + [("small", d) for d in (7.5, 30.0, 40.0)],
+)
 def test_fast_keep_away_matches_a_plain_greedy_reference(min_distance: float, image: str) -> None:
     # up to 64 px the stencil runs, beyond it the pairwise test: both must be the plain greedy rule, also
-    # for corners exactly min_distance apart (kept: the test is "closer than")
-    gray = skimage.data.camera()[::2, ::2].copy() if image == "camera" else _squares()
-    existing = np.array([[100.0, 80.0], [-400.0, 30.0], [200.4, 199.6], [np.nan, 1.0]], np.float32)
+    # for corners exactly min_distance apart (kept: the test is "closer than"); on the small image the
+    # existing points are tested by a blocker mask, elsewhere by a k-d tree
+    if image == "small":
+        gray = skimage.data.camera()[::4, ::4].copy()
+    else:
+        gray = skimage.data.camera()[::2, ::2].copy() if image == "camera" else _squares()
+    existing = np.array([[100.0, 80.0], [-400.0, 30.0], [200.4, 199.6], [np.nan, 1.0], [-3.0, 50.0]], np.float32)
     if min_distance > 100:  # the existing points would keep every corner away
         existing = existing[1:2]
     kps, _ = detect_fast(gray, max_points=60, min_distance=min_distance, existing=existing)
     ref = _greedy_reference(gray, 60, min_distance, existing[np.isfinite(existing).all(1)])
     assert len(ref) >= 2
     np.testing.assert_array_equal(kps.numpy(), ref)
+
+
+def test_keep_away_blocker_mask_and_k_d_tree_agree() -> None:
+    # the existing points' test by a dilated mask (small images) and by a k-d tree (large ones) is one exact
+    # test, also for points exactly min_distance away and for blockers outside the image that reach into it
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        h, w = (int(v) for v in rng.integers(8, 120, 2))
+        md = float(rng.choice([1.0, 1.5, 2.0, 3.7, 5.0, 8.0, 12.0]))
+        k = int(rng.integers(1, 40))
+        blockers = np.stack([rng.integers(-15, w + 15, k), rng.integers(-15, h + 15, k)], 1)
+        points = np.stack([rng.integers(0, w, 200), rng.integers(0, h, 200)], 1)
+        assert _blocker_mask(blockers, (h, w), md) is not None
+        np.testing.assert_array_equal(_free_of(points, blockers, md, (h, w)), _free_of(points, blockers, md))
+    # too large a dilation is left to the tree
+    assert _blocker_mask(np.zeros((1, 2), np.int64), (2000, 2000), 40.0) is None
 
 
 def test_fast_huge_min_distance_keeps_the_strongest_corner_only(camera: np.ndarray) -> None:

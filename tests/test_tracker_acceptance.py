@@ -186,6 +186,63 @@ def test_anchor_check_rejects_drift_and_corrects_small_errors() -> None:
     assert bool((m.scores["anchor_similarity"] > 0.9).all())
 
 
+def test_anchor_check_uses_the_peaks_the_matching_found_with_its_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    image = torch.from_numpy(view()).float()[None, None] / 255
+    level = SearchLevel(32)
+    net = make_backend(FilterBankDescriptor(), "eager")
+    centres = torch.tensor([[120.0, 100.0], [200.0, 150.0]])
+    maps = net.describe(level.extract(image, centres[None])[0])
+    anchor = maps.sample(torch.full((2, 2), 16.0))
+    positions = centres + torch.tensor([[0.8, 0.0], [6.0, 0.0]])
+    cfg = TrackerConfig(acceptance=AcceptanceConfig(anchor_threshold=2.0))
+    check = AnchorCheck(cfg, correct=True)
+    peaks = check.peaks(maps, anchor, centres, level)
+
+    def fields() -> dict[str, object]:
+        return dict(maps=maps, centres=centres, anchor=anchor, level=level)
+
+    fresh = frame_matches(centres, positions.clone(), **fields())
+    expected = check(fresh)
+    searches: list[int] = []
+    locate = AnchorCheck.locate
+
+    def counted(self: AnchorCheck, *args: object) -> object:
+        searches.append(1)
+        return locate(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(AnchorCheck, "locate", counted)
+    given = frame_matches(centres, positions.clone(), anchor_peaks=peaks, **fields())
+    assert torch.equal(check(given), expected) and torch.equal(given.positions, fresh.positions)
+    assert not searches  # the same settings: no second search
+    # peaks found with other settings (another temperature moves the sub-pixel peak) are searched again
+    other = AnchorCheck(TrackerConfig(temperature=0.5), correct=True).peaks(maps, anchor, centres, level)
+    searches.clear()
+    again = frame_matches(centres, positions.clone(), anchor_peaks=other, **fields())
+    assert torch.equal(check(again), expected) and torch.equal(again.positions, fresh.positions)
+    assert searches == [1]
+
+
+def test_tracker_searches_the_anchors_once_per_frame(monkeypatch: pytest.MonkeyPatch) -> None:
+    import kornia_selc.tracker.acceptance as acceptance
+
+    searches: list[int] = []
+    run_locate = acceptance.run_locate
+
+    def counted(*args: object, **kwargs: object) -> object:
+        searches.append(1)
+        return run_locate(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(acceptance, "run_locate", counted)
+    tracker = SELCTracker(SELCDescriptor.from_pretrained(), max_points=60, backend="eager")
+    frames = [view(2 * i, i) for i in range(4)]
+    tracker.update(frames[0])
+    for frame in frames[1:]:
+        searches.clear()
+        tracker.update(frame)
+        # every track is matched by the network (no LK pass): one search for the re-acquisition and the check
+        assert searches == [1]
+
+
 def test_every_reason_has_a_name() -> None:
     assert [r.name for r in LossReason][1:] == [
         "TEXTURELESS",

@@ -27,6 +27,7 @@ from .output import LossReason
 __all__ = [
     "AcceptanceCheck",
     "AnchorCheck",
+    "AnchorPeaks",
     "FrameMatches",
     "JumpCheck",
     "LocalMotionCheck",
@@ -35,6 +36,28 @@ __all__ = [
     "default_acceptance",
     "geometric_threshold",
 ]
+
+
+@dataclass
+class AnchorPeaks:
+    """The anchors' peaks in the maps of :class:`FrameMatches` (one row per map), found by
+    :meth:`AnchorCheck.locate` with ``config``'s settings: the tracker searches them once per frame, for its
+    anchor re-acquisition, and the :class:`AnchorCheck` of the same settings uses them instead of searching
+    again.
+
+    Attributes:
+        config: the settings the peaks were found with.
+        positions: image positions :math:`(M,2)`.
+        similarity: peak similarity :math:`(M,)`.
+        margin: peak minus second peak :math:`(M,)`.
+        inside: the peak lies in the patch's trusted area :math:`(M,)`.
+    """
+
+    config: TrackerConfig
+    positions: torch.Tensor
+    similarity: torch.Tensor
+    margin: torch.Tensor
+    inside: torch.Tensor
 
 
 @dataclass
@@ -59,6 +82,8 @@ class FrameMatches:
         scores: per-row diagnostics the parts add (name -> :math:`(K,)`).
         described: the rows the descriptor matched :math:`(K,)` bool (the others were followed by the tracker's
             Lucas-Kanade pass and have no maps); ``None``: every row.
+        anchor_peaks: the anchors' peaks in ``maps`` when the matching found them already
+            (:class:`AnchorPeaks`); ``None``: not searched.
     """
 
     previous: torch.Tensor
@@ -75,6 +100,7 @@ class FrameMatches:
     gap: Optional[torch.Tensor] = None
     scores: dict[str, torch.Tensor] = field(default_factory=dict)
     described: Optional[torch.Tensor] = None
+    anchor_peaks: Optional[AnchorPeaks] = None
 
     def described_rows(self) -> torch.Tensor:
         """Indices of the rows that have maps, in the order of ``maps``."""
@@ -172,6 +198,22 @@ class AnchorCheck:
         points = found["points1"]
         return level.to_image(points, centres), found["confidence"], found["margin"], level.trusted(points)
 
+    def peaks(
+        self, maps: DescriptorMaps, anchor: torch.Tensor, centres: torch.Tensor, level: SearchLevel
+    ) -> AnchorPeaks:
+        """:meth:`locate` as :class:`AnchorPeaks` (with this check's settings)."""
+        return AnchorPeaks(self.config, *self.locate(maps, anchor, centres, level))
+
+    def _peaks_of(self, matches: FrameMatches, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Positions, similarity and trusted flag of the anchors' peaks of ``rows``: the ones the matching found
+        with these settings, else a search now."""
+        found = matches.anchor_peaks
+        if found is not None and (found.config is self.config or found.config == self.config):
+            return found.positions, found.similarity, found.inside
+        assert matches.maps is not None
+        pos, peak, _, inside = self.locate(matches.maps, matches.anchor[rows], matches.centres, matches.level)
+        return pos, peak, inside
+
     def __call__(self, matches: FrameMatches) -> torch.Tensor:
         rows = matches.described_rows()
         nan = torch.full_like(matches.confidence, float("nan"))
@@ -180,7 +222,7 @@ class AnchorCheck:
         reject = torch.zeros_like(matches.ok)
         if rows.numel() == 0 or matches.maps is None:
             return reject
-        pos_a, peak, _, inside = self.locate(matches.maps, matches.anchor[rows], matches.centres, matches.level)
+        pos_a, peak, inside = self._peaks_of(matches, rows)
         dist = (pos_a - matches.positions[rows]).norm(dim=-1)
         similarity[rows], distance[rows] = peak.to(similarity.dtype), dist.to(distance.dtype)
         trusted = (peak >= self.min_similarity) & inside

@@ -55,7 +55,7 @@ from ..patches import patch_texture
 from ..photometric import run_photometric, sample_windows
 from ..pyramid import SearchLevel, SearchPyramid, build_pyramid
 from ..verdict import match_verdict
-from .acceptance import AnchorCheck, FrameMatches, default_acceptance, run_acceptance
+from .acceptance import AnchorCheck, AnchorPeaks, FrameMatches, default_acceptance, run_acceptance
 from .config import TrackerConfig
 from .inputs import check_points, check_predicted
 from .output import LossReason, TrackerOutput, TrackStatus
@@ -522,11 +522,12 @@ class SELCTracker:
         last: torch.Tensor,
         predicted: torch.Tensor,
         described: Optional[tuple[torch.Tensor, DescriptorMaps]],
-    ) -> tuple[FineMatch, torch.Tensor, tuple[DescriptorMaps, torch.Tensor], int, int]:
+    ) -> tuple[FineMatch, torch.Tensor, tuple[DescriptorMaps, torch.Tensor], int, int, Optional[AnchorPeaks]]:
         """Steps 4-5 for the slots ``rows``: the fine match around the prediction (``described``: its patches and
         their maps, from this step's batch), then the re-acquisition of the failed ones through the coarse levels
-        and their anchor. Returns the matches, their reason codes, their source maps with their centres, and the
-        counts of tracks that ran the coarse levels and were re-acquired."""
+        and their anchor. Returns the matches, their reason codes, their source maps with their centres, the
+        counts of tracks that ran the coarse levels and were re-acquired, and the anchors' peaks in the matches'
+        maps (``None`` with the anchor off)."""
         cfg, pyramid = self.config, self._levels
         source, source_centres, points0 = self._sources(rows, last)
         centres, coarse_rows = predicted, 0
@@ -551,9 +552,14 @@ class SELCTracker:
             fine.take(take, select_rows(again, passed))
             reason[idx] = verdict  # a track that still fails ends with the reason of its last attempt
             reacquired = int(passed.sum())
-        if cfg.acceptance.anchor != "off":
-            reacquired += self._anchor_reacquire(fine, reason, self._table.anchor[rows])  # type: ignore[index]
-        return fine, reason, (source, source_centres), coarse_rows, reacquired
+        peaks = None
+        if cfg.acceptance.anchor != "off":  # one search of the anchors: the re-acquisition's and the anchor check's
+            anchor = self._table.anchor[rows]  # type: ignore[index]
+            peaks = AnchorCheck(cfg, correct=True, descriptor=self._desc).peaks(
+                fine.maps, anchor, fine.centres, self._fine_level
+            )
+            reacquired += self._anchor_reacquire(fine, reason, peaks)
+        return fine, reason, (source, source_centres), coarse_rows, reacquired, peaks
 
     def _track(self, frame: Frame, previous: Frame, rows: torch.Tensor, pred: Optional[torch.Tensor]) -> Step:
         cfg, table, level = self.config, self._table, self._fine_level
@@ -586,9 +592,9 @@ class SELCTracker:
         if refresh_maps is not None:
             refreshed = self._refresh(due, positions, table.anchor[rows], refresh_maps)
         reason = torch.zeros(k, dtype=torch.uint8, device=rows.device)
-        fine, source, coarse_rows, reacquired = None, None, 0, 0
+        fine, source, coarse_rows, reacquired, peaks = None, None, 0, 0, None
         if hard.numel() > 0:  # 4.-5. fine match, re-acquisition through the coarse levels and the anchor
-            fine, reason[hard], source, coarse_rows, reacquired = self._match(
+            fine, reason[hard], source, coarse_rows, reacquired, peaks = self._match(
                 frame, previous, rows[hard], last[hard], predicted[hard], described
             )
             positions[hard], confidence[hard] = fine.positions, fine.confidence
@@ -609,6 +615,7 @@ class SELCTracker:
             velocity=velocity,
             gap=gap,
             described=None if fine is not None and hard.numel() == k else ~easy,
+            anchor_peaks=peaks,
         )
         run_acceptance(self._parts, matches, reason)
         if cfg.photometric.window is not None and table.template is not None:
@@ -682,16 +689,15 @@ class SELCTracker:
             ncc[idx] = out["ncc"][0]
         matches.scores["photometric_ncc"] = ncc
 
-    def _anchor_reacquire(self, fine: FineMatch, reason: torch.Tensor, anchor: torch.Tensor) -> int:
-        """Accept a failed match where the track's anchor is found, strongly and unambiguously, in its patch."""
+    def _anchor_reacquire(self, fine: FineMatch, reason: torch.Tensor, peaks: AnchorPeaks) -> int:
+        """Accept a failed match where the track's anchor is found (``peaks``: the anchors' peaks in ``fine``'s
+        maps), strongly and unambiguously, in its patch."""
         retry = one_of(reason, RETRY)
         if not bool(retry.any()):
             return 0
         idx = retry.nonzero().squeeze(1)
         cfg = self.config
-        pos, peak, margin, inside = AnchorCheck(cfg, correct=True, descriptor=self._desc).locate(
-            fine.maps.select(idx), anchor[idx], fine.centres[idx], self._fine_level
-        )
+        pos, peak, margin, inside = peaks.positions[idx], peaks.similarity[idx], peaks.margin[idx], peaks.inside[idx]
         acc = cfg.acceptance
         found = inside & (peak >= max(acc.anchor_min_similarity, cfg.min_confidence)) & (margin >= acc.anchor_margin)
         good = idx[found]
