@@ -380,3 +380,27 @@ def test_benchmark_reads_a_folder_of_frames_or_a_video(tmp_path: Path) -> None:
         clip = round_trip_clip(frames, camera="low_quality")
         res = evaluate_round_trip({"lk": lambda start: LKTracker(max_points=20)}, [clip])
         assert 5 < res["methods"]["lk"]["metrics"]["num_tracks"] <= 20
+
+
+def test_compare_real_tracking_puts_runs_side_by_side(tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import compare_real_tracking as bench  # noqa: E402
+
+    def run(alive: float, recall: float) -> dict:
+        methods = {name: {"metrics": {"alive": alive, "recall@3": recall}} for name in ("selc", "lk")}
+        return {"benchmark": "real_tracking", "results": {"clip, round trip, clean": {"methods": methods}}}
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps(run(0.8, 0.75)))
+    b.write_text(json.dumps(run(0.9, 0.5)))
+    args = [f"32 px={a}", f"patch_size=16={b}", "--methods", "selc", "--out", str(tmp_path), "--name", "c"]
+    assert bench.main(args) == 0
+    lines = (tmp_path / "c.md").read_text().splitlines()
+    assert lines[0] == "| footage | method | 32 px: alive / R@3 % | patch_size=16: alive / R@3 % |"
+    assert lines[2] == "| clip, round trip, clean | selc | 80.0 / 75.0 | 90.0 / 50.0 |" and len(lines) == 3
+    assert (tmp_path / "c_table.rst").read_text().startswith(".. list-table::")
+    (tmp_path / "other.json").write_text(json.dumps({"benchmark": "drift"}))
+    with pytest.raises(SystemExit, match="not a results file"):
+        bench.main([f"x={tmp_path / 'other.json'}", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="no results file"):
+        bench.main([f"x={tmp_path / 'missing.json'}", "--out", str(tmp_path)])
