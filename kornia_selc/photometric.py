@@ -27,9 +27,12 @@ from ._checks import check_image, check_keypoints, check_odd_positive, check_pos
 from ._graph import backend_call
 from .errors import ShapeError
 from .frames import to_channels
-from .patches import _resample
 
 __all__ = ["photometric_refine", "run_photometric", "sample_windows"]
+
+
+#: Bound of a window's whole-pixel corner (2**24, exact in float32): far beyond any image's edge.
+_FAR = float(2**24)
 
 
 def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torch.Tensor:
@@ -39,13 +42,34 @@ def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torc
     :func:`~kornia_selc.extract_patches` (its bilinear sampling, without the input checks); an even one is
     centred between pixels, so it is that patch half a pixel further on.
 
+    A window's pixels lie whole pixels apart, so they share one sub-pixel fraction: each window is read as the
+    ``(S+1) x (S+1)`` block of whole pixels under it (border indices repeated) blended with the four weights
+    of that fraction, the values of bilinear sampling at a fraction of ``grid_sample``'s cost per pixel.
+    Differentiable in the image and the points.
+
     Example:
         >>> sample_windows(torch.rand(1, 1, 20, 20), torch.tensor([[[5.0, 6.0]]]), 3).shape
         torch.Size([1, 1, 3, 3])
     """
     size = int(size)
-    centres = points if size % 2 else points + 0.5
-    return _resample(image, centres, size, 1.0, "border")[:, :, 0]
+    b, n = points.shape[0], points.shape[1]  # sizes, not ints: an exported graph keeps them symbolic
+    h, w = image.shape[-2], image.shape[-1]
+    dtype = torch.promote_types(image.dtype, torch.float32)
+    first = points.to(dtype) + (0.0 if size % 2 else 0.5) - float(size // 2)  # each window's first pixel
+    corner = torch.floor(first)
+    frac = first - corner  # (B,N,2), the same for every pixel of a window
+    # the whole-pixel corner, finite and bounded so that the integer indices cannot overflow (a NaN point
+    # gives a NaN window through its fraction)
+    corner = torch.nan_to_num(corner, nan=0.0).clamp(-_FAR, _FAR).long()
+    ramp = torch.arange(size + 1, device=image.device)
+    xs = (corner[..., 0, None] + ramp).clamp(0, w - 1)  # (B,N,S+1)
+    ys = (corner[..., 1, None] + ramp).clamp(0, h - 1)
+    index = ys[..., :, None] * w + xs[..., None, :]  # (B,N,S+1,S+1)
+    block = image.flatten(2).to(dtype).gather(2, index.reshape(b, 1, -1)).reshape(b, n, size + 1, size + 1)
+    fx, fy = frac[..., 0, None, None], frac[..., 1, None, None]
+    top = block[..., :-1, :-1] * (1.0 - fx) + block[..., :-1, 1:] * fx
+    bottom = block[..., 1:, :-1] * (1.0 - fx) + block[..., 1:, 1:] * fx
+    return (top * (1.0 - fy) + bottom * fy).to(image.dtype)
 
 
 def _normalise(window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -126,6 +126,17 @@ def test_sample_windows_equal_grid_sample_at_each_pixel() -> None:
     torch.testing.assert_close(sample_windows(image, points, size), expected.reshape(2, 2, size, size))
 
 
+def test_sample_windows_gradients_and_points_far_off_or_not_finite() -> None:
+    g = torch.Generator().manual_seed(3)
+    image = torch.rand(1, 1, 9, 11, generator=g, dtype=torch.float64, requires_grad=True)
+    points = torch.tensor([[[4.3, 3.6], [0.2, 7.9]]], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda i, p: sample_windows(i, p, 3), (image, points))
+    flat = torch.rand(1, 1, 12, 12, generator=g)
+    far = sample_windows(flat, torch.tensor([[[1e30, -1e30], [float("nan"), 3.0]]]), 3)
+    torch.testing.assert_close(far[0, 0], flat[0, 0, 0, -1].expand(3, 3))  # the corner pixel it clamps to
+    assert bool(far[0, 1].isnan().all())  # a NaN point: a NaN window, no index out of the image
+
+
 @pytest.mark.parametrize("size", [1, 3, 5, 13, 15])
 def test_odd_windows_are_the_patches_of_extract_patches(size: int) -> None:
     from kornia_selc import extract_patches
@@ -133,8 +144,11 @@ def test_odd_windows_are_the_patches_of_extract_patches(size: int) -> None:
     g = torch.Generator().manual_seed(size)
     image = torch.rand(2, 1, 33, 47, generator=g)
     points = torch.rand(2, 6, 2, generator=g) * torch.tensor([55.0, 40.0]) - 4.0  # some outside the image
-    expected = extract_patches(image, points, size)[:, :, 0]
-    torch.testing.assert_close(sample_windows(image, points, size), expected, rtol=0, atol=1e-6)
+    # the bilinear values themselves (float64), which float32 windows reach to 1e-6 (grid_sample's float32
+    # coordinates do not: up to 1.7e-6 off here)
+    expected = extract_patches(image.double(), points.double(), size)[:, :, 0]
+    torch.testing.assert_close(sample_windows(image.double(), points.double(), size), expected, rtol=0, atol=1e-12)
+    torch.testing.assert_close(sample_windows(image, points, size).double(), expected, rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("size", [2, 4, 8])
@@ -144,8 +158,9 @@ def test_even_windows_are_centred_between_pixels(size: int) -> None:
     g = torch.Generator().manual_seed(size)
     image = torch.rand(1, 1, 30, 30, generator=g)
     points = torch.rand(1, 5, 2, generator=g) * 20 + 5
-    windows = sample_windows(image, points, size)
-    torch.testing.assert_close(windows, extract_patches(image, points + 0.5, size)[:, :, 0], rtol=0, atol=1e-6)
+    windows = sample_windows(image.double(), points.double(), size)
+    expected = extract_patches(image.double(), points.double() + 0.5, size)[:, :, 0]
+    torch.testing.assert_close(windows, expected, rtol=0, atol=1e-12)
     # on a linear image the mean of a centred window is the value at its centre
     ramp = torch.arange(30.0).expand(1, 1, 30, 30) * 0.01
     centred = sample_windows(ramp, points, size).mean(dim=(-2, -1))
