@@ -127,6 +127,8 @@ def test_lk_pass_figures_match_the_presets_and_drift_benchmarks() -> None:
 def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
     rows = _load("tracker_stages_batched_lk_first_onnxruntime.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(rows[0]["selc_ms"], 1)]
+    again = _load("tracker_stages_batched_lk_first_onnxruntime_rep2.json")["rows"]
+    want += [round(r["ratio_selc_over_lk"], 1) for r in again]
     loop = _load("lk_track_loop.json")["rows"]
     plain, hybrid = [r["selc_ratio"] for r in loop], [r["lk_pass_ratio"] for r in loop]
     want += [round(min(plain), 1), round(max(plain), 1), round(min(hybrid), 1), round(max(hybrid), 1)]
