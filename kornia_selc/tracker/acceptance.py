@@ -178,7 +178,9 @@ class AnchorCheck:
     the match, the track has drifted (or jumped to a look-alike) and is rejected; when it lies within the
     threshold and ``correct`` is set, the match moves onto the anchor's sub-pixel peak, so frame-to-frame errors
     do not accumulate (the template-update strategy of Matthews et al., PAMI 2004). A weaker anchor peak (the
-    appearance changed) leaves the match as it is.
+    appearance changed) leaves the match as it is. The peaks are those of :attr:`FrameMatches.anchor_peaks`
+    when the matching found them with this check's settings (the tracker's own search, once per frame), else
+    this check searches them (:meth:`locate`).
     """
 
     reason = LossReason.ANCHOR_DRIFT
