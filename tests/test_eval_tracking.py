@@ -404,3 +404,17 @@ def test_compare_real_tracking_puts_runs_side_by_side(tmp_path: Path) -> None:
         bench.main([f"x={tmp_path / 'other.json'}", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="no results file"):
         bench.main([f"x={tmp_path / 'missing.json'}", "--out", str(tmp_path)])
+
+
+def test_step_calls_times_each_step_and_writes_its_table() -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import step_calls as bench  # noqa: E402
+
+    ms = bench.time_steps("eager", [2], repeats=1)
+    assert set(ms) == set(bench.STEPS) and all(ms[s][2] > 0 for s in bench.STEPS)
+    per = {"onnxruntime": {s: {"2": 1.0} for s in bench.STEPS}, "eager": {s: {"2": 3.0} for s in bench.STEPS}}
+    payload = {"counts": [2], "repeats": 1, "matmul_gflops": 50.0, "ms": per}
+    table = bench.rst_table(payload)
+    assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00" in table
+    with pytest.raises(SystemExit, match="positive"):
+        bench.main(["--counts", "0"])
