@@ -199,11 +199,11 @@ def _gather_patches(image: torch.Tensor, centers: torch.Tensor, p: int, padding_
     ramp = torch.arange(p, device=image.device) - p // 2
     xs = centers[..., 0, None] + ramp  # (B,N,P)
     ys = centers[..., 1, None] + ramp
-    inside = ((xs >= 0) & (xs < w))[..., None, :] & ((ys >= 0) & (ys < h))[..., :, None]  # (B,N,P,P)
     index = ys.clamp(0, h - 1)[..., :, None] * w + xs.clamp(0, w - 1)[..., None, :]
     flat = image.flatten(2).gather(2, index.reshape(b, 1, n * p * p).expand(b, c, -1))
     patches = flat.reshape(b, c, n, p, p).permute(0, 2, 1, 3, 4)
     if padding_mode == "zeros":
+        inside = ((xs >= 0) & (xs < w))[..., None, :] & ((ys >= 0) & (ys < h))[..., :, None]  # (B,N,P,P)
         patches = patches * inside[:, :, None].to(patches.dtype)
     return patches
 

@@ -27,6 +27,7 @@ from ._checks import check_image, check_keypoints, check_odd_positive, check_pos
 from ._graph import backend_call
 from .errors import ShapeError
 from .frames import to_channels
+from .patches import _gather_patches
 
 __all__ = ["photometric_refine", "run_photometric", "sample_windows"]
 
@@ -52,8 +53,6 @@ def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torc
         torch.Size([1, 1, 3, 3])
     """
     size = int(size)
-    b, n = points.shape[0], points.shape[1]  # sizes, not ints: an exported graph keeps them symbolic
-    h, w = image.shape[-2], image.shape[-1]
     dtype = torch.promote_types(image.dtype, torch.float32)
     first = points.to(dtype) + (0.0 if size % 2 else 0.5) - float(size // 2)  # each window's first pixel
     corner = torch.floor(first)
@@ -61,11 +60,8 @@ def sample_windows(image: torch.Tensor, points: torch.Tensor, size: int) -> torc
     # the whole-pixel corner, finite and bounded so that the integer indices cannot overflow (a NaN point
     # gives a NaN window through its fraction)
     corner = torch.nan_to_num(corner, nan=0.0).clamp(-_FAR, _FAR).long()
-    ramp = torch.arange(size + 1, device=image.device)
-    xs = (corner[..., 0, None] + ramp).clamp(0, w - 1)  # (B,N,S+1)
-    ys = (corner[..., 1, None] + ramp).clamp(0, h - 1)
-    index = ys[..., :, None] * w + xs[..., None, :]  # (B,N,S+1,S+1)
-    block = image.flatten(2).to(dtype).gather(2, index.reshape(b, 1, -1)).reshape(b, n, size + 1, size + 1)
+    side = size + 1  # the block under the window, border pixels repeated: a patch at whole pixels
+    block = _gather_patches(image.to(dtype), corner + side // 2, side, "border")[:, :, 0]  # (B,N,S+1,S+1)
     fx, fy = frac[..., 0, None, None], frac[..., 1, None, None]
     top = block[..., :-1, :-1] * (1.0 - fx) + block[..., :-1, 1:] * fx
     bottom = block[..., 1:, :-1] * (1.0 - fx) + block[..., 1:, 1:] * fx
