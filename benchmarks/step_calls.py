@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402
 
 from kornia_selc import SELCDescriptor  # noqa: E402
-from kornia_selc.backends import _resolve_descriptor  # noqa: E402
+from kornia_selc.backends import make_backend  # noqa: E402
 from kornia_selc.config import MatchConfig  # noqa: E402
 from kornia_selc.matching import run_locate, run_match  # noqa: E402
 from kornia_selc.photometric import run_photometric, sample_windows  # noqa: E402
@@ -68,7 +68,7 @@ def _calls(desc: Any, frame: torch.Tensor, n: int, g: torch.Generator) -> dict[s
 
 def time_steps(backend: str, counts: list[int], repeats: int, seed: int = 0) -> dict[str, dict[int, float]]:
     """Median ms of one call of each step with ``backend``, per track count."""
-    _, desc = _resolve_descriptor(SELCDescriptor.from_pretrained(), backend=backend)
+    desc = make_backend(SELCDescriptor.from_pretrained(), backend)
     g = torch.Generator().manual_seed(seed)
     frame = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 720, 1296, generator=g), 5, 1, 2)
     out: dict[str, dict[int, float]] = {step: {} for step in STEPS}

@@ -764,9 +764,7 @@ class _OnnxRun:
         images, no points, tensors not float32 on the CPU or with a gradient to keep)."""
         from .frames import to_channels
 
-        if image.dim() != 4 or image.shape[0] != 1 or points.dim() != 3 or tuple(points.shape[:1]) != (1,):
-            return None
-        if points.shape[1] == 0:
+        if image.dim() != 4 or image.shape[0] != 1 or points.dim() != 3 or points.shape[0] != 1 or points.shape[1] == 0:
             return None
         if template.dim() != 4 or template.shape[:2] != points.shape[:2]:
             return None

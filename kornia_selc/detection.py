@@ -162,7 +162,7 @@ def _blocker_mask(blockers: np.ndarray, shape: tuple[int, int], min_distance: fl
     h, w = shape
     if h * w * int(disk.sum()) > _MASK_BUDGET:
         return None
-    key = (blockers.tobytes(), len(blockers), (h, w), float(min_distance))
+    key = (blockers.tobytes(), (h, w), float(min_distance))  # blockers: int64 (K,2), so the bytes give K
     cached_key, cached = _last_mask
     if cached_key == key and cached is not None:
         return cached
@@ -189,7 +189,7 @@ def _free_of(
     free = np.ones(len(ixy), dtype=bool)
     if len(blockers) == 0 or len(ixy) == 0:
         return free
-    if shape is not None and bool((ixy >= 0).all() and (ixy[:, 0] < shape[1]).all() and (ixy[:, 1] < shape[0]).all()):
+    if shape is not None and bool(((ixy >= 0) & (ixy < (shape[1], shape[0]))).all()):  # the points inside the image
         mask = _blocker_mask(blockers, shape, min_distance)
         if mask is not None:
             return ~mask[ixy[:, 1], ixy[:, 0]]
@@ -342,17 +342,14 @@ def _detect_one(
 ) -> tuple[np.ndarray, np.ndarray]:
     candidates = _fast_candidates(gray, threshold, nms, regions)
     low = min_threshold if min_threshold is not None and min_threshold < threshold else None
-    if low is not None and candidates[0].shape[0] < max_points:
-        found = candidates  # too few to fill max_points, whatever the spread keeps: the lower threshold decides
-    else:
+    if low is None or candidates[0].shape[0] >= max_points:  # else too few to fill max_points, whatever is kept
         found = _spread(*candidates, gray.shape, max_points, min_distance, existing)
-    if low is not None and found[0].shape[0] < max_points:
-        # A corner's FAST response does not depend on the threshold, so the corners of a lower threshold,
-        # strongest first, begin with those of the higher one: one search at the floor gives what lowering
-        # the threshold step by step gives.
-        candidates = _fast_candidates(gray, low, nms, regions)
-        found = _spread(*candidates, gray.shape, max_points, min_distance, existing)
-    return found
+        if low is None or found[0].shape[0] >= max_points:
+            return found
+    # A corner's FAST response does not depend on the threshold, so the corners of a lower threshold, strongest
+    # first, begin with those of the higher one: one search at the floor gives what lowering the threshold step
+    # by step gives.
+    return _spread(*_fast_candidates(gray, low, nms, regions), gray.shape, max_points, min_distance, existing)
 
 
 def _detect_batch(

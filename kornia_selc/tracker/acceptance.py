@@ -206,14 +206,15 @@ class AnchorCheck:
         """:meth:`locate` as :class:`AnchorPeaks` (with this check's settings)."""
         return AnchorPeaks(self.config, *self.locate(maps, anchor, centres, level))
 
-    def _peaks_of(self, matches: FrameMatches, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Positions, similarity and trusted flag of the anchors' peaks of ``rows``: the ones the matching found
-        with these settings, else a search now."""
+    def _peaks_of(
+        self, matches: FrameMatches, maps: DescriptorMaps, rows: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Positions, similarity and trusted flag of the anchors' peaks of ``rows`` in ``maps``: the ones the
+        matching found with these settings, else a search now."""
         found = matches.anchor_peaks
         if found is not None and (found.config is self.config or found.config == self.config):
             return found.positions, found.similarity, found.inside
-        assert matches.maps is not None
-        pos, peak, _, inside = self.locate(matches.maps, matches.anchor[rows], matches.centres, matches.level)
+        pos, peak, _, inside = self.locate(maps, matches.anchor[rows], matches.centres, matches.level)
         return pos, peak, inside
 
     def __call__(self, matches: FrameMatches) -> torch.Tensor:
@@ -224,7 +225,7 @@ class AnchorCheck:
         reject = torch.zeros_like(matches.ok)
         if rows.numel() == 0 or matches.maps is None:
             return reject
-        pos_a, peak, inside = self._peaks_of(matches, rows)
+        pos_a, peak, inside = self._peaks_of(matches, matches.maps, rows)
         dist = (pos_a - matches.positions[rows]).norm(dim=-1)
         similarity[rows], distance[rows] = peak.to(similarity.dtype), dist.to(distance.dtype)
         trusted = (peak >= self.min_similarity) & inside

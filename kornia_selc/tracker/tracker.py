@@ -114,6 +114,8 @@ class SELCTracker:
         self.config = merge_config(TrackerConfig, config, **overrides)
         self.descriptor, self._desc = _resolve_descriptor(descriptor, backend=self.config.backend)
         cfg = self.config
+        #: the anchors' peak search of the re-acquisition and the refresh (with the correction's settings)
+        self._anchors = AnchorCheck(cfg, correct=True, descriptor=self._desc)
         self._acceptance = None if checks is None else list(checks)
         if redetector is None:
             redetector = Redetector.from_config(cfg)
@@ -410,9 +412,7 @@ class SELCTracker:
         Returns the rows, their maps and the patch centres."""
         acc = self.config.acceptance
         maps, centres = described
-        found, peak, _, inside = AnchorCheck(self.config, correct=True, descriptor=self._desc).locate(
-            maps, anchor[idx], centres, self._fine_level
-        )
+        found, peak, _, inside = self._anchors.locate(maps, anchor[idx], centres, self._fine_level)
         near = (found - positions[idx]).norm(dim=-1) <= acc.anchor_threshold
         move = inside & (peak >= acc.anchor_min_similarity) & near
         positions[idx[move]] = found[move].to(positions.dtype)
@@ -555,9 +555,7 @@ class SELCTracker:
         peaks = None
         if cfg.acceptance.anchor != "off":  # one search of the anchors: the re-acquisition's and the anchor check's
             anchor = self._table.anchor[rows]  # type: ignore[index]
-            peaks = AnchorCheck(cfg, correct=True, descriptor=self._desc).peaks(
-                fine.maps, anchor, fine.centres, self._fine_level
-            )
+            peaks = self._anchors.peaks(fine.maps, anchor, fine.centres, self._fine_level)
             reacquired += self._anchor_reacquire(fine, reason, peaks)
         return fine, reason, (source, source_centres), coarse_rows, reacquired, peaks
 
