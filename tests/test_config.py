@@ -315,7 +315,7 @@ def test_anchor_margin_gates_re_acquisition() -> None:
     seq = SyntheticSequence("astronaut", num_frames=8, seed=3, motion="moderate", degrade="mild")
 
     def reacquired(**acceptance: object) -> int:
-        tracker = SELCTracker(FilterBankDescriptor(), max_points=60, mutual_threshold=0.2, levels=1,
+        tracker = SELCTracker(FilterBankDescriptor(), "network", max_points=60, mutual_threshold=0.2, levels=1,
                               acceptance=acceptance)  # fmt: skip
         total = 0
         for frame in seq.frames:

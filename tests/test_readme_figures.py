@@ -100,6 +100,8 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
 def test_real_speed_figures_match_the_stage_benchmark() -> None:
     rows = _load("tracker_stages_batched_default_onnxruntime.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(r["selc_ms"], 1) for r in rows]
+    network = _load("tracker_stages_batched_network_onnxruntime.json")["rows"]
+    want += [round(r["ratio_selc_over_lk"], 1) for r in network]
     assert _numbers(_readme_line("Speed on real footage")) == want
 
 
@@ -117,18 +119,19 @@ def test_lk_pass_figures_match_the_presets_and_drift_benchmarks() -> None:
         "bikes_5, round trip, clean",
         "carphone_distorted vs LK on pristine",
     ]
-    want = [_r3(res, k, m) for k in keys for m in ("selc-lk-first", "selc", "lk")]
-    want += [_r3(res, k, "selc-hybrid") for k in (keys[2], keys[3], keys[1])]
-    drift = {m: v["summary"]["100"]["mean_error"] for m, v in _load("drift_presets.json")["methods"].items()}
-    want += [round(drift[m], 2) for m in ("selc-lk-first", "selc", "lk", "selc-hybrid")]
-    assert _numbers(_readme_line("The Lucas-Kanade pass on real footage")) == want
+    methods = ("selc", "selc-network", "selc-lk-first", "lk")
+    want = [_r3(res, k, m) for k in keys for m in methods]
+    drift = {m: v["summary"]["100"]["mean_error"] for m, v in _load("drift.json")["methods"].items()}
+    want += [round(drift[m], 2) for m in methods]
+    assert _numbers(_readme_line("The presets on real footage")) == want
 
 
 def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
     rows = _load("tracker_stages_batched_lk_first_onnxruntime.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(rows[0]["selc_ms"], 1)]
-    again = _load("tracker_stages_batched_lk_first_onnxruntime_rep2.json")["rows"]
-    want += [round(r["ratio_selc_over_lk"], 1) for r in again]
+    for rep in ("_rep2", "_rep3", "_rep4"):
+        again = _load(f"tracker_stages_batched_lk_first_onnxruntime{rep}.json")["rows"]
+        want += [round(r["ratio_selc_over_lk"], 1) for r in again]
     loop = _load("lk_track_loop.json")["rows"]
     plain, hybrid = [r["selc_ratio"] for r in loop], [r["lk_pass_ratio"] for r in loop]
     want += [round(min(plain), 1), round(max(plain), 1), round(min(hybrid), 1), round(max(hybrid), 1)]

@@ -18,6 +18,7 @@ from kornia_selc import (
     ValueRangeError,
     default_weights_path,
 )
+from kornia_selc.config import merge_config
 from kornia_selc.data import SyntheticSequence
 from kornia_selc.tracker import (
     FrameMatches,
@@ -94,7 +95,7 @@ def test_tracks_synthetic_sequence_within_one_pixel(sequence: SyntheticSequence)
 
 def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
     def run(**settings: object) -> np.ndarray:
-        return _run(SELCTracker(FilterBankDescriptor(), max_points=30, **settings), sequence)[1]
+        return _run(SELCTracker(FilterBankDescriptor(), "network", max_points=30, **settings), sequence)[1]
 
     # descriptor positions only: the anchor correction removes the frame-to-frame drift
     off = {"window": None}
@@ -108,7 +109,7 @@ def test_anchor_correction_limits_drift(sequence: SyntheticSequence) -> None:
 
 
 def test_reuses_dense_maps_one_patch_per_track_in_one_call(camera: np.ndarray) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=50)
+    tracker = SELCTracker(FilterBankDescriptor(), "network", max_points=50)  # the descriptor for every track
     calls = count_describe_calls(tracker)
     tracker.update(camera)
     assert tracker.stats["new"] == 50 and tracker.stats["described"] == 0 and calls == []  # described when needed
@@ -170,7 +171,8 @@ def test_redetection_keeps_the_count_at_max_points(sequence: SyntheticSequence) 
 def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
     shift = 20  # beyond the fine patch's reach (P/2 - 4 = 12 px)
     moved = view(shift)
-    fine_only = SELCTracker(FilterBankDescriptor(), max_points=40, levels=1, motion_model="none")
+    # the descriptor for every track (LK's own pyramid would follow this motion)
+    fine_only = SELCTracker(FilterBankDescriptor(), "network", max_points=40, levels=1, motion_model="none")
     first = fine_only.update(camera)
     out = fine_only.update(moved)
     start = dict(zip(first.ids.tolist(), first.positions.numpy()))
@@ -184,6 +186,7 @@ def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
     # descriptor
     tracker = SELCTracker(
         FilterBankDescriptor(),
+        "network",
         max_points=40,
         motion_model="none",
         acceptance={"geometric_check": "homography", "jump_margin": 30.0},
@@ -203,7 +206,12 @@ def test_pyramid_follows_large_motion(camera: np.ndarray) -> None:
 @pytest.mark.parametrize("coarse", ["always", "auto"])
 def test_coarse_modes_agree(camera: np.ndarray, coarse: str) -> None:
     tracker = SELCTracker(
-        FilterBankDescriptor(), max_points=30, coarse=coarse, motion_model="none", acceptance={"jump_margin": 12.0}
+        FilterBankDescriptor(),
+        "network",
+        max_points=30,
+        coarse=coarse,
+        motion_model="none",
+        acceptance={"jump_margin": 12.0},
     )
     first = tracker.update(camera)
     out = tracker.update(view(9, -4))
@@ -239,9 +247,10 @@ def test_constant_velocity_prediction(camera: np.ndarray) -> None:
     # 18 px per frame: beyond the fine level's reach, so the first step needs the coarse level; then the
     # constant-velocity prediction centres the fine patches and the coarse level is no longer needed.
     # max_missing=0: a missing track would be searched through the coarse level again
+    # (the descriptor for every track: LK's pyramid would follow the motion without the coarse level)
     kw = {"max_points": 30, "redetect": False, "acceptance": {"jump_margin": 20.0}, "max_missing": 0}
-    tracker = SELCTracker(FilterBankDescriptor(), **kw)
-    still = SELCTracker(FilterBankDescriptor(), motion_model="none", **kw)
+    tracker = SELCTracker(FilterBankDescriptor(), "network", **kw)
+    still = SELCTracker(FilterBankDescriptor(), "network", motion_model="none", **kw)
     coarse, coarse_still = [], []
     for t in range(4):
         out = tracker.update(view(18 * t))
@@ -296,13 +305,14 @@ def test_frame_kinds_give_the_same_tracks(camera: np.ndarray, frame) -> None:
 
 @pytest.mark.parametrize("order", ["bgr", "rgb"])
 def test_colour_order_of_numpy_frames(order: str) -> None:
-    # the texture is only in red, and the descriptor sees only red: the channel order decides everything
+    # the texture is only in red, and the descriptor sees only red: the channel order decides everything (the
+    # descriptor for every track: the Lucas-Kanade pass follows the gray frame whatever the order)
     frames = []
     for dx in (0, 2, 4):
         bgr = np.zeros((240, 320, 3), np.uint8)
         bgr[..., 2], bgr[..., 0] = view(dx), 90  # OpenCV's BGR layout: red last, blue flat
         frames.append(bgr)
-    tracker = SELCTracker(RedOnly(), max_points=40, color_order=order, photometric={"window": None})
+    tracker = SELCTracker(RedOnly(), "network", max_points=40, color_order=order, photometric={"window": None})
     outs = [tracker.update(f) for f in frames]
     start = dict(zip(outs[0].ids.tolist(), outs[0].positions.numpy()))
     good = [
@@ -407,7 +417,8 @@ def test_device_mismatch(camera: np.ndarray) -> None:
 
 
 def test_config_presets_and_sixteen_pixel_fine_patches(camera: np.ndarray) -> None:
-    cfg = TrackerConfig(patch_size=(16, 32), max_points=20)  # one argument: 16 px fine under 32 px coarse
+    # one argument: 16 px fine under 32 px coarse (the descriptor for every track, so every patch is counted)
+    cfg = TrackerConfig(patch_size=(16, 32), max_points=20).replace(lk_pass={"enabled": False})
     tracker = SELCTracker(FilterBankDescriptor(), cfg)
     tracker.update(camera)
     out = tracker.update(view(2, 1))
@@ -418,6 +429,14 @@ def test_config_presets_and_sixteen_pixel_fine_patches(camera: np.ndarray) -> No
     assert tracker.stats["described"] == born + int(out.tracked.sum()) + 2 * tracker.stats["coarse"]
     assert SELCTracker(FilterBankDescriptor(), "fast").config.patch_size == (16, 32)
     assert SELCTracker(FilterBankDescriptor(), "paper").config.coarse == "always"
+    # the Lucas-Kanade pass with the anchor refresh by default ("hybrid" is its earlier name); "network": the
+    # descriptor for every track; "lk-first": the pass without the refresh
+    default, network = TrackerConfig(), merge_config(TrackerConfig, "network")
+    assert default.lk_pass.enabled and default.lk_pass.refresh == 4
+    assert merge_config(TrackerConfig, "hybrid") == default
+    assert not network.lk_pass.enabled and network.replace(lk_pass=default.lk_pass) == default
+    first = merge_config(TrackerConfig, "lk-first").lk_pass
+    assert first.enabled and first.refresh == 0
     assert SELCTracker(FilterBankDescriptor(), cfg, max_points=7).config.max_points == 7
 
 
@@ -447,8 +466,8 @@ class _Dense(torch.nn.Module):
 @pytest.mark.skipif(not default_weights_path().is_file(), reason="no shipped weights")
 def test_fast_path_and_reference_path_give_the_same_tracks(sequence: SyntheticSequence) -> None:
     net = SELCDescriptor.from_pretrained()
-    fast = SELCTracker(net, max_points=60)
-    reference = SELCTracker(_Dense(net), max_points=60)
+    fast = SELCTracker(net, "network", max_points=60)  # the descriptor for every track
+    reference = SELCTracker(_Dense(net), "network", max_points=60)
     outs_fast, err_fast = _run(fast, sequence)
     outs_ref, err_ref = _run(reference, sequence)
     assert isinstance(reference._table.maps, DenseMaps) and not isinstance(fast._table.maps, DenseMaps)

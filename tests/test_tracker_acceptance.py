@@ -233,13 +233,13 @@ def test_tracker_searches_the_anchors_once_per_frame(monkeypatch: pytest.MonkeyP
         return run_locate(*args, **kwargs)  # type: ignore[arg-type]
 
     monkeypatch.setattr(acceptance, "run_locate", counted)
-    tracker = SELCTracker(SELCDescriptor.from_pretrained(), max_points=60, backend="eager")
+    tracker = SELCTracker(SELCDescriptor.from_pretrained(), "network", max_points=60, backend="eager")
     frames = [view(2 * i, i) for i in range(4)]
     tracker.update(frames[0])
     for frame in frames[1:]:
         searches.clear()
         tracker.update(frame)
-        # every track is matched by the network (no LK pass): one search for the re-acquisition and the check
+        # every track is matched by the network (preset network): one search for the re-acquisition and the check
         assert searches == [1]
 
 

@@ -165,7 +165,7 @@ def test_velocity_after_a_missing_frame_is_per_frame() -> None:
 
 
 def test_reacquisition_searches_half_way_between_last_position_and_prediction(monkeypatch: pytest.MonkeyPatch) -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=30, redetect=False)
+    tracker = SELCTracker(FilterBankDescriptor(), "network", max_points=30, redetect=False)
     seen: list[tuple[torch.Tensor, torch.Tensor]] = []
     real = tracker._coarse  # noqa: SLF001
 
@@ -305,11 +305,17 @@ def test_new_tracks_are_described_when_the_network_first_needs_them_with_their_b
     assert torch.allclose(table.anchor[anchored], expected, atol=1e-5)
 
 
-def test_lk_pass_default_off_keeps_the_network_for_every_track() -> None:
+def test_lk_pass_is_on_by_default_and_the_network_preset_describes_every_track() -> None:
     tracker = SELCTracker(FilterBankDescriptor(), max_points=40, redetect=False)
     tracker.update(_view(0.0))
     tracker.update(_view(1.0))
-    assert tracker.stats["lk"] == 0 and tracker.stats["described"] >= tracker.stats["tracked"] > 20
+    # LK follows the easy tracks; the refresh describes about a quarter of them (and their first frame's patch)
+    assert tracker.stats["lk"] >= 0.9 * tracker.stats["tracked"] > 20
+    assert tracker.stats["described"] < 0.8 * tracker.stats["tracked"]
+    network = SELCTracker(FilterBankDescriptor(), "network", max_points=40, redetect=False)
+    network.update(_view(0.0))
+    network.update(_view(1.0))
+    assert network.stats["lk"] == 0 and network.stats["described"] >= network.stats["tracked"] > 20
 
 
 def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_in() -> None:
@@ -346,11 +352,11 @@ def test_lk_pass_refresh_describes_a_quarter_of_the_tracks_per_frame() -> None:
     assert all(0.2 * n <= d <= 0.3 * n for d in described[4:]), (n, described)
 
 
-@pytest.mark.parametrize("refresh", [0, 1])
-def test_lk_pass_refresh_moves_a_drifted_track_back_onto_its_anchor(refresh: int) -> None:
-    """Every track is pushed 1.5 px off; LK follows the wrong point, the refresh finds the anchor and moves back."""
+def _refresh_errors(refresh: int, **kwargs: object) -> torch.Tensor:
+    """Every track is pushed 1.5 px off after frame 1; the errors of the tracked ones in frame 2 (``lk-first``
+    with ``lk_pass.refresh=refresh``)."""
     tracker = SELCTracker(
-        FilterBankDescriptor(), "lk-first", max_points=60, redetect=False, lk_pass={"refresh": refresh}
+        FilterBankDescriptor(), "lk-first", max_points=60, redetect=False, lk_pass={"refresh": refresh}, **kwargs
     )
     first = tracker.update(_view(0.0))
     tracker.update(_view(1.0))
@@ -358,10 +364,24 @@ def test_lk_pass_refresh_moves_a_drifted_track_back_onto_its_anchor(refresh: int
         tracker._table.positions += torch.tensor([1.5, 0.0])  # noqa: SLF001 - a drift of known size
     out = tracker.update(_view(2.0))
     tracked = out.tracked
-    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([2.0, 0.0])
-    err = float((out.positions[tracked] - truth).norm(dim=-1).median())
     assert int(tracked.sum()) > 30
+    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([2.0, 0.0])
+    return (out.positions[tracked] - truth).norm(dim=-1)
+
+
+@pytest.mark.parametrize("refresh", [0, 1])
+def test_lk_pass_refresh_moves_a_drifted_track_back_onto_its_anchor(refresh: int) -> None:
+    """LK follows the wrong point; the refresh finds the anchor and moves back."""
+    err = float(_refresh_errors(refresh).median())
     assert (err < 0.4) if refresh else (err > 1.2), err
+
+
+def test_refreshed_tracks_take_the_photometric_step_to_their_first_window() -> None:
+    """A refreshed track moves onto its anchor's peak, then the photometric step refines it against its first
+    frame's window: finer than the peak alone."""
+    refined, peak_only = _refresh_errors(1), _refresh_errors(1, photometric={"window": None})
+    assert float(refined.quantile(0.9)) < 0.01, refined
+    assert float(peak_only.median()) > 0.02, peak_only
 
 
 def test_lk_pass_settings_are_checked() -> None:
@@ -379,12 +399,14 @@ def test_lk_pass_from_the_command_line() -> None:
     import argparse
 
     from kornia_selc.config import add_config_arguments, config_from_args
-    from kornia_selc.tracker import TrackerConfig
+    from kornia_selc.tracker import LKPassConfig, TrackerConfig
 
     parser = argparse.ArgumentParser()
     add_config_arguments(parser, TrackerConfig)
     cfg = config_from_args(TrackerConfig, parser.parse_args(["--preset", "lk-first", "--lk-pass.refresh", "3"]))
     assert cfg.lk_pass.enabled and cfg.lk_pass.refresh == 3 and cfg.lk_pass.fb == 0.25
-    cfg = config_from_args(TrackerConfig, parser.parse_args(["--lk-pass.enabled", "true", "--lk-pass.min-ncc", "0.9"]))
+    cfg = config_from_args(TrackerConfig, parser.parse_args(["--lk-pass.refresh", "0", "--lk-pass.min-ncc", "0.9"]))
     assert cfg.lk_pass.enabled and cfg.lk_pass.min_ncc == 0.9 and cfg.lk_pass.refresh == 0
-    assert not config_from_args(TrackerConfig, parser.parse_args([])).lk_pass.enabled
+    assert config_from_args(TrackerConfig, parser.parse_args([])).lk_pass == LKPassConfig(enabled=True, refresh=4)
+    assert not config_from_args(TrackerConfig, parser.parse_args(["--preset", "network"])).lk_pass.enabled
+    assert not config_from_args(TrackerConfig, parser.parse_args(["--lk-pass.enabled", "false"])).lk_pass.enabled

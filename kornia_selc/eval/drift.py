@@ -5,13 +5,16 @@ evaluation photo, with exposure drift, motion blur, noise and JPEG), so the true
 frame 0 is known in every frame. FAST points of frame 0 (those :class:`~kornia_selc.SELCTracker` detects in
 its first frame) are tracked to the end without re-detection by:
 
-- ``"selc"``: :class:`~kornia_selc.SELCTracker` with its anchor check correcting drift
+- ``"selc"``: :class:`~kornia_selc.SELCTracker` as it comes (the Lucas-Kanade pass,
+  :class:`~kornia_selc.tracker.LKPassConfig`: Lucas-Kanade for the tracks it follows surely, the descriptor for
+  the others and for every track every fourth frame) with its anchor check correcting drift
   (``acceptance.anchor="correct"``);
-- ``"selc-check"``: the anchor check only marks drifted tracks lost (``acceptance.anchor="check"``);
-- ``"selc-noanchor"``: the anchor check switched off (``acceptance.anchor="off"``), frame-to-frame matching only;
-- ``"selc-hybrid"``: preset ``"hybrid"`` (the Lucas-Kanade pass, :class:`~kornia_selc.tracker.LKPassConfig`):
-  Lucas-Kanade for the tracks it follows surely, the descriptor (with the anchor correction) for the others and
-  for every track every few frames;
+- ``"selc-network"``: preset ``"network"``: the descriptor for every track, every frame, with the anchor
+  correction;
+- ``"selc-check"``: preset ``"network"`` whose anchor check only marks drifted tracks lost
+  (``acceptance.anchor="check"``);
+- ``"selc-noanchor"``: preset ``"network"`` with the anchor check switched off (``acceptance.anchor="off"``),
+  frame-to-frame matching only;
 - ``"selc-lk-first"``: preset ``"lk-first"``: Lucas-Kanade for the tracks it follows surely, the descriptor only
   for the others;
 - ``"lk"``: OpenCV pyramidal LK frame to frame, forward-backward checked
@@ -42,21 +45,21 @@ from .tracking import LKTracker, TrackRun, run_tracker
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
 
 #: Methods :func:`evaluate_drift` can run.
-DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-check", "selc-noanchor", "selc-hybrid", "selc-lk-first", "lk")
+DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-network", "selc-check", "selc-noanchor", "selc-lk-first", "lk")
 
 #: The anchor mode and further tracker settings of each SELC method.
 _SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "selc": ("correct", {}),
-    "selc-check": ("check", {}),
-    "selc-noanchor": ("off", {}),
-    "selc-hybrid": ("correct", TrackerConfig.presets["hybrid"]),
+    "selc-network": ("correct", TrackerConfig.presets["network"]),
+    "selc-check": ("check", TrackerConfig.presets["network"]),
+    "selc-noanchor": ("off", TrackerConfig.presets["network"]),
     "selc-lk-first": ("correct", TrackerConfig.presets["lk-first"]),
 }
 _LABELS = {
-    "selc": "SELC tracker (anchor correct)",
-    "selc-check": "SELC tracker (anchor check)",
-    "selc-noanchor": "SELC tracker (no anchor)",
-    "selc-hybrid": "SELC tracker, preset hybrid (LK pass, refresh 4)",
+    "selc": "SELC tracker (LK pass, refresh 4, anchor correct)",
+    "selc-check": "SELC tracker, preset network, anchor check",
+    "selc-noanchor": "SELC tracker, preset network, no anchor",
+    "selc-network": "SELC tracker, preset network (anchor correct)",
     "selc-lk-first": "SELC tracker, preset lk-first (LK pass)",
     "lk": "OpenCV LK (bidirectional, frame to frame)",
 }

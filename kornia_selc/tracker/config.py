@@ -118,7 +118,7 @@ class AcceptanceConfig(_Settings):
 
 @dataclass(frozen=True)
 class LKPassConfig(_Settings):
-    """The tracker's Lucas-Kanade pass, nested as :attr:`TrackerConfig.lk_pass`.
+    """The tracker's Lucas-Kanade pass, nested as :attr:`TrackerConfig.lk_pass`; on by default.
 
     With ``enabled``, each track seen in the previous frame is first followed by bidirectional pyramidal
     Lucas-Kanade (:func:`~kornia_selc.supervision.bidirectional_lk`, from its last position, started at the
@@ -128,8 +128,12 @@ class LKPassConfig(_Settings):
     check and the photometric step the described ones. The confidence of a track LK keeps is
     ``1 / (1 + forward-backward error)``.
 
+    On the held-out real clips this default keeps more tracks than the descriptor for every track (preset
+    ``"network"``) and than an OpenCV LK front end, in less time per frame than the network preset; its
+    tracks drift a little more than the network preset's (the Benchmarks and Real footage pages of the docs).
+
     Args:
-        enabled: run the pass (presets ``"hybrid"`` and ``"lk-first"``).
+        enabled: run the pass (``False``: preset ``"network"``, the descriptor for every track).
         fb: largest forward-backward error of a step LK keeps, pixels (0.25: the error below which
             ``benchmarks/calibrate.py`` counts an LK step as sure).
         window: LK window side.
@@ -138,19 +142,20 @@ class LKPassConfig(_Settings):
         refresh: every ``refresh`` frames (staggered by id) a track LK keeps is described in its patch around
             LK's result and moves onto its anchor's peak where that is trusted and within ``anchor_threshold``
             (with ``acceptance.anchor="correct"``), so the anchor bounds LK's drift at the cost of one patch per
-            refreshed track; 0: the anchor only sees the tracks LK is unsure of.
+            refreshed track; 0 (preset ``"lk-first"``): the anchor only sees the tracks LK is unsure of.
 
     Example:
-        >>> LKPassConfig(enabled=True, refresh=4).refresh
-        4
+        >>> cfg = LKPassConfig()
+        >>> cfg.enabled, cfg.refresh, cfg.replace(enabled=False).enabled
+        (True, 4, False)
     """
 
-    enabled: bool = False
+    enabled: bool = True
     fb: float = 0.25
     window: int = 21
     levels: int = 3
     min_ncc: Optional[float] = None
-    refresh: int = 0
+    refresh: int = 4
 
     def __post_init__(self) -> None:
         p = "lk_pass."
@@ -216,8 +221,8 @@ class TrackerConfig(MatchConfig):
             process, three runs: 38.4-46.9 ms per frame with one thread, 53.1-121.0 ms with two; at 1296x720 one
             run of two threads took 904.8 ms per frame).
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
-        lk_pass: the Lucas-Kanade pass (:class:`LKPassConfig`; off by default, presets ``"hybrid"`` and
-            ``"lk-first"``).
+        lk_pass: the Lucas-Kanade pass (:class:`LKPassConfig`; on by default, with the anchor refresh every
+            fourth frame; off in the presets ``"network"``, ``"accurate"`` and ``"paper"``).
     """
 
     coarse: str = "auto"  # the coarse levels re-acquire the tracks whose fine match fails
@@ -242,14 +247,21 @@ class TrackerConfig(MatchConfig):
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "default": {},
         "fast": MatchConfig.presets["fast"],
-        "accurate": {"patch_size": 32, "iterations": 2},
-        # the paper's pyramid for every point, no anchor and no geometric check
-        "paper": {"coarse": "always", "acceptance": {"anchor": "off", "geometric_check": None}},
-        # Lucas-Kanade for the tracks it follows surely, the descriptor for the others and, every fourth frame,
-        # the anchor correction of each track (it bounds LK's drift)
-        "hybrid": {"lk_pass": {"enabled": True, "refresh": 4}},
-        # Lucas-Kanade for the tracks it follows surely, the descriptor only for the others
-        "lk-first": {"lk_pass": {"enabled": True}},
+        # the descriptor for every track, two fine iterations
+        "accurate": {"patch_size": 32, "iterations": 2, "lk_pass": {"enabled": False}},
+        # the paper's pyramid for every point, no Lucas-Kanade pass, no anchor and no geometric check
+        "paper": {
+            "coarse": "always",
+            "acceptance": {"anchor": "off", "geometric_check": None},
+            "lk_pass": {"enabled": False},
+        },
+        # the descriptor for every track, every frame: no Lucas-Kanade pass
+        "network": {"lk_pass": {"enabled": False}},
+        # the default: Lucas-Kanade for the tracks it follows surely, the descriptor for the others and, every
+        # fourth frame, the anchor correction of each track (it bounds LK's drift); the name it had as a preset
+        "hybrid": {},
+        # Lucas-Kanade for the tracks it follows surely, the descriptor only for the others (no refresh)
+        "lk-first": {"lk_pass": {"refresh": 0}},
     }
     moved: ClassVar[dict[str, str]] = {
         **MatchConfig.moved,

@@ -3,6 +3,11 @@
 The tracker turns the matcher into a multi-frame front end (:meth:`SELCTracker.update` is written as its
 numbered steps):
 
+* **Lucas-Kanade first** (``lk_pass``, on by default). Each track seen in the previous frame is followed by
+  bidirectional pyramidal LK; where LK comes back within ``lk_pass.fb`` pixels its result is kept, and only the
+  other tracks (blur, noise, a light change, a large motion, a track that was missing) go through the
+  descriptor. Every fourth frame (``lk_pass.refresh``, staggered by id) a track LK keeps is described too and
+  moves onto its anchor, which bounds LK's drift. Preset ``"network"`` runs the descriptor for every track.
 * **Reuse of the dense maps.** The fine patches cut in frame ``t`` around the tracks' predicted positions
   are the source patches of frame ``t + 1``: their maps are kept, and each track's position inside them
   (generally not the patch centre) is where its descriptor is sampled. Each frame therefore runs the
@@ -84,8 +89,9 @@ class SELCTracker:
             :class:`~kornia_selc.backends.DenseDescriptor`. Its ``in_channels`` (1 if absent) selects gray or
             RGB input; computation runs on its device and in its dtype. The backend runs a snapshot of its
             weights.
-        config: a :class:`~kornia_selc.tracker.TrackerConfig` or a preset name (``"default"``, ``"fast"``,
-            ``"accurate"``, ``"paper"``).
+        config: a :class:`~kornia_selc.tracker.TrackerConfig` or a preset name (``"default"``, ``"network"``,
+            ``"lk-first"``, ``"fast"``, ``"accurate"``, ``"paper"``;
+            :attr:`~kornia_selc.tracker.TrackerConfig.presets`).
         checks: the acceptance parts, in order (default:
             :func:`~kornia_selc.tracker.acceptance.default_acceptance` of the config).
         redetector: makes new corners (default: :class:`~kornia_selc.tracker.redetect.Redetector` of the
@@ -617,7 +623,10 @@ class SELCTracker:
         )
         run_acceptance(self._parts, matches, reason)
         if cfg.photometric.window is not None and table.template is not None:
-            self._photometric(frame, matches, table.template[rows], (reason == 0) & ~easy)
+            # the described rows: the network's, and the refreshed ones (the anchor's peak is coarser than LK)
+            refined = ~easy
+            refined[due] = True
+            self._photometric(frame, matches, table.template[rows], (reason == 0) & refined)
         reason[(reason == 0) & ~self._inside(matches.positions)] = int(LossReason.BORDER)
         ok = reason == 0
         # 7. update the state: a failed track goes missing (keeping its last maps) or ends; the lost tracks
