@@ -139,13 +139,14 @@ def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
 
 
 def test_busy_machine_figures_match_the_stage_benchmark() -> None:
-    name = "tracker_stages_batched_lk_first_onnxruntime_busy_threads2"
     want = []
-    for suffix in ("", "_torch2"):
-        runs = [_load(name + suffix + rep + ".json")["rows"] for rep in ("", "_rep2", "_rep3")]
-        for i in range(len(runs[0])):
-            times = [run[i]["selc_ms"] for run in runs]
-            want += [round(min(times), 1), round(max(times), 1)]
+    for preset in ("default", "lk_first"):
+        name = f"tracker_stages_batched_{preset}_onnxruntime_busy_threads2"
+        for suffix in ("", "_torch2"):
+            runs = [_load(name + suffix + rep + ".json")["rows"] for rep in ("", "_rep2", "_rep3")]
+            for i in range(len(runs[0])):
+                times = [run[i]["selc_ms"] for run in runs]
+                want += [round(min(times), 1), round(max(times), 1)]
     assert _numbers(_readme_line("Speed beside other work")) == want
 
 
