@@ -187,8 +187,10 @@ def track_records(
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-#: Every acceptance check of the tracker open: the scores are computed, nothing is refused on them.
+#: Every acceptance check of the tracker open: the scores are computed, nothing is refused on them; the
+#: descriptor matches every track (no Lucas-Kanade pass), so every step has the network's scores.
 OPEN_CHECKS: dict[str, Any] = dict(
+    lk_pass=dict(enabled=False),
     diagnostics=True,
     min_confidence=-1.0,
     mutual_threshold=1e9,

@@ -11,7 +11,8 @@ numbered steps):
 * **Reuse of the dense maps.** The fine patches cut in frame ``t`` around the tracks' predicted positions
   are the source patches of frame ``t + 1``: their maps are kept, and each track's position inside them
   (generally not the patch centre) is where its descriptor is sampled. Each frame therefore runs the
-  descriptor once per track, on the new frame only.
+  descriptor once per track it matches (those the Lucas-Kanade pass did not keep, and the refreshed ones), on
+  the new frame only.
 * **One descriptor call per step.** A new corner's patch is kept, not described: it is described the first
   time the network needs the track (its anchor and first source), in the batch of that frame, with the
   fine patches and the patches the Lucas-Kanade pass left stale (``lk_pass``). A call has a fixed cost
