@@ -129,8 +129,8 @@ class LKPassConfig(_Settings):
     ``1 / (1 + forward-backward error)``.
 
     On the held-out real clips this default keeps more tracks than the descriptor for every track (preset
-    ``"network"``) and than an OpenCV LK front end, in less time per frame than the network preset; its
-    tracks drift a little more than the network preset's (the Benchmarks and Real footage pages of the docs).
+    ``"network"``) and than an OpenCV LK front end, in less time per frame than the network preset, with as
+    little drift and slightly coarser survivors (the Benchmarks and Real footage pages of the docs).
 
     Args:
         enabled: run the pass (``False``: preset ``"network"``, the descriptor for every track).

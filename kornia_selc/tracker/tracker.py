@@ -6,8 +6,9 @@ numbered steps):
 * **Lucas-Kanade first** (``lk_pass``, on by default). Each track seen in the previous frame is followed by
   bidirectional pyramidal LK; where LK comes back within ``lk_pass.fb`` pixels its result is kept, and only the
   other tracks (blur, noise, a light change, a large motion, a track that was missing) go through the
-  descriptor. Every fourth frame (``lk_pass.refresh``, staggered by id) a track LK keeps is described too and
-  moves onto its anchor, which bounds LK's drift. Preset ``"network"`` runs the descriptor for every track.
+  descriptor. Every fourth frame (``lk_pass.refresh``, staggered by id) a track LK keeps is described too,
+  moves onto its anchor and takes the photometric step to its first window, which bounds LK's drift. Preset
+  ``"network"`` runs the descriptor for every track.
 * **Reuse of the dense maps.** The fine patches cut in frame ``t`` around the tracks' predicted positions
   are the source patches of frame ``t + 1``: their maps are kept, and each track's position inside them
   (generally not the patch centre) is where its descriptor is sampled. Each frame therefore runs the
