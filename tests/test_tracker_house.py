@@ -384,6 +384,37 @@ def test_refreshed_tracks_take_the_photometric_step_to_their_first_window() -> N
     assert float(peak_only.median()) > 0.02, peak_only
 
 
+def test_default_tracker_keeps_its_tracks_through_a_light_step_that_breaks_lk() -> None:
+    """The exposure halves between two frames: LK's forward-backward check refuses most steps (or LK follows the
+    wrong point), the pass hands those tracks to the descriptor, which standardises each patch, so the tracker
+    keeps them where the LK front end loses them."""
+    from kornia_selc import SELCDescriptor, default_weights_path
+    from kornia_selc.eval.lk_frontend import LKTracker
+    from kornia_selc.tracker import TrackerOutput
+
+    if not default_weights_path().is_file():
+        pytest.skip("no shipped weights")
+    frames = [_view(0.0), _view(2.0), np.rint(_view(4.0) * 0.5).astype(np.uint8)]
+    tracker = SELCTracker(SELCDescriptor.from_pretrained(), max_points=60, redetect=False)
+    first = tracker.update(frames[0])
+    lk = LKTracker(max_points=60, points=first.positions[first.new], redetect=False)
+    lk.update(frames[0])
+    for frame in frames[1:]:
+        out, lk_out = tracker.update(frame), lk.update(frame)
+
+    start = dict(zip(first.ids.tolist(), first.positions.tolist()))  # both trackers number the points alike
+
+    def right(o: TrackerOutput) -> int:
+        kept = o.tracked
+        truth = torch.tensor([start[i] for i in o.ids[kept].tolist()]) + torch.tensor([4.0, 0.0])
+        return int(((o.positions[kept] - truth).norm(dim=-1) < 1.0).sum())
+
+    n = len(start)
+    assert tracker.stats["lk"] < 0.5 * n  # LK is unsure of most steps into the darker frame
+    assert right(out) >= 0.9 * n
+    assert right(lk_out) <= 0.3 * n
+
+
 def test_lk_pass_settings_are_checked() -> None:
     from kornia_selc import LKPassConfig, ValueRangeError
 
