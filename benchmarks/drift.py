@@ -1,7 +1,8 @@
 """Long-term drift: per-frame error and surviving tracks over 120 synthetic low-quality frames.
 
 Runs ``kornia_selc.eval.evaluate_drift`` on one ``SyntheticSequence`` per evaluation photo (and seed): the
-SELC tracker as it comes (its Lucas-Kanade pass with the anchor refresh), preset ``network`` (the descriptor
+SELC tracker as it comes (its Lucas-Kanade pass with the photometric refresh), preset ``anchor-refresh`` (the
+refresh through the anchor for every refreshed track), preset ``network`` (the descriptor
 for every track) with the anchor correcting drift, only checking it, or switched off, preset ``lk-first``, and
 frame-to-frame bidirectional OpenCV LK, all from the same FAST points of frame 0, without re-detection.
 Writes ``drift.md`` / ``.json`` / ``.png`` and ``drift_table.rst`` (used by the docs) to ``--out``.
@@ -25,12 +26,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hpatches_synthetic import RESULTS, choose_descriptor, thread_counts, write_report  # noqa: E402
 from tracking import _tracker_kwargs  # noqa: E402
 
+from kornia_selc.eval.drift import DRIFT_METHODS  # noqa: E402
+
 
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--descriptor", default="auto", choices=["auto", "pretrained", "handmade", "random"])
     parser.add_argument("--weights", type=Path, default=None, help="SELC weights file (overrides --descriptor)")
-    parser.add_argument("--methods", default="selc,selc-network,selc-check,selc-noanchor,selc-lk-first,lk")
+    parser.add_argument("--methods", default=",".join(DRIFT_METHODS))
     parser.add_argument("--photos", nargs="+", default=["eval"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--frames", type=int, default=120)

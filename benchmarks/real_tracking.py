@@ -54,7 +54,7 @@ from tracking import _tracker_kwargs  # noqa: E402
 CAMERAS = ("clean", "low_quality")
 #: Tracker names of ``--methods`` besides the pretrained peers: ``selc-<preset>`` is the SELC tracker with a
 #: :class:`~kornia_selc.tracker.TrackerConfig` preset (``selc-network``, ``selc-lk-first``).
-PRESET_METHODS = {"selc-network": "network", "selc-lk-first": "lk-first"}
+PRESET_METHODS = {"selc-network": "network", "selc-lk-first": "lk-first", "selc-anchor-refresh": "anchor-refresh"}
 OWN_METHODS = ("selc", "lk", *PRESET_METHODS)
 #: The pseudo-truth comparison's key: the distorted clip, scored against LK on its pristine twin.
 PSEUDO = "carphone_distorted vs LK on pristine"

@@ -34,6 +34,7 @@ Run::
     python benchmarks/tracker_stages.py                          # 1 thread, 20 frames, all sizes
     python benchmarks/tracker_stages.py --threads 2 --frames 40 --sizes 176x144,640x480
     python benchmarks/tracker_stages.py --preset lk-first --busy 1    # another process keeps a core busy
+    python benchmarks/tracker_stages.py --tracker lk_pass.refresh_by=anchor   # a setting over the preset
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ from kornia_selc.tracker import TrackerConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
+from tracking import _tracker_kwargs  # noqa: E402
 
 #: Sizes (W x H) and the clip each reads: (name, clip, resized).
 SIZES = {
@@ -225,7 +227,12 @@ def _clip_length(name: str) -> int:
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
     tracker = SELCTracker(
-        descriptor, args.preset, max_points=args.points, backend=args.backend, torch_threads=args.torch_threads
+        descriptor,
+        args.preset,
+        max_points=args.points,
+        backend=args.backend,
+        torch_threads=args.torch_threads,
+        **_tracker_kwargs(args.tracker),
     )
     for frame in frames[:3]:  # warm-up: first-call allocations and caches (and a backend's export or load)
         tracker.update(frame)
@@ -268,7 +275,8 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     profiler.disable()
     calls = pstats.Stats(profiler).total_calls / max(1, len(frames) - 1)  # type: ignore[attr-defined]
     # FLOPs of one frame (the last pair again), on an eager twin: the counter sees torch operators only
-    twin = SELCTracker(descriptor, args.preset, max_points=args.points, backend="eager")
+    settings = _tracker_kwargs(args.tracker)
+    twin = SELCTracker(descriptor, args.preset, max_points=args.points, backend="eager", **settings)
     twin.update(frames[-2])
     with FlopCounterMode(display=False) as counter:
         twin.update(frames[-1])
@@ -302,8 +310,10 @@ def rst_table(payload: dict[str, Any]) -> str:
     """The docs' table of a run (stages as rows, sizes as columns), as an RST list-table."""
     rows = payload["rows"]
     cfg = payload["config"]
+    settings = "".join(f" ``{t}``" for t in cfg.get("tracker", []))
     head = (
-        f"Preset ``{cfg.get('preset', 'default')}``, backend ``{cfg.get('resolved_backend', 'eager')}``, up to "
+        f"Preset ``{cfg.get('preset', 'default')}``{settings}, "
+        f"backend ``{cfg.get('resolved_backend', 'eager')}``, up to "
         f"{cfg['points']} points (the tracker's own corners), "
         f"{cfg['threads']} thread(s) (the tracker's ``torch_threads``: {cfg.get('torch_threads', cfg['threads'])}), "
         f"{cfg.get('busy', 0)} busy process(es) beside, "
@@ -368,6 +378,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")
     parser.add_argument("--backend", default="auto", choices=BACKENDS, help="the descriptor's inference backend")
     parser.add_argument(
+        "--tracker", nargs="*", default=[], metavar="KEY=VALUE", help="SELCTracker settings over the preset's"
+    )
+    parser.add_argument(
         "--clock",
         choices=("auto", "cpu", "wall"),
         default="auto",
@@ -401,7 +414,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             file=sys.stderr,
         )
     print(
-        f"\nSELCTracker stages ({args.preset}, {args.resolved_backend}, torch_threads {args.torch_threads}) vs LK "
+        f"\nSELCTracker stages ({args.preset}{''.join(' ' + t for t in args.tracker)}, {args.resolved_backend}, "
+        f"torch_threads {args.torch_threads}) vs LK "
         f"front end, {args.threads} thread(s), "
         f"{args.busy} busy process(es) beside, {args.clock} time; "
         f"matmul {gflops_mm:.1f} GFLOP/s; "

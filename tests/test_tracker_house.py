@@ -190,7 +190,7 @@ def test_reacquisition_searches_half_way_between_last_position_and_prediction(mo
 
 
 def test_table_columns_follow_the_tracker_and_count_their_bytes() -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), max_points=60, diagnostics=True)
+    tracker = SELCTracker(FilterBankDescriptor(), "network", max_points=60, diagnostics=True)  # every track described
     tracker.update(_view(0.0))
     out = tracker.update(_view(1.0))
     table = tracker._table  # noqa: SLF001
@@ -335,8 +335,10 @@ def test_lk_pass_tracks_that_go_missing_come_back_from_the_frame_they_were_seen_
     assert float((out.positions[back] - truth).norm(dim=-1).median()) < 0.5
 
 
-def test_lk_pass_refresh_describes_a_quarter_of_the_tracks_per_frame() -> None:
-    tracker = SELCTracker(FilterBankDescriptor(), "hybrid", max_points=80, redetect=False)
+def test_lk_pass_refresh_through_the_anchor_describes_a_quarter_of_the_tracks_per_frame() -> None:
+    tracker = SELCTracker(
+        FilterBankDescriptor(), "hybrid", max_points=80, redetect=False, lk_pass={"refresh_by": "anchor"}
+    )
     assert tracker.config.lk_pass.refresh == 4
     first = tracker.update(_view(0.0))
     described = []
@@ -352,21 +354,66 @@ def test_lk_pass_refresh_describes_a_quarter_of_the_tracks_per_frame() -> None:
     assert all(0.2 * n <= d <= 0.3 * n for d in described[4:]), (n, described)
 
 
-def _refresh_errors(refresh: int, **kwargs: object) -> torch.Tensor:
-    """Every track is pushed 1.5 px off after frame 1; the errors of the tracked ones in frame 2 (``lk-first``
-    with ``lk_pass.refresh=refresh``)."""
-    tracker = SELCTracker(
-        FilterBankDescriptor(), "lk-first", max_points=60, redetect=False, lk_pass={"refresh": refresh}, **kwargs
-    )
+def test_lk_pass_refresh_by_photometric_step_is_the_default_and_checked() -> None:
+    from kornia_selc import LKPassConfig, ValueRangeError
+
+    assert LKPassConfig().refresh_by == "photometric"
+    with pytest.raises(ValueRangeError, match="lk_pass.refresh_by"):
+        LKPassConfig(refresh_by="network")
+
+
+def test_lk_pass_refresh_by_the_photometric_step_describes_no_track_it_pulls_back() -> None:
+    """The default refresh takes the photometric step: the tracks LK follows surely are not described."""
+    tracker = SELCTracker(FilterBankDescriptor(), max_points=80, redetect=False)
+    tracker.update(_view(0.0))
+    for k in range(1, 9):
+        tracker.update(_view(0.5 * k))
+        stats = tracker.stats
+        assert stats["tracked"] > 50 and stats["lk"] >= stats["tracked"] - 2
+        assert stats["described"] <= 3 * (stats["tracked"] - stats["lk"]), stats  # the unsure ones' patches only
+
+
+def _drifted(drift: float, refresh: int = 1, frames: int = 1, **kwargs: object) -> tuple[torch.Tensor, SELCTracker]:
+    """Every track is pushed ``drift`` px off after frame 1; the errors of the tracked ones ``frames`` frames
+    later (``lk-first`` with ``lk_pass.refresh=refresh``; ``lk_pass`` settings in ``kwargs["lk_pass"]``)."""
+    lk_pass = {"refresh": refresh, **kwargs.pop("lk_pass", {})}  # type: ignore[dict-item]
+    tracker = SELCTracker(FilterBankDescriptor(), "lk-first", max_points=60, redetect=False, lk_pass=lk_pass, **kwargs)
     first = tracker.update(_view(0.0))
     tracker.update(_view(1.0))
     with torch.inference_mode():
-        tracker._table.positions += torch.tensor([1.5, 0.0])  # noqa: SLF001 - a drift of known size
-    out = tracker.update(_view(2.0))
+        tracker._table.positions += torch.tensor([drift, 0.0])  # noqa: SLF001 - a drift of known size
+    for k in range(frames):
+        out = tracker.update(_view(2.0 + k))
     tracked = out.tracked
     assert int(tracked.sum()) > 30
-    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([2.0, 0.0])
-    return (out.positions[tracked] - truth).norm(dim=-1)
+    truth = first.positions[: tracked.shape[0]][tracked] + torch.tensor([1.0 + frames, 0.0])
+    return (out.positions[tracked] - truth).norm(dim=-1), tracker
+
+
+def _refresh_errors(refresh: int, **kwargs: object) -> torch.Tensor:
+    """A drift of 1.5 px, refreshed through the anchor (``lk_pass.refresh_by="anchor"``): the errors in frame 2."""
+    return _drifted(1.5, refresh, lk_pass={"refresh_by": "anchor"}, **kwargs)[0]
+
+
+def test_photometric_refresh_pulls_a_small_drift_back_without_the_descriptor() -> None:
+    err, tracker = _drifted(0.6)
+    assert float(err.quantile(0.9)) < 0.02, err
+    assert tracker.stats["described"] <= 3 * (tracker.stats["tracked"] - tracker.stats["lk"]), tracker.stats
+    kept, _ = _drifted(0.6, refresh=0)  # without the refresh LK keeps the drift
+    assert float(kept.median()) > 0.5, kept
+
+
+def test_refused_photometric_refresh_goes_through_the_anchor_at_the_next_frame() -> None:
+    """A drift of 1.5 px is beyond the photometric step's ``max_shift`` (1 px): the step is refused, the tracks
+    keep LK's position and are marked; at the next frame they are described and move onto their anchors."""
+    err, tracker = _drifted(1.5)
+    assert float(err.median()) > 1.2, err
+    table = tracker._table  # noqa: SLF001
+    marked = int((table.refresh_due & table.live).sum())
+    assert marked > 30, marked
+    err, tracker = _drifted(1.5, frames=2)
+    assert float(err.quantile(0.9)) < 0.01, err
+    assert tracker.stats["described"] >= marked - 5 and not bool(tracker._table.refresh_due.any())  # noqa: SLF001
 
 
 @pytest.mark.parametrize("refresh", [0, 1])

@@ -7,8 +7,10 @@ its first frame) are tracked to the end without re-detection by:
 
 - ``"selc"``: :class:`~kornia_selc.SELCTracker` as it comes (the Lucas-Kanade pass,
   :class:`~kornia_selc.tracker.LKPassConfig`: Lucas-Kanade for the tracks it follows surely, the descriptor for
-  the others and for every track every fourth frame) with its anchor check correcting drift
-  (``acceptance.anchor="correct"``);
+  the others, and every fourth frame the photometric step of each track to its first window, through its anchor
+  where that is refused) with its anchor check correcting drift (``acceptance.anchor="correct"``);
+- ``"selc-anchor-refresh"``: preset ``"anchor-refresh"``: the same, each refreshed track described and moved onto
+  its anchor's peak before the photometric step;
 - ``"selc-network"``: preset ``"network"``: the descriptor for every track, every frame, with the anchor
   correction;
 - ``"selc-check"``: preset ``"network"`` whose anchor check only marks drifted tracks lost
@@ -45,11 +47,20 @@ from .tracking import LKTracker, TrackRun, run_tracker
 __all__ = ["DRIFT_METHODS", "evaluate_drift", "track_lk", "track_selc"]
 
 #: Methods :func:`evaluate_drift` can run.
-DRIFT_METHODS: tuple[str, ...] = ("selc", "selc-network", "selc-check", "selc-noanchor", "selc-lk-first", "lk")
+DRIFT_METHODS: tuple[str, ...] = (
+    "selc",
+    "selc-anchor-refresh",
+    "selc-network",
+    "selc-check",
+    "selc-noanchor",
+    "selc-lk-first",
+    "lk",
+)
 
 #: The anchor mode and further tracker settings of each SELC method.
 _SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "selc": ("correct", {}),
+    "selc-anchor-refresh": ("correct", TrackerConfig.presets["anchor-refresh"]),
     "selc-network": ("correct", TrackerConfig.presets["network"]),
     "selc-check": ("check", TrackerConfig.presets["network"]),
     "selc-noanchor": ("off", TrackerConfig.presets["network"]),
@@ -57,6 +68,7 @@ _SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 _LABELS = {
     "selc": "SELC tracker (LK pass, refresh 4, anchor correct)",
+    "selc-anchor-refresh": "SELC tracker, preset anchor-refresh (LK pass)",
     "selc-check": "SELC tracker, preset network, anchor check",
     "selc-noanchor": "SELC tracker, preset network, no anchor",
     "selc-network": "SELC tracker, preset network (anchor correct)",

@@ -21,12 +21,15 @@ __all__ = [
     "DETECTORS",
     "GEOMETRIC_CHECKS",
     "MOTION_MODELS",
+    "REFRESH_BY",
     "TrackerConfig",
 ]
 
 ANCHOR_MODES = ("correct", "check", "off")
 MOTION_MODELS = ("constant_velocity", "none")
 GEOMETRIC_CHECKS = (None, "local", "fundamental", "homography")
+#: How the Lucas-Kanade pass's refresh pulls a track back to its first frame (:class:`LKPassConfig`).
+REFRESH_BY = ("photometric", "anchor")
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,7 @@ class LKPassConfig(_Settings):
     motion prediction); where the backward track comes back within ``fb`` pixels, LK's result is kept, and only
     the other tracks (LK failed or unsure: blur, noise, a light change, a large motion) go through the
     descriptor, the coarse levels and the anchor. The jump and geometric checks judge every track; the anchor
-    check and the photometric step the described ones. The confidence of a track LK keeps is
+    check the described ones, the photometric step those and the refreshed ones. The confidence of a track LK keeps is
     ``1 / (1 + forward-backward error)``.
 
     On the held-out real clips this default keeps more tracks than the descriptor for every track (preset
@@ -139,15 +142,22 @@ class LKPassConfig(_Settings):
         window: LK window side.
         levels: LK pyramid levels (OpenCV ``maxLevel = levels - 1``).
         min_ncc: also require this normalised cross-correlation of the two LK windows (``None``: no test).
-        refresh: every ``refresh`` frames (staggered by id) a track LK keeps is described in its patch around
-            LK's result and moves onto its anchor's peak where that is trusted and within ``anchor_threshold``
-            (with ``acceptance.anchor="correct"``), so the anchor bounds LK's drift at the cost of one patch per
-            refreshed track; 0 (preset ``"lk-first"``): the anchor only sees the tracks LK is unsure of.
+        refresh: every ``refresh`` frames (staggered by id) a track LK keeps is pulled back to its first frame
+            (with ``acceptance.anchor="correct"``), so LK's drift stays bounded; how, ``refresh_by`` says. 0
+            (preset ``"lk-first"``): only the tracks LK is unsure of see their first frame.
+        refresh_by: ``"photometric"`` (default): the refreshed track takes the photometric step to its window
+            of the first frame (:class:`PhotometricConfig`); where that step is refused (it leaves
+            ``photometric.max_shift``, or the windows' correlation stays under ``photometric.min_ncc``: LK has
+            drifted further, or the view changed), the track is described at the next frame and moves onto its
+            anchor's peak, as with ``"anchor"``. ``"anchor"``: every refreshed track is described in its patch
+            around LK's result and moves onto its anchor's peak where that is trusted and within
+            ``acceptance.anchor_threshold``, then takes the photometric step (one patch of the descriptor per
+            refreshed track). Without the photometric step (``photometric.window=None``), ``"anchor"``.
 
     Example:
         >>> cfg = LKPassConfig()
-        >>> cfg.enabled, cfg.refresh, cfg.replace(enabled=False).enabled
-        (True, 4, False)
+        >>> cfg.enabled, cfg.refresh, cfg.refresh_by, cfg.replace(enabled=False).enabled
+        (True, 4, 'photometric', False)
     """
 
     enabled: bool = True
@@ -156,6 +166,7 @@ class LKPassConfig(_Settings):
     levels: int = 3
     min_ncc: Optional[float] = None
     refresh: int = 4
+    refresh_by: str = "photometric"
 
     def __post_init__(self) -> None:
         p = "lk_pass."
@@ -167,6 +178,7 @@ class LKPassConfig(_Settings):
         if self.min_ncc is not None:
             check_range(self.min_ncc, p + "min_ncc", -1.0, 1.0)
         check_positive(self.refresh, p + "refresh", integer=True, allow_zero=True)
+        check_choice(self.refresh_by, p + "refresh_by", REFRESH_BY)
 
 
 @dataclass(frozen=True)
@@ -221,8 +233,8 @@ class TrackerConfig(MatchConfig):
             process, three runs: 38.4-46.9 ms per frame with one thread, 53.1-121.0 ms with two; at 1296x720 one
             run of two threads took 904.8 ms per frame).
         diagnostics: report per-row scores in :attr:`TrackerOutput.diagnostics`.
-        lk_pass: the Lucas-Kanade pass (:class:`LKPassConfig`; on by default, with the anchor refresh every
-            fourth frame; off in the presets ``"network"``, ``"accurate"`` and ``"paper"``).
+        lk_pass: the Lucas-Kanade pass (:class:`LKPassConfig`; on by default, with the photometric refresh
+            every fourth frame; off in the presets ``"network"``, ``"accurate"`` and ``"paper"``).
     """
 
     coarse: str = "auto"  # the coarse levels re-acquire the tracks whose fine match fails
@@ -258,8 +270,10 @@ class TrackerConfig(MatchConfig):
         # the descriptor for every track, every frame: no Lucas-Kanade pass
         "network": {"lk_pass": {"enabled": False}},
         # the default: Lucas-Kanade for the tracks it follows surely, the descriptor for the others and, every
-        # fourth frame, the anchor correction of each track (it bounds LK's drift); the name it had as a preset
+        # fourth frame, the photometric step of each track (the anchor where it is refused); its name as a preset
         "hybrid": {},
+        # the default with every refreshed track described and moved onto its anchor's peak first
+        "anchor-refresh": {"lk_pass": {"refresh_by": "anchor"}},
         # Lucas-Kanade for the tracks it follows surely, the descriptor only for the others (no refresh)
         "lk-first": {"lk_pass": {"refresh": 0}},
     }

@@ -32,6 +32,7 @@ COLUMNS: dict[str, tuple[tuple[int, ...], str, float]] = {
     "confidence": ((), "float", 1.0),
     "described": ((), "bool", 0),
     "anchored": ((), "bool", 0),
+    "refresh_due": ((), "bool", 0),
 }
 
 
@@ -60,6 +61,8 @@ class TrackTable:
             patch waits in ``birth``).
         anchored: whether ``anchor`` holds the track's descriptor :math:`(S,)` bool (set the first time the
             network needs the track: its birth patch is described then, in the batch of that frame).
+        refresh_due: whether the track's next refresh by the Lucas-Kanade pass goes through its anchor
+            :math:`(S,)` bool (its photometric refresh was refused; ``lk_pass.refresh_by="photometric"``).
         anchor: descriptor at detection :math:`(S,D)`, NaN until ``anchored``.
         birth: the patch a track started on :math:`(S,C,P,P)`, centred on its first position (``None`` before
             the first track): the source of its anchor and, until the track is first seen again, of its match.
@@ -85,6 +88,7 @@ class TrackTable:
     confidence: torch.Tensor
     described: torch.Tensor
     anchored: torch.Tensor
+    refresh_due: torch.Tensor
 
     def __init__(self, device: torch.device, dtype: torch.dtype, anchor_dim: int = 0) -> None:
         self._device, self._dtype = device, dtype

@@ -6,14 +6,16 @@ numbered steps):
 * **Lucas-Kanade first** (``lk_pass``, on by default). Each track seen in the previous frame is followed by
   bidirectional pyramidal LK; where LK comes back within ``lk_pass.fb`` pixels its result is kept, and only the
   other tracks (blur, noise, a light change, a large motion, a track that was missing) go through the
-  descriptor. Every fourth frame (``lk_pass.refresh``, staggered by id) a track LK keeps is described too,
-  moves onto its anchor and takes the photometric step to its first window, which bounds LK's drift. Preset
-  ``"network"`` runs the descriptor for every track.
+  descriptor. Every fourth frame (``lk_pass.refresh``, staggered by id) a track LK keeps takes the
+  photometric step to its first window, which bounds LK's drift without the descriptor; where that step is
+  refused (LK drifted further than the step reaches, or the view changed), the track is described at the next
+  frame, moves onto its anchor and takes the step again (``lk_pass.refresh_by``). Preset ``"network"`` runs
+  the descriptor for every track.
 * **Reuse of the dense maps.** The fine patches cut in frame ``t`` around the tracks' predicted positions
   are the source patches of frame ``t + 1``: their maps are kept, and each track's position inside them
   (generally not the patch centre) is where its descriptor is sampled. Each frame therefore runs the
-  descriptor once per track it matches (those the Lucas-Kanade pass did not keep, and the refreshed ones), on
-  the new frame only.
+  descriptor once per track it matches (those the Lucas-Kanade pass did not keep, and those refreshed through
+  their anchor), on the new frame only.
 * **One descriptor call per step.** A new corner's patch is kept, not described: it is described the first
   time the network needs the track (its anchor and first source), in the batch of that frame, with the
   fine patches and the patches the Lucas-Kanade pass left stale (``lk_pass``). A call has a fixed cost
@@ -518,6 +520,11 @@ class SELCTracker:
         centres = table.centres[rows]
         return table.maps_of(rows), centres, self._fine_level.to_patch(last, centres)
 
+    def _refresh_photometric(self) -> bool:
+        """Whether the Lucas-Kanade pass refreshes by the photometric step first (``lk_pass.refresh_by``)."""
+        cfg = self.config
+        return cfg.lk_pass.refresh_by == "photometric" and cfg.photometric.window is not None
+
     def _coarse_first(self) -> bool:
         """Whether every track runs the coarse levels before its fine match (``coarse="always"``)."""
         return self.config.coarse == "always" and bool(self._levels.coarse)
@@ -581,13 +588,18 @@ class SELCTracker:
         easy = torch.zeros(k, dtype=torch.bool, device=rows.device)
         positions, confidence, fb = predicted.clone(), torch.ones_like(last[:, 0]), None
         refreshed: Optional[tuple[torch.Tensor, DescriptorMaps, torch.Tensor]] = None
-        due = rows[:0]
+        due, retouched = rows[:0], rows[:0]  # the refresh through the anchor, and by the photometric step alone
         if cfg.lk_pass.enabled:
             easy, lk_positions, fb = self._lk_pass(previous, frame, last, predicted, table.missing[rows] == 0)
             positions[easy] = lk_positions[easy]
             confidence = 1.0 / (1.0 + fb)
-            if cfg.lk_pass.refresh > 0 and cfg.acceptance.anchor == "correct":  # LK's drift, bounded by the anchor
-                due = (easy & ((table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh == 0)).nonzero().squeeze(1)
+            if cfg.lk_pass.refresh > 0 and cfg.acceptance.anchor == "correct":  # LK's drift, bounded
+                turn = easy & ((table.ids[rows] + self._frame_index) % cfg.lk_pass.refresh == 0)
+                if self._refresh_photometric():  # the anchor for those whose photometric refresh was refused
+                    pending = table.refresh_due[rows]
+                    due, retouched = (easy & pending).nonzero().squeeze(1), (turn & ~pending).nonzero().squeeze(1)
+                else:
+                    due = turn.nonzero().squeeze(1)
         hard = (~easy).nonzero().squeeze(1)
         unseen = table.age[rows] == table.missing[rows]  # not seen since its first frame: its source is its birth patch
         # one descriptor call for the anchors and sources the step needs, the refresh and the fine match
@@ -624,13 +636,19 @@ class SELCTracker:
             anchor_peaks=peaks,
         )
         run_acceptance(self._parts, matches, reason)
+        accepted = None
         if cfg.photometric.window is not None and table.template is not None:
             # the described rows: the network's, and the refreshed ones (the anchor's peak is coarser than LK)
             refined = ~easy
             refined[due] = True
-            self._photometric(frame, matches, table.template[rows], (reason == 0) & refined)
+            refined[retouched] = True
+            accepted = self._photometric(frame, matches, table.template[rows], (reason == 0) & refined)
         reason[(reason == 0) & ~self._inside(matches.positions)] = int(LossReason.BORDER)
         ok = reason == 0
+        if cfg.lk_pass.enabled:  # a refused photometric refresh: the anchor's refresh at the next frame
+            table.refresh_due[rows] = False
+            if accepted is not None and retouched.numel() > 0:
+                table.refresh_due[rows[retouched[ok[retouched] & ~accepted[retouched]]]] = True
         # 7. update the state: a failed track goes missing (keeping its last maps) or ends; the lost tracks
         # are reported once, with their last reliable position
         missing = ~ok & (table.missing[rows] < cfg.max_missing) & ~one_of(reason, ENDS_NOW)
@@ -679,11 +697,15 @@ class SELCTracker:
         motion = moved.median(dim=0).values if moved.shape[0] > 0 else torch.zeros_like(last[0])
         return Step(lost, lost_scores, motion, coarse_rows, reacquired, int((easy & ok).sum()))
 
-    def _photometric(self, frame: Frame, matches: FrameMatches, template: torch.Tensor, ok: torch.Tensor) -> None:
-        """The final photometric step of the accepted rows, against each track's window from its first frame."""
+    def _photometric(
+        self, frame: Frame, matches: FrameMatches, template: torch.Tensor, ok: torch.Tensor
+    ) -> torch.Tensor:
+        """The final photometric step of the rows ``ok``, against each track's window from its first frame.
+        Returns where the step was taken (``False`` where refused or not run)."""
         cfg = self.config
         idx = ok.nonzero().squeeze(1)
         ncc = torch.full_like(matches.confidence, float("nan"))
+        accepted = torch.zeros_like(ok)
         if idx.numel() > 0:
             out = run_photometric(
                 self._desc,
@@ -696,7 +718,9 @@ class SELCTracker:
             )
             matches.positions[idx] = out["points"][0]
             ncc[idx] = out["ncc"][0]
+            accepted[idx] = out["accepted"][0].to(accepted.device)
         matches.scores["photometric_ncc"] = ncc
+        return accepted
 
     def _anchor_reacquire(self, fine: FineMatch, reason: torch.Tensor, peaks: AnchorPeaks) -> int:
         """Accept a failed match where the track's anchor is found (``peaks``: the anchors' peaks in ``fine``'s
