@@ -100,8 +100,9 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
 def test_real_speed_figures_match_the_stage_benchmark() -> None:
     rows = _load("tracker_stages_batched_default_onnxruntime.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(r["selc_ms"], 1) for r in rows]
-    network = _load("tracker_stages_batched_network_onnxruntime.json")["rows"]
-    want += [round(r["ratio_selc_over_lk"], 1) for r in network]
+    for preset in ("network", "anchor_refresh"):
+        other = _load(f"tracker_stages_batched_{preset}_onnxruntime.json")["rows"]
+        want += [round(r["ratio_selc_over_lk"], 1) for r in other]
     assert _numbers(_readme_line("Speed on real footage")) == want
 
 
