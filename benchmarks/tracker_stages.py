@@ -226,13 +226,14 @@ def _clip_length(name: str) -> int:
 
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
+    settings = _tracker_kwargs(args.tracker)
     tracker = SELCTracker(
         descriptor,
         args.preset,
         max_points=args.points,
         backend=args.backend,
         torch_threads=args.torch_threads,
-        **_tracker_kwargs(args.tracker),
+        **settings,
     )
     for frame in frames[:3]:  # warm-up: first-call allocations and caches (and a backend's export or load)
         tracker.update(frame)
@@ -275,7 +276,6 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     profiler.disable()
     calls = pstats.Stats(profiler).total_calls / max(1, len(frames) - 1)  # type: ignore[attr-defined]
     # FLOPs of one frame (the last pair again), on an eager twin: the counter sees torch operators only
-    settings = _tracker_kwargs(args.tracker)
     twin = SELCTracker(descriptor, args.preset, max_points=args.points, backend="eager", **settings)
     twin.update(frames[-2])
     with FlopCounterMode(display=False) as counter:

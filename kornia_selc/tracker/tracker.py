@@ -638,7 +638,7 @@ class SELCTracker:
         run_acceptance(self._parts, matches, reason)
         accepted = None
         if cfg.photometric.window is not None and table.template is not None:
-            # the described rows: the network's, and the refreshed ones (the anchor's peak is coarser than LK)
+            # the network's rows, and the refreshed ones: both refreshes end with the step to the first window
             refined = ~easy
             refined[due] = True
             refined[retouched] = True
