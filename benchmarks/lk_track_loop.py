@@ -11,8 +11,10 @@ in the same process, one thread:
 - ``selc lk_pass``: both calls swapped for ``calc_optical_flow(..., lk_pass=True)`` (OpenCV's LK where it is
   sure, the descriptor for the other points).
 
-Per clip (its first ``--frames`` frames, or all of a shorter clip): ms per frame (the first frame, detection
-only, untimed), the ratio to the OpenCV run, and the tracks alive at the end. The clips are the real footage
+The three loops alternate frame by frame, over ``--repeats`` passes of the frames (3 by default); per frame
+each loop's fastest pass counts, so a slow spell of the machine meets all three and is left out. Per clip (its
+first ``--frames`` frames, or all of a shorter clip): ms per frame (the first frame, detection only, untimed),
+the ratio to the OpenCV run, and the tracks alive at the end. The clips are the real footage
 of :mod:`kornia_selc.data.footage` on this machine.
 
 Run::
@@ -52,48 +54,67 @@ TRACK_LEN, DETECT_INTERVAL = 10, 5
 Flow = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def lk_track(frames: list[np.ndarray], flow: Flow) -> tuple[list[float], int]:
-    """The sample's loop over uint8 gray ``frames`` with ``flow`` as ``calcOpticalFlowPyrLK``; returns the ms of
-    each frame after the first and the tracks alive at the end."""
-    tracks: list[list[tuple[float, float]]] = []
-    prev_gray: Optional[np.ndarray] = None
-    times = []
-    for idx, frame_gray in enumerate(frames):
+class LKTrackLoop:
+    """The sample's loop with ``flow`` as ``calcOpticalFlowPyrLK``, one frame per :meth:`step`."""
+
+    def __init__(self, flow: Flow) -> None:
+        self.flow = flow
+        self.tracks: list[list[tuple[float, float]]] = []
+        self.prev_gray: Optional[np.ndarray] = None
+
+    def step(self, idx: int, frame_gray: np.ndarray) -> float:
+        """Frame ``idx`` (uint8 gray) of the loop; returns its time in ms."""
         t0 = time.perf_counter()
-        if tracks and prev_gray is not None:
-            p0 = np.float32([tr[-1] for tr in tracks]).reshape(-1, 1, 2)
-            p1, _st, _err = flow(prev_gray, frame_gray, p0, None, **LK_PARAMS)
-            p0r, _st, _err = flow(frame_gray, prev_gray, p1, None, **LK_PARAMS)
+        if self.tracks and self.prev_gray is not None:
+            p0 = np.float32([tr[-1] for tr in self.tracks]).reshape(-1, 1, 2)
+            p1, _st, _err = self.flow(self.prev_gray, frame_gray, p0, None, **LK_PARAMS)
+            p0r, _st, _err = self.flow(frame_gray, self.prev_gray, p1, None, **LK_PARAMS)
             good = abs(p0 - p0r).reshape(-1, 2).max(-1) < 1
             new_tracks = []
-            for tr, (x, y), good_flag in zip(tracks, p1.reshape(-1, 2), good):
+            for tr, (x, y), good_flag in zip(self.tracks, p1.reshape(-1, 2), good):
                 if not good_flag:
                     continue
                 tr.append((float(x), float(y)))
                 if len(tr) > TRACK_LEN:
                     del tr[0]
                 new_tracks.append(tr)
-            tracks = new_tracks
+            self.tracks = new_tracks
         if idx % DETECT_INTERVAL == 0:
             mask = np.zeros_like(frame_gray)
             mask[:] = 255
-            for x, y in [np.int32(tr[-1]) for tr in tracks]:
+            for x, y in [np.int32(tr[-1]) for tr in self.tracks]:
                 cv2.circle(mask, (int(x), int(y)), 5, 0, -1)
             p = cv2.goodFeaturesToTrack(frame_gray, mask=mask, **FEATURE_PARAMS)
             if p is not None:
                 for x, y in np.float32(p).reshape(-1, 2):
-                    tracks.append([(float(x), float(y))])
-        prev_gray = frame_gray
-        if idx > 0:
-            times.append((time.perf_counter() - t0) * 1000)
-    return times, len(tracks)
+                    self.tracks.append([(float(x), float(y))])
+        self.prev_gray = frame_gray
+        return (time.perf_counter() - t0) * 1000
+
+
+def lk_track(frames: list[np.ndarray], flows: dict[str, Flow], repeats: int = 1) -> dict[str, tuple[list[float], int]]:
+    """The sample's loop over uint8 gray ``frames`` with each of ``flows`` as ``calcOpticalFlowPyrLK``, the
+    loops alternating frame by frame, ``repeats`` passes; per loop, each frame's fastest pass in ms (the frames
+    after the first) and the tracks alive at the end."""
+    best: dict[str, list[float]] = {name: [float("inf")] * (len(frames) - 1) for name in flows}
+    alive: dict[str, int] = {}
+    for _ in range(repeats):
+        loops = {name: LKTrackLoop(flow) for name, flow in flows.items()}
+        for idx, frame_gray in enumerate(frames):
+            for name, loop in loops.items():
+                ms = loop.step(idx, frame_gray)
+                if idx > 0:
+                    best[name][idx - 1] = min(best[name][idx - 1], ms)
+        alive = {name: len(loop.tracks) for name, loop in loops.items()}
+    return {name: (best[name], alive[name]) for name in flows}
 
 
 def rst_table(payload: dict[str, Any]) -> str:
     rows = payload["rows"]
     head = (
         f"OpenCV's ``lk_track.py`` loop, {payload['config']['frames']} frames per clip, 1 thread; ms per frame "
-        f"(wall clock); 2048x2048 float32 matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run.\n\n"
+        f"(wall clock, each frame's fastest of {payload['config'].get('repeats', 1)} passes that alternate the three "
+        "loops frame by frame); 2048x2048 float32 matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run.\n\n"
     )
     lines = [".. list-table::", "   :header-rows: 1", ""]
     cells = [["clip", "size", "OpenCV ms", "SELC ms", "SELC / OpenCV", "lk_pass ms", "lk_pass / OpenCV", "alive"]]
@@ -119,10 +140,15 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clips", default="carphone_pristine,bikes_4,bigbuckbunny", help="comma list of clips")
     parser.add_argument("--frames", type=int, default=60, help="frames per clip (the first one untimed)")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="passes over the frames; per frame each loop's fastest counts"
+    )
     parser.add_argument("--out", default="benchmarks/results/lk_track_loop.json", help="JSON output path")
     args = parser.parse_args(argv)
     if args.frames < 3:
         parser.error("--frames must be at least 3")
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
     here = set(available_footage())
@@ -134,11 +160,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     for clip in clips:
         frames = list(gray_u8(read_footage(clip, frames=(0, min(args.frames, FOOTAGE[clip].num_frames)))))
         calc_optical_flow(frames[0], frames[1], np.float32([[[10.0, 10.0]]]))  # prepare the shipped descriptor
-        runs = {
-            "opencv": lk_track(frames, cv2.calcOpticalFlowPyrLK),
-            "selc": lk_track(frames, calc_optical_flow),
-            "lk_pass": lk_track(frames, lambda *a, **k: calc_optical_flow(*a, **k, lk_pass=True)),
+        flows: dict[str, Flow] = {
+            "opencv": cv2.calcOpticalFlowPyrLK,
+            "selc": calc_optical_flow,
+            "lk_pass": lambda *a, **k: calc_optical_flow(*a, **k, lk_pass=True),
         }
+        runs = lk_track(frames, flows, args.repeats)
         ms = {name: float(np.mean(t)) for name, (t, _) in runs.items()}
         row = {
             "clip": clip,

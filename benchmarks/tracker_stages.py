@@ -11,7 +11,10 @@ Sizes (real clips of :mod:`kornia_selc.data.footage`):
 Per size, the tracker finds its own corners on the first frame (``--points`` of them at most) and follows them
 through ``--frames`` frames; :class:`~kornia_selc.eval.tracking.LKTracker` (OpenCV pyramidal LK, 21x21, 3
 levels, forward-backward check, FAST refill to the same count) starts from the same points on the same uint8
-frames, in the same process, right after. The first frame (detection only) is not timed.
+frames, in the same process. The two alternate frame by frame (LK, then the tracker), over ``--repeats``
+passes of the frames (3 by default); per frame each method's fastest pass counts (the tracker's stages are
+those of its fastest pass), so a slow spell of the machine meets both and is left out. The first frame
+(detection only) is not timed.
 
 The stages are timed from outside, without editing the tracker: the benchmark wraps the callables the tracker
 calls (its descriptor backend's ``describe``, the maps' ``sample`` / ``similarity``, the peak and sub-pixel
@@ -240,32 +243,45 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     tracker.reset()
     clock = CLOCKS[args.clock]
     timer = StageTimer(clock)
-    totals: list[float] = []
-    stages_per_frame: list[dict[str, float]] = []
-    reacq: list[float] = []
-    tracked: list[int] = []
+    # ``--repeats`` passes over the frames; in each, frame by frame, the LK front end (from the tracker's start
+    # points, refilled to the same count) and then the tracker: a slow spell of the machine meets both
+    passes: list[tuple[list[float], list[float], list[dict[str, float]], list[float], list[int]]] = []
+    start = torch.zeros(0, 2)
     with instrument(tracker, timer) as missing:
-        first = tracker.update(frames[0])
-        start = first.positions[first.new].clone()
-        for frame in frames[1:]:
-            timer.reset()
-            t0 = clock()
-            out = tracker.update(frame)
-            total = clock() - t0
-            totals.append(total * 1000)
-            own = {k: timer.own.get(k, 0.0) * 1000 for k in STAGES if k != "bookkeeping"}
-            own["bookkeeping"] = total * 1000 - sum(own.values())
-            stages_per_frame.append(own)
-            reacq.append(timer.inclusive.get("re-acq. incl.", 0.0) * 1000)
-            tracked.append(int(out.tracked.sum()))
-    # the LK front end on the same frames, from the same points, refilled to the same count
-    lk = LKTracker(max_points=args.points, points=start)
-    lk.update(frames[0])
-    lk_times = []
-    for frame in frames[1:]:
-        t0 = clock()
-        lk.update(frame)
-        lk_times.append((clock() - t0) * 1000)
+        for _ in range(args.repeats):
+            tracker.reset()
+            first = tracker.update(frames[0])
+            start = first.positions[first.new].clone()
+            lk = LKTracker(max_points=args.points, points=start)
+            lk.update(frames[0])
+            totals: list[float] = []
+            lk_times: list[float] = []
+            stages_per_frame: list[dict[str, float]] = []
+            reacq: list[float] = []
+            tracked: list[int] = []
+            for frame in frames[1:]:
+                t0 = clock()
+                lk.update(frame)
+                lk_times.append((clock() - t0) * 1000)
+                timer.reset()
+                t0 = clock()
+                out = tracker.update(frame)
+                total = clock() - t0
+                totals.append(total * 1000)
+                own = {k: timer.own.get(k, 0.0) * 1000 for k in STAGES if k != "bookkeeping"}
+                own["bookkeeping"] = total * 1000 - sum(own.values())
+                stages_per_frame.append(own)
+                reacq.append(timer.inclusive.get("re-acq. incl.", 0.0) * 1000)
+                tracked.append(int(out.tracked.sum()))
+            passes.append((totals, lk_times, stages_per_frame, reacq, tracked))
+    # per frame, each method's fastest pass (the tracker's stages from its fastest pass)
+    timed = len(frames) - 1
+    best = [min(range(len(passes)), key=lambda p: passes[p][0][i]) for i in range(timed)]
+    totals = [passes[best[i]][0][i] for i in range(timed)]
+    lk_times = [min(p[1][i] for p in passes) for i in range(timed)]
+    stages_per_frame = [passes[best[i]][2][i] for i in range(timed)]
+    reacq = [passes[best[i]][3][i] for i in range(timed)]
+    tracked = passes[0][4]
     # Python calls per frame (a separate pass: cProfile slows everything down)
     tracker.reset()
     tracker.update(frames[0])
@@ -295,6 +311,8 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
         "lk_ms": lk_mean,
         "lk_ms_median": statistics.median(lk_times),
         "ratio_selc_over_lk": selc_mean / lk_mean,
+        "repeats": len(passes),
+        "ratio_per_pass": [statistics.fmean(p[0]) / statistics.fmean(p[1]) for p in passes],
         "stage_ms": stage_ms,
         "stage_share": {k: v / selc_mean for k, v in stage_ms.items()},
         "reacquisition_inclusive_ms": mean(reacq),
@@ -318,7 +336,8 @@ def rst_table(payload: dict[str, Any]) -> str:
         f"{cfg['threads']} thread(s) (the tracker's ``torch_threads``: {cfg.get('torch_threads', cfg['threads'])}), "
         f"{cfg.get('busy', 0)} busy process(es) beside, "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
-        "time; 2048x2048 float32 "
+        f"time, each frame's fastest of {cfg.get('repeats', 1)} passes that alternate LK and SELC frame by frame; "
+        "2048x2048 float32 "
         f"matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run; 1-min load average "
         f"{payload['load_average_1min_at_start']:.1f} at the start.\n\n"
     )
@@ -368,6 +387,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--frames", type=int, default=20, help="frames per size (the first one untimed)")
     parser.add_argument("--busy", type=int, default=0, help="processes that keep a core busy beside the run")
     parser.add_argument(
+        "--repeats", type=int, default=3, help="passes over the frames; per frame each method's fastest counts"
+    )
+    parser.add_argument(
         "--torch-threads",
         type=lambda v: None if v == "none" else int(v),
         default=TrackerConfig().torch_threads,
@@ -397,6 +419,8 @@ def main(argv: Optional[list[str]] = None) -> int:
             parser.error(f"unknown size {size!r}; choose from {', '.join(SIZES)}")
     if args.frames < 3:
         parser.error("--frames must be at least 3")
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     load_before = os.getloadavg()[0]
@@ -417,7 +441,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         f"\nSELCTracker stages ({args.preset}{''.join(' ' + t for t in args.tracker)}, {args.resolved_backend}, "
         f"torch_threads {args.torch_threads}) vs LK "
         f"front end, {args.threads} thread(s), "
-        f"{args.busy} busy process(es) beside, {args.clock} time; "
+        f"{args.busy} busy process(es) beside, {args.clock} time, fastest of {args.repeats} interleaved passes; "
         f"matmul {gflops_mm:.1f} GFLOP/s; "
         f"load {load_before:.1f} -> {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)\n"
     )

@@ -20,10 +20,12 @@ factor 4 in scale.
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 import threading
 from collections import OrderedDict
-from typing import Any, Optional, Union
+from typing import Any, Optional, Union, cast
 
 import cv2
 import numpy as np
@@ -76,13 +78,27 @@ def lk_search_pyramid(
 
     ``max_level == 0`` is the fine level only. Otherwise, unless the config sets ``window_size``, the
     coarsest window makes the pyramid's reach at least :func:`lk_reach`, and the number of levels grows (from
-    the config's ``levels``) until neighbouring scales differ by at most a factor 4.
+    the config's ``levels``) until neighbouring scales differ by at most a factor 4. The levels of recent
+    arguments are kept (a video calls with the same ones every frame).
 
     Example:
         >>> pyramid = lk_search_pyramid((480, 640), MatchConfig(patch_size=(16, 32)), (21, 21), 3)
         >>> [(lv.patch_size, round(lv.scale, 2)) for lv in pyramid.levels], pyramid.reach >= 84
         ([(32, 7.0), (32, 2.65), (16, 1.0)], True)
     """
+    side = cast(tuple[int, int], tuple(win_size)) if isinstance(win_size, (tuple, list)) else win_size
+    key = ((int(image_size[0]), int(image_size[1])), config, side, int(max_level))
+    try:
+        hash(key)
+    except TypeError:  # a config holding a list: built each time
+        return _lk_search_pyramid.__wrapped__(*key)
+    return _lk_search_pyramid(*key)
+
+
+@functools.lru_cache(maxsize=32)
+def _lk_search_pyramid(
+    image_size: tuple[int, int], config: MatchConfig, win_size: Union[int, tuple[int, int]], max_level: int
+) -> SearchPyramid:
     pyr = config
     # levels past the image's size reach no farther (OpenCV stops its pyramid there too)
     max_level = min(max_level, 64)
@@ -102,7 +118,7 @@ def lk_search_pyramid(
 def _device(device: Optional[Union[str, torch.device]], descriptor: Optional[torch.nn.Module]) -> torch.device:
     own = None
     if descriptor is not None:
-        own = next((t.device for t in list(descriptor.parameters()) + list(descriptor.buffers())), None)
+        own = next((t.device for t in itertools.chain(descriptor.parameters(), descriptor.buffers())), None)
     if device is None:
         return own if own is not None else torch.device("cpu")
     dev = check_device(device)

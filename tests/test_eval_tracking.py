@@ -418,3 +418,52 @@ def test_step_calls_times_each_step_and_writes_its_table() -> None:
     assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00" in table
     with pytest.raises(SystemExit, match="positive"):
         bench.main(["--counts", "0"])
+
+
+def test_lk_track_loop_alternates_the_loops_and_keeps_each_frames_fastest_pass() -> None:
+    """The loops take turns frame by frame; a loop's time per frame is its fastest pass, and a slow loop does not
+    slow the others' figures."""
+    import time
+
+    import cv2
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import lk_track_loop as bench  # noqa: E402
+
+    frames = [np.ascontiguousarray(moved(k, 0)[:96, :128]) for k in range(4)]
+    order: list[str] = []
+
+    def fast(*args, **kwargs):  # type: ignore[no-untyped-def]
+        order.append("fast")
+        return cv2.calcOpticalFlowPyrLK(*args, **kwargs)
+
+    def slow(*args, **kwargs):  # type: ignore[no-untyped-def]
+        order.append("slow")
+        time.sleep(0.01)
+        return cv2.calcOpticalFlowPyrLK(*args, **kwargs)
+
+    runs = bench.lk_track(frames, {"fast": fast, "slow": slow}, repeats=2)
+    assert order[:4] == ["fast", "fast", "slow", "slow"]  # frame 1: each loop's two calls, then the next loop
+    (fast_ms, fast_alive), (slow_ms, slow_alive) = runs["fast"], runs["slow"]
+    assert len(fast_ms) == len(slow_ms) == 3 and fast_alive == slow_alive > 0
+    assert min(slow_ms) >= 20.0 > max(fast_ms)  # two sleeps of 10 ms per frame in the slow loop only
+    assert order.count("fast") == 2 * 2 * 3  # two passes, three tracked frames, forward and backward
+
+
+def test_stage_benchmark_interleaves_the_lk_front_end_and_reports_each_pass(tmp_path: Path) -> None:
+    from kornia_selc.data import available_footage
+
+    if "carphone_pristine" not in set(available_footage()):
+        pytest.skip("carphone_pristine is not on this machine")
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import tracker_stages as bench  # noqa: E402
+
+    out = tmp_path / "stages.json"
+    args = ["--sizes", "176x144", "--frames", "3", "--repeats", "2", "--backend", "eager", "--out", str(out)]
+    assert bench.main(args) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["repeats"] == 2 and len(row["ratio_per_pass"]) == 2 and row["timed_frames"] == 2
+    assert row["ratio_selc_over_lk"] == pytest.approx(row["selc_ms"] / row["lk_ms"])
+    assert sum(row["stage_ms"].values()) == pytest.approx(row["selc_ms"], rel=1e-6)
+    with pytest.raises(SystemExit):
+        bench.main(["--repeats", "0", "--out", str(out)])

@@ -149,6 +149,16 @@ def test_search_reaches_as_far_as_lk(max_level: int) -> None:
     assert len(optical_flow.lk_search_pyramid((480, 640), MatchConfig(), (21, 21), 0)) == 1
 
 
+def test_search_levels_are_built_once_per_arguments() -> None:
+    """A video calls with the same arguments every frame: the levels are kept, and equal arguments (a list
+    window) find them; other arguments get their own."""
+    cfg = MatchConfig()
+    first = optical_flow.lk_search_pyramid((480, 640), cfg, (21, 21), 2)
+    assert optical_flow.lk_search_pyramid((480, 640), MatchConfig(), [21, 21], 2) is first
+    other = optical_flow.lk_search_pyramid((480, 640), cfg, (21, 21), 3)
+    assert other is not first and other.reach > first.reach
+
+
 def test_a_shift_lk_reaches_is_found(net) -> None:
     # 60 px: beyond maxLevel=1 (21 px) and within maxLevel=3 (84 px), for LK and for the drop-in alike
     shift = 60.0
