@@ -40,7 +40,7 @@ from kornia_selc.data import FOOTAGE, available_footage, read_footage
 from kornia_selc.frames import gray_u8
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402  (the shared matmul reference and writer)
+from tracker_speed import fastest_per_frame, matmul_gflops, run_environment, write_results  # noqa: E402  (the shared matmul reference and writer)
 
 #: The sample's parameters.
 LK_PARAMS: dict[str, Any] = {
@@ -96,17 +96,20 @@ def lk_track(frames: list[np.ndarray], flows: dict[str, Flow], repeats: int = 1)
     """The sample's loop over uint8 gray ``frames`` with each of ``flows`` as ``calcOpticalFlowPyrLK``, the
     loops alternating frame by frame, ``repeats`` passes; per loop, each frame's fastest pass in ms (the frames
     after the first) and the tracks alive at the end."""
-    best: dict[str, list[float]] = {name: [float("inf")] * (len(frames) - 1) for name in flows}
+    passes: dict[str, list[list[float]]] = {name: [] for name in flows}
     alive: dict[str, int] = {}
     for _ in range(repeats):
         loops = {name: LKTrackLoop(flow) for name, flow in flows.items()}
+        times: dict[str, list[float]] = {name: [] for name in flows}
         for idx, frame_gray in enumerate(frames):
             for name, loop in loops.items():
                 ms = loop.step(idx, frame_gray)
                 if idx > 0:
-                    best[name][idx - 1] = min(best[name][idx - 1], ms)
+                    times[name].append(ms)
+        for name in flows:
+            passes[name].append(times[name])
         alive = {name: len(loop.tracks) for name, loop in loops.items()}
-    return {name: (best[name], alive[name]) for name in flows}
+    return {name: (fastest_per_frame(passes[name]), alive[name]) for name in flows}
 
 
 def rst_table(payload: dict[str, Any]) -> str:

@@ -42,7 +42,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence
 
 import cv2
 import numpy as np
@@ -126,6 +126,12 @@ def lk_bidirectional(prev: np.ndarray, nxt: np.ndarray, pts: np.ndarray) -> np.n
     return (st1.ravel() == 1) & (st0.ravel() == 1) & (fb < 0.5)
 
 
+def fastest_per_frame(passes: Sequence[Sequence[float]]) -> list[float]:
+    """Each frame's least time over passes that did the same work (``passes[p][t]``): what other processes of
+    the shared machine took in a pass is left out."""
+    return [min(times) for times in zip(*passes)]
+
+
 def matmul_gflops(size: int = 2048, repeats: int = 5) -> float:
     a, b = torch.rand(size, size), torch.rand(size, size)
     a @ b
@@ -153,7 +159,6 @@ def run_resolution(
     timed = TimedDescriptor(make_backend(descriptor, backend))
     tracker = SELCTracker(timed, preset, max_points=points, min_distance=min_distance, fast_threshold=10)
     redetector = Redetector(10, tracker.config.border, min_distance)
-    n = len(frames) - 1
     runs: dict[str, list[list[float]]] = {"selc": [], "desc": [], "lk": [], "lk_front": []}
     stats: dict[str, list[int]] = {"tracked": [], "new": [], "lost": [], "coarse": [], "described": []}
     for rep in range(repeats):  # the same frames each time: the same work, so the best of the repeats
@@ -182,7 +187,7 @@ def run_resolution(
                     stats[key].append(int(tracker.stats[key]))
         for key in runs:
             runs[key].append(times[key])
-    best = {key: [min(r[t] for r in value) for t in range(n)] for key, value in runs.items()}
+    best = {key: fastest_per_frame(value) for key, value in runs.items()}
     flops = float("nan")
     if count_flops:  # one more frame (the sequence played backwards one step: the same kind of motion)
         with FlopCounterMode(display=False) as counter:

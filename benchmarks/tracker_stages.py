@@ -66,7 +66,7 @@ from kornia_selc.eval.tracking import LKTracker
 from kornia_selc.tracker import TrackerConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
+from tracker_speed import fastest_per_frame, matmul_gflops, run_environment, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
 from tracking import _tracker_kwargs  # noqa: E402
 
 #: Sizes (W x H) and the clip each reads: (name, clip, resized).
@@ -278,7 +278,7 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     timed = len(frames) - 1
     best = [min(range(len(passes)), key=lambda p: passes[p][0][i]) for i in range(timed)]
     totals = [passes[best[i]][0][i] for i in range(timed)]
-    lk_times = [min(p[1][i] for p in passes) for i in range(timed)]
+    lk_times = fastest_per_frame([p[1] for p in passes])
     stages_per_frame = [passes[best[i]][2][i] for i in range(timed)]
     reacq = [passes[best[i]][3][i] for i in range(timed)]
     tracked = passes[0][4]
