@@ -10,11 +10,15 @@ Sizes (real clips of :mod:`kornia_selc.data.footage`):
 
 Per size, the tracker finds its own corners on the first frame (``--points`` of them at most) and follows them
 through ``--frames`` frames; :class:`~kornia_selc.eval.tracking.LKTracker` (OpenCV pyramidal LK, 21x21, 3
-levels, forward-backward check, FAST refill to the same count) starts from the same points on the same uint8
-frames, in the same process. The two alternate frame by frame (LK, then the tracker), over ``--repeats``
-passes of the frames (3 by default); per frame each method's fastest pass counts (the tracker's stages are
-those of its fastest pass), so a slow spell of the machine meets both and is left out. The first frame
-(detection only) is not timed.
+levels, forward-backward check) starts from the same points on the same uint8 frames, in the same process, and
+refills to the same count with the tracker's own corners (``--peer-corners tracker``: a
+:class:`~kornia_selc.tracker.redetect.Redetector` of the tracker's config, its adaptive FAST threshold and grid,
+and the tracker's ``border``; ``--peer-corners fast``: the front end's own FAST at one threshold, which finds
+fewer corners on small frames, so LK then follows fewer tracks than the tracker). The tracks per frame of both
+are recorded. The two alternate frame by frame (each first on every other frame, the order swapped from one
+pass to the next), over ``--repeats`` passes of the frames (3 by default); per frame each method's fastest pass
+counts (the tracker's stages are those of its fastest pass), so a slow spell of the machine meets both and is
+left out. The first frame (detection only) is not timed.
 
 The stages are timed from outside, without editing the tracker: the benchmark wraps the callables the tracker
 calls (its descriptor backend's ``describe``, the maps' ``sample`` / ``similarity``, the peak and sub-pixel
@@ -64,6 +68,7 @@ from kornia_selc.backends import BACKENDS, default_backend
 from kornia_selc.data import available_footage, read_footage
 from kornia_selc.eval.tracking import LKTracker
 from kornia_selc.tracker import TrackerConfig
+from kornia_selc.tracker.redetect import Redetector
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import fastest_per_frame, matmul_gflops, run_environment, write_results  # noqa: E402  (the same matmul reference as the speed benchmark)
@@ -227,6 +232,28 @@ def _clip_length(name: str) -> int:
     return int(stop - start)
 
 
+#: The LK front end's refill (``--peer-corners``), as the table's caption names it.
+_PEER_CORNERS = {
+    "tracker": "the tracker's own corners (its re-detector and border)",
+    "fast": "its own FAST corners (one threshold, border 4)",
+}
+
+
+def _peer(tracker: SELCTracker, start: torch.Tensor, args: argparse.Namespace) -> LKTracker:
+    """The LK front end started from ``start`` and refilled to ``--points`` (``--peer-corners``)."""
+    if args.peer_corners == "fast":
+        return LKTracker(max_points=args.points, points=start)
+    cfg = tracker.config
+    return LKTracker(max_points=args.points, points=start, border=cfg.border, detector=Redetector.from_config(cfg))
+
+
+def _timed(clock: Callable[[], float], update: Callable[[Any], Any], frame: Any) -> tuple[Any, float]:
+    """``update(frame)`` and its time in seconds on ``clock``."""
+    t0 = clock()
+    out = update(frame)
+    return out, clock() - t0
+
+
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
     settings = _tracker_kwargs(args.tracker)
@@ -244,7 +271,7 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     clock = CLOCKS[args.clock]
     timer = StageTimer(clock)
     # ``--repeats`` passes over the frames; in each, frame by frame, the LK front end (from the tracker's start
-    # points, refilled to the same count) and then the tracker: a slow spell of the machine meets both
+    # points, refilled to the same count) and the tracker, in turn first: a slow spell of the machine meets both
     passes: list[tuple[list[float], list[float], list[dict[str, float]], list[float], list[int]]] = []
     start = torch.zeros(0, 2)
     with instrument(tracker, timer) as missing:
@@ -252,28 +279,32 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
             tracker.reset()
             first = tracker.update(frames[0])
             start = first.positions[first.new].clone()
-            lk = LKTracker(max_points=args.points, points=start)
+            lk = _peer(tracker, start, args)
             lk.update(frames[0])
             totals: list[float] = []
             lk_times: list[float] = []
             stages_per_frame: list[dict[str, float]] = []
             reacq: list[float] = []
             tracked: list[int] = []
-            for frame in frames[1:]:
-                t0 = clock()
-                lk.update(frame)
-                lk_times.append((clock() - t0) * 1000)
+            lk_tracked: list[int] = []
+            for i, frame in enumerate(frames[1:]):
+                # which of the two goes first alternates by frame and by pass: each frame's passes see both orders
+                lk_first = (i + len(passes)) % 2 == 0
+                if lk_first:
+                    lk_out, lk_ms = _timed(clock, lk.update, frame)
                 timer.reset()
-                t0 = clock()
-                out = tracker.update(frame)
-                total = clock() - t0
+                out, total = _timed(clock, tracker.update, frame)
+                if not lk_first:
+                    lk_out, lk_ms = _timed(clock, lk.update, frame)
+                lk_times.append(lk_ms * 1000)
+                lk_tracked.append(int(lk_out.tracked.sum()))
                 totals.append(total * 1000)
                 own = {k: timer.own.get(k, 0.0) * 1000 for k in STAGES if k != "bookkeeping"}
                 own["bookkeeping"] = total * 1000 - sum(own.values())
                 stages_per_frame.append(own)
                 reacq.append(timer.inclusive.get("re-acq. incl.", 0.0) * 1000)
                 tracked.append(int(out.tracked.sum()))
-            passes.append((totals, lk_times, stages_per_frame, reacq, tracked))
+            passes.append((totals, lk_times, stages_per_frame, reacq, tracked, lk_tracked))
     # per frame, each method's fastest pass (the tracker's stages from its fastest pass)
     timed = len(frames) - 1
     best = [min(range(len(passes)), key=lambda p: passes[p][0][i]) for i in range(timed)]
@@ -281,7 +312,7 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     lk_times = fastest_per_frame([p[1] for p in passes])
     stages_per_frame = [passes[best[i]][2][i] for i in range(timed)]
     reacq = [passes[best[i]][3][i] for i in range(timed)]
-    tracked = passes[0][4]
+    tracked, lk_tracked = passes[0][4], passes[0][5]
     # Python calls per frame (a separate pass: cProfile slows everything down)
     tracker.reset()
     tracker.update(frames[0])
@@ -306,6 +337,7 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
         "points": int(start.shape[0]),
         "timed_frames": len(totals),
         "tracked_per_frame": mean(tracked),
+        "lk_tracked_per_frame": mean(lk_tracked),
         "selc_ms": selc_mean,
         "selc_ms_median": statistics.median(totals),
         "lk_ms": lk_mean,
@@ -335,6 +367,7 @@ def rst_table(payload: dict[str, Any]) -> str:
         f"{cfg['points']} points (the tracker's own corners), "
         f"{cfg['threads']} thread(s) (the tracker's ``torch_threads``: {cfg.get('torch_threads', cfg['threads'])}), "
         f"{cfg.get('busy', 0)} busy process(es) beside, "
+        f"the LK front end refilled with {_PEER_CORNERS[cfg.get('peer_corners', 'fast')]}, "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
         f"time, each frame's fastest of {cfg.get('repeats', 1)} passes that alternate LK and SELC frame by frame; "
         "2048x2048 float32 "
@@ -350,6 +383,9 @@ def rst_table(payload: dict[str, Any]) -> str:
 
     add("clip", [r["clip"] for r in rows])
     add("points", [str(r["points"]) for r in rows])
+    if all("lk_tracked_per_frame" in r for r in rows):
+        tracks = [f"{r['tracked_per_frame']:.0f} / {r['lk_tracked_per_frame']:.0f}" for r in rows]
+        add("tracks / frame, SELC / LK", tracks)
     for stage in STAGES:
         add(stage, [f"{r['stage_ms'][stage]:.1f} ({100 * r['stage_share'][stage]:.0f} %)" for r in rows])
     add("re-acq. incl.", [f"{r['reacquisition_inclusive_ms']:.1f}" for r in rows])
@@ -396,6 +432,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         help="the tracker's torch_threads (default: the config's; 'none': torch's count, --threads)",
     )
     parser.add_argument("--points", type=int, default=300, help="most tracked points")
+    parser.add_argument(
+        "--peer-corners",
+        choices=tuple(_PEER_CORNERS),
+        default="tracker",
+        help="the LK front end's refill: the tracker's own corners (its Redetector and border) or its own FAST",
+    )
     parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
     parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")
     parser.add_argument("--backend", default="auto", choices=BACKENDS, help="the descriptor's inference backend")
@@ -452,6 +494,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f"| {stage} | " + " | ".join(cells) + " |")
     extra = [
         ("re-acq. incl.", lambda r: f"{r['reacquisition_inclusive_ms']:.1f}"),
+        ("tracks / frame, SELC / LK", lambda r: f"{r['tracked_per_frame']:.0f} / {r['lk_tracked_per_frame']:.0f}"),
         ("SELCTracker ms", lambda r: f"{r['selc_ms']:.1f}"),
         ("LK front end ms", lambda r: f"{r['lk_ms']:.1f}"),
         ("SELC / LK", lambda r: f"{r['ratio_selc_over_lk']:.1f}x"),

@@ -121,6 +121,25 @@ def test_lk_tracker_start_points_and_errors() -> None:
         LKTracker(max_points=0)
 
 
+def test_lk_tracker_refills_with_the_trackers_corners_where_its_own_fast_finds_few() -> None:
+    from kornia_selc.tracker import TrackerConfig
+    from kornia_selc.tracker.redetect import Redetector
+
+    dim = skimage.data.camera() // 8 + 100  # low contrast: FAST at threshold 20 finds 3 corners
+    config = TrackerConfig(min_distance=8.0, min_fast_threshold=3)  # the tracker's threshold falls to 3
+    own = LKTracker(max_points=300, min_distance=8.0, border=0)
+    same = LKTracker(max_points=300, border=0, detector=Redetector.from_config(config))
+    tracker_corners = Redetector.from_config(config).detect(dim, None, 300)
+    assert int(own.update(dim).new.sum()) < 10
+    first = same.update(dim)
+    assert int(first.new.sum()) == 300 and torch.equal(first.positions, tracker_corners)
+    dropped = LKTracker(max_points=300, border=20, detector=Redetector.from_config(config)).update(dim)
+    h, w = dim.shape
+    assert bool(((dropped.positions >= 20) & (dropped.positions <= torch.tensor([w - 21, h - 21]))).all())
+    with pytest.raises(TypeError, match="detector"):
+        LKTracker(detector=object())  # type: ignore[arg-type]
+
+
 # ----------------------------------------------------------------------------------------------- runner, metrics
 
 
@@ -450,7 +469,9 @@ def test_lk_track_loop_alternates_the_loops_and_keeps_each_frames_fastest_pass()
     assert order.count("fast") == 2 * 2 * 3  # two passes, three tracked frames, forward and backward
 
 
-def test_stage_benchmark_interleaves_the_lk_front_end_and_reports_each_pass(tmp_path: Path) -> None:
+def test_stage_benchmark_interleaves_the_lk_front_end_and_reports_each_pass(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from kornia_selc.data import available_footage
 
     if "carphone_pristine" not in set(available_footage()):
@@ -460,10 +481,22 @@ def test_stage_benchmark_interleaves_the_lk_front_end_and_reports_each_pass(tmp_
 
     out = tmp_path / "stages.json"
     args = ["--sizes", "176x144", "--frames", "3", "--repeats", "2", "--backend", "eager", "--out", str(out)]
+    order: list[str] = []
+    timed = bench._timed
+
+    def record(clock, update, frame):  # type: ignore[no-untyped-def]
+        order.append(type(update.__self__).__name__)
+        return timed(clock, update, frame)
+
+    monkeypatch.setattr(bench, "_timed", record)
     assert bench.main(args) == 0
+    lk, selc = "LKTracker", "SELCTracker"  # each goes first on every other frame, swapped from pass to pass
+    assert order == [lk, selc, selc, lk] + [selc, lk, lk, selc]
     (row,) = json.loads(out.read_text())["rows"]
     assert row["repeats"] == 2 and len(row["ratio_per_pass"]) == 2 and row["timed_frames"] == 2
     assert row["ratio_selc_over_lk"] == pytest.approx(row["selc_ms"] / row["lk_ms"])
     assert sum(row["stage_ms"].values()) == pytest.approx(row["selc_ms"], rel=1e-6)
+    # the LK front end refills with the tracker's corners: on the carphone clip both follow about as many tracks
+    assert abs(row["lk_tracked_per_frame"] - row["tracked_per_frame"]) <= 0.1 * row["tracked_per_frame"]
     with pytest.raises(SystemExit):
         bench.main(["--repeats", "0", "--out", str(out)])

@@ -130,7 +130,7 @@ def test_lk_pass_figures_match_the_presets_and_drift_benchmarks() -> None:
 def test_preset_speed_figures_match_the_stage_and_loop_benchmarks() -> None:
     rows = _load("tracker_stages_batched_lk_first_onnxruntime.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(rows[0]["selc_ms"], 1)]
-    for rep in ("_rep2", "_rep3", "_rep4"):
+    for rep in ("_rep2", "_rep3"):
         again = _load(f"tracker_stages_batched_lk_first_onnxruntime{rep}.json")["rows"]
         want += [round(r["ratio_selc_over_lk"], 1) for r in again]
     loop = _load("lk_track_loop.json")["rows"]

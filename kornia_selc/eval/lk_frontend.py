@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 import torch
@@ -19,6 +19,9 @@ from ..errors import ShapeError
 from ..frames import gray_u8
 from ..supervision import bidirectional_lk, detect_fast
 from ..tracker import TrackerOutput, TrackStatus
+
+if TYPE_CHECKING:
+    from ..tracker.redetect import Redetector
 
 __all__ = ["LKLossReason", "LKTracker", "LKTrackerOutput", "append_tracks"]
 
@@ -66,8 +69,10 @@ class LKTracker:
     Frame to frame, each live track is followed by :func:`~kornia_selc.supervision.bidirectional_lk`
     (forward, then backward from the result); it is lost when LK fails, when the backward track comes back
     farther than ``fb_threshold`` pixels, or when it comes closer than ``border`` pixels to the edge. No
-    RANSAC. The first frame starts ``points`` if given, else FAST corners (as the SELC tracker detects them:
-    strongest first, ``min_distance`` apart); ``redetect`` refills to ``max_points`` every frame.
+    RANSAC. The first frame starts ``points`` if given, else FAST corners (strongest first, ``min_distance``
+    apart, at one threshold); ``redetect`` refills to ``max_points`` every frame. With ``detector`` (e.g.
+    ``Redetector.from_config(tracker.config)``) the corners are the SELC tracker's own (its adaptive threshold
+    and grid), so that the two front ends follow as many points on frames that give few corners.
     ``confidence`` is ``1 / (1 + fb_error)``.
 
     Args:
@@ -81,6 +86,10 @@ class LKTracker:
             default for the resolution).
         fast_threshold: FAST threshold (0..255).
         redetect: refill with FAST corners every frame.
+        detector: the corners of the first frame and the refill, a
+            :class:`~kornia_selc.tracker.redetect.Redetector` (its ``border`` and ``min_distance`` replace the
+            arguments of those names for detection; corners closer than ``border`` to the edge are dropped);
+            ``None``: FAST at ``fast_threshold``.
 
     Example:
         >>> import numpy as np, skimage.data
@@ -103,6 +112,7 @@ class LKTracker:
         min_distance: Optional[float] = None,
         fast_threshold: int = 20,
         redetect: bool = True,
+        detector: Optional[Redetector] = None,
     ) -> None:
         check_positive(max_points, "max_points", integer=True)
         check_positive(win_size, "win_size", integer=True)
@@ -122,6 +132,10 @@ class LKTracker:
         self.min_distance = None if min_distance is None else float(min_distance)
         self.fast_threshold = int(fast_threshold)
         self.redetect = bool(redetect)
+        detect = getattr(detector, "detect", None)
+        if detector is not None and not callable(detect):
+            raise TypeError(f"detector must be a Redetector (with a detect method), got {type(detector).__name__}")
+        self.detector = detector
         self.reset()
 
     def reset(self) -> None:
@@ -132,6 +146,8 @@ class LKTracker:
         self._age = torch.zeros(0, dtype=torch.long)
         self._next_id = 0
         self._frame_index = -1
+        if self.detector is not None:
+            self.detector.reset()
 
     def _inside(self, points: torch.Tensor, height: int, width: int) -> torch.Tensor:
         b = self.border
@@ -144,6 +160,9 @@ class LKTracker:
         h, w = gray.shape
         distance = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
         existing = self._pos if self._pos.numel() else None
+        if self.detector is not None:
+            points = self.detector.detect(gray, existing, count).float()
+            return points[self._inside(points, h, w)]
         points, _ = detect_fast(gray, count + 64, distance, self.fast_threshold, existing=existing)
         points = points[self._inside(points, h, w)]
         return points[:count]

@@ -176,7 +176,24 @@ class Redetector:
         b = self.border
         if count <= 0 or h - 2 * b < 7 or w - 2 * b < 7:
             return image.new_zeros((0, 2))
-        gray = frame.gray_u8()[b : h - b, b : w - b]
+        return self.detect(frame.gray_u8(), existing, count).to(image.device, image.dtype)
+
+    def detect(self, gray: np.ndarray, existing: Optional[torch.Tensor], count: int) -> torch.Tensor:
+        """Up to ``count`` corners ``(Q,2)`` float32 on the CPU of an ``(H,W)`` uint8 ``gray`` image, away from
+        ``existing`` :math:`(K,2)` (what :meth:`__call__` runs on a frame's gray image; for a front end that
+        holds gray images, e.g. :class:`~kornia_selc.eval.tracking.LKTracker` refilled with the tracker's
+        corners).
+
+        Example:
+            >>> import skimage.data
+            >>> Redetector(20, 4).detect(skimage.data.camera(), None, 10).shape
+            torch.Size([10, 2])
+        """
+        h, w = gray.shape
+        b = self.border
+        if count <= 0 or h - 2 * b < 7 or w - 2 * b < 7:
+            return torch.zeros(0, 2)
+        gray = gray[b : h - b, b : w - b]
         near = None if existing is None or existing.numel() == 0 else (existing.float().cpu().numpy() - b)
         spacing = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
         shifted = None if existing is None or existing.numel() == 0 else existing - b
@@ -185,7 +202,7 @@ class Redetector:
         self._rest_cells(gray.shape, boxes, points.numpy())
         if boxes is not None and points.shape[0] < count:  # the short cells were not enough: the whole image
             points = self._detect(gray, count, spacing, near, None)
-        return points.to(image.device, image.dtype) + b
+        return points + b
 
     def _rest_cells(self, size: tuple[int, int], boxes: Optional[list[Box]], found: np.ndarray) -> None:
         """Searched cells that gave no corner rest for ``cooldown`` calls; the others count down."""
