@@ -272,7 +272,7 @@ def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) ->
     timer = StageTimer(clock)
     # ``--repeats`` passes over the frames; in each, frame by frame, the LK front end (from the tracker's start
     # points, refilled to the same count) and the tracker, in turn first: a slow spell of the machine meets both
-    passes: list[tuple[list[float], list[float], list[dict[str, float]], list[float], list[int]]] = []
+    passes: list[tuple[list[float], list[float], list[dict[str, float]], list[float], list[int], list[int]]] = []
     start = torch.zeros(0, 2)
     with instrument(tracker, timer) as missing:
         for _ in range(args.repeats):
@@ -367,9 +367,9 @@ def rst_table(payload: dict[str, Any]) -> str:
         f"{cfg['points']} points (the tracker's own corners), "
         f"{cfg['threads']} thread(s) (the tracker's ``torch_threads``: {cfg.get('torch_threads', cfg['threads'])}), "
         f"{cfg.get('busy', 0)} busy process(es) beside, "
-        f"the LK front end refilled with {_PEER_CORNERS[cfg.get('peer_corners', 'fast')]}, "
+        f"the LK front end refilled with {_PEER_CORNERS[cfg['peer_corners']]}, "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
-        f"time, each frame's fastest of {cfg.get('repeats', 1)} passes that alternate LK and SELC frame by frame; "
+        f"time, each frame's fastest of {cfg['repeats']} passes that alternate LK and SELC frame by frame; "
         "2048x2048 float32 "
         f"matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run; 1-min load average "
         f"{payload['load_average_1min_at_start']:.1f} at the start.\n\n"
@@ -383,9 +383,7 @@ def rst_table(payload: dict[str, Any]) -> str:
 
     add("clip", [r["clip"] for r in rows])
     add("points", [str(r["points"]) for r in rows])
-    if all("lk_tracked_per_frame" in r for r in rows):
-        tracks = [f"{r['tracked_per_frame']:.0f} / {r['lk_tracked_per_frame']:.0f}" for r in rows]
-        add("tracks / frame, SELC / LK", tracks)
+    add("tracks / frame, SELC / LK", [f"{r['tracked_per_frame']:.0f} / {r['lk_tracked_per_frame']:.0f}" for r in rows])
     for stage in STAGES:
         add(stage, [f"{r['stage_ms'][stage]:.1f} ({100 * r['stage_share'][stage]:.0f} %)" for r in rows])
     add("re-acq. incl.", [f"{r['reacquisition_inclusive_ms']:.1f}" for r in rows])

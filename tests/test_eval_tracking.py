@@ -15,7 +15,7 @@ import torch
 
 from kornia_selc import SELCDescriptor, SELCTracker, TrackerOutput, TrackStatus
 from kornia_selc.data import ForegroundObjects, RealisticSequence, round_trip_clip
-from kornia_selc.errors import ShapeError, ValueRangeError
+from kornia_selc.errors import DTypeError, ShapeError, ValueRangeError
 from kornia_selc.eval.tracking import (
     LKLossReason,
     LKTracker,
@@ -136,7 +136,7 @@ def test_lk_tracker_refills_with_the_trackers_corners_where_its_own_fast_finds_f
     dropped = LKTracker(max_points=300, border=20, detector=Redetector.from_config(config)).update(dim)
     h, w = dim.shape
     assert bool(((dropped.positions >= 20) & (dropped.positions <= torch.tensor([w - 21, h - 21]))).all())
-    with pytest.raises(TypeError, match="detector"):
+    with pytest.raises(DTypeError, match="detector"):
         LKTracker(detector=object())  # type: ignore[arg-type]
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from .._checks import check_positive
-from ..errors import ShapeError
+from ..errors import DTypeError, ShapeError
 from ..frames import gray_u8
 from ..supervision import bidirectional_lk, detect_fast
 from ..tracker import TrackerOutput, TrackStatus
@@ -134,7 +134,7 @@ class LKTracker:
         self.redetect = bool(redetect)
         detect = getattr(detector, "detect", None)
         if detector is not None and not callable(detect):
-            raise TypeError(f"detector must be a Redetector (with a detect method), got {type(detector).__name__}")
+            raise DTypeError(f"detector must be a Redetector (with a detect method), got {type(detector).__name__}")
         self.detector = detector
         self.reset()
 
@@ -158,11 +158,11 @@ class LKTracker:
         from ..tracker import default_min_distance
 
         h, w = gray.shape
-        distance = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
         existing = self._pos if self._pos.numel() else None
         if self.detector is not None:
             points = self.detector.detect(gray, existing, count).float()
             return points[self._inside(points, h, w)]
+        distance = self.min_distance if self.min_distance is not None else default_min_distance(h, w)
         points, _ = detect_fast(gray, count + 64, distance, self.fast_threshold, existing=existing)
         points = points[self._inside(points, h, w)]
         return points[:count]

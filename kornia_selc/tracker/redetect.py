@@ -172,9 +172,7 @@ class Redetector:
     def __call__(self, frame: Frame, existing: Optional[torch.Tensor], count: int) -> torch.Tensor:
         """Up to ``count`` corners ``(Q,2)`` of ``frame`` (image pixels, the frame's device and dtype)."""
         image = frame.image
-        h, w = frame.size
-        b = self.border
-        if count <= 0 or h - 2 * b < 7 or w - 2 * b < 7:
+        if count <= 0:  # nothing asked: not even the frame's gray image
             return image.new_zeros((0, 2))
         return self.detect(frame.gray_u8(), existing, count).to(image.device, image.dtype)
 
