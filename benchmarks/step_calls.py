@@ -9,8 +9,10 @@ For a few track counts, the median time of one call of
   windows of a 1296x720 frame,
 
 with ``backend="onnxruntime"`` and ``backend="eager"`` of the shipped network, one thread, in the same run
-(the first call of each, which exports or loads a graph, is not timed). A 2048x2048 matmul's GFLOP/s is
-recorded beside them. Writes ``step_calls.json`` and ``step_calls_table.rst`` (``--out``).
+(the first call of each, which exports, compiles or loads a graph, is not timed). Where numba is installed,
+the ONNX Runtime backend runs the photometric step as numba's compiled loop; the step is then also timed as
+its exported graph (the backend without numba, ``KORNIA_SELC_NUMBA=0``: ``onnxruntime_graph``). A 2048x2048
+matmul's GFLOP/s is recorded beside them. Writes ``step_calls.json`` and ``step_calls_table.rst`` (``--out``).
 
     python benchmarks/step_calls.py
 """
@@ -18,18 +20,20 @@ recorded beside them. Writes ``step_calls.json`` and ``step_calls_table.rst`` (`
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Optional
+from unittest import mock
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402
 
-from kornia_selc import SELCDescriptor  # noqa: E402
+from kornia_selc import SELCDescriptor, backends  # noqa: E402
 from kornia_selc.backends import make_backend  # noqa: E402
 from kornia_selc.config import MatchConfig  # noqa: E402
 from kornia_selc.matching import run_locate, run_match  # noqa: E402
@@ -66,17 +70,26 @@ def _calls(desc: Any, frame: torch.Tensor, n: int, g: torch.Generator) -> dict[s
     }
 
 
-def time_steps(backend: str, counts: list[int], repeats: int, seed: int = 0) -> dict[str, dict[int, float]]:
-    """Median ms of one call of each step with ``backend``, per track count."""
+def time_steps(
+    backend: str, counts: list[int], repeats: int, seed: int = 0, steps: tuple[str, ...] = STEPS
+) -> dict[str, dict[int, float]]:
+    """Median ms of one call of each of ``steps`` with ``backend``, per track count."""
     desc = make_backend(SELCDescriptor.from_pretrained(), backend)
     g = torch.Generator().manual_seed(seed)
     frame = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 720, 1296, generator=g), 5, 1, 2)
-    out: dict[str, dict[int, float]] = {step: {} for step in STEPS}
+    out: dict[str, dict[int, float]] = {step: {} for step in steps}
     with torch.inference_mode():
         for n in counts:
             for step, call in _calls(desc, frame, n, g).items():
-                out[step][n] = _median_ms(call, repeats)
+                if step in steps:
+                    out[step][n] = _median_ms(call, repeats)
     return out
+
+
+def time_photometric_graph(counts: list[int], repeats: int) -> dict[str, dict[int, float]]:
+    """The photometric step as ONNX Runtime's exported graph: the backend as it runs without numba."""
+    with mock.patch.dict(os.environ, {backends.NUMBA_ENV: "0"}):
+        return time_steps("onnxruntime", counts, repeats, steps=("photometric",))
 
 
 def rst_table(payload: dict[str, Any]) -> str:
@@ -85,12 +98,23 @@ def rst_table(payload: dict[str, Any]) -> str:
         f"Median ms of one call, {payload['repeats']} calls, 1 thread; 2048x2048 float32 matmul "
         f"{payload['matmul_gflops']:.1f} GFLOP/s in the same run.\n\n"
     )
+    graph = payload["ms"].get("onnxruntime_graph", {})
+    if graph:
+        head += (
+            "The ONNX Runtime backend ran the photometric step as numba's compiled loop; ``graph`` is the same "
+            "step as its exported graph (the backend without numba).\n\n"
+        )
     lines = [".. list-table::", "   :header-rows: 1", ""]
     lines += ["   * - step", "     - tracks", "     - ONNX Runtime", "     - eager", "     - eager / ONNX Runtime"]
+    if graph:
+        lines += ["     - graph", "     - graph / ONNX Runtime"]
     for step in STEPS:
         for n in payload["counts"]:
             ort, eager = payload["ms"]["onnxruntime"][step][str(n)], payload["ms"]["eager"][step][str(n)]
             cells = [str(n), f"{ort:.2f}", f"{eager:.2f}", f"{eager / ort:.2f}"]
+            if graph:
+                alone = graph.get(step, {}).get(str(n))
+                cells += ["-", "-"] if alone is None else [f"{alone:.2f}", f"{alone / ort:.2f}"]
             lines += [f"   * - {step}", *(f"     - {c}" for c in cells)]
     return head + "\n".join(lines) + "\n"
 
@@ -106,6 +130,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     if not counts or min(counts) < 1 or args.repeats < 1:
         raise SystemExit("--counts takes positive track counts and --repeats a positive number")
     ms = {backend: time_steps(backend, counts, args.repeats) for backend in ("onnxruntime", "eager")}
+    if backends.use_numba():
+        ms["onnxruntime_graph"] = time_photometric_graph(counts, args.repeats)
     payload = {
         "counts": counts,
         "repeats": args.repeats,

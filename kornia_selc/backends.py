@@ -33,7 +33,12 @@ attribute, 1 when absent, says what it takes), or an object that already follows
   map (:func:`~kornia_selc.matching.run_locate`, the tracker's anchors) as one graph each, exported once per
   map layout and peak settings (``subpixel``, ``refine_window``, ``temperature``, ``nms_radius``) and cached
   the same way: a few hundred small torch operators become one call (0.5-0.7 ms instead of 1.5-2.2 ms for a
-  few tracks). Where a graph does not apply (other maps, a gradient to keep), torch matches.
+  few tracks). Where a graph does not apply (other maps, a gradient to keep), torch matches. The photometric
+  step (:func:`~kornia_selc.photometric.photometric_refine`) runs as a loop compiled by numba where numba is
+  installed (it comes with the ``onnx`` extra; compiled once, cached on disk by numba, logged): its exported
+  graph is some 700 small nodes, and the loop takes 0.07 to 0.33 of its time (``benchmarks/step_calls.py``).
+  Without numba, or with ``KORNIA_SELC_NUMBA=0`` (:func:`use_numba`), it runs as an exported graph like the
+  match.
 - ``"auto"`` (default, :func:`default_backend`): ``"onnxruntime"`` for the SELC network on the CPU when the
   ``onnx`` extra is installed: its exported graph computes the maps and their norm map in one call, which
   costs a small batch (the tracker's unsure tracks, the coarse retries) a quarter of eager's time and a large
@@ -83,6 +88,7 @@ __all__ = [
     "compile_bucket",
     "default_backend",
     "make_backend",
+    "use_numba",
     "onnx_installed",
 ]
 
@@ -91,6 +97,9 @@ BACKENDS = ("auto", "eager", "compile", "onnxruntime")
 
 #: Environment variable that sets what ``backend="auto"`` means.
 BACKEND_ENV = "KORNIA_SELC_BACKEND"
+
+#: Environment variable that, set to ``0``, runs the photometric step as an exported graph instead of numba's loop.
+NUMBA_ENV = "KORNIA_SELC_NUMBA"
 
 #: Environment variable of the folder of the ONNX exports (default ``~/.cache/kornia_selc``).
 CACHE_ENV = "KORNIA_SELC_CACHE"
@@ -281,6 +290,19 @@ def as_descriptor(descriptor: object) -> DenseDescriptor:
 def onnx_installed() -> bool:
     """Whether the ``onnx`` extra (ONNX and ONNX Runtime) is installed."""
     return importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
+
+
+def use_numba() -> bool:
+    """Whether the ONNX Runtime backend runs the photometric step as numba's compiled loop: numba is installed
+    and ``$KORNIA_SELC_NUMBA`` is not ``0`` (set it to ``0`` to run the step as an exported graph).
+
+    Example:
+        >>> isinstance(use_numba(), bool)
+        True
+    """
+    if os.environ.get(NUMBA_ENV, "").strip() == "0":
+        return False
+    return importlib.util.find_spec("numba") is not None
 
 
 def default_backend(descriptor: Optional[object] = None) -> str:
@@ -759,9 +781,10 @@ class _OnnxRun:
         min_ncc: float,
         max_shift: float,
     ) -> Optional[dict[str, torch.Tensor]]:
-        """:func:`~kornia_selc.photometric.photometric_refine` of one image's points in one ONNX Runtime call
-        (one graph per window and settings, for every image size); ``None`` where it does not apply (a batch of several
-        images, no points, tensors not float32 on the CPU or with a gradient to keep)."""
+        """:func:`~kornia_selc.photometric.photometric_refine` of one image's points in one call: numba's
+        compiled loop where :func:`use_numba`, else ONNX Runtime (one graph per window and settings, for every
+        image size); ``None`` where it does not apply (a batch of several images, no points, tensors not float32
+        on the CPU or with a gradient to keep)."""
         from .frames import to_channels
 
         if image.dim() != 4 or image.shape[0] != 1 or points.dim() != 3 or points.shape[0] != 1 or points.shape[1] == 0:
@@ -773,6 +796,12 @@ class _OnnxRun:
             return None
         side = int(template.shape[-1])
         settings = (int(iterations), float(min_ncc), float(max_shift))
+        if use_numba():
+            from ._photometric_kernel import refine_photometric
+
+            arrays = (gray[0, 0].numpy(), points[0].numpy(), template[0].numpy())
+            refined, ncc, accepted = (torch.from_numpy(a)[None] for a in refine_photometric(*arrays, *settings))
+            return {"points": refined, "ncc": ncc, "accepted": accepted}
         refined, ncc, accepted = self._run_graph(
             ("photometric", side, settings),
             lambda: (

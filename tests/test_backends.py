@@ -329,12 +329,21 @@ def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_ag
     assert backend.match(m0, source + 6.0, m1, cfg, True) is None  # type: ignore[attr-defined]
 
 
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+
+
 @pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
-def test_onnxruntime_runs_the_photometric_step_in_one_graph_and_agrees(
-    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("runner", ["graph", "numba"])
+def test_onnxruntime_runs_the_photometric_step_in_one_call_and_agrees(
+    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch, runner: str
 ) -> None:
+    """With numba the backend runs the step as its compiled loop (no export); without, as one exported graph."""
+    from kornia_selc import backends
     from kornia_selc.photometric import photometric_refine, run_photometric, sample_windows
 
+    if runner == "numba" and not HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(backends, "use_numba", lambda: runner == "numba")
     backend = make_backend(net, "onnxruntime")
     torch.manual_seed(2)
     image = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 40, 48), 5, 1, 2)
@@ -350,18 +359,18 @@ def test_onnxruntime_runs_the_photometric_step_in_one_graph_and_agrees(
             assert torch.equal(got["accepted"], ref["accepted"]) and bool(ref["accepted"].any())
             torch.testing.assert_close(got["points"], ref["points"], atol=1e-4, rtol=0)
             torch.testing.assert_close(got["ncc"], ref["ncc"], atol=1e-4, rtol=0)
-        assert len(exports) == 1  # one graph for this window and settings
+        assert len(exports) == (runner == "graph")  # one graph for this window and settings, or none
         big = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 72, 96), 5, 1, 2)  # another image size: the same graph
         big_points = torch.tensor([[[40.0, 30.0], [60.0, 50.0]]])
         big_template = sample_windows(torch.roll(big, (-1, 1), dims=(-2, -1)), big_points, 9)
         got = run_photometric(backend, big, big_points + 0.6, big_template, 5, 0.5, 1.0)
         ref = photometric_refine(big, big_points + 0.6, big_template, 5, 0.5, 1.0)
         torch.testing.assert_close(got["points"], ref["points"], atol=1e-4, rtol=0)
-        assert torch.equal(got["accepted"], ref["accepted"]) and len(exports) == 1
+        assert torch.equal(got["accepted"], ref["accepted"]) and len(exports) == (runner == "graph")
         # what the graph does not take is refined in torch: two images, no points
         pair = torch.cat([moved, moved])
         two = run_photometric(backend, pair, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))
-        assert two["points"].shape == (2, n, 2) and len(exports) == 1
+        assert two["points"].shape == (2, n, 2) and len(exports) == (runner == "graph")
         assert backend.refine_photometric(moved, start[:, :0], template[:, :0], 5, 0.5, 1.0) is None  # type: ignore[attr-defined]
         with pytest.raises(ShapeError, match="points must have batch size 1"):  # torch's typed error, not the graph's
             run_photometric(backend, moved, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))

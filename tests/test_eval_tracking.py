@@ -434,7 +434,14 @@ def test_step_calls_times_each_step_and_writes_its_table() -> None:
     per = {"onnxruntime": {s: {"2": 1.0} for s in bench.STEPS}, "eager": {s: {"2": 3.0} for s in bench.STEPS}}
     payload = {"counts": [2], "repeats": 1, "matmul_gflops": 50.0, "ms": per}
     table = bench.rst_table(payload)
-    assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00" in table
+    assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00\n" in table and "graph" not in table
+    # with numba, the photometric step also as its exported graph, in its own columns
+    graph = bench.time_photometric_graph([2], repeats=1)
+    assert set(graph) == {"photometric"} and graph["photometric"][2] > 0
+    payload["ms"]["onnxruntime_graph"] = {"photometric": {"2": 4.0}}
+    table = bench.rst_table(payload)
+    assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00\n     - 4.00\n     - 4.00" in table
+    assert "   * - match\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00\n     - -\n     - -" in table
     with pytest.raises(SystemExit, match="positive"):
         bench.main(["--counts", "0"])
 
