@@ -257,6 +257,9 @@ def _timed(clock: Callable[[], float], update: Callable[[Any], Any], frame: Any)
 def run_size(size: str, args: argparse.Namespace, descriptor: SELCDescriptor) -> dict[str, Any]:
     frames, note = load_frames(size, args.frames)
     settings = _tracker_kwargs(args.tracker)
+    if args.color == "bgr":  # what a camera or cv2.VideoCapture gives: both sides convert it themselves
+        frames = [cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR) for frame in frames]
+        settings.setdefault("color_order", "bgr")
     tracker = SELCTracker(
         descriptor,
         args.preset,
@@ -368,6 +371,7 @@ def rst_table(payload: dict[str, Any]) -> str:
         f"{cfg['threads']} thread(s) (the tracker's ``torch_threads``: {cfg.get('torch_threads', cfg['threads'])}), "
         f"{cfg.get('busy', 0)} busy process(es) beside, "
         f"the LK front end refilled with {_PEER_CORNERS[cfg['peer_corners']]}, "
+        f"{'BGR' if cfg.get('color') == 'bgr' else '8-bit gray'} frames, "
         f"{rows[0]['timed_frames'] if rows else 0} timed frames per size; mean ms per frame of {cfg['clock']} "
         f"time, each frame's fastest of {cfg['repeats']} passes that alternate LK and SELC frame by frame; "
         "2048x2048 float32 "
@@ -435,6 +439,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         choices=tuple(_PEER_CORNERS),
         default="tracker",
         help="the LK front end's refill: the tracker's own corners (its Redetector and border) or its own FAST",
+    )
+    parser.add_argument(
+        "--color",
+        choices=("gray", "bgr"),
+        default="gray",
+        help="the frames as 8-bit gray, or as 8-bit BGR (the gray clip in three channels) that both sides convert",
     )
     parser.add_argument("--sizes", default=",".join(SIZES), help="comma list of " + ",".join(SIZES))
     parser.add_argument("--preset", default="default", help="TrackerConfig preset of the tracker (e.g. hybrid)")

@@ -97,14 +97,14 @@ def _numpy_to_tensor(array: np.ndarray, name: str, color_order: str) -> tuple[to
     if not is_u8 and not np.issubdtype(array.dtype, np.floating):
         raise DTypeError(f"{name} must be a uint8 or floating point array, got dtype {array.dtype}")
     if array.ndim == 3:
-        array = array[..., :3]
-        if color_order == "bgr":
-            array = array[..., ::-1]
+        # the channel planes, RGB first, each contiguous: the conversions that follow (to float, to gray) then
+        # run on whole planes, several times faster than on the interleaved pixels (the same values)
+        array = array[..., 2::-1] if color_order == "bgr" else array[..., :3]
+        array = array.transpose(2, 0, 1)
     if not is_u8 and array.dtype != np.float32:
         array = array.astype(np.float32)
     t = torch.from_numpy(np.ascontiguousarray(array))
-    t = t[None, None] if t.dim() == 2 else t.permute(2, 0, 1)[None]
-    return t, is_u8
+    return t[None, None] if t.dim() == 2 else t[None], is_u8
 
 
 def as_image(
@@ -186,8 +186,12 @@ def gray_u8(image: object, name: str = "image", color_order: str = "rgb") -> np.
 
 
 def _float_gray_to_u8(gray: torch.Tensor) -> np.ndarray:
-    u8 = (gray.to("cpu", torch.float32) * 255.0).round_().clamp_(0, 255).to(torch.uint8)
-    return np.ascontiguousarray(u8.numpy())
+    """Gray in [0, 1] -> 8-bit: times 255, rounded half to even (in numpy: the values of torch's ``round``, in
+    fewer passes over the image)."""
+    scaled = np.multiply(gray.detach().to("cpu", torch.float32).numpy(), np.float32(255.0), dtype=np.float32)
+    np.rint(scaled, out=scaled)
+    np.clip(scaled, 0.0, 255.0, out=scaled)
+    return np.ascontiguousarray(scaled.astype(np.uint8))
 
 
 @dataclass

@@ -507,3 +507,17 @@ def test_stage_benchmark_interleaves_the_lk_front_end_and_reports_each_pass(
     assert abs(row["lk_tracked_per_frame"] - row["tracked_per_frame"]) <= 0.1 * row["tracked_per_frame"]
     with pytest.raises(SystemExit):
         bench.main(["--repeats", "0", "--out", str(out)])
+    # --color bgr: both sides get the 8-bit BGR frame and convert it themselves
+    shapes: list[tuple[str, tuple[int, ...]]] = []
+
+    def shape(clock, update, frame):  # type: ignore[no-untyped-def]
+        shapes.append((type(update.__self__).__name__, frame.shape))
+        return timed(clock, update, frame)
+
+    monkeypatch.setattr(bench, "_timed", shape)
+    colour = ["--color", "bgr", "--repeats", "1"]
+    assert bench.main(args[:4] + colour + args[6:]) == 0
+    assert len(shapes) == 4 and set(shapes) == {(lk, (144, 176, 3)), (selc, (144, 176, 3))}
+    payload = json.loads(out.read_text())
+    assert payload["config"]["color"] == "bgr" and "BGR frames" in bench.rst_table(payload)
+    assert "8-bit gray frames" in bench.rst_table({**payload, "config": {**payload["config"], "color": "gray"}})

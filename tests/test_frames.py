@@ -27,6 +27,26 @@ def test_one_gray_formula_for_every_kind_of_frame() -> None:
     assert gray_u8(plain)[0] is not None and np.shares_memory(gray_u8(plain), plain)  # uint8 gray: no copy
 
 
+def test_numpy_colour_frames_take_the_formula_of_the_float_image_exactly() -> None:
+    """The planes are split before converting, which is faster; the values are those of the formula itself:
+    kornia's BT.601 gray of the float image, and 8-bit gray as torch rounds it."""
+    import kornia.color
+
+    rgb = np.random.default_rng(0).integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    rgba = np.concatenate([rgb, np.full((37, 53, 1), 7, np.uint8)], axis=-1)
+    float_rgb = torch.from_numpy(rgb).permute(2, 0, 1)[None].float() * np.float32(1 / 255)
+    gray = kornia.color.rgb_to_grayscale(float_rgb)
+    for frame, order in ((rgb, "rgb"), (np.ascontiguousarray(rgb[..., ::-1]), "bgr"), (rgba, "rgb")):
+        image = as_image(frame, color_order=order, channels=1)
+        assert torch.equal(image, gray) and image.is_contiguous()
+        colour = as_image(frame, color_order=order, channels=3)
+        assert torch.equal(colour, float_rgb) and colour.is_contiguous()
+        u8 = gray_u8(frame, color_order=order)[0]
+        np.testing.assert_array_equal(u8, (gray[0, 0] * 255.0).round().clamp(0, 255).to(torch.uint8).numpy())
+    halves = torch.tensor([[[0.5, 1.5, 2.5, 254.5, 255.0, 0.0]]]) / 255.0  # ties round to even, as torch does
+    np.testing.assert_array_equal(gray_u8(halves)[0], (halves[0] * 255.0).round().to(torch.uint8).numpy())
+
+
 def test_colour_order_and_channels() -> None:
     rgb = as_image(_RGB, channels=3)
     bgr = as_image(_RGB[..., ::-1].copy(), color_order="bgr", channels=3)
