@@ -23,12 +23,11 @@ from typing import Any
 import numba
 import numpy as np
 
+from .photometric import _FAR  # the bound of a window's whole-pixel corner
+
 __all__ = ["refine_photometric"]
 
 logger = logging.getLogger("kornia_selc.backends")
-
-#: Bound of a window's whole-pixel corner, as in :func:`~kornia_selc.photometric.sample_windows`.
-_FAR = float(2**24)
 
 
 # fastmath stays off: the loop keeps IEEE semantics for the NaN of a point that is not finite
@@ -61,6 +60,24 @@ def _sample(gray: Any, px: float, py: float, side: int, out: Any) -> None:
 
 
 @numba.njit(cache=True, nogil=True)
+def _mean_std(window: Any, o: int, s: int) -> tuple[float, float]:
+    """Mean and standard deviation of the ``s x s`` block of ``window`` from ``(o, o)`` (the normalisation of
+    :func:`~kornia_selc.photometric.photometric_refine`)."""
+    area = float(s * s)
+    mean = 0.0
+    for i in range(o, o + s):
+        for j in range(o, o + s):
+            mean += window[i, j]
+    mean /= area
+    var = 0.0
+    for i in range(o, o + s):
+        for j in range(o, o + s):
+            c = window[i, j] - mean
+            var += c * c
+    return mean, math.sqrt(var / area)
+
+
+@numba.njit(cache=True, nogil=True)
 def _refine(
     gray: Any, points: Any, template: Any, iterations: int, min_ncc: float, max_shift: float
 ) -> tuple[Any, Any, Any]:
@@ -74,37 +91,16 @@ def _refine(
     big = np.empty((s + 2, s + 2), np.float64)
     t_hat = np.empty((s, s), np.float64)
     for k in range(n):
-        mean = 0.0
-        for i in range(s):
-            for j in range(s):
-                mean += template[k, i, j]
-        mean /= area
-        var = 0.0
-        for i in range(s):
-            for j in range(s):
-                c = template[k, i, j] - mean
-                t_hat[i, j] = c
-                var += c * c
-        t_std = math.sqrt(var / area)
+        mean, t_std = _mean_std(template[k], 0, s)
         inv = 1.0 / max(t_std, 1e-6)
         for i in range(s):
             for j in range(s):
-                t_hat[i, j] *= inv
+                t_hat[i, j] = (template[k, i, j] - mean) * inv
         x0, y0 = float(points[k, 0]), float(points[k, 1])
         px, py = x0, y0
         for _ in range(iterations):
             _sample(gray, px, py, s + 2, big)  # one pixel more on each side for the gradients
-            mean = 0.0
-            for i in range(1, s + 1):
-                for j in range(1, s + 1):
-                    mean += big[i, j]
-            mean /= area
-            var = 0.0
-            for i in range(1, s + 1):
-                for j in range(1, s + 1):
-                    c = big[i, j] - mean
-                    var += c * c
-            std = math.sqrt(var / area)
+            mean, std = _mean_std(big, 1, s)
             inv = 1.0 / max(std, 1e-6)
             a = b = d = ex = ey = 0.0
             for i in range(1, s + 1):
@@ -122,17 +118,7 @@ def _refine(
                 px += min(max(-(d * ex - b * ey) / det, -0.5), 0.5)
                 py += min(max(-(a * ey - b * ex) / det, -0.5), 0.5)
         _sample(gray, px, py, s, big)
-        mean = 0.0
-        for i in range(s):
-            for j in range(s):
-                mean += big[i, j]
-        mean /= area
-        var = 0.0
-        for i in range(s):
-            for j in range(s):
-                c = big[i, j] - mean
-                var += c * c
-        std = math.sqrt(var / area)
+        mean, std = _mean_std(big, 0, s)
         inv = 1.0 / max(std, 1e-6)
         corr = 0.0
         for i in range(s):

@@ -794,7 +794,6 @@ class _OnnxRun:
         gray = to_channels(image, 1)
         if not _graph_takes(gray, points, template):
             return None
-        side = int(template.shape[-1])
         settings = (int(iterations), float(min_ncc), float(max_shift))
         if use_numba():
             from ._photometric_kernel import refine_photometric
@@ -802,6 +801,7 @@ class _OnnxRun:
             arrays = (gray[0, 0].numpy(), points[0].numpy(), template[0].numpy())
             refined, ncc, accepted = (torch.from_numpy(a)[None] for a in refine_photometric(*arrays, *settings))
             return {"points": refined, "ncc": ncc, "accepted": accepted}
+        side = int(template.shape[-1])
         refined, ncc, accepted = self._run_graph(
             ("photometric", side, settings),
             lambda: (
