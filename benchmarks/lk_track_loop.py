@@ -117,7 +117,7 @@ def rst_table(payload: dict[str, Any]) -> str:
     head = (
         f"OpenCV's ``lk_track.py`` loop, {payload['config']['frames']} frames per clip, 1 thread; ms per frame "
         f"(wall clock, each frame's fastest of {payload['config'].get('repeats', 1)} passes that alternate the three "
-        "loops frame by frame); 2048x2048 float32 matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run.\n\n"
+        f"loops frame by frame); 2048x2048 float32 matmul {payload['matmul_gflops']:.1f} GFLOP/s in the same run.\n\n"
     )
     lines = [".. list-table::", "   :header-rows: 1", ""]
     cells = [["clip", "size", "OpenCV ms", "SELC ms", "SELC / OpenCV", "lk_pass ms", "lk_pass / OpenCV", "alive"]]

@@ -10,9 +10,10 @@ For a few track counts, the median time of one call of
 
 with ``backend="onnxruntime"`` and ``backend="eager"`` of the shipped network, one thread, in the same run
 (the first call of each, which exports, compiles or loads a graph, is not timed). Where numba is installed,
-the ONNX Runtime backend runs the photometric step as numba's compiled loop; the step is then also timed as
-its exported graph (the backend without numba, ``KORNIA_SELC_NUMBA=0``: ``onnxruntime_graph``). A 2048x2048
-matmul's GFLOP/s is recorded beside them. Writes ``step_calls.json`` and ``step_calls_table.rst`` (``--out``).
+the ONNX Runtime backend runs the match, the peak search, the maps' norm map and the photometric step as
+numba's compiled loops; each step is then also timed as the backend runs it without numba
+(``KORNIA_SELC_NUMBA=0``: exported graphs, the network's with its norm map; ``onnxruntime_graph``). A
+2048x2048 matmul's GFLOP/s is recorded beside them. Writes ``step_calls.json`` and ``step_calls_table.rst`` (``--out``).
 
     python benchmarks/step_calls.py
 """
@@ -86,10 +87,10 @@ def time_steps(
     return out
 
 
-def time_photometric_graph(counts: list[int], repeats: int) -> dict[str, dict[int, float]]:
-    """The photometric step as ONNX Runtime's exported graph: the backend as it runs without numba."""
+def time_graphs(counts: list[int], repeats: int) -> dict[str, dict[int, float]]:
+    """Each step as ONNX Runtime's exported graphs: the backend as it runs without numba."""
     with mock.patch.dict(os.environ, {backends.NUMBA_ENV: "0"}):
-        return time_steps("onnxruntime", counts, repeats, steps=("photometric",))
+        return time_steps("onnxruntime", counts, repeats)
 
 
 def rst_table(payload: dict[str, Any]) -> str:
@@ -101,8 +102,9 @@ def rst_table(payload: dict[str, Any]) -> str:
     graph = payload["ms"].get("onnxruntime_graph", {})
     if graph:
         head += (
-            "The ONNX Runtime backend ran the photometric step as numba's compiled loop; ``graph`` is the same "
-            "step as its exported graph (the backend without numba).\n\n"
+            "The ONNX Runtime backend ran the match, the peak search, the norm map (in ``describe``) and the "
+            "photometric step as numba's compiled loops; ``graph`` is each step as the backend runs it without "
+            "numba, as exported graphs.\n\n"
         )
     lines = [".. list-table::", "   :header-rows: 1", ""]
     lines += ["   * - step", "     - tracks", "     - ONNX Runtime", "     - eager", "     - eager / ONNX Runtime"]
@@ -131,7 +133,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         raise SystemExit("--counts takes positive track counts and --repeats a positive number")
     ms = {backend: time_steps(backend, counts, args.repeats) for backend in ("onnxruntime", "eager")}
     if backends.use_numba():
-        ms["onnxruntime_graph"] = time_photometric_graph(counts, args.repeats)
+        ms["onnxruntime_graph"] = time_graphs(counts, args.repeats)
     payload = {
         "counts": counts,
         "repeats": args.repeats,

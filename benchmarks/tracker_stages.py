@@ -85,9 +85,10 @@ SIZES = {
 #: The clocks of ``--clock``.
 CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
 
-#: Stages in table order; ``bookkeeping`` is the rest of the frame. ``match graph``: the similarity, peaks and
-#: refinement of a match or an anchor's peak search run as one ONNX Runtime graph (``run_match`` /
-#: ``run_locate``), which the ``similarity``, ``peaks`` and ``refine`` stages then do not see.
+#: Stages in table order; ``bookkeeping`` is the rest of the frame. ``backend match``: the similarity, peaks and
+#: refinement of a match or an anchor's peak search run by the backend in one call (``run_match`` /
+#: ``run_locate``; ONNX Runtime: numba's loop, or one exported graph without numba), which the ``similarity``,
+#: ``peaks`` and ``refine`` stages then do not see.
 STAGES = (
     "frame",
     "lk pass",
@@ -97,7 +98,7 @@ STAGES = (
     "similarity",
     "peaks",
     "refine",
-    "match graph",
+    "backend match",
     "acceptance",
     "photometric",
     "re-acquisition",
@@ -186,7 +187,7 @@ def instrument(tracker: SELCTracker, timer: StageTimer) -> Iterator[list[str]]:
     patch(tracker._desc, "describe", "describe", "backend.describe")  # noqa: SLF001
     for name in ("match", "locate"):  # the backend's one-graph match and peak search, where it has them
         if callable(getattr(getattr(tracker._desc, "run", None), name, None)):  # noqa: SLF001
-            patch(tracker._desc, name, "match graph", f"backend.{name}")  # noqa: SLF001
+            patch(tracker._desc, name, "backend match", f"backend.{name}")  # noqa: SLF001
     # class methods of the maps and the search levels
     for cls in (maps_mod.MultiScaleMaps, maps_mod.DenseMaps):
         patch(cls, "sample", "similarity", f"{cls.__name__}.sample")

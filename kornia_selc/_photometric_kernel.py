@@ -7,27 +7,22 @@ with a fixed cost, where this loop reads each window's pixels once per iteration
 (the torch step's float32 results agree to about 1e-4 pixels, as those of its exported graph do); the torch
 function stays the definition, and the tests hold the two together.
 
-The loop is compiled at its first call (a few seconds) and cached on disk by numba (``__pycache__`` beside
-this file, or numba's cache folder where that is read-only), so a later process loads it; either is logged
-(``kornia_selc.backends`` logger, level INFO). Importing this module imports numba.
+The loop is compiled at its first call (a few seconds) and cached on disk by numba, so a later process loads
+it; either is logged (:class:`~kornia_selc._compiled.FirstCall`). Importing this module imports numba.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import threading
-import time
 from typing import Any
 
 import numba
 import numpy as np
 
+from ._compiled import FirstCall
 from .photometric import _FAR  # the bound of a window's whole-pixel corner
 
 __all__ = ["refine_photometric"]
-
-logger = logging.getLogger("kornia_selc.backends")
 
 
 # fastmath stays off: the loop keeps IEEE semantics for the NaN of a point that is not finite
@@ -135,8 +130,7 @@ def _refine(
     return refined, ncc_out, accepted
 
 
-_lock = threading.Lock()
-_ready = False
+_loop = FirstCall(_refine, "the photometric step")
 
 
 def refine_photometric(
@@ -155,8 +149,7 @@ def refine_photometric(
         >>> bool(np.abs(refined - points).max() < 0.05), bool(accepted[0])
         (True, True)
     """
-    global _ready
-    args = (
+    return _loop(  # type: ignore[no-any-return]
         np.ascontiguousarray(gray, np.float32),
         np.ascontiguousarray(points, np.float32),
         np.ascontiguousarray(template, np.float32),
@@ -164,14 +157,3 @@ def refine_photometric(
         float(min_ncc),
         float(max_shift),
     )
-    if _ready:
-        return _refine(*args)  # type: ignore[no-any-return]
-    with _lock:  # the first call compiles the loop (or loads it from numba's cache): once, and logged
-        t0 = time.perf_counter()
-        out = _refine(*args)
-        if not _ready:
-            loaded = _refine.stats.cache_hits and not _refine.stats.cache_misses
-            how = "loaded from numba's cache" if loaded else "compiled by numba (cached on disk for later runs)"
-            logger.info("the photometric step's loop %s in %.1f s", how, time.perf_counter() - t0)
-            _ready = True
-    return out  # type: ignore[no-any-return]

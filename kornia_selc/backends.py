@@ -29,16 +29,18 @@ attribute, 1 when absent, says what it takes), or an object that already follows
   cache loads are logged; an unreadable cache file is exported again with a warning naming it. Needs the
   optional extra: ``pip install kornia-selc[onnx]``. For per-scale maps with known norms (the SELC
   network's), the backend also runs the match of two sets of maps (:func:`~kornia_selc.matching.run_match`:
-  sampling, Eq. 1, peak, sub-pixel refinement and the mutual check) and the peak search of one descriptor per
-  map (:func:`~kornia_selc.matching.run_locate`, the tracker's anchors) as one graph each, exported once per
-  map layout and peak settings (``subpixel``, ``refine_window``, ``temperature``, ``nms_radius``) and cached
-  the same way: a few hundred small torch operators become one call (0.5-0.7 ms instead of 1.5-2.2 ms for a
-  few tracks). Where a graph does not apply (other maps, a gradient to keep), torch matches. The photometric
-  step (:func:`~kornia_selc.photometric.photometric_refine`) runs as a loop compiled by numba where numba is
-  installed (it comes with the ``onnx`` extra; compiled once, cached on disk by numba, logged): its exported
-  graph is some 700 small nodes, and the loop takes 0.07 to 0.33 of its time (``benchmarks/step_calls.py``).
-  Without numba, or with ``KORNIA_SELC_NUMBA=0`` (:func:`use_numba`), it runs as an exported graph like the
-  match.
+  sampling, Eq. 1, peak, sub-pixel refinement and the mutual check), the peak search of one descriptor per map
+  (:func:`~kornia_selc.matching.run_locate`, the tracker's anchors), the maps' norm map
+  (:attr:`~kornia_selc.maps.MultiScaleMaps.inverse_norm`) and the photometric step
+  (:func:`~kornia_selc.photometric.photometric_refine`) itself: as loops compiled by numba where numba is
+  installed (it comes with the ``onnx`` extra; each compiled once, cached on disk by numba, logged;
+  ``kornia_selc/_maps_kernel.py``, ``kornia_selc/_photometric_kernel.py``), with the network exported without
+  its norm map. Their exported graphs are a few hundred small nodes each, with a fixed cost per node: the
+  loops take 0.07 to 0.8 of their time (``benchmarks/step_calls.py``). Without numba, or with
+  ``KORNIA_SELC_NUMBA=0`` (:func:`use_numba`), they run as exported graphs, one per map layout and peak
+  settings (``subpixel``, ``refine_window``, ``temperature``, ``nms_radius``) or per window and step settings,
+  cached the same way, and the network's graph computes its norm map. Where neither applies (other maps, a
+  gradient to keep), torch matches.
 - ``"auto"`` (default, :func:`default_backend`): ``"onnxruntime"`` for the SELC network on the CPU when the
   ``onnx`` extra is installed: its exported graph computes the maps and their norm map in one call, which
   costs a small batch (the tracker's unsure tracks, the coarse retries) a quarter of eager's time and a large
@@ -98,7 +100,8 @@ BACKENDS = ("auto", "eager", "compile", "onnxruntime")
 #: Environment variable that sets what ``backend="auto"`` means.
 BACKEND_ENV = "KORNIA_SELC_BACKEND"
 
-#: Environment variable that, set to ``0``, runs the photometric step as an exported graph instead of numba's loop.
+#: Environment variable that, set to ``0``, runs the ONNX Runtime backend's match, peak search, norm map and photometric
+#: step as exported graphs instead of numba's loops.
 NUMBA_ENV = "KORNIA_SELC_NUMBA"
 
 #: Environment variable of the folder of the ONNX exports (default ``~/.cache/kornia_selc``).
@@ -293,8 +296,9 @@ def onnx_installed() -> bool:
 
 
 def use_numba() -> bool:
-    """Whether the ONNX Runtime backend runs the photometric step as numba's compiled loop: numba is installed
-    and ``$KORNIA_SELC_NUMBA`` is not ``0`` (set it to ``0`` to run the step as an exported graph).
+    """Whether the ONNX Runtime backend runs the match, the peak search, the norm map of per-scale maps and the
+    photometric step as numba's compiled loops: numba is installed and ``$KORNIA_SELC_NUMBA`` is not ``0`` (set
+    it to ``0`` to run them as exported graphs).
 
     Example:
         >>> isinstance(use_numba(), bool)
@@ -302,6 +306,11 @@ def use_numba() -> bool:
     """
     if os.environ.get(NUMBA_ENV, "").strip() == "0":
         return False
+    return _numba_installed()
+
+
+@functools.lru_cache(maxsize=1)
+def _numba_installed() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
@@ -670,9 +679,10 @@ _MATCH_SETTINGS = ("subpixel", "refine_window", "temperature", "nms_radius")
 
 class _OnnxRun:
     """Runs an exported module in ONNX Runtime; one export and session per patch size, cached on disk. It
-    also runs the match of its maps (:meth:`match`) and their peak search (:meth:`locate`), one graph per map
-    layout and peak settings, and the photometric step (:meth:`refine_photometric`), one graph per window and
-    settings."""
+    also runs the match of its maps (:meth:`match`), their peak search (:meth:`locate`) and the photometric step
+    (:meth:`refine_photometric`): as numba's loops where :func:`use_numba` (and the norm map of per-scale maps,
+    which the export then leaves out), else as exported graphs, one per map layout and peak settings, or per
+    window and step settings."""
 
     def __init__(self, module: nn.Module, in_channels: int) -> None:
         if not onnx_installed():
@@ -685,39 +695,44 @@ class _OnnxRun:
         self._lock = threading.Lock()
         self._digest: Optional[str] = None
 
-    def _session(self, height: int, width: int) -> Any:
-        key = (height, width)
+    def _exported(self) -> nn.Module:
+        """The graph exported for the patches: the levels alone where numba's loop makes the norm map
+        (:func:`use_numba`; a few hundred small nodes of the graph otherwise), else :attr:`graph`."""
+        return self.module if isinstance(self.graph, _WithInverseNorm) and use_numba() else self.graph
+
+    def _session(self, height: int, width: int, graph: nn.Module) -> Any:
+        key = (height, width, type(graph).__name__)
         with self._lock:
             if key not in self._sessions:
                 self._sessions[key] = _load_or_export(
-                    self.cache_path(height, width),
+                    self.cache_path(height, width, graph),
                     "the descriptor",
                     f"for (B,{self.in_channels},{height},{width}) patches",
-                    lambda target: self._export(target, height, width),
-                    lambda session: self._check(session, height, width),
+                    lambda target: self._export(target, height, width, graph),
+                    lambda session: self._check(session, height, width, graph),
                 )
             return self._sessions[key]
 
-    def cache_path(self, height: int, width: int) -> Path:
-        """The cache file of the export for ``(height, width)`` patches."""
+    def cache_path(self, height: int, width: int, graph: Optional[nn.Module] = None) -> Path:
+        """The cache file of the export of ``graph`` (default: the one this process exports) for ``(height,
+        width)`` patches."""
         if self._digest is None:
             self._digest = _weights_digest(self.module)
-        signature = (
-            f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|graph {type(self.graph).__name__}"
-        )
+        kind = type(self._exported() if graph is None else graph).__name__
+        signature = f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|graph {kind}"
         return _onnx_cache_path("descriptor", f"{self.in_channels}x{height}x{width}", signature)
 
-    def _export(self, target: Any, height: int, width: int) -> None:
+    def _export(self, target: Any, height: int, width: int, graph: nn.Module) -> None:
         example = torch.zeros(2, self.in_channels, height, width)
-        module = copy.deepcopy(self.graph).to("cpu", torch.float32).eval()
+        module = copy.deepcopy(graph).to("cpu", torch.float32).eval()
         _export_onnx(module, (example,), ["patches"], ({0: torch.export.Dim("batch", min=1)},), target)
 
-    def _check(self, session: Any, height: int, width: int) -> None:
+    def _check(self, session: Any, height: int, width: int, graph: nn.Module) -> None:
         inputs = [(i.name, list(i.shape[1:])) for i in session.get_inputs()]
         if inputs != [("patches", [self.in_channels, height, width])]:
             raise ShapeError(f"the model takes {inputs}, not (B,{self.in_channels},{height},{width}) patches")
-        if isinstance(self.graph, _WithInverseNorm):  # the levels and the norm map
-            wanted = len(self.graph.level_squared_norms) + 1
+        if isinstance(self.graph, _WithInverseNorm):  # the levels, and the norm map where the graph makes it
+            wanted = len(self.graph.level_squared_norms) + int(graph is self.graph)
             if len(session.get_outputs()) != wanted:
                 raise ShapeError(f"the model gives {len(session.get_outputs())} outputs, not {wanted}")
 
@@ -726,36 +741,54 @@ class _OnnxRun:
             with torch.inference_mode():
                 out = self.module(patches)
             return tuple(out) if isinstance(out, (tuple, list)) else (out,)
-        session = self._session(int(patches.shape[-2]), int(patches.shape[-1]))
+        graph = self._exported()
+        session = self._session(int(patches.shape[-2]), int(patches.shape[-1]), graph)
         feed = {"patches": patches.detach().to("cpu", torch.float32).contiguous().numpy()}
-        outputs = tuple(torch.from_numpy(o).to(patches.device, patches.dtype) for o in session.run(None, feed))
-        return self.graph.maps(outputs) if isinstance(self.graph, _WithInverseNorm) else outputs
+        outputs = tuple(torch.from_numpy(o) for o in session.run(None, feed))
+        if not isinstance(self.graph, _WithInverseNorm):
+            return tuple(o.to(patches.device, patches.dtype) for o in outputs)
+        if graph is not self.graph:  # the levels alone: the norm map from numba's loop
+            from ._maps_kernel import inverse_norm
+
+            outputs = (*outputs, inverse_norm(outputs, self.graph.level_squared_norms))
+        return self.graph.maps([o.to(patches.device, patches.dtype) for o in outputs])
 
     def match(
         self, maps0: DescriptorMaps, points0: torch.Tensor, maps1: DescriptorMaps, config: Any, mutual: bool
     ) -> Optional[dict[str, torch.Tensor]]:
-        """:func:`~kornia_selc.matching.match_maps` of ``maps0`` and ``maps1`` in one ONNX Runtime call: its
-        ``points1``, ``confidence``, ``margin`` and, with ``mutual``, ``points0_back`` (not the similarity maps).
-        ``None`` where the graph does not apply (:meth:`_layout`): the caller matches them itself."""
+        """:func:`~kornia_selc.matching.match_maps` of ``maps0`` and ``maps1`` in one call (numba's loop or an
+        ONNX Runtime graph): its ``points1``, ``confidence``, ``margin`` and, with ``mutual``, ``points0_back``
+        (not the similarity maps). ``None`` where neither applies (:meth:`_layout`): the caller matches them
+        itself."""
         layout = self._layout(maps0, points0)
         if layout is None or self._layout(maps1, points0) != layout or tuple(points0.shape) != (maps0.num, 2):
             return None  # other arguments go to torch, whose checks name what is wrong
         inputs = ([*maps0.levels], maps0.inverse_norm, [*maps1.levels], maps1.inverse_norm, points0)  # type: ignore[attr-defined]
-        points1, confidence, margin, back = self._run_maps_graph("match", _MatchGraph, layout, config, inputs)
+        if use_numba():
+            from ._maps_kernel import match_maps
+
+            points1, confidence, margin, back = match_maps(*inputs, config, mutual)
+        else:
+            points1, confidence, margin, back = self._run_maps_graph("match", _MatchGraph, layout, config, inputs)
         out = {"points1": points1, "confidence": confidence, "margin": margin}
         if mutual:
             out["points0_back"] = back
         return out
 
     def locate(self, descriptors: torch.Tensor, maps: DescriptorMaps, config: Any) -> Optional[dict[str, torch.Tensor]]:
-        """:func:`~kornia_selc.matching.match_descriptors` of one descriptor per map in one ONNX Runtime call:
-        its ``points1``, ``confidence`` and ``margin`` (not the similarity maps); ``None`` where the graph does
-        not apply."""
+        """:func:`~kornia_selc.matching.match_descriptors` of one descriptor per map in one call (numba's loop
+        or an ONNX Runtime graph): its ``points1``, ``confidence`` and ``margin`` (not the similarity maps);
+        ``None`` where neither applies."""
         layout = self._layout(maps, descriptors)
         if layout is None or descriptors.shape != (maps.num, maps.dim):
             return None
         inputs = (descriptors, [*maps.levels], maps.inverse_norm)  # type: ignore[attr-defined]
-        points1, confidence, margin = self._run_maps_graph("peak", _PeakGraph, layout, config, inputs)
+        if use_numba():
+            from ._maps_kernel import locate_maps
+
+            points1, confidence, margin = locate_maps(*inputs, config)
+        else:
+            points1, confidence, margin = self._run_maps_graph("peak", _PeakGraph, layout, config, inputs)
         return {"points1": points1, "confidence": confidence, "margin": margin}
 
     @staticmethod

@@ -23,6 +23,7 @@ from kornia_selc.backends import (
 )
 
 HAVE_ONNX = importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
 
 @pytest.fixture(autouse=True)
@@ -85,16 +86,28 @@ def test_onnxruntime_agrees_and_exports_once_per_patch_size(net: SELCDescriptor)
 
 
 @pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
-def test_onnxruntime_graph_gives_the_norm_map_and_leaves_no_traced_tensor_in_the_caches(
-    net: SELCDescriptor, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("runner", ["graph", "numba"])
+def test_onnxruntime_gives_the_norm_map_and_leaves_no_traced_tensor_in_the_caches(
+    net: SELCDescriptor, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, runner: str
 ) -> None:
+    """The norm map comes with the maps: from the exported graph, or (with numba) from the loop beside the
+    export of the levels alone."""
+    from kornia_selc import backends
+
+    if runner == "numba" and not HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(backends, "use_numba", lambda: runner == "numba")
     monkeypatch.setenv("KORNIA_SELC_CACHE", str(tmp_path))
     for cached in (maps_module._resize_matrix, maps_module._stacked_resize, maps_module._norm_weights):
         cached.cache_clear()  # type: ignore[attr-defined]  # the export is the first to build the resize matrices
     x = torch.rand(5, 1, 24, 24)
     with torch.inference_mode():
-        got = make_backend(net, "onnxruntime").describe(x)
-        assert got._inv_norm is not None  # type: ignore[attr-defined]  # computed in the graph, not afterwards
+        backend = make_backend(net, "onnxruntime")
+        got = backend.describe(x)
+        assert got._inv_norm is not None  # type: ignore[attr-defined]  # made with the maps, not afterwards
+        (session,) = backend.run._sessions.values()  # type: ignore[attr-defined]
+        levels = len(net.scale_weights)
+        assert len(session.get_outputs()) == (levels + 1 if runner == "graph" else levels)
         ref = net.describe(x)  # eager, after the export: from matrices made outside any traced graph
         torch.testing.assert_close(got.inverse_norm, ref.inverse_norm, atol=1e-5, rtol=0)
         assert isinstance(float(ref.inverse_norm.sum()), float)
@@ -274,13 +287,22 @@ def test_unwritable_onnx_cache_still_runs(tmp_path: Path, monkeypatch: pytest.Mo
 
 
 @pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
-def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_agrees(
-    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+@pytest.mark.parametrize("runner", ["graph", "numba"])
+def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_call_each_and_agrees(
+    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture, runner: str
 ) -> None:
+    """With numba the backend runs the match, the peak search and the norm map as compiled loops (one export:
+    the levels of the network); without, as exported graphs (the network with its norm map, the match, the
+    peak search)."""
+    from kornia_selc import backends
     from kornia_selc.config import MatchConfig
     from kornia_selc.maps import DenseMaps
     from kornia_selc.matching import match_descriptors, match_maps, run_locate, run_match
 
+    if runner == "numba" and not HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(backends, "use_numba", lambda: runner == "numba")
+    graphs = runner == "graph"
     backend = make_backend(net, "onnxruntime")
     cfg = MatchConfig(temperature=0.05)
     torch.manual_seed(1)
@@ -305,15 +327,20 @@ def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_ag
             assert set(found) == {"points1", "confidence", "margin"}
             for key in found:
                 torch.testing.assert_close(found[key], expected[key], atol=1e-4, rtol=0)
-        assert "exporting the match to ONNX" in caplog.text and "exporting the peak search to ONNX" in caplog.text
+        exported = ("exporting the match to ONNX" in caplog.text, "exporting the peak search to ONNX" in caplog.text)
+        assert exported == (graphs, graphs)
         assert "WARNING" not in caplog.text  # the exporter's own notes are not passed on
-        assert len(exports) == 3  # the descriptor, the match and the peak search, once each
+        assert len(exports) == (3 if graphs else 1)  # the descriptor, the match and the peak search, once each
         no_back = run_match(backend, maps0, points0, maps1, cfg, mutual=False)
-        assert "points0_back" not in no_back and len(exports) == 3
+        assert "points0_back" not in no_back and len(exports) == (3 if graphs else 1)
         torch.testing.assert_close(no_back["points1"], ref["points1"], atol=1e-4, rtol=0)
-        # other peak settings: their own graph; maps it does not take: matched in torch
-        run_match(backend, maps0, points0, maps1, MatchConfig(temperature=0.02), mutual=True)
-        assert len(exports) == 4
+        # other peak settings: their own graph (the loops take them as arguments); maps it does not take: torch
+        other = MatchConfig(temperature=0.02, subpixel="quadratic")
+        quadratic = run_match(backend, maps0, points0, maps1, other, mutual=True)
+        torch.testing.assert_close(
+            quadratic["points1"], match_maps(maps0, points0, maps1, other)["points1"], atol=1e-4, rtol=0
+        )
+        assert len(exports) == (4 if graphs else 1)
         dense0, dense1 = DenseMaps(maps0.dense()), DenseMaps(maps1.dense())
         assert backend.match(dense0, points0, dense1, cfg, True) is None  # type: ignore[attr-defined]
         assert backend.locate(anchors, dense1, cfg) is None  # type: ignore[attr-defined]
@@ -327,9 +354,6 @@ def test_onnxruntime_runs_the_match_and_the_peak_search_in_one_graph_each_and_ag
     with torch.no_grad():
         m0, m1 = backend.describe(torch.rand(2, 1, 16, 16)), backend.describe(torch.rand(2, 1, 16, 16))
     assert backend.match(m0, source + 6.0, m1, cfg, True) is None  # type: ignore[attr-defined]
-
-
-HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
 
 @pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")

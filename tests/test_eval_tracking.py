@@ -435,9 +435,9 @@ def test_step_calls_times_each_step_and_writes_its_table() -> None:
     payload = {"counts": [2], "repeats": 1, "matmul_gflops": 50.0, "ms": per}
     table = bench.rst_table(payload)
     assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00\n" in table and "graph" not in table
-    # with numba, the photometric step also as its exported graph, in its own columns
-    graph = bench.time_photometric_graph([2], repeats=1)
-    assert set(graph) == {"photometric"} and graph["photometric"][2] > 0
+    # with numba, each step also as the exported graphs that run without it, in their own columns
+    graph = bench.time_graphs([2], repeats=1)
+    assert set(graph) == set(bench.STEPS) and all(graph[s][2] > 0 for s in bench.STEPS)
     payload["ms"]["onnxruntime_graph"] = {"photometric": {"2": 4.0}}
     table = bench.rst_table(payload)
     assert "   * - photometric\n     - 2\n     - 1.00\n     - 3.00\n     - 3.00\n     - 4.00\n     - 4.00" in table
@@ -474,6 +474,10 @@ def test_lk_track_loop_alternates_the_loops_and_keeps_each_frames_fastest_pass()
     assert len(fast_ms) == len(slow_ms) == 3 and fast_alive == slow_alive > 0
     assert min(slow_ms) >= 20.0 > max(fast_ms)  # two sleeps of 10 ms per frame in the slow loop only
     assert order.count("fast") == 2 * 2 * 3  # two passes, three tracked frames, forward and backward
+    row = {"clip": "c", "size": "128x96", "opencv_ms": 1.0, "selc_ms": 4.0, "lk_pass_ms": 2.0, "selc_ratio": 4.0}
+    row |= {"lk_pass_ratio": 2.0, "opencv_alive": 3, "selc_alive": 3, "lk_pass_alive": 3}
+    payload = {"rows": [row], "config": {"frames": 4, "repeats": 2}, "matmul_gflops": 71.25}
+    assert "matmul 71.2 GFLOP/s in the same run" in bench.rst_table(payload)  # the caption's figures filled in
 
 
 def test_stage_benchmark_interleaves_the_lk_front_end_and_reports_each_pass(

@@ -66,7 +66,7 @@ def test_the_loop_refuses_what_the_torch_step_refuses() -> None:
 def test_the_first_call_is_logged(monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
     from kornia_selc import _photometric_kernel as kernel
 
-    monkeypatch.setattr(kernel, "_ready", False)
+    monkeypatch.setattr(kernel._loop, "ready", False)
     image = np.random.default_rng(0).random((30, 30), dtype=np.float32)
     with caplog.at_level(logging.INFO, logger="kornia_selc.backends"):
         kernel.refine_photometric(image, np.array([[15.0, 15.0]], np.float32), image[None, 9:22, 9:22], 5, 0.8, 1.0)
