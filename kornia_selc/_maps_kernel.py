@@ -1,20 +1,23 @@
-"""The match and the peak search of per-scale maps as compiled loops (numba).
+"""The match, the peak search and the norm map of per-scale maps as compiled loops (numba).
 
-The ONNX Runtime backend runs :func:`~kornia_selc.matching.match_maps` (with or without the mutual back-match) and
-:func:`~kornia_selc.matching.match_descriptors` of :class:`~kornia_selc.maps.MultiScaleMaps` here where numba
+The ONNX Runtime backend runs :func:`~kornia_selc.matching.match_maps` (with or without the mutual back-match),
+:func:`~kornia_selc.matching.match_descriptors` and :attr:`MultiScaleMaps.inverse_norm
+<kornia_selc.maps.MultiScaleMaps.inverse_norm>` of :class:`~kornia_selc.maps.MultiScaleMaps` here where numba
 is installed (the ``onnx`` extra). Their exported graphs are a few hundred small nodes, each with a fixed cost
-(about 0.75 and 0.35 ms a call for a few tracks, whatever their number), where these loops read each map once.
-Per row they compute what the torch functions compute:
+(0.2 to 0.8 ms a call for a few tracks, whatever their number), where these loops read each map once. Per row
+they compute what the torch functions compute:
 
 - the source descriptor: the bilinear sample of the upsampled, normalised maps (:meth:`MultiScaleMaps.sample
   <kornia_selc.maps.MultiScaleMaps.sample>`), L2-normalised;
 - the similarity map (Eq. 1, :meth:`MultiScaleMaps.similarity <kornia_selc.maps.MultiScaleMaps.similarity>`):
-  each level correlated at its own resolution, resized by the same bilinear matrices
-  (:func:`~kornia_selc.maps._resize_matrix`) and summed, times the norm map;
+  each level correlated at its own resolution, resized by the two taps per output pixel of the same bilinear
+  matrices (:func:`~kornia_selc.maps._resize_matrix`) and summed, times the norm map;
 - its peak, the highest value outside the NMS radius (:func:`~kornia_selc.matching.find_peaks`) and the
   sub-pixel position (:func:`~kornia_selc.refine.refine_peaks`: windowed or whole-map soft-argmax, or the
   quadratic fit);
-- with the mutual check, the same back from the target maps into the source maps.
+- with the mutual check, the same back from the target maps into the source maps;
+- the norm map of a batch: the exact norm of the upsampled, concatenated map, from each coarse level's products
+  of neighbouring pixels (:meth:`MultiScaleMaps.squared_norm <kornia_selc.maps.MultiScaleMaps.squared_norm>`).
 
 The arithmetic is float64 (the torch functions' float32 results agree to about 1e-4 pixels where a map's two
 best cells are not tied); a row whose similarity map is not finite gives NaN. The torch functions stay the
