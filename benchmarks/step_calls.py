@@ -71,19 +71,16 @@ def _calls(desc: Any, frame: torch.Tensor, n: int, g: torch.Generator) -> dict[s
     }
 
 
-def time_steps(
-    backend: str, counts: list[int], repeats: int, seed: int = 0, steps: tuple[str, ...] = STEPS
-) -> dict[str, dict[int, float]]:
-    """Median ms of one call of each of ``steps`` with ``backend``, per track count."""
+def time_steps(backend: str, counts: list[int], repeats: int, seed: int = 0) -> dict[str, dict[int, float]]:
+    """Median ms of one call of each step with ``backend``, per track count."""
     desc = make_backend(SELCDescriptor.from_pretrained(), backend)
     g = torch.Generator().manual_seed(seed)
     frame = torch.nn.functional.avg_pool2d(torch.rand(1, 1, 720, 1296, generator=g), 5, 1, 2)
-    out: dict[str, dict[int, float]] = {step: {} for step in steps}
+    out: dict[str, dict[int, float]] = {step: {} for step in STEPS}
     with torch.inference_mode():
         for n in counts:
             for step, call in _calls(desc, frame, n, g).items():
-                if step in steps:
-                    out[step][n] = _median_ms(call, repeats)
+                out[step][n] = _median_ms(call, repeats)
     return out
 
 

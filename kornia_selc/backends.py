@@ -90,8 +90,8 @@ __all__ = [
     "compile_bucket",
     "default_backend",
     "make_backend",
-    "use_numba",
     "onnx_installed",
+    "use_numba",
 ]
 
 #: Values of every ``backend=`` option.
