@@ -6,13 +6,16 @@ For a few track counts, the median time of one call of
 - ``match``: :func:`~kornia_selc.matching.run_match` of the maps of those patches, with the mutual back-match;
 - ``locate``: :func:`~kornia_selc.matching.run_locate`, an anchor's peak search in them;
 - ``photometric``: :func:`~kornia_selc.photometric.run_photometric`, five Gauss-Newton iterations on 13x13
-  windows of a 1296x720 frame,
+  windows of a 1296x720 frame;
+- ``geometric``: the tracker's geometric check (:class:`~kornia_selc.tracker.acceptance.LocalMotionCheck`) of
+  that many tracks spread over the frame, as the tracker runs it with that backend,
 
 with ``backend="onnxruntime"`` and ``backend="eager"`` of the shipped network, one thread, in the same run
 (the first call of each, which exports, compiles or loads a graph, is not timed). Where numba is installed,
 the ONNX Runtime backend runs the match, the peak search, the maps' norm map and the photometric step as
-numba's compiled loops; each step is then also timed as the backend runs it without numba
-(``KORNIA_SELC_NUMBA=0``: exported graphs, the network's with its norm map; ``onnxruntime_graph``). A
+numba's compiled loops (and the tracker its geometric check); each step is then also timed as the backend
+runs it without numba (``KORNIA_SELC_NUMBA=0``: exported graphs, the network's with its norm map, and the
+geometric check as tensor operations; ``onnxruntime_graph``). A
 2048x2048 matmul's GFLOP/s is recorded beside them. Writes ``step_calls.json`` and ``step_calls_table.rst`` (``--out``).
 
     python benchmarks/step_calls.py
@@ -35,13 +38,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402
 
 from kornia_selc import SELCDescriptor, backends  # noqa: E402
-from kornia_selc.backends import make_backend  # noqa: E402
+from kornia_selc.backends import make_backend, runs_loops  # noqa: E402
 from kornia_selc.config import MatchConfig  # noqa: E402
 from kornia_selc.matching import run_locate, run_match  # noqa: E402
 from kornia_selc.photometric import run_photometric, sample_windows  # noqa: E402
+from kornia_selc.pyramid import SearchLevel  # noqa: E402
+from kornia_selc.tracker.acceptance import FrameMatches, LocalMotionCheck  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-STEPS = ("describe", "match", "locate", "photometric")
+STEPS = ("describe", "match", "locate", "photometric", "geometric")
 
 
 def _median_ms(call: Callable[[], Any], repeats: int) -> float:
@@ -63,11 +68,32 @@ def _calls(desc: Any, frame: torch.Tensor, n: int, g: torch.Generator) -> dict[s
     anchor = maps0.sample(points0)
     points = torch.rand(1, n, 2, generator=g) * torch.tensor([1200.0, 640.0]) + 40.0
     template = sample_windows(frame, points + 0.3, 13)
+    previous = points[0]
+    moved = previous + torch.tensor([2.0, -1.0]) + torch.randn(n, 2, generator=g) * 0.3
+    check = LocalMotionCheck(2.0, compiled=runs_loops(desc))  # what the tracker's default acceptance makes
+
+    def geometric() -> torch.Tensor:
+        matches = FrameMatches(
+            previous=previous,
+            predicted=previous,
+            positions=moved,
+            confidence=torch.ones(n),
+            ok=torch.ones(n, dtype=torch.bool),
+            maps=None,
+            centres=previous,
+            anchor=anchor,
+            level=SearchLevel(32),
+            image_size=(720, 1296),
+            velocity=torch.zeros(n, 2),
+        )
+        return check(matches)
+
     return {
         "describe": lambda: desc.describe(patches),
         "match": lambda: run_match(desc, maps0, points0, maps1, cfg, mutual=True),
         "locate": lambda: run_locate(desc, anchor, maps1, cfg),
         "photometric": lambda: run_photometric(desc, frame, points, template, 5, 0.8, 1.0),
+        "geometric": geometric,
     }
 
 
@@ -99,9 +125,10 @@ def rst_table(payload: dict[str, Any]) -> str:
     graph = payload["ms"].get("onnxruntime_graph", {})
     if graph:
         head += (
-            "The ONNX Runtime backend ran the match, the peak search, the norm map (in ``describe``) and the "
-            "photometric step as numba's compiled loops; ``graph`` is each step as the backend runs it without "
-            "numba, as exported graphs.\n\n"
+            "The ONNX Runtime backend ran the match, the peak search, the norm map (in ``describe``), the "
+            "photometric step and the tracker's geometric check as numba's compiled loops; ``graph`` is each step "
+            "as the backend runs it without numba, as exported graphs (the geometric check as tensor "
+            "operations).\n\n"
         )
     lines = [".. list-table::", "   :header-rows: 1", ""]
     lines += ["   * - step", "     - tracks", "     - ONNX Runtime", "     - eager", "     - eager / ONNX Runtime"]

@@ -91,6 +91,7 @@ __all__ = [
     "default_backend",
     "make_backend",
     "onnx_installed",
+    "runs_loops",
     "use_numba",
 ]
 
@@ -101,7 +102,7 @@ BACKENDS = ("auto", "eager", "compile", "onnxruntime")
 BACKEND_ENV = "KORNIA_SELC_BACKEND"
 
 #: Environment variable that, set to ``0``, runs the ONNX Runtime backend's match, peak search, norm map and photometric
-#: step as exported graphs instead of numba's loops.
+#: step as exported graphs instead of numba's loops (and the tracker's geometric check as tensor operations).
 NUMBA_ENV = "KORNIA_SELC_NUMBA"
 
 #: Environment variable of the folder of the ONNX exports (default ``~/.cache/kornia_selc``).
@@ -307,6 +308,18 @@ def use_numba() -> bool:
     if os.environ.get(NUMBA_ENV, "").strip() == "0":
         return False
     return _numba_installed()
+
+
+def runs_loops(descriptor: Optional[object]) -> bool:
+    """Whether ``descriptor`` is a backend that runs numba's compiled loops (the ONNX Runtime backend where
+    :func:`use_numba`): the tracker then runs its geometric check as one loop too
+    (:class:`~kornia_selc.tracker.acceptance.LocalMotionCheck`).
+
+    Example:
+        >>> runs_loops(make_backend(torch.nn.Conv2d(1, 8, 3, padding=1), "eager"))
+        False
+    """
+    return isinstance(getattr(descriptor, "run", None), _OnnxRun) and use_numba()
 
 
 @functools.lru_cache(maxsize=1)

@@ -267,9 +267,9 @@ def inside_image(points: torch.Tensor, height: int, width: int, border: float = 
         >>> inside_image(torch.tensor([[0.0, 0.0], [9.5, 2.0], [float("nan"), 1.0]]), 10, 10)
         tensor([ True, False, False])
     """
-    x, y = points[..., 0], points[..., 1]
-    lo_x, hi_x, lo_y, hi_y = border, width - 1 - border, border, height - 1 - border
-    return torch.isfinite(points).all(dim=-1) & (x >= lo_x) & (x <= hi_x) & (y >= lo_y) & (y <= hi_y)
+    dtype = points.dtype if points.is_floating_point() else torch.float64
+    high = torch.tensor([width - 1 - border, height - 1 - border], dtype=dtype, device=points.device)
+    return ((points >= border) & (points <= high)).all(dim=-1)  # NaN compares false, so it is outside
 
 
 @dataclass

@@ -334,3 +334,21 @@ def test_local_match_refuses_a_0_255_float_image() -> None:
     matcher = LocalMatcher(SELCDescriptor(), window_size=None, levels=1)
     with pytest.raises(ValueRangeError, match=r"image1 must hold values in \[0, 1\]"):
         matcher(image, 255.0 * image, keypoints)
+
+
+def test_inside_image_bounds_every_axis_and_refuses_points_that_are_not_finite() -> None:
+    from kornia_selc.matching import inside_image
+
+    inf, nan = float("inf"), float("nan")
+    points = torch.tensor(
+        [[1.5, 1.5], [7.5, 5.5], [7.6, 3.0], [3.0, 5.6], [1.4, 3.0], [3.0, 1.4], [nan, 3.0], [3.0, inf], [-inf, 3.0]]
+    )
+    expected = [True, True, False, False, False, False, False, False, False]
+    assert inside_image(points, 8, 10, 1.5).tolist() == expected  # x within [1.5, 7.5], y within [1.5, 5.5]
+    assert inside_image(points.double(), 8, 10, 1.5).tolist() == expected
+    assert inside_image(points.half(), 8, 10, 1.5).tolist() == expected
+    integer = torch.tensor([[7, 5], [9, 5], [1, 1]])
+    assert inside_image(integer, 8, 10, 1.5).tolist() == [True, False, False]
+    assert inside_image(integer, 8, 10, 1.0).tolist() == [True, False, True]
+    assert inside_image(points.view(3, 3, 2), 8, 10, 1.5).tolist() == [expected[:3], expected[3:6], expected[6:]]
+    assert inside_image(torch.zeros(0, 2), 8, 10).shape == (0,)

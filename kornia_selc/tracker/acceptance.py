@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 import torch
 
+from ..backends import runs_loops
 from ..maps import DescriptorMaps
 from ..matching import run_locate
 from ..pyramid import SearchLevel
@@ -253,6 +254,11 @@ class LocalMotionCheck:
     ``min_agree`` of them to agree. A track with ``min_neighbours`` neighbours of which fewer were accepted
     (most of its surroundings failed: a scene cut, a noise frame, a flash) has no support and is rejected too;
     an isolated track, with fewer neighbours than that, is kept.
+
+    With ``compiled`` (:func:`default_acceptance` sets it on the ONNX Runtime backend where numba's loops run,
+    :func:`~kornia_selc.backends.runs_loops`), the check on CPU tensors runs as one compiled loop
+    (``kornia_selc/_motion_kernel.py``) instead of some forty small tensor operations; it decides
+    alike except where two neighbours lie at the same distance from a track.
     """
 
     reason = LossReason.GEOMETRY
@@ -267,6 +273,7 @@ class LocalMotionCheck:
         relative: float = 0.1,
         adaptive: float = 3.0,
         max_growth: float = 2.0,
+        compiled: bool = False,
     ) -> None:
         self.threshold = float(threshold)
         self.adaptive = float(adaptive)
@@ -276,6 +283,7 @@ class LocalMotionCheck:
         self.min_agree = int(min_agree)
         self.radius = radius
         self.relative = float(relative)
+        self.compiled = bool(compiled)
 
     def __call__(self, matches: FrameMatches) -> torch.Tensor:
         k_rows = int(matches.ok.shape[0])
@@ -286,6 +294,13 @@ class LocalMotionCheck:
         prev = matches.previous
         motion = matches.motion()
         radius = self.radius if self.radius is not None else min(matches.image_size) / 2.0
+        if self.compiled and k_rows >= 2 and prev.device.type == "cpu" and motion.device.type == "cpu":
+            from .._motion_kernel import local_motion
+
+            reject, found, threshold = local_motion(self, prev, motion, matches.ok, radius)
+            residual.copy_(found)
+            matches.scores["motion_threshold"] = torch.full_like(residual, threshold)
+            return reject
         dist = torch.cdist(prev, prev)
         dist.fill_diagonal_(float("inf"))
         near, idx = dist.topk(min(self.neighbours, k_rows - 1), dim=1, largest=False)
@@ -370,6 +385,7 @@ def default_acceptance(
                 relative=acc.relative,
                 adaptive=acc.adaptive,
                 max_growth=acc.max_growth,
+                compiled=runs_loops(descriptor),
             )
         )
     elif acc.geometric_check is not None:

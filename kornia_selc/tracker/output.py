@@ -106,8 +106,8 @@ class TrackerOutput:
             >>> out.reason_counts(), out.reason_counts(TrackStatus.MISSING)
             ({'LOW_CONFIDENCE': 2}, {'MUTUAL_CHECK': 1})
         """
-        values, counts = torch.unique(self.reason[self.status == int(status)], return_counts=True)
-        return {LossReason(int(v)).name: int(c) for v, c in zip(values, counts)}
+        counts = torch.bincount(self.reason[self.status == int(status)].long()).tolist()
+        return {LossReason(v).name: c for v, c in enumerate(counts) if c}
 
     def numpy(self) -> dict[str, np.ndarray]:
         """The fields as numpy arrays (``ids``, ``positions``, ``status``, ``confidence``, ``age``, ``reason``),
