@@ -70,7 +70,7 @@ def _calls(desc: Any, frame: torch.Tensor, n: int, g: torch.Generator) -> dict[s
     template = sample_windows(frame, points + 0.3, 13)
     previous = points[0]
     moved = previous + torch.tensor([2.0, -1.0]) + torch.randn(n, 2, generator=g) * 0.3
-    check = LocalMotionCheck(2.0, compiled=runs_loops(desc))  # what the tracker's default acceptance makes
+    check = LocalMotionCheck(2.0, compiled=runs_loops(desc))  # compiled as the tracker's acceptance makes it
 
     def geometric() -> torch.Tensor:
         matches = FrameMatches(

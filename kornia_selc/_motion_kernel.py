@@ -60,7 +60,11 @@ def _local_motion(
     near = np.empty(k)
     idx = np.empty(k, np.int64)
     idx_all = np.empty((k_rows, k), np.int64)
-    close_all = np.zeros((k_rows, k), np.bool_)
+    accepted = np.zeros((k_rows, k), np.bool_)  # each row's neighbours within the radius that are accepted
+    diff = np.empty((k_rows, k))  # the row's motion against theirs
+    speed = np.empty(k_rows)
+    for i in range(k_rows):
+        speed[i] = math.sqrt(motion[i, 0] * motion[i, 0] + motion[i, 1] * motion[i, 1])
     judged = np.zeros(k_rows, np.bool_)
     n_close = np.zeros(k_rows, np.int64)
     kth = np.empty(k_rows)
@@ -106,20 +110,18 @@ def _local_motion(
             j = idx[t]
             idx_all[i, t] = j
             if math.sqrt(near[t]) <= radius:
-                close_all[i, t] = True
                 count += 1
                 if ok[j]:
+                    accepted[i, t] = True
                     n_ok += 1
+                    ex = motion[i, 0] - motion[j, 0]
+                    ey = motion[i, 1] - motion[j, 1]
+                    diff[i, t] = math.sqrt(ex * ex + ey * ey)
         n_close[i] = count
         judged[i] = n_ok >= min_neighbours
         # the disagreement with the min_agree-th closest accepted neighbour motion (inf for the others)
         for t in range(k):
-            j = idx[t]
-            value = math.inf
-            if close_all[i, t] and ok[j]:
-                ex = motion[i, 0] - motion[j, 0]
-                ey = motion[i, 1] - motion[j, 1]
-                value = math.sqrt(ex * ex + ey * ey)
+            value = diff[i, t] if accepted[i, t] else math.inf
             pos = t
             while pos > 0 and _before(value, ranked[pos - 1]):
                 ranked[pos] = ranked[pos - 1]
@@ -141,16 +143,9 @@ def _local_motion(
                 noise = adaptive * values[(m - 1) // 2]  # torch.median: the lower of the two middle values
                 limit = min(max(threshold, noise), max_growth * threshold)
     for i in range(k_rows):
-        mi = math.sqrt(motion[i, 0] * motion[i, 0] + motion[i, 1] * motion[i, 1])
         agree = 0
         for t in range(k):
-            j = idx_all[i, t]
-            if not (close_all[i, t] and ok[j]):
-                continue
-            ex = motion[i, 0] - motion[j, 0]
-            ey = motion[i, 1] - motion[j, 1]
-            mj = math.sqrt(motion[j, 0] * motion[j, 0] + motion[j, 1] * motion[j, 1])
-            if math.sqrt(ex * ex + ey * ey) <= limit + relative * max(mi, mj):
+            if accepted[i, t] and diff[i, t] <= limit + relative * max(speed[i], speed[idx_all[i, t]]):
                 agree += 1
         if judged[i]:
             reject[i] = agree < min_agree
