@@ -8,7 +8,7 @@ from typing import Any, Callable, Optional, TypeVar, cast
 
 import torch
 
-__all__ = ["backend_call", "eager_cache", "in_graph"]
+__all__ = ["backend_call", "eager_cache", "exporting", "in_graph"]
 
 
 def in_graph() -> bool:
@@ -18,8 +18,18 @@ def in_graph() -> bool:
         >>> in_graph()
         False
     """
-    compiler = getattr(torch, "compiler", None)
-    return any(bool(getattr(compiler, name, lambda: False)()) for name in ("is_compiling", "is_exporting"))
+    return exporting() or bool(getattr(getattr(torch, "compiler", None), "is_compiling", lambda: False)())
+
+
+def exporting() -> bool:
+    """Whether ``torch.export`` (the ONNX exporter) is tracing the code (:func:`in_graph` without
+    ``torch.compile``).
+
+    Example:
+        >>> exporting()
+        False
+    """
+    return bool(getattr(getattr(torch, "compiler", None), "is_exporting", lambda: False)())
 
 
 _F = TypeVar("_F", bound=Callable[..., object])

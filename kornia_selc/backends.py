@@ -25,7 +25,8 @@ attribute, 1 when absent, says what it takes), or an object that already follows
 - ``"onnxruntime"``: the network exported to ONNX once per patch size and channel count (dynamic batch),
   run by ONNX Runtime on the CPU. The export (seconds) is cached on disk, in ``$KORNIA_SELC_CACHE`` or
   ``~/.cache/kornia_selc`` (:func:`cache_dir`), under a name made from the weights, the patch shape, the
-  opset and the package and exporter versions: a later run with the same weights loads it. Exports and
+  code of the network's modules (for the SELC network), the opset and the package and exporter versions: a
+  later run with the same weights and code loads it. Exports and
   cache loads are logged; an unreadable cache file is exported again with a warning naming it. Needs the
   optional extra: ``pip install kornia-selc[onnx]``. For per-scale maps with known norms (the SELC
   network's), the backend also runs the match of two sets of maps (:func:`~kornia_selc.matching.run_match`:
@@ -64,6 +65,7 @@ import itertools
 import logging
 import os
 import shutil
+import sys
 import threading
 import time
 import warnings
@@ -648,16 +650,29 @@ class _PeakGraph(nn.Module):
         return out["points1"], out["confidence"], out["margin"]
 
 
-@functools.lru_cache(maxsize=1)
-def _match_code() -> str:
-    """A hash of the source of the modules the match, peak and photometric graphs run: an export of other code
-    is not reused."""
-    from . import frames, maps, matching, patches, photometric, refine
-
+def _source_digest(modules: Sequence[Any]) -> str:
+    """A hash of the source files of ``modules``: an export of other code is not reused."""
     digest = hashlib.sha256()
-    for module in (frames, maps, matching, patches, photometric, refine):
+    for module in modules:
         digest.update(Path(str(module.__file__)).read_bytes())
     return digest.hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def _match_code() -> str:
+    """The :func:`_source_digest` of the modules the match, peak and photometric graphs run."""
+    from . import frames, maps, matching, patches, photometric, refine
+
+    return _source_digest((frames, maps, matching, patches, photometric, refine))
+
+
+@functools.lru_cache(maxsize=1)
+def _descriptor_code() -> str:
+    """The :func:`_source_digest` of the modules a :class:`~kornia_selc.SELCDescriptor`'s export runs (its
+    layers, the folded batch norms and the norm map)."""
+    from . import descriptor, maps
+
+    return _source_digest((descriptor, maps, sys.modules[__name__]))
 
 
 def _graph_takes(*tensors: torch.Tensor) -> bool:
@@ -733,6 +748,8 @@ class _OnnxRun:
             self._digest = _weights_digest(self.module)
         kind = type(self._exported() if graph is None else graph).__name__
         signature = f"{self._digest}|patches (B,{self.in_channels},{height},{width}) float32|graph {kind}"
+        if isinstance(self.module, _SELCInference):
+            signature += f"|code {_descriptor_code()}"
         return _onnx_cache_path("descriptor", f"{self.in_channels}x{height}x{width}", signature)
 
     def _export(self, target: Any, height: int, width: int, graph: nn.Module) -> None:

@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ._checks import check_bool, check_choice, check_floating, check_path, check_range, check_tensor
-from ._graph import in_graph
+from ._graph import exporting, in_graph
 from ._io import atomic_torch_save
 from .errors import DeviceError, ShapeError, ValueRangeError, WeightsError
 from .maps import MultiScaleMaps
@@ -46,9 +46,17 @@ def _check_archive(path: Path) -> None:
 
 
 def _half(x: torch.Tensor) -> torch.Tensor:
-    """``F.avg_pool2d(x, 2)`` as the mean of four strided views: the same values, about three times faster in
-    eager mode on CPU for these small maps (a compiled or exported graph keeps the pooling, which its own
-    kernels run faster)."""
+    """2x2 average pooling (``F.avg_pool2d(x, 2)``), in the form each runtime runs fastest, the same values:
+
+    - eager: the mean of four strided views, about three times faster than ``F.avg_pool2d`` on CPU for these
+      small maps;
+    - exported (ONNX Runtime): a depthwise 2x2 convolution of stride 2 with weights 1/4, which ONNX Runtime's
+      convolution kernels run faster than its ``AveragePool`` (``benchmarks/descriptor_graph.py``);
+    - compiled (``torch.compile``): ``F.avg_pool2d``, which its own kernels fuse.
+    """
+    if exporting():
+        c = x.shape[1]
+        return F.conv2d(x, x.new_full((c, 1, 2, 2), 0.25), stride=2, groups=c)
     if in_graph():
         return F.avg_pool2d(x, 2)
     h, w = (x.shape[-2] // 2) * 2, (x.shape[-1] // 2) * 2

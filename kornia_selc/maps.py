@@ -36,6 +36,25 @@ __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_d
 Rows = Union[torch.Tensor, slice]
 
 
+def _row_index(rows: Rows) -> Rows:
+    """``rows`` (indices, a boolean mask or a slice) as indices or a slice: a mask becomes its indices, once for
+    all the tensors :func:`_take` reads with them."""
+    if isinstance(rows, torch.Tensor) and rows.dtype == torch.bool and rows.dim() == 1:
+        return rows.nonzero().squeeze(1)
+    return rows
+
+
+def _take(tensor: torch.Tensor, rows: Rows) -> torch.Tensor:
+    """``tensor[rows]`` for :func:`_row_index`'s ``rows``: ``index_select`` for indices, which copies whole rows
+    (several times faster than advanced indexing for maps of 32x32 pixels), a view for a slice."""
+    if isinstance(rows, torch.Tensor) and rows.dim() == 1 and rows.dtype in (torch.int64, torch.int32):
+        try:
+            return tensor.index_select(0, rows)
+        except IndexError:  # negative indices count from the end, as in indexing (out of range raises there)
+            pass
+    return tensor[rows]
+
+
 def sample_descriptors(dense: torch.Tensor, points: torch.Tensor, normalize: bool = True) -> torch.Tensor:
     """Bilinearly sample one descriptor per map at a sub-pixel position (differentiable in both inputs).
 
@@ -224,7 +243,7 @@ class DenseMaps(DescriptorMaps):
         return [self.tensor]
 
     def select(self, rows: Rows) -> DenseMaps:
-        return DenseMaps(self.tensor[rows])
+        return DenseMaps(_take(self.tensor, _row_index(rows)))
 
     def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
         self.tensor[rows] = _same_kind(self, other).tensor
@@ -517,7 +536,9 @@ class MultiScaleMaps(DescriptorMaps):
         return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8)
 
     def select(self, rows: Rows) -> MultiScaleMaps:
-        return MultiScaleMaps._of([level[rows] for level in self.levels], self.inverse_norm[rows], self._known)
+        index = _row_index(rows)
+        levels = [_take(level, index) for level in self.levels]
+        return MultiScaleMaps._of(levels, _take(self.inverse_norm, index), self._known)
 
     def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
         other = _same_kind(self, other)

@@ -398,3 +398,22 @@ def test_onnxruntime_runs_the_photometric_step_in_one_call_and_agrees(
         assert backend.refine_photometric(moved, start[:, :0], template[:, :0], 5, 0.5, 1.0) is None  # type: ignore[attr-defined]
         with pytest.raises(ShapeError, match="points must have batch size 1"):  # torch's typed error, not the graph's
             run_photometric(backend, moved, start.expand(2, -1, -1), template.expand(2, -1, -1, -1))
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="the onnx extra is not installed")
+def test_selc_export_pools_by_convolution_and_is_not_reused_for_other_code(
+    net: SELCDescriptor, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The exported descriptor pools by depthwise convolution (no ``AveragePool`` node) and agrees with eager;
+    its cache file names the code it was exported from, so an export of other code is made again."""
+    import onnx
+
+    from kornia_selc import backends
+
+    backend = make_backend(net, "onnxruntime")
+    _agree(backend, net)
+    path = backend.run.cache_path(16, 16)  # type: ignore[attr-defined]
+    kinds = [node.op_type for node in onnx.load(str(path)).graph.node]
+    assert "AveragePool" not in kinds and kinds.count("Conv") == 2 * len(net.blocks) - 1
+    monkeypatch.setattr(backends, "_descriptor_code", lambda: "other code")
+    assert backend.run.cache_path(16, 16) != path  # type: ignore[attr-defined]

@@ -158,3 +158,24 @@ def test_paths_that_are_not_paths_are_typed_errors() -> None:
         SELCDescriptor().save(None)  # type: ignore[arg-type]
     with pytest.raises(DTypeError, match="name"):
         SELCDescriptor.from_pretrained(3)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("size", [(16, 16), (9, 7)])
+def test_half_pooling_is_the_same_in_eager_compiled_and_exported_form(size: tuple[int, int]) -> None:
+    """The 2x2 pooling between the blocks: strided views in eager mode, ``F.avg_pool2d`` for ``torch.compile``
+    and a depthwise strided convolution for the ONNX export give the values of ``F.avg_pool2d`` (odd sides
+    drop their last row / column)."""
+    from kornia_selc import descriptor as desc_module
+
+    x = torch.rand(3, 5, *size, dtype=torch.float64)
+    ref = torch.nn.functional.avg_pool2d(x, 2)
+    torch.testing.assert_close(desc_module._half(x), ref, atol=1e-12, rtol=0)
+
+    class Pool(torch.nn.Module):
+        def forward(self, t: torch.Tensor) -> torch.Tensor:
+            return desc_module._half(t)
+
+    program = torch.export.export(Pool(), (x,))  # traced as the ONNX exporter traces
+    ops = {str(node.target) for node in program.graph.nodes if node.op == "call_function"}
+    assert any("conv" in op for op in ops) and not any("avg_pool" in op for op in ops)
+    torch.testing.assert_close(program.module()(x), ref, atol=1e-12, rtol=0)

@@ -46,6 +46,30 @@ def test_rows_select_assign_and_cat(maps: MultiScaleMaps) -> None:
         target.assign(torch.tensor([0]), DenseMaps(maps.dense()[:1]))
 
 
+@pytest.mark.parametrize(
+    "rows",
+    [
+        torch.tensor([4, 1, 1]),
+        torch.tensor([-1, 0], dtype=torch.int32),
+        torch.tensor([True, False, True, False, False, True]),
+        slice(1, 4),
+        torch.tensor([], dtype=torch.long),
+    ],
+    ids=["indices", "negative", "mask", "slice", "none"],
+)
+def test_select_reads_the_rows_indexing_reads(maps: MultiScaleMaps, rows: object) -> None:
+    """``select`` copies index rows by ``index_select``: the rows of indexing, repeats, negative indices, masks
+    and slices included; an index out of range still raises."""
+    got = maps.select(rows)  # type: ignore[arg-type]
+    for level, ref in zip(got.levels, maps.levels):
+        assert torch.equal(level, ref[rows])  # type: ignore[index]
+    assert torch.equal(got.inverse_norm, maps.inverse_norm[rows])  # type: ignore[index]
+    dense = DenseMaps(maps.dense())
+    assert torch.equal(dense.select(rows).tensor, maps.dense()[rows])  # type: ignore[arg-type, index]
+    with pytest.raises(IndexError):
+        maps.select(torch.tensor([6]))
+
+
 def test_maps_follow_the_device_and_dtype(device: torch.device) -> None:
     net = SELCDescriptor().double().to(device)
     maps = net.describe(torch.rand(3, 1, 16, 16, dtype=torch.float64, device=device))

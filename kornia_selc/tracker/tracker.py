@@ -496,7 +496,8 @@ class SELCTracker:
         stale_centres = last[stale_idx].round()
         refresh_centres = positions[due].round()
         fine_patches = None if fine_centres is None else cut(frame, fine_centres)
-        patches = table.birth[rows[need_idx]] if need_idx.numel() > 0 and table.birth is not None else None
+        births_at = rows[need_idx]
+        patches = table.birth.index_select(0, births_at) if births_at.numel() > 0 and table.birth is not None else None
         birth_maps, stale_maps, refresh_maps, fine_maps = self._describe_batch(
             [patches, cut(previous, stale_centres), cut(frame, refresh_centres), fine_patches]
         )
@@ -514,11 +515,10 @@ class SELCTracker:
         fine = None if fine_patches is None or fine_maps is None else (fine_patches, fine_maps)
         return refresh, fine
 
-    def _sources(self, rows: torch.Tensor, last: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor, torch.Tensor]:
-        """The source maps of the slots ``rows`` (described ones), their centres and each track's position in them."""
+    def _sources(self, rows: torch.Tensor, last: torch.Tensor) -> tuple[DescriptorMaps, torch.Tensor]:
+        """The source maps of the slots ``rows`` (described ones) and each track's position in them."""
         table = self._table
-        centres = table.centres[rows]
-        return table.maps_of(rows), centres, self._fine_level.to_patch(last, centres)
+        return table.maps_of(rows), self._fine_level.to_patch(last, table.centres[rows])
 
     def _refresh_photometric(self) -> bool:
         """Whether the Lucas-Kanade pass refreshes by the photometric step first (``lk_pass.refresh_by``)."""
@@ -537,14 +537,14 @@ class SELCTracker:
         last: torch.Tensor,
         predicted: torch.Tensor,
         described: Optional[tuple[torch.Tensor, DescriptorMaps]],
-    ) -> tuple[FineMatch, torch.Tensor, tuple[DescriptorMaps, torch.Tensor], int, int, Optional[AnchorPeaks]]:
+    ) -> tuple[FineMatch, torch.Tensor, int, int, Optional[AnchorPeaks]]:
         """Steps 4-5 for the slots ``rows``: the fine match around the prediction (``described``: its patches and
         their maps, from this step's batch), then the re-acquisition of the failed ones through the coarse levels
-        and their anchor. Returns the matches, their reason codes, their source maps with their centres, the
-        counts of tracks that ran the coarse levels and were re-acquired, and the anchors' peaks in the matches'
-        maps (``None`` with the anchor off)."""
+        and their anchor. Returns the matches, their reason codes, the counts of tracks that ran the coarse
+        levels and were re-acquired, and the anchors' peaks in the matches' maps (``None`` with the anchor off).
+        The table keeps the rows' source maps: a track that goes missing keeps them for its next search."""
         cfg, pyramid = self.config, self._levels
-        source, source_centres, points0 = self._sources(rows, last)
+        source, points0 = self._sources(rows, last)
         centres, coarse_rows = predicted, 0
         if self._coarse_first():
             centres = self._coarse(frame, previous, last, predicted)
@@ -572,7 +572,7 @@ class SELCTracker:
             anchor = self._table.anchor[rows]  # type: ignore[index]
             peaks = self._anchors.peaks(fine.maps, anchor, fine.centres, self._fine_level)
             reacquired += self._anchor_reacquire(fine, reason, peaks)
-        return fine, reason, (source, source_centres), coarse_rows, reacquired, peaks
+        return fine, reason, coarse_rows, reacquired, peaks
 
     def _track(self, frame: Frame, previous: Frame, rows: torch.Tensor, pred: Optional[torch.Tensor]) -> Step:
         cfg, table, level = self.config, self._table, self._fine_level
@@ -610,9 +610,9 @@ class SELCTracker:
         if refresh_maps is not None:
             refreshed = self._refresh(due, positions, table.anchor[rows], refresh_maps)
         reason = torch.zeros(k, dtype=torch.uint8, device=rows.device)
-        fine, source, coarse_rows, reacquired, peaks = None, None, 0, 0, None
+        fine, coarse_rows, reacquired, peaks = None, 0, 0, None
         if hard.numel() > 0:  # 4.-5. fine match, re-acquisition through the coarse levels and the anchor
-            fine, reason[hard], source, coarse_rows, reacquired, peaks = self._match(
+            fine, reason[hard], coarse_rows, reacquired, peaks = self._match(
                 frame, previous, rows[hard], last[hard], predicted[hard], described
             )
             positions[hard], confidence[hard] = fine.positions, fine.confidence
@@ -661,13 +661,13 @@ class SELCTracker:
         table.missing[rows[missing]] += 1
         table.searched[rows[missing]] = predicted[missing]  # a MISSING row reports where it was searched for
         table.reason[rows] = torch.where(missing, reason, torch.zeros_like(reason))
-        if fine is not None and source is not None:  # the new maps; a missing track keeps the ones it was seen in
+        if fine is not None:  # the new maps; a missing track keeps the ones it was seen in (the table's, its source)
             kept_maps = missing[hard]
             if bool(kept_maps.any()):
                 idx = kept_maps.nonzero().squeeze(1)
-                fine.maps.assign(idx, source[0].select(idx))
-                fine.centres[idx] = source[1][idx]
-            table.set_source(rows[hard], fine.maps, fine.centres)
+                fine.maps.assign(idx, table.maps_of(rows[hard[idx]]))
+                fine.centres[idx] = table.centres[rows[hard[idx]]]
+            table.set_source(rows[hard], fine.maps, fine.centres)  # all the slots: the maps by reference
         # followed by LK, then refused: the patch it was seen in (a track not seen since its first frame keeps
         # its birth patch)
         stale = missing & easy & ~table.described[rows] & ~unseen
@@ -676,8 +676,12 @@ class SELCTracker:
         table.described[rows[easy & ok]] = False
         if refreshed is not None:  # the refreshed tracks keep this frame's patches as their next source
             idx, maps, centres = refreshed
-            good = ok[idx].nonzero().squeeze(1)
-            table.set_source(rows[idx[good]], maps.select(good), centres[good])
+            good = ok[idx]
+            if bool(good.all()):
+                table.set_source(rows[idx], maps, centres)
+            elif bool(good.any()):
+                on = good.nonzero().squeeze(1)
+                table.set_source(rows[idx[on]], maps.select(on), centres[on])
         table.confidence[rows] = torch.where(missing, torch.full_like(confidence, float("nan")), confidence)
         gone = rows[ends]
         lost = {
