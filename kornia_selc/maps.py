@@ -36,10 +36,11 @@ __all__ = ["DenseMaps", "DescriptorMaps", "MultiScaleMaps", "as_maps", "sample_d
 Rows = Union[torch.Tensor, slice]
 
 
-def _row_index(rows: Rows) -> Rows:
-    """``rows`` (indices, a boolean mask or a slice) as indices or a slice: a mask becomes its indices, once for
-    all the tensors :func:`_take` reads with them."""
-    if isinstance(rows, torch.Tensor) and rows.dtype == torch.bool and rows.dim() == 1:
+def _row_index(rows: Rows, num: int) -> Rows:
+    """``rows`` (indices, a boolean mask of the ``num`` rows or a slice) as indices or a slice: a mask becomes its
+    indices, once for all the tensors :func:`_take` reads with them (a mask of another length stays, for
+    indexing to refuse)."""
+    if isinstance(rows, torch.Tensor) and rows.dtype == torch.bool and tuple(rows.shape) == (num,):
         return rows.nonzero().squeeze(1)
     return rows
 
@@ -243,7 +244,7 @@ class DenseMaps(DescriptorMaps):
         return [self.tensor]
 
     def select(self, rows: Rows) -> DenseMaps:
-        return DenseMaps(_take(self.tensor, _row_index(rows)))
+        return DenseMaps(_take(self.tensor, _row_index(rows, self.num)))
 
     def assign(self, rows: torch.Tensor, other: DescriptorMaps) -> None:
         self.tensor[rows] = _same_kind(self, other).tensor
@@ -536,7 +537,7 @@ class MultiScaleMaps(DescriptorMaps):
         return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8)
 
     def select(self, rows: Rows) -> MultiScaleMaps:
-        index = _row_index(rows)
+        index = _row_index(rows, self.num)
         levels = [_take(level, index) for level in self.levels]
         return MultiScaleMaps._of(levels, _take(self.inverse_norm, index), self._known)
 

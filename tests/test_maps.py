@@ -68,6 +68,8 @@ def test_select_reads_the_rows_indexing_reads(maps: MultiScaleMaps, rows: object
     assert torch.equal(dense.select(rows).tensor, maps.dense()[rows])  # type: ignore[arg-type, index]
     with pytest.raises(IndexError):
         maps.select(torch.tensor([6]))
+    with pytest.raises(IndexError):  # a mask of another length
+        maps.select(torch.tensor([True, False, True]))
 
 
 def test_maps_follow_the_device_and_dtype(device: torch.device) -> None:
