@@ -40,7 +40,7 @@ from tracker_speed import matmul_gflops, run_environment, write_results  # noqa:
 
 from kornia_selc import SELCDescriptor  # noqa: E402
 from kornia_selc import descriptor as descriptor_module  # noqa: E402
-from kornia_selc.backends import _export_onnx, _SELCInference  # noqa: E402
+from kornia_selc.backends import _export_onnx, _onnx_session, _SELCInference  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FORMS = ("convolution", "AveragePool")
@@ -57,16 +57,16 @@ def export(module: torch.nn.Module, form: str, patch: int) -> bytes:
     return buffer.getvalue()
 
 
-def ort_session(model: bytes, profile: Optional[str] = None) -> Any:
-    """One-thread ONNX Runtime session, as the backend opens it (idle workers sleep)."""
+def profiled_session(model: bytes, prefix: str) -> Any:
+    """A session of ``model`` with the backend's options (:func:`~kornia_selc.backends._onnx_session`: torch's
+    thread count, idle workers sleeping) and ONNX Runtime's profiler on, writing to ``prefix``."""
     import onnxruntime
 
     options = onnxruntime.SessionOptions()
-    options.intra_op_num_threads = 1
+    options.intra_op_num_threads = max(1, torch.get_num_threads())
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    if profile is not None:
-        options.enable_profiling = True
-        options.profile_file_prefix = profile
+    options.enable_profiling = True
+    options.profile_file_prefix = prefix
     return onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
 
@@ -98,7 +98,7 @@ def openvino_call(model: bytes) -> Optional[Callable[[np.ndarray], list[np.ndarr
 def slowest_nodes(model: bytes, batch: int, calls: int = 200, top: int = 8) -> list[dict[str, Any]]:
     """The ``top`` graph nodes by time per call (ONNX Runtime's profiler) at ``batch`` patches."""
     with tempfile.TemporaryDirectory() as folder:
-        session = ort_session(model, str(Path(folder) / "profile"))
+        session = profiled_session(model, str(Path(folder) / "profile"))
         x = np.random.default_rng(1).random((batch, 1, 32, 32), dtype=np.float32)
         for _ in range(calls):
             session.run(None, {"patches": x})
@@ -126,7 +126,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     models = {form: export(module, form, 32) for form in FORMS}
     calls: dict[str, Callable[[np.ndarray], list[np.ndarray]]] = {}
     for form in FORMS:
-        session = ort_session(models[form])
+        session = _onnx_session(models[form])  # the session the backend opens
         calls[form] = lambda x, s=session: s.run(None, {"patches": x})
     vino = openvino_call(models["convolution"])
     if vino is not None:

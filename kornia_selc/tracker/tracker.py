@@ -667,7 +667,7 @@ class SELCTracker:
                 idx = kept_maps.nonzero().squeeze(1)
                 fine.maps.assign(idx, table.maps_of(rows[hard[idx]]))
                 fine.centres[idx] = table.centres[rows[hard[idx]]]
-            table.set_source(rows[hard], fine.maps, fine.centres)  # all the slots: the maps by reference
+            table.set_source(rows[hard], fine.maps, fine.centres)  # by reference where the rows are all the slots
         # followed by LK, then refused: the patch it was seen in (a track not seen since its first frame keeps
         # its birth patch)
         stale = missing & easy & ~table.described[rows] & ~unseen
