@@ -321,17 +321,21 @@ def match_level(
     mutual: bool,
     caches: tuple[Optional[dict], Optional[dict]] = (None, None),
     maps0: Optional[DescriptorMaps] = None,
+    patches0: Optional[torch.Tensor] = None,
 ) -> LevelMatch:
     """Match ``keypoints0 (B,N,2)`` of ``image0`` into patches of ``image1`` centred at ``centres1`` on one level.
 
     The source patches are centred on the keypoints, so each keypoint sits at the patch centre; ``maps0``
-    (from an earlier call on this level with the same keypoints) skips describing them again. ``caches``
-    keep each image's box-filtered copies between levels (:meth:`~kornia_selc.pyramid.SearchLevel.extract`).
+    (from an earlier call on this level with the same keypoints) skips describing them again, and
+    ``patches0`` :math:`(BN,C,P,P)` are source patches the caller cut (e.g. from several frames; ``image0``
+    is then not read). ``caches`` keep each image's box-filtered copies between levels
+    (:meth:`~kornia_selc.pyramid.SearchLevel.extract`).
     """
     b, n = keypoints0.shape[:2]
     patches1 = level.extract(image1, centres1, caches[1]).flatten(0, 1)
     if maps0 is None:
-        patches0 = level.extract(image0, keypoints0, caches[0]).flatten(0, 1)
+        if patches0 is None:
+            patches0 = level.extract(image0, keypoints0, caches[0]).flatten(0, 1)
         both = descriptor.describe(torch.cat([patches0, patches1]))
         maps0, maps1 = both.select(slice(0, b * n)), both.select(slice(b * n, 2 * b * n))
     else:

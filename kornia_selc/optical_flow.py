@@ -175,8 +175,8 @@ def _fill(out: Optional[np.ndarray], value: np.ndarray) -> np.ndarray:
 
 
 def _lk_pass(
-    prev_img: np.ndarray,
-    next_img: np.ndarray,
+    gray0: np.ndarray,
+    gray1: np.ndarray,
     points0: np.ndarray,
     guess: Optional[np.ndarray],
     win_size: Union[tuple[int, int], int],
@@ -184,15 +184,15 @@ def _lk_pass(
     criteria: Optional[tuple[int, int, float]],
     fb_threshold: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """OpenCV's LK forward and backward with the caller's arguments: positions, the points it keeps (forward-
-    backward error at most ``fb_threshold``) and the errors, as numpy arrays."""
+    """OpenCV's LK forward and backward with the caller's arguments on the 8-bit gray images: positions, the
+    points it keeps (forward-backward error at most ``fb_threshold``) and the errors, as numpy arrays."""
     side = max(win_size) if isinstance(win_size, (tuple, list)) else int(win_size)
     extra: dict[str, Any] = {}
     if criteria is not None:
         extra = {"max_iterations": int(criteria[1]), "epsilon": float(criteria[2])}
     p1, ok, fb = bidirectional_lk(
-        gray_u8(prev_img, "prev_img", "bgr")[0],
-        gray_u8(next_img, "next_img", "bgr")[0],
+        gray0,
+        gray1,
         torch.from_numpy(points0),
         None if guess is None else torch.from_numpy(guess),
         win_size=side,
@@ -201,6 +201,21 @@ def _lk_pass(
         **extra,
     )
     return p1.numpy(), ok.numpy(), fb.numpy()
+
+
+def _same_size(prev_img: np.ndarray, next_img: np.ndarray, shape0: tuple[int, ...], shape1: tuple[int, ...]) -> None:
+    if tuple(shape0) != tuple(shape1):
+        raise ShapeError(f"prev_img {tuple(prev_img.shape)} and next_img {tuple(next_img.shape)} must have one size")
+
+
+def _float_images(
+    prev_img: np.ndarray, next_img: np.ndarray, run: DenseDescriptor, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Both images as checked ``(1,C,H,W)`` tensors on ``device`` in the descriptor's channels and dtype."""
+    image0 = as_image(prev_img, "prev_img", "bgr", run.in_channels, device, run.dtype)
+    image1 = as_image(next_img, "next_img", "bgr", run.in_channels, device, run.dtype)
+    _same_size(prev_img, next_img, image0.shape, image1.shape)
+    return image0, image1
 
 
 def _check_lk_args(win_size: object, max_level: object, flags: object) -> None:
@@ -333,31 +348,29 @@ def calc_optical_flow(
     with _torch_threads(torch_threads):  # the backend's preparation too (its probe, its session)
         dev = _device(device, descriptor)
         run = _backend(descriptor, dev, backend)
-        image0 = as_image(prev_img, "prev_img", "bgr", run.in_channels, dev, run.dtype)
-        image1 = as_image(next_img, "next_img", "bgr", run.in_channels, dev, run.dtype)
-        if image0.shape != image1.shape:
-            raise ShapeError(
-                f"prev_img {tuple(prev_img.shape)} and next_img {tuple(next_img.shape)} must have one size"
-            )
-        if n == 0:
-            return (
-                np.zeros(layout, np.float32),
-                _fill(status, np.zeros((0, 1), np.uint8)),
-                _fill(err, np.zeros((0, 1), np.float32)),
-            )
-        size = (int(image0.shape[-2]), int(image0.shape[-1]))
-        pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
         p1 = np.zeros((n, 2), np.float32)
         st = np.zeros(n, np.uint8)
         e = np.full(n, np.inf, np.float32)
         hard = np.arange(n)
-        if lk_pass:
-            lk_p1, lk_ok, lk_fb = _lk_pass(
-                prev_img, next_img, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb
-            )
+        if lk_pass and n > 0:  # the float images only where the descriptor runs: LK reads the 8-bit ones
+            gray0, gray1 = gray_u8(prev_img, "prev_img", "bgr")[0], gray_u8(next_img, "next_img", "bgr")[0]
+            _same_size(prev_img, next_img, gray0.shape, gray1.shape)
+            lk_p1, lk_ok, lk_fb = _lk_pass(gray0, gray1, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb)
             p1[lk_ok], st[lk_ok], e[lk_ok] = lk_p1[lk_ok], 1, lk_fb[lk_ok]
             hard = np.flatnonzero(~lk_ok)
+        else:
+            image0, image1 = _float_images(prev_img, next_img, run, dev)
+            if n == 0:
+                return (
+                    np.zeros(layout, np.float32),
+                    _fill(status, np.zeros((0, 1), np.uint8)),
+                    _fill(err, np.zeros((0, 1), np.float32)),
+                )
         if hard.size > 0:
+            if lk_pass:
+                image0, image1 = _float_images(prev_img, next_img, run, dev)
+            size = (int(image0.shape[-2]), int(image0.shape[-1]))
+            pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
             kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype
             init = None if guess is None else torch.from_numpy(guess[hard]).to(dev)[None]
             with torch.inference_mode(), checks(False):  # the arguments are checked above

@@ -325,3 +325,24 @@ def test_lk_pass_arguments_are_checked(points: np.ndarray, net) -> None:
         calc_optical_flow(view(), view(1), points, None, descriptor=net, lk_pass=True, lk_pass_fb=-1.0)
     p1, st, _ = calc_optical_flow(view(), view(2), points, None, maxLevel=2000, descriptor=net, lk_pass=True)
     assert np.isfinite(p1).all() and st.mean() > 0.8
+
+
+def test_lk_pass_makes_float_images_only_for_the_descriptor(points: np.ndarray, net, monkeypatch) -> None:
+    made = []
+    convert = optical_flow.as_image
+    monkeypatch.setattr(optical_flow, "as_image", lambda *a, **k: made.append(a[1]) or convert(*a, **k))
+    prev = view()
+    p1, st, _ = calc_optical_flow(prev, view(1.5, -0.5), points, None, descriptor=net, lk_pass=True, lk_pass_fb=5.0)
+    assert st.all() and made == []  # LK kept every point: no float copy of either image
+    ref, _, _ = calc_optical_flow(prev, view(1.5, -0.5), points, None, descriptor=net, lk_pass=True, lk_pass_fb=5.0)
+    assert np.array_equal(p1, ref)
+    hard = (cv2.GaussianBlur(view(1.5, -0.5), (0, 0), 2.0) * 0.5 + 60).astype(np.uint8)
+    calc_optical_flow(prev, hard, points, None, descriptor=net, lk_pass=True, lk_pass_fb=0.1)
+    assert made == ["prev_img", "next_img"]  # the unsure points: both images, once
+    # the images are still checked where LK alone runs
+    with pytest.raises(ShapeError, match="prev_img .* and next_img .* must have one size"):
+        calc_optical_flow(prev, prev[:100], points, None, descriptor=net, lk_pass=True)
+    with pytest.raises(ValueRangeError, match="next_img"):
+        calc_optical_flow(prev, prev.astype(np.float32), points, None, descriptor=net, lk_pass=True)
+    with pytest.raises(DTypeError, match="prev_img"):
+        calc_optical_flow(prev.astype(np.int32), prev, points, None, descriptor=net, lk_pass=True)

@@ -169,9 +169,9 @@ def test_reacquisition_searches_half_way_between_last_position_and_prediction(mo
     seen: list[tuple[torch.Tensor, torch.Tensor]] = []
     real = tracker._coarse  # noqa: SLF001
 
-    def spy(frame, previous, origin, centres):  # type: ignore[no-untyped-def]
+    def spy(frame, origin, centres, gap):  # type: ignore[no-untyped-def]
         seen.append((origin.clone(), centres.clone()))
-        return real(frame, previous, origin, centres)
+        return real(frame, origin, centres, gap)
 
     def failing(fine):  # type: ignore[no-untyped-def]  # every fine match fails: all are re-acquired
         return torch.full_like(fine.confidence, int(LossReason.LOW_CONFIDENCE), dtype=torch.uint8)
@@ -488,3 +488,42 @@ def test_lk_pass_from_the_command_line() -> None:
     assert config_from_args(TrackerConfig, parser.parse_args([])).lk_pass == LKPassConfig(enabled=True, refresh=4)
     assert not config_from_args(TrackerConfig, parser.parse_args(["--preset", "network"])).lk_pass.enabled
     assert not config_from_args(TrackerConfig, parser.parse_args(["--lk-pass.enabled", "false"])).lk_pass.enabled
+
+
+def test_a_missing_track_is_searched_with_its_last_view() -> None:
+    # frame 1 hides the scene (every track goes missing); frame 2 shows it again, 18 px further than the fine
+    # level reaches: the coarse level finds a track from its patch of frame 0, where it was last seen, not
+    # from the flat frame that did not show it
+    tracker = SELCTracker(FilterBankDescriptor(), "network", max_points=40, redetect=False)
+    first = tracker.update(_view(0.0))
+    tracker.update(np.full_like(IMAGE, 128))
+    assert int(tracker.stats["missing"]) == int(first.new.sum())
+    assert len(tracker._seen) == 2  # noqa: SLF001 - frame 0 is kept while a track was last seen in it
+    with torch.inference_mode():
+        tracker._table.velocity[:] = 0.0  # noqa: SLF001 - no motion to predict: the coarse level must find it
+    out = tracker.update(_view(18.0, 0.0))
+    found = out.tracked
+    assert int(found.sum()) >= 0.6 * int(first.new.sum())
+    truth = dict(zip(first.ids.tolist(), (first.positions + torch.tensor([18.0, 0.0])).unbind(0)))
+    error = torch.stack([(p - truth[int(i)]).norm() for i, p in zip(out.ids[found], out.positions[found])])
+    assert float(error.median()) < 1.0
+    tracker.update(_view(18.0, 0.0))
+    assert len(tracker._seen) == 1 + int(tracker._table.missing[tracker._table.live].max())  # noqa: SLF001
+
+
+def test_coarse_sources_from_several_frames_stay_with_their_tracks() -> None:
+    # one coarse pass over tracks last seen in two different frames matches each from its own frame, as it
+    # would alone: the sources of both frames go into one descriptor call in the rows' order
+    tracker = SELCTracker(FilterBankDescriptor(), "network", max_points=20, redetect=False)
+    origin = tracker.update(_view(0.0)).positions
+    with torch.inference_mode():
+        older, previous, current = (tracker._frame(_view(dx)) for dx in (0.0, 5.0, 10.0))  # noqa: SLF001
+        tracker._seen = [older, previous]  # noqa: SLF001 - a track missing for one frame was seen in ``older``
+        gap = torch.arange(origin.shape[0]) % 2
+        centres = origin + 7.0
+        mixed = tracker._coarse(current, origin, centres, gap)  # noqa: SLF001
+        for g, shift in ((0, 5.0), (1, 10.0)):  # the content moved by 5 px since ``previous``, 10 since ``older``
+            rows = (gap == g).nonzero().squeeze(1)
+            alone = tracker._coarse(current, origin[rows], centres[rows], gap[rows])  # noqa: SLF001
+            torch.testing.assert_close(mixed[rows], alone, atol=1e-3, rtol=0)
+            assert float((mixed[rows] - origin[rows] - torch.tensor([shift, 0.0])).norm(dim=-1).median()) < 1.5

@@ -24,7 +24,8 @@ numbered steps):
 * **Search levels.** The fine level matches around the motion prediction (constant velocity, or positions
   given by the caller, e.g. from an IMU). A track whose fine match fails is *re-acquired* through the coarse
   levels of the search pyramid (:mod:`kornia_selc.pyramid`; centred half way between its last position and
-  the prediction, so a motion that turns around is found as well as one that speeds up), and then through
+  the prediction, so a motion that turns around is found as well as one that speeds up; its source patch cut
+  from the frame it was last seen in, which the tracker keeps while a live track needs it), and then through
   its anchor, before it is given up.
 * **Acceptance.** A match needs texture in its patch, a peak similarity of at least ``min_confidence``, a
   mutual check (matching back lands within ``mutual_threshold`` pixels of the track), a peak inside the
@@ -146,7 +147,9 @@ class SELCTracker:
 
     def _reset(self) -> None:
         self._point_ids = torch.zeros(0, dtype=torch.long, device=self._desc.device)
-        self._previous: Optional[Frame] = None
+        #: the last frames, newest last, as far back as a live track was last seen: a track missing for ``m``
+        #: frames was last seen in ``self._seen[-1 - m]``, where the coarse levels cut its source patch
+        self._seen: list[Frame] = []
         self._size: Optional[tuple[int, int]] = None
         self._pyramid: Optional[SearchPyramid] = None
         self._parts: list[Callable[[FrameMatches], torch.Tensor]] = []
@@ -156,6 +159,18 @@ class SELCTracker:
         reset = getattr(self.redetector, "reset", None)
         if callable(reset):
             reset()
+
+    @property
+    def _previous(self) -> Optional[Frame]:
+        """The last frame (``None`` before the first)."""
+        return self._seen[-1] if self._seen else None
+
+    def _keep(self, frame: Frame) -> None:
+        """Keep ``frame`` and the frames before it that a live track was last seen in (at most ``max_missing``)."""
+        table = self._table
+        live = table.live
+        depth = int(table.missing[live].max()) if bool(live.any()) else 0
+        self._seen = [*(self._seen[len(self._seen) - depth :] if depth > 0 else []), frame]
 
     @property
     def ids(self) -> torch.Tensor:
@@ -276,7 +291,7 @@ class SELCTracker:
             # 8. start the caller's points and refill with new corners
             detect = cfg.redetect or (self._previous is None and points is None)
             new, started = self._birth(frame, motion, points, detect)
-            self._previous = frame
+            self._keep(frame)
             # 9. compact the table when many slots are free, then report
             keep = table.compact_if_sparse()
             if keep is not None and new is not None:
@@ -383,24 +398,38 @@ class SELCTracker:
         h, w = self._size  # type: ignore[misc]
         return inside_image(points, h, w, float(self.config.border))
 
-    def _coarse(self, frame: Frame, previous: Frame, origin: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
-        """Coarse-to-fine estimate through the coarse levels: tracks at ``origin`` in ``previous``, searched
-        around ``centres`` in ``frame``. Returns image positions :math:`(K,2)`."""
+    def _coarse(self, frame: Frame, origin: torch.Tensor, centres: torch.Tensor, gap: torch.Tensor) -> torch.Tensor:
+        """Coarse-to-fine estimate through the coarse levels: tracks at ``origin`` in the frame they were last
+        seen in (``gap`` :math:`(K,)` frames before the previous one: a missing track's source is its last view,
+        not the frame that did not show it), searched around ``centres`` in ``frame``. Returns image positions
+        :math:`(K,2)`."""
+        groups = [(self._seen_in(int(g)), (gap == g).nonzero().squeeze(1)) for g in gap.unique().tolist()]
         for level in self._levels.coarse:
             self._described += 2 * int(origin.shape[0])
+            patches0 = None
+            if len(groups) > 1:  # sources from several frames, put back in the rows' order
+                cut = torch.cat([level.extract(seen.image, origin[idx][None], seen.cache)[0] for seen, idx in groups])
+                order = torch.cat([idx for _, idx in groups])
+                patches0 = torch.empty_like(cut).index_copy_(0, order, cut)
+            source = groups[0][0]
             res = match_level(
                 level,
                 self._desc,
-                previous.image,
+                source.image,
                 frame.image,
                 origin[None],
                 centres[None],
                 self.config,
                 False,
-                (previous.cache, frame.cache),
+                (source.cache, frame.cache),
+                patches0=patches0,
             )
             centres = res.keypoints1[0]
         return centres
+
+    def _seen_in(self, gap: int) -> Frame:
+        """The frame a track missing for ``gap`` frames was last seen in (the oldest kept one at most)."""
+        return self._seen[max(-len(self._seen), -1 - gap)]
 
     def _lk_pass(
         self, previous: Frame, frame: Frame, last: torch.Tensor, predicted: torch.Tensor, seen: torch.Tensor
@@ -547,7 +576,7 @@ class SELCTracker:
         source, points0 = self._sources(rows, last)
         centres, coarse_rows = predicted, 0
         if self._coarse_first():
-            centres = self._coarse(frame, previous, last, predicted)
+            centres = self._coarse(frame, last, predicted, self._table.missing[rows])
             coarse_rows = int(rows.numel())
         level_index = 0 if cfg.coarse == "always" else len(pyramid) - 1
         fine = self._fine(frame, centres.round(), source, points0, level_index, described)
@@ -558,7 +587,7 @@ class SELCTracker:
             idx = retry.nonzero().squeeze(1)
             coarse_rows = int(idx.numel())
             hedge = last[idx] + 0.5 * (predicted[idx] - last[idx])  # half way: a motion that turns is found too
-            estimate = self._coarse(frame, previous, last[idx], hedge)
+            estimate = self._coarse(frame, last[idx], hedge, self._table.missing[rows[idx]])
             again = self._fine(frame, estimate.round(), source.select(idx), points0[idx], 0)
             verdict = self._verdict(again)
             passed = verdict == 0
