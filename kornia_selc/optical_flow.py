@@ -24,6 +24,7 @@ import functools
 import itertools
 import math
 import threading
+import weakref
 from collections import OrderedDict
 from typing import Any, Optional, Union, cast
 
@@ -45,7 +46,9 @@ from .supervision.lk import bidirectional_lk
 __all__ = ["calc_optical_flow", "clear_matcher_cache", "lk_reach", "lk_search_pyramid"]
 
 _CACHE_SIZE = 8
-_BACKENDS: OrderedDict[tuple[Any, ...], DenseDescriptor] = OrderedDict()
+#: (id of the descriptor, device, backend) -> (a weak reference to that descriptor, its backend): the reference
+#: tells a live descriptor from a new one that reuses a freed one's id
+_BACKENDS: OrderedDict[tuple[Any, ...], tuple[weakref.ref, DenseDescriptor]] = OrderedDict()
 _PRETRAINED: dict[str, torch.nn.Module] = {}
 _LOCK = threading.Lock()
 
@@ -138,14 +141,14 @@ def _backend(descriptor: Optional[torch.nn.Module], device: torch.device, backen
                 _PRETRAINED[key_dev] = SELCDescriptor.from_pretrained().to(device).eval()
             descriptor = _PRETRAINED[key_dev]
         key = (id(descriptor), str(device), backend)
-        run = _BACKENDS.get(key)
-        if run is None:
-            run = make_backend(descriptor, backend)
-            _BACKENDS[key] = run
+        entry = _BACKENDS.get(key)
+        if entry is None or entry[0]() is not descriptor:  # none yet, or that of a freed descriptor with its id
+            entry = (weakref.ref(descriptor), make_backend(descriptor, backend))
+            _BACKENDS[key] = entry
         _BACKENDS.move_to_end(key)
         while len(_BACKENDS) > _CACHE_SIZE:
             _BACKENDS.popitem(last=False)
-        return run
+        return entry[1]
 
 
 def _points(points: object, name: str, n: Optional[int] = None) -> np.ndarray:

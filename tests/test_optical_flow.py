@@ -130,12 +130,29 @@ def test_backend_is_cached_between_calls(points: np.ndarray, net) -> None:
     clear_matcher_cache()
     calc_optical_flow(view(), view(1), points, None, descriptor=net)
     assert len(optical_flow._BACKENDS) == 1
-    (first,) = optical_flow._BACKENDS.values()
+    ((owner, first),) = optical_flow._BACKENDS.values()
     calc_optical_flow(view(), view(2), points, None, maxLevel=0, descriptor=net)  # other search, same backend
-    assert len(optical_flow._BACKENDS) == 1 and next(iter(optical_flow._BACKENDS.values())) is first
-    assert first.module is net
+    assert len(optical_flow._BACKENDS) == 1 and next(iter(optical_flow._BACKENDS.values()))[1] is first
+    assert first.module is net and owner() is net
     clear_matcher_cache()
     assert len(optical_flow._BACKENDS) == 0
+
+
+def test_a_new_descriptor_with_a_freed_ones_id_gets_its_own_backend(points: np.ndarray, net) -> None:
+    # the cache is keyed by id(descriptor); a descriptor made after another was freed can get its id, and must
+    # not run the freed one's weights
+    clear_matcher_cache()
+    calc_optical_flow(view(), view(1), points, None, descriptor=net)
+    ((key, entry),) = optical_flow._BACKENDS.items()
+    other = FilterBankDescriptor()
+    optical_flow._BACKENDS[(id(other), *key[1:])] = entry  # what the new descriptor finds when it reuses the id
+    calc_optical_flow(view(), view(1), points, None, descriptor=other)
+    assert optical_flow._BACKENDS[(id(other), *key[1:])][1].module is other
+    linear = torch.nn.Linear(2, 2)
+    optical_flow._BACKENDS[(id(linear), *key[1:])] = entry
+    with pytest.raises(DTypeError, match="does not map"):  # probed, not run as ``net``
+        calc_optical_flow(view(), view(1), points, None, descriptor=linear)
+    clear_matcher_cache()
 
 
 @pytest.mark.parametrize("max_level", [1, 2, 3])

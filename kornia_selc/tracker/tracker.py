@@ -561,7 +561,6 @@ class SELCTracker:
     def _match(
         self,
         frame: Frame,
-        previous: Frame,
         rows: torch.Tensor,
         last: torch.Tensor,
         predicted: torch.Tensor,
@@ -642,7 +641,7 @@ class SELCTracker:
         fine, coarse_rows, reacquired, peaks = None, 0, 0, None
         if hard.numel() > 0:  # 4.-5. fine match, re-acquisition through the coarse levels and the anchor
             fine, reason[hard], coarse_rows, reacquired, peaks = self._match(
-                frame, previous, rows[hard], last[hard], predicted[hard], described
+                frame, rows[hard], last[hard], predicted[hard], described
             )
             positions[hard], confidence[hard] = fine.positions, fine.confidence
         # a track that could not be matched while its prediction left the image has left the view
