@@ -355,23 +355,21 @@ def calc_optical_flow(
         st = np.zeros(n, np.uint8)
         e = np.full(n, np.inf, np.float32)
         hard = np.arange(n)
-        if lk_pass and n > 0:  # the float images only where the descriptor runs: LK reads the 8-bit ones
+        if n == 0:
+            _float_images(prev_img, next_img, run, dev)  # checked all the same
+            return (
+                np.zeros(layout, np.float32),
+                _fill(status, np.zeros((0, 1), np.uint8)),
+                _fill(err, np.zeros((0, 1), np.float32)),
+            )
+        if lk_pass:  # LK reads the 8-bit images; the float ones are made below only for the points left
             gray0, gray1 = gray_u8(prev_img, "prev_img", "bgr")[0], gray_u8(next_img, "next_img", "bgr")[0]
             _same_size(prev_img, next_img, gray0.shape, gray1.shape)
             lk_p1, lk_ok, lk_fb = _lk_pass(gray0, gray1, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb)
             p1[lk_ok], st[lk_ok], e[lk_ok] = lk_p1[lk_ok], 1, lk_fb[lk_ok]
             hard = np.flatnonzero(~lk_ok)
-        else:
-            image0, image1 = _float_images(prev_img, next_img, run, dev)
-            if n == 0:
-                return (
-                    np.zeros(layout, np.float32),
-                    _fill(status, np.zeros((0, 1), np.uint8)),
-                    _fill(err, np.zeros((0, 1), np.float32)),
-                )
         if hard.size > 0:
-            if lk_pass:
-                image0, image1 = _float_images(prev_img, next_img, run, dev)
+            image0, image1 = _float_images(prev_img, next_img, run, dev)
             size = (int(image0.shape[-2]), int(image0.shape[-1]))
             pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
             kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype

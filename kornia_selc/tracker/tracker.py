@@ -705,11 +705,8 @@ class SELCTracker:
         if refreshed is not None:  # the refreshed tracks keep this frame's patches as their next source
             idx, maps, centres = refreshed
             good = ok[idx]
-            if bool(good.all()):
-                table.set_source(rows[idx], maps, centres)
-            elif bool(good.any()):
-                on = good.nonzero().squeeze(1)
-                table.set_source(rows[idx[on]], maps.select(on), centres[on])
+            if bool(good.any()):
+                table.set_source(rows[idx[good]], _rows_of(maps, good), centres[good])
         table.confidence[rows] = torch.where(missing, torch.full_like(confidence, float("nan")), confidence)
         gone = rows[ends]
         lost = {
