@@ -26,7 +26,7 @@ import argparse
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any, Callable, ClassVar, Optional, TypeVar, Union
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Optional, TypeVar, Union, cast
 
 from ._checks import check_choice, check_odd_positive, check_positive, check_range
 from .errors import DTypeError, ValueRangeError
@@ -272,6 +272,19 @@ def _merged(
     return dataclasses.replace(current, **values) if values else current  # type: ignore[type-var]
 
 
+#: (config class, preset name) -> that preset's config (see :func:`_preset`)
+_PRESETS: dict[tuple[type, str], Any] = {}
+
+
+def _preset(kind: type[_Config], name: str) -> _Config:
+    """The config of preset ``name`` of ``kind``, built and checked once (configs are frozen, so one instance
+    serves every call: a video's per-frame calls do not rebuild it)."""
+    config = _PRESETS.get((kind, name))
+    if config is None:
+        config = _PRESETS[(kind, name)] = _merged(kind, None, kind.presets[name])
+    return cast(_Config, config)
+
+
 def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, /, **overrides: Any) -> _Config:
     """One merge of defaults, a preset or config, and keyword overrides, checked once.
 
@@ -302,7 +315,8 @@ def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, 
         config = "default"
     if isinstance(config, str):
         check_choice(config, "preset", tuple(kind.presets))
-        return _merged(kind, _merged(kind, None, kind.presets[config]), overrides)
+        preset = _preset(kind, config)
+        return _merged(kind, preset, overrides) if overrides else preset
     if not isinstance(config, kind):
         raise DTypeError(f"config must be a {kind.__name__}, a preset name or None, got {type(config).__name__}")
     return config.replace(**overrides) if overrides else config

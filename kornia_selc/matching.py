@@ -287,6 +287,8 @@ class LevelMatch:
         texture: standard deviation of each target patch's intensities :math:`(B,N)` (:func:`patch_texture`).
         consistent: every coarser level's back-match landed near the keypoint :math:`(B,N)`
             (:func:`mutual_tolerance`); ``None`` before any coarse level ran.
+        patches0: the source patches :math:`(BN,C,P,P)` this level cut (``None`` where it was given their maps
+            or patches); :func:`match_pyramid` reads their texture from the fine level's.
     """
 
     keypoints1: torch.Tensor
@@ -298,6 +300,7 @@ class LevelMatch:
     maps1: DescriptorMaps
     texture: Optional[torch.Tensor] = None
     consistent: Optional[torch.Tensor] = None
+    patches0: Optional[torch.Tensor] = None
 
     def replace(self, **changes: Any) -> LevelMatch:
         """A copy with some fields changed."""
@@ -333,9 +336,10 @@ def match_level(
     """
     b, n = keypoints0.shape[:2]
     patches1 = level.extract(image1, centres1, caches[1]).flatten(0, 1)
+    cut = None
     if maps0 is None:
         if patches0 is None:
-            patches0 = level.extract(image0, keypoints0, caches[0]).flatten(0, 1)
+            patches0 = cut = level.extract(image0, keypoints0, caches[0]).flatten(0, 1)
         both = descriptor.describe(torch.cat([patches0, patches1]))
         maps0, maps1 = both.select(slice(0, b * n)), both.select(slice(b * n, 2 * b * n))
     else:
@@ -355,6 +359,7 @@ def match_level(
         maps0=maps0,
         maps1=maps1,
         texture=patch_texture(patches1).view(b, n),
+        patches0=cut,
     )
 
 
@@ -469,11 +474,11 @@ def match_pyramid(
         out["valid"] = torch.zeros((b, 0), dtype=torch.bool, device=image0.device)
         return out
     centres = keypoints0.detach() if init is None else init.to(keypoints0.dtype)
-    texture0 = patch_texture(pyramid.fine.extract(image0, keypoints0.detach()))
     fine_steps = [pyramid.fine] * cfg.iterations
     if cfg.coarse == "auto" and pyramid.coarse:
         # the fine level around the initial guesses first; the coarse levels only where it fails
         res = _run_levels(pyramid, fine_steps, descriptor, image0, image1, keypoints0, centres, cfg)
+        texture0 = _source_texture(res, pyramid, image0, keypoints0)
         failed = _verdict(res, keypoints0, texture0, image0, image1, cfg) != 0
         for i in range(b):
             idx = failed[i].nonzero().squeeze(1)
@@ -488,11 +493,13 @@ def match_pyramid(
                 keypoints0[i : i + 1, idx],
                 centres[i : i + 1, idx],
                 cfg,
+                res.maps0.select(i * n + idx),  # their fine source patches, described by the first pass
             )
             res = _merge(res, sub, i, idx)
     else:
         steps = list(pyramid.coarse) + fine_steps
         res = _run_levels(pyramid, steps, descriptor, image0, image1, keypoints0, centres, cfg)
+        texture0 = _source_texture(res, pyramid, image0, keypoints0)
     keypoints1 = res.keypoints1
     if cfg.photometric.window is not None:
         gray0 = to_channels(image0, 1, "image0")
@@ -529,28 +536,43 @@ def _run_levels(
     keypoints0: torch.Tensor,
     centres: torch.Tensor,
     cfg: MatchConfig,
+    fine_maps0: Optional[DescriptorMaps] = None,
 ) -> LevelMatch:
-    """Run ``steps`` (levels of ``pyramid``) in order, each centred on the previous one's estimate."""
+    """Run ``steps`` (levels of ``pyramid``) in order, each centred on the previous one's estimate.
+    ``fine_maps0``: the maps of the keypoints' fine source patches, when an earlier run described them."""
     caches: tuple[dict, dict] = ({}, {})
-    fine_maps0: Optional[DescriptorMaps] = None
     consistent: Optional[torch.Tensor] = None
+    first_fine = True
+    fine_patches0: Optional[torch.Tensor] = None  # the fine source patches, where this run cut them
     for i, level in enumerate(steps):
         last = i == len(steps) - 1
         # the mutual check runs on every coarse level too: its back-match searches as far as the level reaches,
         # so a match into an unrelated frame (a scene cut) fails there even when the fine back-match agrees
         mutual = cfg.mutual_check and (last or level is not pyramid.fine)
-        if level is pyramid.fine and fine_maps0 is None and i > 0:
+        if level is pyramid.fine and first_fine and i > 0:
             centres = centres.round()  # the first fine pass after a coarse level reads whole pixels
         reuse = fine_maps0 if level is pyramid.fine else None
         res = match_level(level, descriptor, image0, image1, keypoints0, centres, cfg, mutual, caches, reuse)
         if level is pyramid.fine:
-            fine_maps0 = res.maps0
+            if first_fine:
+                fine_patches0 = res.patches0
+            fine_maps0, first_fine = res.maps0, False
         elif res.keypoints0_back is not None:
             near = _mutual_error(res, keypoints0).detach() <= mutual_tolerance(level, cfg)
             consistent = near if consistent is None else consistent & near
             res = res.replace(keypoints0_back=None)
         centres = res.keypoints1.detach()
-    return res.replace(consistent=consistent)
+    return res.replace(consistent=consistent, patches0=fine_patches0)
+
+
+def _source_texture(
+    res: LevelMatch, pyramid: SearchPyramid, image0: torch.Tensor, keypoints0: torch.Tensor
+) -> torch.Tensor:
+    """:func:`patch_texture` :math:`(B,N)` of the keypoints' fine source patches: those the fine level cut
+    (``res.patches0``, from :func:`_run_levels`), else cut here."""
+    b, n = keypoints0.shape[:2]
+    patches = res.patches0 if res.patches0 is not None else pyramid.fine.extract(image0, keypoints0.detach())
+    return patch_texture(patches.detach()).view(b, n)
 
 
 def _mutual_error(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:

@@ -41,7 +41,7 @@ from .errors import DeviceError, DTypeError, ShapeError, ValueRangeError
 from .frames import as_image, gray_u8
 from .matching import match_pyramid
 from .pyramid import SearchPyramid, build_pyramid
-from .supervision.lk import bidirectional_lk
+from .supervision.lk import LKRunMemo, bidirectional_lk_u8
 
 __all__ = ["calc_optical_flow", "clear_matcher_cache", "lk_reach", "lk_search_pyramid"]
 
@@ -51,16 +51,20 @@ _CACHE_SIZE = 8
 _BACKENDS: OrderedDict[tuple[Any, ...], tuple[weakref.ref, DenseDescriptor]] = OrderedDict()
 _PRETRAINED: dict[str, torch.nn.Module] = {}
 _LOCK = threading.Lock()
+#: per thread, the backward LK run of its last ``lk_pass`` call (OpenCV's forward-backward idiom reuses it)
+_LK_RUNS = threading.local()
 
 #: Largest scale ratio between neighbouring search levels built for a ``maxLevel``.
 _LEVEL_RATIO = 4.0
 
 
 def clear_matcher_cache() -> None:
-    """Forget the descriptors and backends that :func:`calc_optical_flow` keeps between calls."""
+    """Forget the descriptors and backends that :func:`calc_optical_flow` keeps between calls (and this thread's
+    last Lucas-Kanade pass of ``lk_pass``)."""
     with _LOCK:
         _BACKENDS.clear()
         _PRETRAINED.clear()
+    _LK_RUNS.__dict__.clear()  # this thread's copies of its last pair
 
 
 def lk_reach(win_size: Union[int, tuple[int, int]], max_level: int) -> float:
@@ -188,22 +192,27 @@ def _lk_pass(
     fb_threshold: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """OpenCV's LK forward and backward with the caller's arguments on the 8-bit gray images: positions, the
-    points it keeps (forward-backward error at most ``fb_threshold``) and the errors, as numpy arrays."""
+    points it keeps (forward-backward error at most ``fb_threshold``) and the errors, as numpy arrays. The thread's
+    :class:`~kornia_selc.supervision.lk.LKRunMemo` keeps the backward run: a call back from ``gray1`` to ``gray0``
+    from the points this one returned (OpenCV's forward-backward idiom) takes its forward run from it."""
     side = max(win_size) if isinstance(win_size, (tuple, list)) else int(win_size)
     extra: dict[str, Any] = {}
     if criteria is not None:
         extra = {"max_iterations": int(criteria[1]), "epsilon": float(criteria[2])}
-    p1, ok, fb = bidirectional_lk(
+    memo = getattr(_LK_RUNS, "memo", None)
+    if memo is None:
+        memo = _LK_RUNS.memo = LKRunMemo()
+    return bidirectional_lk_u8(
         gray0,
         gray1,
-        torch.from_numpy(points0),
-        None if guess is None else torch.from_numpy(guess),
+        points0,
+        guess,
         win_size=side,
         levels=min(max_level, 15) + 1,  # OpenCV builds no level smaller than its window anyway
         fb_threshold=fb_threshold,
+        memo=memo,
         **extra,
     )
-    return p1.numpy(), ok.numpy(), fb.numpy()
 
 
 def _same_size(prev_img: np.ndarray, next_img: np.ndarray, shape0: tuple[int, ...], shape1: tuple[int, ...]) -> None:
@@ -278,7 +287,11 @@ def calc_optical_flow(
     ``winSize`` / ``maxLevel`` / ``criteria`` (:func:`~kornia_selc.supervision.bidirectional_lk`); a point that
     comes back within ``lk_pass_fb`` pixels keeps LK's result (status 1, ``err`` its forward-backward error in
     pixels, at most ``lk_pass_fb``), and only the others (LK failed or unsure: blur, noise, light change) go
-    through the descriptor. On easy frames this costs about two LK calls; where LK breaks it is SELC.
+    through the descriptor. On easy frames this costs about two LK calls; where LK breaks it is SELC. In OpenCV's
+    forward-backward idiom (``p0r = calc_optical_flow(next, prev, p1, ...)`` right after the call that returned
+    ``p1``, as OpenCV's ``lk_track.py`` sample does) the second call reuses the first one's backward LK run for the
+    points LK kept, which is its own forward run (the same images, which are compared, and points), so the pair costs
+    three LK runs instead of four, with the same results.
 
     The descriptor runs under :func:`torch.inference_mode` on ``backend`` (:mod:`kornia_selc.backends`); it
     (and the shipped descriptor) is prepared once per (descriptor, device, backend) and reused by later calls

@@ -326,3 +326,16 @@ def test_anchor_margin_gates_re_acquisition() -> None:
     counts = [reacquired(anchor_margin=m) for m in (0.0, 0.3, 2.0)]
     assert counts[0] > reacquired() > counts[1] > counts[2] == 0
     assert reacquired(anchor="off") == 0
+
+
+def test_a_preset_is_built_once_and_overrides_leave_it_alone() -> None:
+    first = merge_config(TrackerConfig, "lk-first")
+    assert merge_config(TrackerConfig, "lk-first") is first  # a per-frame call does not rebuild it
+    assert first == merge_config(TrackerConfig, None, lk_pass={"refresh": 0})
+    changed = merge_config(TrackerConfig, "lk-first", max_points=7, lk_pass={"fb": 0.5})
+    assert (changed.max_points, changed.lk_pass.fb, changed.lk_pass.refresh) == (7, 0.5, 0)
+    assert merge_config(TrackerConfig, "lk-first") == merge_config(TrackerConfig, None, lk_pass={"refresh": 0})
+    assert merge_config(MatchConfig, None) is merge_config(MatchConfig, "default")
+    assert merge_config(MatchConfig, None) != merge_config(TrackerConfig, None)  # one per config class
+    with pytest.raises(ValueRangeError, match="preset"):
+        merge_config(TrackerConfig, "lk_first")

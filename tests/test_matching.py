@@ -150,8 +150,13 @@ def test_coarse_auto_runs_the_coarse_levels_only_where_the_fine_match_fails(astr
         if fine_only:  # every fine match passes: one level's patches only, the same matches
             assert counts["auto"] == 2 * n
             torch.testing.assert_close(outs["auto"]["keypoints1"], outs["always"]["keypoints1"], atol=0.05, rtol=0)
-        else:  # the failures run both levels again
-            assert counts["auto"] > 2 * n
+        else:  # the failures run both levels again, from the fine source maps of the first pass
+            fine = local_match(image, moved, kps, net, coarse=mode, **{**cfg, "levels": 1})
+            failed = int((fine["reason"] != 0).sum())
+            assert 0 < failed
+            # 2 patches per point for the fine pass, then per failure the coarse level's source and target and
+            # the fine target: its fine source is not described again
+            assert counts["auto"] == 2 * n + 3 * failed
     # a batch whose rows fail differently: each row is re-run on its own failures
     both = local_match(
         torch.cat([image, image]), torch.cat([small, large]), kps.expand(2, -1, -1), net, coarse="auto", **cfg

@@ -20,6 +20,7 @@ from kornia_selc import (
     optical_flow,
 )
 from kornia_selc.optical_flow import calc_optical_flow, clear_matcher_cache
+from kornia_selc.supervision import bidirectional_lk
 
 _CAMERA = skimage.data.camera()
 
@@ -327,7 +328,7 @@ def test_lk_pass_keeps_lk_where_it_is_sure_and_matches_the_rest(points: np.ndarr
     hard = (cv2.GaussianBlur(view(1.5, -0.5), (0, 0), 2.0) * 0.5 + 60).astype(np.uint8)
     p1, st, err = calc_optical_flow(prev, hard, points, None, descriptor=net, lk_pass=True, lk_pass_fb=0.1)
     full, full_st, full_err = calc_optical_flow(prev, hard, points, None, descriptor=net)
-    _, lk_ok, fb = optical_flow.bidirectional_lk(prev, hard, torch.from_numpy(points[:, 0]), fb_threshold=0.1)
+    _, lk_ok, fb = bidirectional_lk(prev, hard, torch.from_numpy(points[:, 0]), fb_threshold=0.1)
     matched = ~lk_ok.numpy()
     assert matched.sum() > 5
     assert np.allclose(p1[matched], full[matched], atol=1e-4)
@@ -363,3 +364,81 @@ def test_lk_pass_makes_float_images_only_for_the_descriptor(points: np.ndarray, 
         calc_optical_flow(prev, prev.astype(np.float32), points, None, descriptor=net, lk_pass=True)
     with pytest.raises(DTypeError, match="prev_img"):
         calc_optical_flow(prev.astype(np.int32), prev, points, None, descriptor=net, lk_pass=True)
+
+
+def _lk_calls(monkeypatch) -> list:
+    """Count OpenCV's LK runs: the points of each call."""
+    import kornia_selc.supervision.lk as lk_module
+
+    runs: list = []
+    real = lk_module.cv2.calcOpticalFlowPyrLK
+
+    class _Cv2:
+        def __getattr__(self, name: str):
+            return getattr(cv2, name)
+
+        @staticmethod
+        def calcOpticalFlowPyrLK(*args, **kwargs):
+            runs.append(len(args[2]))
+            return real(*args, **kwargs)
+
+    monkeypatch.setattr(lk_module, "cv2", _Cv2())
+    return runs
+
+
+def test_the_forward_backward_idiom_reuses_the_first_calls_backward_run(points: np.ndarray, net, monkeypatch) -> None:
+    prev, nxt = view(), view(1.5, -0.5)
+    args = {"winSize": (15, 15), "maxLevel": 2, "descriptor": net, "lk_pass": True}
+    clear_matcher_cache()
+    p1, st, _ = calc_optical_flow(prev, nxt, points, None, **args)
+    clear_matcher_cache()
+    fresh = calc_optical_flow(nxt, prev, p1, None, **args)  # without the first call's run
+    clear_matcher_cache()
+    runs = _lk_calls(monkeypatch)
+    p1b, _, _ = calc_optical_flow(prev, nxt, points, None, **args)
+    back = calc_optical_flow(nxt, prev, p1b, None, **args)  # OpenCV's lk_track.py: p0r = flow(img1, img0, p1)
+    n = len(points)
+    assert runs == [n, n, n]  # the second call's forward run is the first call's backward run
+    for a, b in zip(back, fresh):
+        np.testing.assert_array_equal(a, b)
+    assert np.abs(back[0] - points).max() < 0.1 and bool(st.all())
+    # points moved since (a row of p1 changed): LK runs again for those only, the same results as without
+    moved = p1b.copy()
+    moved[:3] += 0.25
+    clear_matcher_cache()
+    fresh = calc_optical_flow(nxt, prev, moved, None, **args)
+    calc_optical_flow(prev, nxt, points, None, **args)
+    runs.clear()
+    for a, b in zip(calc_optical_flow(nxt, prev, moved, None, **args), fresh):
+        np.testing.assert_array_equal(a, b)
+    assert runs == [3, n]
+
+
+def test_the_reused_run_needs_the_same_pixels_and_settings(points: np.ndarray, net, monkeypatch) -> None:
+    prev, nxt = view(), view(1.5, -0.5)
+    args = {"winSize": (15, 15), "maxLevel": 2, "descriptor": net, "lk_pass": True}
+    n = len(points)
+    runs = _lk_calls(monkeypatch)
+    for change in ("pixels", "settings", "thread"):
+        clear_matcher_cache()
+        p1, _, _ = calc_optical_flow(prev, nxt, points, None, **args)
+        runs.clear()
+        second = dict(args)
+        image = nxt
+        if change == "pixels":  # the caller wrote a new frame into the same array
+            image = nxt.copy()
+            calc_optical_flow(prev, image, points, None, **args)
+            image[100:140, 100:140] = 255 - image[100:140, 100:140]
+            runs.clear()
+        if change == "settings":
+            second["winSize"] = (21, 21)
+        if change == "thread":  # each thread keeps its own last run
+            import threading
+
+            worker = threading.Thread(target=calc_optical_flow, args=(image, prev, p1, None), kwargs=second)
+            worker.start()
+            worker.join()
+            assert runs[:2] == [n, n]
+            continue
+        calc_optical_flow(image, prev, p1, None, **second)
+        assert runs[:2] == [n, n], change  # nothing reused

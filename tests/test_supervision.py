@@ -9,6 +9,7 @@ from kornia_selc import DTypeError, ShapeError, ValueRangeError, extract_patches
 from kornia_selc.supervision import (
     BidirectionalLK,
     bidirectional_lk,
+    bidirectional_lk_u8,
     concat_samples,
     detect_fast,
     lk_match_targets,
@@ -412,3 +413,47 @@ def test_lk_match_targets_in_half_precision() -> None:
 def test_bidirectional_lk_refuses_two_image_sizes() -> None:
     with pytest.raises(ShapeError, match="one size"):
         bidirectional_lk(torch.rand(1, 1, 64, 64), torch.rand(1, 1, 48, 80), torch.rand(1, 5, 2) * 40)
+
+
+def test_bidirectional_lk_u8_gives_the_checked_functions_values() -> None:
+    img0 = skimage.data.camera()[:256, :320]
+    img1 = np.ascontiguousarray(np.roll(img0, (2, 3), axis=(0, 1)))
+    corners = cv2.goodFeaturesToTrack(img0[20:-20, 20:-20], 12, 0.05, 10).reshape(-1, 2) + 20.0
+    pts = np.float32([*corners.tolist(), [-5.0, 10.0]])
+    init = pts + np.float32([3.0, 2.0])
+    for guess in (None, init):
+        ref = bidirectional_lk(img0, img1, torch.from_numpy(pts), None if guess is None else torch.from_numpy(guess))
+        fast = bidirectional_lk_u8(img0, img1, pts, guess)
+        for a, b in zip(ref, fast):
+            np.testing.assert_array_equal(a.numpy(), b)
+    assert bool(fast[1][:-1].all()) and not bool(fast[1][-1])  # the point outside the image is not tracked
+    np.testing.assert_allclose(fast[0][:-1] - pts[:-1], np.tile([3.0, 2.0], (len(corners), 1)), atol=0.05)
+
+
+def test_bidirectional_lk_u8_checks_its_settings_every_time() -> None:
+    img = np.zeros((32, 32), np.uint8)
+    pts = np.zeros((1, 2), np.float32)
+    bidirectional_lk_u8(img, img, pts, win_size=21)
+    for bad in ({"win_size": 1}, {"win_size": 21.0}, {"levels": True}, {"fb_threshold": -1.0}, {"min_ncc": 2.0}):
+        with pytest.raises((ValueRangeError, DTypeError)):  # the settings of a valid call do not vouch for these
+            bidirectional_lk_u8(img, img, pts, **bad)
+
+
+def test_bidirectional_lk_u8_names_a_wrong_input() -> None:
+    img = np.zeros((32, 32), np.uint8)
+    pts = np.zeros((3, 2), np.float32)
+    cases = [
+        ((img.astype(np.float32), img, pts), DTypeError, "gray0"),
+        ((img, img[None], pts), DTypeError, "gray1"),
+        ((img, img[:16], pts), ShapeError, "one size"),
+        ((img, img, pts.astype(np.float64)), DTypeError, "points0"),
+        ((img, img, pts[:, :1]), ShapeError, "points0"),
+        ((img, img, pts, pts[:2]), ShapeError, "points1_init"),
+    ]
+    for args, error, match in cases:
+        with pytest.raises(error, match=match):
+            bidirectional_lk_u8(*args)
+    with pytest.raises(DTypeError, match="memo"):
+        bidirectional_lk_u8(img, img, pts, memo="last")
+    with pytest.raises((ValueRangeError, DTypeError), match="win_size"):
+        bidirectional_lk_u8(img, img, pts, win_size=np.array([21]))  # unhashable: checked all the same

@@ -27,7 +27,7 @@ carries a gradient: the supervision is a fixed target. FAST detection lives in :
 from __future__ import annotations
 
 from ..detection import FastDetector, detect_fast
-from .lk import MIN_NCC, BidirectionalLK, bidirectional_lk, track_sequence
+from .lk import MIN_NCC, BidirectionalLK, LKRunMemo, bidirectional_lk, bidirectional_lk_u8, track_sequence
 from .samples import concat_samples, make_pair_samples, make_sequence_samples
 from .targets import IGNORE, UNMATCHED, chain_matches, lk_match_targets
 
@@ -37,7 +37,9 @@ __all__ = [
     "UNMATCHED",
     "BidirectionalLK",
     "FastDetector",
+    "LKRunMemo",
     "bidirectional_lk",
+    "bidirectional_lk_u8",
     "chain_matches",
     "concat_samples",
     "detect_fast",

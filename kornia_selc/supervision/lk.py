@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Sequence, Union
+import functools
+from typing import Any, NamedTuple, Optional, Sequence, Union
 
 import cv2
 import numpy as np
@@ -22,7 +23,7 @@ from ..detection import (
 from ..errors import DTypeError, ShapeError, ValueRangeError
 from ..frames import gray_u8
 
-__all__ = ["MIN_NCC", "BidirectionalLK", "bidirectional_lk", "track_sequence"]
+__all__ = ["MIN_NCC", "BidirectionalLK", "LKRunMemo", "bidirectional_lk", "bidirectional_lk_u8", "track_sequence"]
 
 
 #: Default smallest NCC of the LK windows of a kept pair: no test (see :func:`bidirectional_lk`).
@@ -50,6 +51,55 @@ class _LKConfig(NamedTuple):
             if not -1.0 < self.min_ncc <= 1.0:
                 raise ValueRangeError(f"min_ncc must be in (-1, 1], got {self.min_ncc}")
         return self
+
+
+@functools.lru_cache(maxsize=32, typed=True)
+def _lk_config(
+    win_size: int, levels: int, fb_threshold: float, max_iterations: int, epsilon: float, min_ncc: Optional[float]
+) -> _LKConfig:
+    """The checked settings of :func:`bidirectional_lk`, checked once per set of values (a video's per-frame
+    calls pass the same ones); a value out of range raises, as the check does."""
+    return _LKConfig(win_size, levels, fb_threshold, max_iterations, epsilon, min_ncc).check()
+
+
+def _checked_config(*values: object) -> _LKConfig:
+    """:func:`_lk_config` of ``values``; an unhashable one (which no check accepts) is checked directly."""
+    try:
+        return _lk_config(*values)  # type: ignore[arg-type]
+    except TypeError:
+        if all(_hashable(v) for v in values):
+            raise
+        return _LKConfig(*values).check()  # type: ignore[arg-type]
+
+
+def _hashable(value: object) -> bool:
+    try:
+        hash(value)
+    except TypeError:
+        return False
+    return True
+
+
+def _check_u8_pair(gray0: Any, gray1: Any, points0: Any, points1_init: Any, memo: object) -> None:
+    """The inputs of :func:`bidirectional_lk_u8`: a few attribute tests, no copy."""
+    for name, image in (("gray0", gray0), ("gray1", gray1)):
+        if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
+            shown = type(image).__name__
+            if isinstance(image, np.ndarray):
+                shown = f"{image.dtype} array of shape {image.shape}"
+            raise DTypeError(f"{name} must be an 8-bit gray HxW numpy image, got {shown}")
+    if gray0.shape != gray1.shape:
+        raise ShapeError(f"gray0 {gray0.shape} and gray1 {gray1.shape} must have one size")
+    for name, points in (("points0", points0), ("points1_init", points1_init)):
+        if points is None and name == "points1_init":
+            continue
+        if not isinstance(points, np.ndarray) or points.dtype != np.float32:
+            shown = f"{points.dtype} array" if isinstance(points, np.ndarray) else type(points).__name__
+            raise DTypeError(f"{name} must be a float32 numpy array of shape (N,2), got {shown}")
+        if points.ndim != 2 or points.shape[1] != 2 or points.shape[0] != points0.shape[0]:
+            raise ShapeError(f"{name} must have shape (N,2) with N the points of points0, got {points.shape}")
+    if memo is not None and not isinstance(memo, LKRunMemo):
+        raise DTypeError(f"memo must be an LKRunMemo or None, got {type(memo).__name__}")
 
 
 def _inside(points: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -85,11 +135,85 @@ def _ncc(gray0: np.ndarray, gray1: np.ndarray, p0: np.ndarray, p1: np.ndarray, s
     return np.where(den > 1e-6, (a * b).sum(axis=1) / np.maximum(den, 1e-6), 0.0).astype(np.float32)
 
 
+def _same_image(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two uint8 images hold the same pixels (a sample of rows first: other frames differ there)."""
+    return a.shape == b.shape and np.array_equal(a[::16], b[::16]) and np.array_equal(a, b)
+
+
+class LKRunMemo:
+    """The backward run of the last bidirectional LK call (copies of its images, its start points, settings
+    and results), for OpenCV's forward-backward idiom: a second call with the images swapped, from the points
+    the first call returned (``p0r = flow(img1, img0, p1)``, as in OpenCV's ``lk_track.py`` sample). That
+    call's forward run, for every point it starts where the first call's backward run started, is that run:
+    the same images, start and settings give OpenCV's same result (each point is tracked on its own), so
+    :func:`bidirectional_lk_u8` takes it from the memo and runs LK only for the other points. A call whose
+    images differ (a video's next pair) runs as it would without the memo.
+
+    Example:
+        >>> import numpy as np, skimage.data
+        >>> img0 = skimage.data.camera()
+        >>> img1 = np.roll(img0, 3, axis=1)
+        >>> memo, pts = LKRunMemo(), np.float32([[200.0, 63.0], [300.0, 250.0]])
+        >>> p1, valid, _ = bidirectional_lk_u8(img0, img1, pts, memo=memo)
+        >>> back, valid_back, _ = bidirectional_lk_u8(img1, img0, p1, memo=memo)
+        >>> memo.reused, bool(valid_back.all()), bool(np.abs(back - pts).max() < 0.05)
+        (2, True, True)
+    """
+
+    def __init__(self) -> None:
+        self._run: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, _LKConfig, np.ndarray, np.ndarray]] = None
+        #: points whose forward run the last call took from the memo
+        self.reused = 0
+
+    def keep(
+        self,
+        src: np.ndarray,
+        dst: np.ndarray,
+        start: np.ndarray,
+        cfg: _LKConfig,
+        found: np.ndarray,
+        status: np.ndarray,
+        reversed_run: bool = False,
+    ) -> None:
+        """Remember a run of LK from ``src`` into ``dst``: its start points ``(N,1,2)`` and results.
+        ``reversed_run``: ``src`` and ``dst`` hold the pixels of the kept run's ``dst`` and ``src`` (the call that
+        :meth:`recall` served), whose copies are kept instead of new ones."""
+        run = self._run
+        if reversed_run and run is not None:
+            self._run = (run[1], run[0], start.copy(), cfg, found, status)
+        else:
+            self._run = (src.copy(), dst.copy(), start.copy(), cfg, found, status)
+
+    def recall(
+        self, src: np.ndarray, dst: np.ndarray, start: np.ndarray, cfg: _LKConfig
+    ) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """For a run from ``src`` into ``dst`` (no initial guesses) of the points ``start (N,1,2)``: the rows the
+        kept run started alike, and its results ``(N,1,2)`` and statuses ``(N,1)`` (copies); ``None`` when
+        none applies."""
+        run = self._run
+        if run is None or run[3] != cfg or run[2].shape != start.shape:
+            return None
+        if not (_same_image(run[0], src) and _same_image(run[1], dst)):
+            return None
+        rows = (run[2] == start).all(axis=(1, 2))
+        if not rows.any():
+            return None
+        return rows, run[4].copy(), run[5].copy()
+
+
 def _lk_one(
-    gray0: np.ndarray, gray1: np.ndarray, points0: np.ndarray, init: Optional[np.ndarray], cfg: _LKConfig
+    gray0: np.ndarray,
+    gray1: np.ndarray,
+    points0: np.ndarray,
+    init: Optional[np.ndarray],
+    cfg: _LKConfig,
+    memo: Optional[LKRunMemo] = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Bidirectional LK on one uint8 pair; returns ``points1 (N,2)``, ``valid (N,)``, ``fb_error (N,)``."""
+    """Bidirectional LK on one uint8 pair; returns ``points1 (N,2)``, ``valid (N,)``, ``fb_error (N,)``. With a
+    ``memo``, the forward run of the points it knows is taken from it, and the backward run is kept in it."""
     n = points0.shape[0]
+    if memo is not None:
+        memo.reused = 0
     if n == 0:
         return np.zeros((0, 2), np.float32), np.zeros((0,), bool), np.zeros((0,), np.float32)
     h0, w0 = gray0.shape
@@ -109,8 +233,19 @@ def _lk_one(
     guess = None
     if init is not None:
         guess = np.where(np.isfinite(init), init, points0).astype(np.float32).reshape(-1, 1, 2)
-    p1, st1, _ = lk(gray0, gray1, p0, guess)
-    p0b, st0, _ = lk(gray1, gray0, np.ascontiguousarray(p1, dtype=np.float32), None)
+    known = memo.recall(gray0, gray1, p0, cfg) if memo is not None and guess is None else None
+    if known is None:
+        p1, st1, _ = lk(gray0, gray1, p0, guess)
+    else:  # the memo's run for the points it started alike, LK for the others
+        rows, p1, st1 = known
+        todo = np.flatnonzero(~rows)
+        if todo.size > 0:
+            p1[todo], st1[todo], _ = lk(gray0, gray1, p0[todo], None)
+        memo.reused = int(rows.sum())  # type: ignore[union-attr]
+    start = np.ascontiguousarray(p1, dtype=np.float32)
+    p0b, st0, _ = lk(gray1, gray0, start, None)
+    if memo is not None:
+        memo.keep(gray1, gray0, start, cfg, p0b, st0, reversed_run=known is not None)
     p1 = p1.reshape(n, 2).astype(np.float32)
     ok = usable & (st1.reshape(n) == 1) & (st0.reshape(n) == 1)
     fb = np.linalg.norm(p0b.reshape(n, 2) - points0, axis=1).astype(np.float32)
@@ -120,6 +255,41 @@ def _lk_one(
         idx = np.flatnonzero(valid)
         valid[idx] = _ncc(gray0, gray1, points0[idx], p1[idx], cfg.win_size) >= cfg.min_ncc
     return p1, valid, fb
+
+
+def bidirectional_lk_u8(
+    gray0: np.ndarray,
+    gray1: np.ndarray,
+    points0: np.ndarray,
+    points1_init: Optional[np.ndarray] = None,
+    win_size: int = 21,
+    levels: int = 3,
+    fb_threshold: float = 0.5,
+    max_iterations: int = 30,
+    epsilon: float = 0.01,
+    min_ncc: Optional[float] = MIN_NCC,
+    memo: Optional[LKRunMemo] = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`bidirectional_lk` of one pair that its caller has checked, for per-frame loops: ``gray0`` and
+    ``gray1`` 8-bit gray ``HxW`` numpy images of one size, ``points0`` and ``points1_init`` float32 ``(N,2)``
+    numpy arrays. The inputs get a few attribute tests and the LK settings their check once per set of values
+    (a wrong type or shape raises :class:`~kornia_selc.errors.DTypeError` or
+    :class:`~kornia_selc.errors.ShapeError`, naming the argument). Returns numpy arrays ``points1 (N,2)``,
+    ``valid (N,)`` and ``fb_error (N,)``, the values :func:`bidirectional_lk` gives. With a ``memo``
+    (:class:`LKRunMemo`), OpenCV's forward-backward idiom runs three LK passes instead of four, with the same
+    results.
+
+    Example:
+        >>> import numpy as np, skimage.data
+        >>> img0 = skimage.data.camera()
+        >>> pts = np.float32([[200.0, 63.0], [300.0, 250.0]])
+        >>> pts1, valid, fb = bidirectional_lk_u8(img0, np.roll(img0, 3, axis=1), pts)
+        >>> bool(valid.all()), bool(np.allclose(pts1 - pts, [3.0, 0.0], atol=0.05))
+        (True, True)
+    """
+    _check_u8_pair(gray0, gray1, points0, points1_init, memo)
+    cfg = _checked_config(win_size, levels, fb_threshold, max_iterations, epsilon, min_ncc)
+    return _lk_one(gray0, gray1, points0, points1_init, cfg, memo)
 
 
 def bidirectional_lk(
@@ -177,7 +347,7 @@ def bidirectional_lk(
         >>> bool(valid.all()), bool(((pts1 - pts) - torch.tensor([3.0, 2.0])).abs().max() < 0.1)
         (True, True)
     """
-    cfg = _LKConfig(win_size, levels, fb_threshold, max_iterations, epsilon, min_ncc).check()
+    cfg = _checked_config(win_size, levels, fb_threshold, max_iterations, epsilon, min_ncc)
     for name, value in (("image0", image0), ("image1", image1), ("points0", points0), ("points1_init", points1_init)):
         if isinstance(value, torch.Tensor):
             check_tensor(value, name)  # refuses 'meta' tensors, which hold no pixels

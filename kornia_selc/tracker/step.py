@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from ..maps import DescriptorMaps
-from ..supervision.lk import bidirectional_lk
+from ..supervision.lk import bidirectional_lk_u8
 from .config import TrackerConfig
 from .output import LossReason
 
@@ -103,17 +103,17 @@ def lk_pass(
     idx = seen.nonzero().squeeze(1)
     if idx.numel() == 0:
         return easy, positions, fb
-    p1, valid, err = bidirectional_lk(
+    p1, valid, err = bidirectional_lk_u8(
         gray0,
         gray1,
-        last[idx].float().cpu(),
-        predicted[idx].float().cpu(),
+        last[idx].to("cpu", torch.float32).numpy(),
+        predicted[idx].to("cpu", torch.float32).numpy(),
         win_size=config.lk_pass.window,
         levels=config.lk_pass.levels,
         fb_threshold=config.lk_pass.fb,
         min_ncc=config.lk_pass.min_ncc,
     )
-    positions[idx] = p1.to(positions)
-    fb[idx] = err.to(fb)
-    easy[idx] = valid.to(seen.device)
+    positions[idx] = torch.from_numpy(p1).to(positions)
+    fb[idx] = torch.from_numpy(err).to(fb)
+    easy[idx] = torch.from_numpy(valid).to(seen.device)
     return easy, positions, fb
