@@ -288,6 +288,9 @@ def _preset(kind: type[_Config], name: str) -> _Config:
 def merge_config(kind: type[_Config], config: Union[_Config, str, None] = None, /, **overrides: Any) -> _Config:
     """One merge of defaults, a preset or config, and keyword overrides, checked once.
 
+    A preset is built and checked once per config class: without overrides, every call returns that same (frozen)
+    instance, so a per-frame call costs a lookup.
+
     A nested config (:attr:`MatchConfig.photometric`, :attr:`~kornia_selc.tracker.TrackerConfig.acceptance`)
     takes a dict of its settings, merged into the preset's or config's, or an instance, which replaces it.
 

@@ -230,6 +230,23 @@ def _float_images(
     return image0, image1
 
 
+def _lk_pass_floats(
+    prev_img: np.ndarray, next_img: np.ndarray, run: DenseDescriptor, device: torch.device, swapped: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`_float_images` of an ``lk_pass`` call; ``swapped``: its images are the last call's, swapped (its
+    :class:`~kornia_selc.supervision.lk.LKRunMemo` compared their pixels), whose float copies are taken where
+    both are 8-bit gray (a float copy is a function of those pixels alone). The copies are kept for the next call."""
+    gray = prev_img.dtype == np.uint8 and prev_img.ndim == 2 and next_img.dtype == np.uint8 and next_img.ndim == 2
+    key = (device, run.dtype, run.in_channels)
+    last = getattr(_LK_RUNS, "floats", None)
+    if swapped and gray and last is not None and last[2] == key:
+        image0, image1 = last[1], last[0]
+    else:
+        image0, image1 = _float_images(prev_img, next_img, run, device)
+    _LK_RUNS.floats = (image0, image1, key) if gray else None
+    return image0, image1
+
+
 def _check_lk_args(win_size: object, max_level: object, flags: object) -> None:
     sides = win_size if isinstance(win_size, (tuple, list)) else (win_size,)
     if len(sides) not in (1, 2):
@@ -291,7 +308,8 @@ def calc_optical_flow(
     forward-backward idiom (``p0r = calc_optical_flow(next, prev, p1, ...)`` right after the call that returned
     ``p1``, as OpenCV's ``lk_track.py`` sample does) the second call reuses the first one's backward LK run for the
     points LK kept, which is its own forward run (the same images, which are compared, and points), so the pair costs
-    three LK runs instead of four, with the same results.
+    three LK runs instead of four, and for 8-bit gray images it takes the first call's float copies of them, with
+    the same results.
 
     The descriptor runs under :func:`torch.inference_mode` on ``backend`` (:mod:`kornia_selc.backends`); it
     (and the shipped descriptor) is prepared once per (descriptor, device, backend) and reused by later calls
@@ -381,8 +399,13 @@ def calc_optical_flow(
             lk_p1, lk_ok, lk_fb = _lk_pass(gray0, gray1, points0, guess, winSize, int(maxLevel), criteria, lk_pass_fb)
             p1[lk_ok], st[lk_ok], e[lk_ok] = lk_p1[lk_ok], 1, lk_fb[lk_ok]
             hard = np.flatnonzero(~lk_ok)
+            if hard.size == 0:
+                _LK_RUNS.floats = None  # no float copies of this call's images to keep
         if hard.size > 0:
-            image0, image1 = _float_images(prev_img, next_img, run, dev)
+            if lk_pass:
+                image0, image1 = _lk_pass_floats(prev_img, next_img, run, dev, _LK_RUNS.memo.swapped)
+            else:
+                image0, image1 = _float_images(prev_img, next_img, run, dev)
             size = (int(image0.shape[-2]), int(image0.shape[-1]))
             pyramid = lk_search_pyramid(size, cfg, winSize, int(maxLevel))
             kps0 = torch.from_numpy(points0[hard]).to(dev)[None]  # float32 positions whatever the descriptor's dtype

@@ -442,3 +442,29 @@ def test_the_reused_run_needs_the_same_pixels_and_settings(points: np.ndarray, n
             continue
         calc_optical_flow(image, prev, p1, None, **second)
         assert runs[:2] == [n, n], change  # nothing reused
+
+
+def test_the_idiom_takes_the_float_copies_of_gray_images_from_the_first_call(points: np.ndarray, net, monkeypatch):
+    made: list = []
+    convert = optical_flow.as_image
+    monkeypatch.setattr(optical_flow, "as_image", lambda *a, **k: made.append(a[1]) or convert(*a, **k))
+    prev = view()
+    hard = (cv2.GaussianBlur(view(1.5, -0.5), (0, 0), 2.0) * 0.5 + 60).astype(np.uint8)  # LK unsure of many
+    args = {"descriptor": net, "lk_pass": True, "lk_pass_fb": 0.1}
+    for bgr in (False, True):
+        img0, img1 = (prev, hard) if not bgr else (cv2.cvtColor(prev, 8), cv2.cvtColor(hard, 8))  # GRAY2BGR
+        clear_matcher_cache()
+        p1, _, _ = calc_optical_flow(img0, img1, points, None, **args)
+        clear_matcher_cache()
+        fresh = calc_optical_flow(img1, img0, p1, None, **args)
+        clear_matcher_cache()
+        calc_optical_flow(img0, img1, points, None, **args)
+        made.clear()
+        back = calc_optical_flow(img1, img0, p1, None, **args)
+        for a, b in zip(back, fresh):
+            np.testing.assert_array_equal(a, b)
+        assert made == (["prev_img", "next_img"] if bgr else [])  # gray: the first call's copies, swapped
+        # a later pair (the video's next frame) converts its own
+        made.clear()
+        calc_optical_flow(img1, img0[::-1].copy(), p1, None, **args)
+        assert made == ["prev_img", "next_img"]

@@ -146,8 +146,9 @@ class LKRunMemo:
     the first call returned (``p0r = flow(img1, img0, p1)``, as in OpenCV's ``lk_track.py`` sample). That
     call's forward run, for every point it starts where the first call's backward run started, is that run:
     the same images, start and settings give OpenCV's same result (each point is tracked on its own), so
-    :func:`bidirectional_lk_u8` takes it from the memo and runs LK only for the other points. A call whose
-    images differ (a video's next pair) runs as it would without the memo.
+    :func:`bidirectional_lk_u8` takes it from the memo and runs LK only for the other points, and sets
+    :attr:`swapped` (:func:`~kornia_selc.calc_optical_flow` then takes the first call's float copies of 8-bit
+    gray images too). A call whose images differ (a video's next pair) runs as it would without the memo.
 
     Example:
         >>> import numpy as np, skimage.data
@@ -164,6 +165,8 @@ class LKRunMemo:
         self._run: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, _LKConfig, np.ndarray, np.ndarray]] = None
         #: points whose forward run the last call took from the memo
         self.reused = 0
+        #: whether the last call's images were the kept run's, pixel for pixel (its images swapped)
+        self.swapped = False
 
     def keep(
         self,
@@ -176,10 +179,10 @@ class LKRunMemo:
         reversed_run: bool = False,
     ) -> None:
         """Remember a run of LK from ``src`` into ``dst``: its start points ``(N,1,2)`` and results.
-        ``reversed_run``: ``src`` and ``dst`` hold the pixels of the kept run's ``dst`` and ``src`` (the call that
-        :meth:`recall` served), whose copies are kept instead of new ones."""
+        ``reversed_run``: ``src`` and ``dst`` hold the pixels of the kept run's ``dst`` and ``src`` (:meth:`recall`
+        found them so: :attr:`swapped`), whose copies are kept instead of new ones."""
         run = self._run
-        if reversed_run and run is not None:
+        if reversed_run and run is not None and self.swapped:
             self._run = (run[1], run[0], start.copy(), cfg, found, status)
         else:
             self._run = (src.copy(), dst.copy(), start.copy(), cfg, found, status)
@@ -189,11 +192,10 @@ class LKRunMemo:
     ) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """For a run from ``src`` into ``dst`` (no initial guesses) of the points ``start (N,1,2)``: the rows the
         kept run started alike, and its results ``(N,1,2)`` and statuses ``(N,1)`` (copies); ``None`` when
-        none applies."""
+        none applies. Sets :attr:`swapped`."""
         run = self._run
-        if run is None or run[3] != cfg or run[2].shape != start.shape:
-            return None
-        if not (_same_image(run[0], src) and _same_image(run[1], dst)):
+        self.swapped = run is not None and _same_image(run[1], dst) and _same_image(run[0], src)
+        if not self.swapped or run is None or run[3] != cfg or run[2].shape != start.shape:
             return None
         rows = (run[2] == start).all(axis=(1, 2))
         if not rows.any():
@@ -213,7 +215,7 @@ def _lk_one(
     ``memo``, the forward run of the points it knows is taken from it, and the backward run is kept in it."""
     n = points0.shape[0]
     if memo is not None:
-        memo.reused = 0
+        memo.reused, memo.swapped = 0, False
     if n == 0:
         return np.zeros((0, 2), np.float32), np.zeros((0,), bool), np.zeros((0,), np.float32)
     h0, w0 = gray0.shape
@@ -245,7 +247,7 @@ def _lk_one(
     start = np.ascontiguousarray(p1, dtype=np.float32)
     p0b, st0, _ = lk(gray1, gray0, start, None)
     if memo is not None:
-        memo.keep(gray1, gray0, start, cfg, p0b, st0, reversed_run=known is not None)
+        memo.keep(gray1, gray0, start, cfg, p0b, st0, reversed_run=memo.swapped)
     p1 = p1.reshape(n, 2).astype(np.float32)
     ok = usable & (st1.reshape(n) == 1) & (st0.reshape(n) == 1)
     fb = np.linalg.norm(p0b.reshape(n, 2) - points0, axis=1).astype(np.float32)
