@@ -309,7 +309,8 @@ def calc_optical_flow(
     ``p1``, as OpenCV's ``lk_track.py`` sample does) the second call reuses the first one's backward LK run for the
     points LK kept, which is its own forward run (the same images, which are compared, and points), so the pair costs
     three LK runs instead of four, and for 8-bit gray images it takes the first call's float copies of them, with
-    the same results.
+    the same results (each thread keeps its last pair's copies until its next call; :func:`clear_matcher_cache`
+    frees them).
 
     The descriptor runs under :func:`torch.inference_mode` on ``backend`` (:mod:`kornia_selc.backends`); it
     (and the shipped descriptor) is prepared once per (descriptor, device, backend) and reused by later calls
