@@ -478,7 +478,7 @@ def match_pyramid(
     if cfg.coarse == "auto" and pyramid.coarse:
         # the fine level around the initial guesses first; the coarse levels only where it fails
         res = _run_levels(pyramid, fine_steps, descriptor, image0, image1, keypoints0, centres, cfg)
-        texture0 = _source_texture(res, pyramid, image0, keypoints0)
+        texture0 = _source_texture(res, keypoints0)
         failed = _verdict(res, keypoints0, texture0, image0, image1, cfg) != 0
         for i in range(b):
             idx = failed[i].nonzero().squeeze(1)
@@ -499,7 +499,7 @@ def match_pyramid(
     else:
         steps = list(pyramid.coarse) + fine_steps
         res = _run_levels(pyramid, steps, descriptor, image0, image1, keypoints0, centres, cfg)
-        texture0 = _source_texture(res, pyramid, image0, keypoints0)
+        texture0 = _source_texture(res, keypoints0)
     keypoints1 = res.keypoints1
     if cfg.photometric.window is not None:
         gray0 = to_channels(image0, 1, "image0")
@@ -565,14 +565,13 @@ def _run_levels(
     return res.replace(consistent=consistent, patches0=fine_patches0)
 
 
-def _source_texture(
-    res: LevelMatch, pyramid: SearchPyramid, image0: torch.Tensor, keypoints0: torch.Tensor
-) -> torch.Tensor:
-    """:func:`patch_texture` :math:`(B,N)` of the keypoints' fine source patches: those the fine level cut
-    (``res.patches0``, from :func:`_run_levels`), else cut here."""
+def _source_texture(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:
+    """:func:`patch_texture` :math:`(B,N)` of the keypoints' fine source patches, which the first fine pass of
+    :func:`_run_levels` cut (``res.patches0``; every run from the keypoints themselves has one)."""
+    if res.patches0 is None:  # pragma: no cover
+        raise AssertionError("the run cut no fine source patches")
     b, n = keypoints0.shape[:2]
-    patches = res.patches0 if res.patches0 is not None else pyramid.fine.extract(image0, keypoints0.detach())
-    return patch_texture(patches.detach()).view(b, n)
+    return patch_texture(res.patches0.detach()).view(b, n)
 
 
 def _mutual_error(res: LevelMatch, keypoints0: torch.Tensor) -> torch.Tensor:

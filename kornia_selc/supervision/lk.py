@@ -65,19 +65,10 @@ def _lk_config(
 def _checked_config(*values: object) -> _LKConfig:
     """:func:`_lk_config` of ``values``; an unhashable one (which no check accepts) is checked directly."""
     try:
-        return _lk_config(*values)  # type: ignore[arg-type]
+        hash(values)
     except TypeError:
-        if all(_hashable(v) for v in values):
-            raise
         return _LKConfig(*values).check()  # type: ignore[arg-type]
-
-
-def _hashable(value: object) -> bool:
-    try:
-        hash(value)
-    except TypeError:
-        return False
-    return True
+    return _lk_config(*values)  # type: ignore[arg-type]
 
 
 def _check_u8_pair(gray0: Any, gray1: Any, points0: Any, points1_init: Any, memo: object) -> None:
@@ -176,13 +167,12 @@ class LKRunMemo:
         cfg: _LKConfig,
         found: np.ndarray,
         status: np.ndarray,
-        reversed_run: bool = False,
     ) -> None:
-        """Remember a run of LK from ``src`` into ``dst``: its start points ``(N,1,2)`` and results.
-        ``reversed_run``: ``src`` and ``dst`` hold the pixels of the kept run's ``dst`` and ``src`` (:meth:`recall`
-        found them so: :attr:`swapped`), whose copies are kept instead of new ones."""
+        """Remember a run of LK from ``src`` into ``dst``: its start points ``(N,1,2)`` and results. After a
+        :meth:`recall` that found the call's images to be the kept run's swapped (:attr:`swapped`), ``src`` and
+        ``dst`` hold the pixels of the kept ``dst`` and ``src``, whose copies are kept instead of new ones."""
         run = self._run
-        if reversed_run and run is not None and self.swapped:
+        if self.swapped and run is not None:
             self._run = (run[1], run[0], start.copy(), cfg, found, status)
         else:
             self._run = (src.copy(), dst.copy(), start.copy(), cfg, found, status)
@@ -247,7 +237,7 @@ def _lk_one(
     start = np.ascontiguousarray(p1, dtype=np.float32)
     p0b, st0, _ = lk(gray1, gray0, start, None)
     if memo is not None:
-        memo.keep(gray1, gray0, start, cfg, p0b, st0, reversed_run=memo.swapped)
+        memo.keep(gray1, gray0, start, cfg, p0b, st0)
     p1 = p1.reshape(n, 2).astype(np.float32)
     ok = usable & (st1.reshape(n) == 1) & (st0.reshape(n) == 1)
     fb = np.linalg.norm(p0b.reshape(n, 2) - points0, axis=1).astype(np.float32)
