@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Optional
 
+import cv2
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -28,7 +29,7 @@ from ._checks import (
     check_tensor,
     checks_enabled,
 )
-from ._graph import eager_cache
+from ._graph import eager_cache, in_graph
 from .errors import ShapeError, ValueRangeError
 
 __all__ = [
@@ -120,7 +121,11 @@ def patch_texture(patches: torch.Tensor) -> torch.Tensor:
         >>> patch_texture(torch.stack([torch.zeros(1, 8, 8), torch.eye(8)[None]])).round(decimals=3)
         tensor([0.0000, 0.3330])
     """
-    return patches.flatten(-3).float().std(dim=-1).to(patches.dtype)
+    values = patches.flatten(-3).to(torch.promote_types(patches.dtype, torch.float32))
+    # two passes in plain reductions: several times faster on the CPU than ``Tensor.std`` for a few hundred
+    # patches (80 against 750 us for 125 of 32x32 pixels), the same value to float32 rounding
+    centred = values - values.mean(dim=-1, keepdim=True)
+    return (centred * centred).sum(dim=-1).div(values.shape[-1] - 1).sqrt().to(patches.dtype)
 
 
 def _box_factor(scale: float) -> int:
@@ -148,7 +153,49 @@ def antialias_downsample(image: torch.Tensor, scale: float) -> tuple[torch.Tenso
     k = _box_factor(scale)
     if k == 1 or image.shape[-1] < k or image.shape[-2] < k:
         return image, 1
-    return F.avg_pool2d(image, kernel_size=k, stride=k), k
+    return _box_mean(image, k), k
+
+
+#: Smallest image (pixels per plane) whose block means :func:`_box_mean` takes from OpenCV's area resize.
+_AREA_RESIZE_PIXELS = 1 << 16
+
+
+def _box_mean(image: torch.Tensor, k: int) -> torch.Tensor:
+    """The means of the ``k x k`` blocks of ``image (B,C,H,W)`` -> ``(B,C,H//k,W//k)``
+    (``F.avg_pool2d(image, k, k)``: the last ``H % k`` rows and ``W % k`` columns are left out).
+
+    For a whole frame (a float32 CPU image of at least 65,536 pixels that takes no gradient), OpenCV's area
+    resize computes it, which reads the image once: several times faster than ``F.avg_pool2d`` on one thread
+    (0.16 against 2.9 ms for a 1280x720 image and ``k = 2``, 0.46 against 1.1 ms for ``k = 4``); the two agree
+    to float32 rounding (under 1e-6 for values in [0, 1]). Elsewhere (a batch of small crops, where
+    ``F.avg_pool2d`` is as fast or faster; a gradient, another device or dtype, a graph being compiled) it is
+    ``F.avg_pool2d``.
+
+    Example:
+        >>> _box_mean(torch.arange(16.0).reshape(1, 1, 4, 4), 2)
+        tensor([[[[ 2.5000,  4.5000],
+                  [10.5000, 12.5000]]]])
+    """
+    b, c, h, w = image.shape
+    hk, wk = h // k, w // k
+    if (
+        image.device.type != "cpu"
+        or image.dtype != torch.float32
+        or (image.requires_grad and torch.is_grad_enabled())
+        or in_graph()
+        or h * w < _AREA_RESIZE_PIXELS
+        or hk == 0
+        or wk == 0
+    ):
+        return F.avg_pool2d(image, kernel_size=k, stride=k)
+    out = image.new_empty((b, c, hk, wk))
+    for i in range(b):
+        for j in range(c):
+            plane = image[i, j, : hk * k, : wk * k].detach()
+            if plane.stride(-1) != 1:
+                plane = plane.contiguous()
+            cv2.resize(plane.numpy(), (wk, hk), dst=out[i, j].numpy(), interpolation=cv2.INTER_AREA)
+    return out
 
 
 def level_coordinates(points: torch.Tensor, k: int) -> torch.Tensor:

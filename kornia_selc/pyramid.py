@@ -28,13 +28,13 @@ from dataclasses import dataclass, field
 from typing import Any, Optional, Union
 
 import torch
-import torch.nn.functional as F
 
 from ._checks import check_choice, check_positive
 from .errors import DTypeError, ShapeError, ValueRangeError
 from .patches import (
     PADDING_MODES,
     _box_factor,
+    _box_mean,
     _image_to_patch,
     _patch_to_image,
     antialias_downsample,
@@ -178,7 +178,7 @@ class SearchLevel:
                 for x, y in zip(xs, ys)
             ]
         )  # (B*N,C,L,L): few crops, so slices of the image, one copy
-        filtered = F.avg_pool2d(crops, kernel_size=k, stride=k)  # the cells of the whole filtered image
+        filtered = _box_mean(crops, k)  # the cells of the whole filtered image
         local = level - torch.stack([ox, oy], dim=-1).to(level.dtype)
         patches = extract_patches(
             filtered,

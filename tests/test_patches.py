@@ -1,5 +1,6 @@
 import pytest
 import torch
+import torch.nn.functional as F
 
 from kornia_selc import (
     DTypeError,
@@ -11,14 +12,19 @@ from kornia_selc import (
     image_to_patch,
     patch_to_image,
 )
-from kornia_selc.patches import _box_factor, _pixel_to_grid, level_coordinates
+from kornia_selc.patches import (
+    _AREA_RESIZE_PIXELS,
+    _box_factor,
+    _box_mean,
+    _pixel_to_grid,
+    level_coordinates,
+    patch_texture,
+)
 from kornia_selc.pyramid import SearchLevel
 
 
 def _ramp_image(h: int = 40, w: int = 50) -> torch.Tensor:
-    ys, xs = torch.meshgrid(
-        torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
-    )
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
     return (xs + 100.0 * ys)[None, None]
 
 
@@ -269,3 +275,41 @@ def test_few_coarse_patches_of_a_large_image_come_from_their_own_filtered_crops(
         many = torch.rand(2, 200, 2) * torch.tensor([w, h])
         level.extract(image, many, cache)  # many patches: the whole frame, kept for the next calls
         assert list(cache) == [("box", k)]
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_box_mean_of_a_frame_is_the_mean_of_each_block(k: int) -> None:
+    """A frame's block means (OpenCV's area resize) are ``F.avg_pool2d``'s to float32 rounding, with the last rows
+    and columns that fill no block left out, for batches, channels and a channels-last layout; a batch of small
+    crops, a float64 image and one that takes a gradient get ``F.avg_pool2d`` itself (and the gradient flows)."""
+    torch.manual_seed(0)
+    frame = torch.rand(2, 3, 301, 259)  # 301 x 259 = 77,959 pixels: a frame; neither side a multiple of k
+    assert 301 * 259 >= _AREA_RESIZE_PIXELS
+    want = F.avg_pool2d(frame, k, k)
+    for image in (frame, frame.contiguous(memory_format=torch.channels_last)):
+        got = _box_mean(image, k)
+        assert got.shape == (2, 3, 301 // k, 259 // k)
+        torch.testing.assert_close(got, want, atol=1e-6, rtol=0)
+    with torch.inference_mode():
+        torch.testing.assert_close(_box_mean(frame, k), want, atol=1e-6, rtol=0)
+    crops = torch.rand(12, 1, 74, 74)
+    assert torch.equal(_box_mean(crops, k), F.avg_pool2d(crops, k, k))
+    wide = frame.double()
+    assert torch.equal(_box_mean(wide, k), F.avg_pool2d(wide, k, k))
+    leaf = frame[:1, :1].clone().requires_grad_(True)
+    _box_mean(leaf, k).sum().backward()
+    assert leaf.grad is not None and float(leaf.grad[0, 0, 0, 0]) == pytest.approx(1.0 / k**2)
+
+
+def test_patch_texture_is_the_standard_deviation_of_each_patch() -> None:
+    torch.manual_seed(0)
+    for shape in [(125, 1, 32, 32), (3, 4, 3, 16, 16), (1, 1, 32, 32)]:
+        patches = torch.rand(shape) * torch.rand(shape[:-3] + (1, 1, 1))  # a different contrast per patch
+        want = patches.flatten(-3).std(dim=-1)
+        torch.testing.assert_close(patch_texture(patches), want, atol=1e-6, rtol=1e-5)
+    assert float(patch_texture(torch.full((1, 1, 8, 8), 0.7))[0]) == pytest.approx(0.0, abs=1e-7)
+    assert patch_texture(torch.zeros(0, 1, 32, 32)).shape == (0,)
+    half = patch_texture(torch.rand(4, 1, 8, 8).half())
+    assert half.dtype == torch.float16
+    patches = torch.rand(3, 1, 5, 5, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(patch_texture, (patches,))
