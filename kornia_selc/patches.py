@@ -194,7 +194,10 @@ def _box_mean(image: torch.Tensor, k: int) -> torch.Tensor:
             plane = image[i, j, : hk * k, : wk * k].detach()
             if plane.stride(-1) != 1:
                 plane = plane.contiguous()
-            cv2.resize(plane.numpy(), (wk, hk), dst=out[i, j].numpy(), interpolation=cv2.INTER_AREA)
+            target = out[i, j].numpy()
+            means = cv2.resize(plane.numpy(), (wk, hk), dst=target, interpolation=cv2.INTER_AREA)
+            if means is not target:  # OpenCV wrote a new array instead of the one it was given
+                target[...] = means
     return out
 
 
