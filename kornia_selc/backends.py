@@ -300,8 +300,9 @@ def onnx_installed() -> bool:
 
 def use_numba() -> bool:
     """Whether the ONNX Runtime backend runs the match, the peak search, the norm map of per-scale maps and the
-    photometric step as numba's compiled loops: numba is installed and ``$KORNIA_SELC_NUMBA`` is not ``0`` (set
-    it to ``0`` to run them as exported graphs).
+    photometric step as numba's compiled loops, and whether patches of float32 CPU images are cut by numba's
+    loops in inference (:mod:`kornia_selc._patches_kernel`, whatever the backend): numba is installed and
+    ``$KORNIA_SELC_NUMBA`` is not ``0`` (set it to ``0`` to run them as exported graphs and tensor code).
 
     Example:
         >>> isinstance(use_numba(), bool)

@@ -13,6 +13,7 @@ import math
 from typing import Callable, Optional
 
 import cv2
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -242,8 +243,25 @@ def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.T
     return out.to(image.dtype)
 
 
+def _patch_loops(image: torch.Tensor, centers: torch.Tensor) -> bool:
+    """Whether numba's loops cut the patches (:mod:`kornia_selc._patches_kernel`): in inference mode, from a
+    float32 CPU image, where :func:`~kornia_selc.backends.use_numba`, outside a traced graph."""
+    if not torch.is_inference_mode_enabled() or image.dtype != torch.float32 or image.device.type != "cpu":
+        return False
+    if centers.device.type != "cpu":
+        return False
+    from .backends import use_numba  # here: the backends module imports this one
+
+    return use_numba() and not in_graph()
+
+
 def _gather_patches(image: torch.Tensor, centers: torch.Tensor, p: int, padding_mode: str) -> torch.Tensor:
-    """Patches at integer centres by indexing: exactly what bilinear sampling reads there, several times faster."""
+    """Patches at integer centres by indexing: exactly what bilinear sampling reads there, several times faster
+    (in inference, numba's loop: the same values, several times faster again for a few dozen patches)."""
+    if _patch_loops(image, centers):
+        from ._patches_kernel import gather_patches
+
+        return gather_patches(image, centers, p, padding_mode == "zeros")
     b, n = centers.shape[:2]
     c, h, w = image.shape[1:]
     ramp = torch.arange(p, device=image.device) - p // 2
@@ -337,7 +355,12 @@ def _chunked(extract: Callable[[torch.Tensor], torch.Tensor], centers: torch.Ten
 
 
 def _resample(level: torch.Tensor, centers: torch.Tensor, p: int, step: float, padding_mode: str) -> torch.Tensor:
-    """Bilinear patches ``(B,N,C,P,P)`` of ``level`` around ``centers`` (level pixels), ``step`` apart."""
+    """Bilinear patches ``(B,N,C,P,P)`` of ``level`` around ``centers`` (level pixels), ``step`` apart (in
+    inference, for finite centres, numba's loop: the same samples within about 1e-4)."""
+    if _patch_loops(level, centers) and bool(np.isfinite(centers.numpy()).all()):
+        from ._patches_kernel import resample_patches
+
+        return resample_patches(level, centers, p, step, padding_mode == "zeros")
     b, n = centers.shape[:2]
     c = level.shape[1]
     ramp = _offsets(p, level.device, centers.dtype) * step
