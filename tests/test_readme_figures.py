@@ -100,9 +100,14 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
 def test_real_speed_figures_match_the_stage_benchmark() -> None:
     rows = _load("tracker_stages_batched_default_onnxruntime_patchloops.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(r["selc_ms"], 1) for r in rows]
+    ratios = [r["ratio_selc_over_lk"] for r in rows]
     for rep in ("_rep2", "_rep3"):
         again = _load(f"tracker_stages_batched_default_onnxruntime_patchloops{rep}.json")["rows"]
         want += [round(r["ratio_selc_over_lk"], 1) for r in again]
+        ratios += [r["ratio_selc_over_lk"] for r in again]
+    intro = " ".join((ROOT / "README.md").read_text().split("```")[0].split())
+    span = f"takes {round(min(ratios), 1)} to {round(max(ratios), 1)} times the time of an LK front end"
+    assert span in intro  # the opening paragraph's range is these runs'
     for preset in ("network", "anchor_refresh"):
         other = _load(f"tracker_stages_batched_{preset}_onnxruntime.json")["rows"]
         want += [round(r["ratio_selc_over_lk"], 1) for r in other]
