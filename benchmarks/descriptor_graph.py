@@ -1,12 +1,16 @@
 """The exported descriptor in ONNX Runtime: its 2x2 pooling as a depthwise convolution against ONNX's
-``AveragePool``, and against OpenVINO where that is installed.
+``AveragePool``, its 1x1 heads with the weight broadcast against the weight expanded over the batch, and
+against OpenVINO where that is installed.
 
-The shipped network's per-scale maps (:class:`~kornia_selc.backends` folds the batch norms) are exported twice
-with the exporter the ONNX Runtime backend uses: as the package exports them (the pooling between the blocks
-as a depthwise 2x2 convolution of stride 2 with weights 1/4) and with ``F.avg_pool2d`` (an ``AveragePool``
-node). Both sessions take the same random 32x32 patches, one thread each, for batches of 1 to 300 patches (the
-tracker describes 8-130 a frame on real footage). Each batch size is timed over ``--rounds`` rounds, the two
-forms alternating which goes first; per round each form's fastest of ``--repeats`` calls counts, and the table
+The shipped network's per-scale maps (:class:`~kornia_selc.backends` folds the batch norms) are exported three
+times with the exporter the ONNX Runtime backend uses: as the package exports them (the pooling between the
+blocks as a depthwise 2x2 convolution of stride 2 with weights 1/4, each scale's 1x1 head as a ``MatMul`` of
+the weight broadcast over the batch and an ``Add`` of the bias), with ``F.avg_pool2d`` (an ``AveragePool``
+node), and with the heads in eager mode's form (the weight and the bias expanded to the batch, one
+``torch.baddbmm``). The sessions take the same random 32x32 patches, one thread each, for batches of 1 to 300
+patches (the tracker describes 8-130 a frame on real footage). Each batch size is timed over ``--rounds``
+rounds, the forms alternating which goes first; per round each form's fastest of ``--repeats`` calls counts,
+and the table
 gives the median over the rounds. The largest difference of their outputs is recorded (the same values up
 to float32 rounding), with each form's slowest graph nodes (ONNX Runtime's profiler, at 26 patches) and a
 2048x2048 matmul's GFLOP/s from the same run. With ``openvino`` installed, the package's export also runs in
@@ -34,6 +38,7 @@ from unittest import mock
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracker_speed import matmul_gflops, run_environment, write_results  # noqa: E402
@@ -43,15 +48,28 @@ from kornia_selc import descriptor as descriptor_module  # noqa: E402
 from kornia_selc.backends import _export_onnx, _onnx_session, _SELCInference  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-FORMS = ("convolution", "AveragePool")
+FORMS = ("convolution", "AveragePool", "expanded heads")
+
+
+def _expanded_head(conv: torch.nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """A 1x1 head in eager mode's form: the weight and the bias expanded to the batch, one ``torch.baddbmm``."""
+    m, c, h, w = x.shape
+    weight, bias = conv.weight[:, :, 0, 0], conv.bias
+    assert bias is not None
+    flat = x.reshape(m, c, h * w)
+    product = torch.baddbmm(bias[None, :, None].expand(m, -1, h * w), weight.expand(m, -1, -1), flat)
+    return product.view(m, len(weight), h, w)
 
 
 def export(module: torch.nn.Module, form: str, patch: int) -> bytes:
-    """The ONNX model of ``module`` with its pooling in ``form`` (the package's export, or ``F.avg_pool2d``)."""
+    """The ONNX model of ``module`` in ``form``: the package's export, its pooling as ``F.avg_pool2d``, or its
+    heads in eager mode's form."""
     buffer = io.BytesIO()
-    # the AveragePool form: the export takes the branch torch.compile takes
-    form_of = mock.patch.object(descriptor_module, "exporting", lambda: False)
-    with form_of if form == "AveragePool" else contextlib.nullcontext():
+    forms = {
+        "AveragePool": mock.patch.object(descriptor_module, "_half", lambda x: F.avg_pool2d(x, 2)),
+        "expanded heads": mock.patch.object(descriptor_module, "_project", _expanded_head),
+    }
+    with forms.get(form, contextlib.nullcontext()):
         example = (torch.zeros(2, 1, patch, patch),)
         _export_onnx(module, example, ["patches"], ({0: torch.export.Dim("batch", min=1)},), buffer)
     return buffer.getvalue()
@@ -155,6 +173,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             "patches": batch,
             "ms": ms,
             "convolution_over_averagepool": ms["convolution"] / ms["AveragePool"],
+            "broadcast_over_expanded_heads": ms["convolution"] / ms["expanded heads"],
             "max_abs_difference_from_averagepool": diff,
         }
         if "OpenVINO" in ms:
@@ -181,6 +200,7 @@ def rst_table(payload: dict[str, Any]) -> str:
     """The timing table (reStructuredText list-table)."""
     runtimes = payload["runtimes"]
     head = ["patches"] + [f"{name} ms" for name in runtimes] + ["convolution / AveragePool"]
+    head.append("broadcast / expanded heads")
     if "OpenVINO" in runtimes:
         head.append("OpenVINO / ONNX Runtime")
     lines = [".. list-table::", "   :header-rows: 1", ""]
@@ -188,6 +208,7 @@ def rst_table(payload: dict[str, Any]) -> str:
     for row in payload["rows"]:
         cells = [str(row["patches"])] + [f"{row['ms'][name]:.3f}" for name in runtimes]
         cells.append(f"{row['convolution_over_averagepool']:.2f}")
+        cells.append(f"{row['broadcast_over_expanded_heads']:.2f}")
         if "OpenVINO" in runtimes:
             cells.append(f"{row['openvino_over_onnxruntime']:.2f}")
         lines.append("   * - " + "\n     - ".join(cells))

@@ -13,9 +13,51 @@ import threading
 import time
 from typing import Any, Callable
 
-__all__ = ["FirstCall"]
+import numpy as np
+import torch
+
+__all__ = ["FirstCall", "host_array", "inference_loops"]
 
 logger = logging.getLogger("kornia_selc.backends")
+
+
+def host_array(tensor: torch.Tensor) -> np.ndarray:
+    """``tensor.numpy()`` of a CPU tensor, the same memory, through ``detach`` only where the tensor keeps a
+    gradient: a ``detach`` is a dispatched operation (about a microsecond), and the loops' wrappers pass some
+    250 tensors a frame of the tracker, almost all of them without a gradient.
+
+    Example:
+        >>> x = torch.ones(2, requires_grad=True)
+        >>> host_array(x).tolist(), host_array(torch.zeros(2)).tolist()
+        ([1.0, 1.0], [0.0, 0.0])
+    """
+    return (tensor.detach() if tensor.requires_grad else tensor).numpy()
+
+
+def inference_loops(*floats: torch.Tensor, others: tuple[torch.Tensor, ...] = ()) -> bool:
+    """Whether numba's loops may stand in for the tensor code of an operation on ``floats`` (and the CPU tensors
+    ``others``, e.g. integer centres): in inference mode (no gradient is kept), all of ``floats`` float32 and all
+    tensors on the CPU, where :func:`~kornia_selc.backends.use_numba` holds, outside a traced graph. The tensor
+    code stays the definition (gradients, other devices and dtypes, export).
+
+    Example:
+        >>> x = torch.zeros(2)
+        >>> inference_loops(x)
+        False
+        >>> with torch.inference_mode():
+        ...     inference_loops(x.double())
+        False
+    """
+    if not torch.is_inference_mode_enabled():
+        return False
+    if any(t.dtype != torch.float32 or t.device.type != "cpu" for t in floats):
+        return False
+    if any(t.device.type != "cpu" for t in others):
+        return False
+    from ._graph import in_graph
+    from .backends import use_numba  # here: the backends module imports the modules that call this
+
+    return use_numba() and not in_graph()
 
 
 class FirstCall:

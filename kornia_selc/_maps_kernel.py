@@ -35,7 +35,7 @@ import numba
 import numpy as np
 import torch
 
-from ._compiled import FirstCall
+from ._compiled import FirstCall, host_array
 
 __all__ = ["inverse_norm", "locate_maps", "match_maps"]
 
@@ -243,27 +243,34 @@ def _locate(
 @numba.njit(cache=True, nogil=True)
 def _inverse_norm(levels: Any, known: Any, rows: Any, cols: Any, out: Any) -> None:
     """``out (M,1,H,W)``: :math:`1 / \\lVert u(x) \\rVert` of the upsampled, concatenated levels, whose pixels
-    have the squared norms ``known`` (:attr:`MultiScaleMaps.inverse_norm`): per level, the products of each pixel
-    with its right, lower and two diagonal neighbours at the level's resolution, weighed at each output pixel
-    by the resize's bilinear weights."""
+    have the squared norms ``known`` (:attr:`MultiScaleMaps.inverse_norm`). Per coarse level, the products of
+    each pixel with its right, lower and two diagonal neighbours at the level's resolution, weighed at each
+    output pixel by the resize's bilinear weights: the columns' weights first, on the level's rows, then the
+    rows' weights, a whole output row at a time. The levels' own norms give the same map for every patch,
+    computed once."""
     m, h, w = out.shape[0], out.shape[2], out.shape[3]
-    squared = np.zeros((m, h, w))
+    base = np.zeros((h, w))  # the levels' own squared norms, the same for every map
     for s in range(len(levels)):
-        level, own = levels[s], known[s]
-        depth, lh, lw = level.shape[1], level.shape[2], level.shape[3]
-        if lh == h and lw == w:
-            squared += own
-            continue
+        lh, lw, own = levels[s].shape[2], levels[s].shape[3], known[s]
         r, c = rows[s], cols[s]
-        right = np.zeros((lh, lw))  # (i, j) with (i, j+1)
-        down = np.zeros((lh, lw))  # (i, j) with (i+1, j)
-        main = np.zeros((lh, lw))  # (i, j) with (i+1, j+1)
-        anti = np.zeros((lh, lw))  # (i, j+1) with (i+1, j)
-        for k in range(m):
-            right[:, :] = 0.0
-            down[:, :] = 0.0
-            main[:, :] = 0.0
-            anti[:, :] = 0.0
+        for y in range(h):
+            for x in range(w):
+                if lh == h and lw == w:
+                    base[y, x] += own
+                else:
+                    base[y, x] += own * (r[y, 2] ** 2 + r[y, 3] ** 2) * (c[x, 2] ** 2 + c[x, 3] ** 2)
+    acc = np.empty((h, w))
+    for k in range(m):
+        acc[:, :] = base
+        for s in range(len(levels)):
+            level = levels[s]
+            depth, lh, lw = level.shape[1], level.shape[2], level.shape[3]
+            if lh == h and lw == w:
+                continue
+            r, c = rows[s], cols[s]
+            right = np.zeros((lh, lw))  # (i, j) with (i, j+1)
+            down = np.zeros((lh, lw))  # (i, j) with (i+1, j)
+            diag = np.zeros((lh, lw))  # (i, j) with (i+1, j+1), and (i, j+1) with (i+1, j)
             for d in range(depth):
                 plane = level[k, d]
                 for i in range(lh):
@@ -273,21 +280,22 @@ def _inverse_norm(levels: Any, known: Any, rows: Any, cols: Any, out: Any) -> No
                     for j in range(lw):
                         down[i, j] += plane[i, j] * plane[i + 1, j]
                     for j in range(lw - 1):
-                        main[i, j] += plane[i, j] * plane[i + 1, j + 1]
-                        anti[i, j] += plane[i, j + 1] * plane[i + 1, j]
-            for y in range(h):
-                r0, r1, p, q = int(r[y, 0]), int(r[y, 1]), r[y, 2], r[y, 3]
+                        diag[i, j] += plane[i, j] * plane[i + 1, j + 1] + plane[i, j + 1] * plane[i + 1, j]
+            along = np.empty((lh, w))  # the pairs within a row, the columns' weights applied
+            across = np.empty((lh, w))  # the pairs across two rows, likewise
+            for i in range(lh):
                 for x in range(w):
                     c0, c1, u, v = int(c[x, 0]), int(c[x, 1]), c[x, 2], c[x, 3]
-                    total = own * (p * p + q * q) * (u * u + v * v)
-                    total += 2.0 * u * v * (p * p * right[r0, c0] + q * q * right[r1, c0])  # within a row
-                    total += 2.0 * p * q * (u * u * down[r0, c0] + v * v * down[r0, c1])  # across two rows
-                    total += 2.0 * p * q * u * v * (main[r0, c0] + anti[r0, c0])
-                    squared[k, y, x] += total
-    for k in range(m):
+                    along[i, x] = 2.0 * u * v * right[i, c0]
+                    across[i, x] = u * u * down[i, c0] + v * v * down[i, c1] + u * v * diag[i, c0]
+            for y in range(h):
+                r0, r1, p, q = int(r[y, 0]), int(r[y, 1]), r[y, 2], r[y, 3]
+                pp, qq, pq2 = p * p, q * q, 2.0 * p * q
+                for x in range(w):
+                    acc[y, x] += pp * along[r0, x] + qq * along[r1, x] + pq2 * across[r0, x]
         for y in range(h):
             for x in range(w):
-                out[k, 0, y, x] = 1.0 / math.sqrt(max(squared[k, y, x], 1e-16))
+                out[k, 0, y, x] = 1.0 / math.sqrt(max(acc[y, x], 1e-16))
 
 
 _match_loop = FirstCall(_match, "the match")
@@ -330,7 +338,7 @@ def _settings(config: Any) -> tuple[int, int, int, float]:
 
 
 def _arrays(tensors: Any) -> tuple[np.ndarray, ...]:
-    return tuple(np.ascontiguousarray(t.detach().numpy(), np.float32) for t in tensors)  # views where they can be
+    return tuple(np.ascontiguousarray(host_array(t), np.float32) for t in tensors)  # views where they can be
 
 
 def match_maps(

@@ -22,7 +22,7 @@ import numba
 import numpy as np
 import torch
 
-from ._compiled import FirstCall
+from ._compiled import FirstCall, host_array
 
 __all__ = ["local_motion"]
 
@@ -174,8 +174,8 @@ def local_motion(
         >>> reject.tolist(), threshold
         ([False, False, False, False, True], 2.0)
     """
-    prev = np.ascontiguousarray(previous.detach().numpy(), np.float64)
-    move = np.ascontiguousarray(motion.detach().numpy(), np.float64)
+    prev = np.ascontiguousarray(host_array(previous), np.float64)
+    move = np.ascontiguousarray(host_array(motion), np.float64)
     accepted = np.ascontiguousarray(ok.numpy(), np.bool_)
     k_rows = int(prev.shape[0])
     residual = np.empty(k_rows)

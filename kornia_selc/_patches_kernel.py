@@ -27,7 +27,7 @@ import numba
 import numpy as np
 import torch
 
-from ._compiled import FirstCall
+from ._compiled import FirstCall, host_array
 
 __all__ = ["gather_patches", "resample_patches"]
 
@@ -129,7 +129,7 @@ def gather_patches(image: torch.Tensor, centres: torch.Tensor, p: int, zeros: bo
     """
     b, n = int(centres.shape[0]), int(centres.shape[1])
     out = np.empty((b, n, int(image.shape[1]), p, p), np.float32)
-    _gather_loop(image.detach().numpy(), centres.detach().numpy().astype(np.int64, copy=False), p, zeros, out)
+    _gather_loop(host_array(image), host_array(centres).astype(np.int64, copy=False), p, zeros, out)
     return torch.from_numpy(out)
 
 
@@ -145,5 +145,5 @@ def resample_patches(level: torch.Tensor, centres: torch.Tensor, p: int, step: f
     """
     b, n = int(centres.shape[0]), int(centres.shape[1])
     out = np.empty((b, n, int(level.shape[1]), p, p), np.float32)
-    _resample_loop(level.detach().numpy(), centres.detach().double().numpy(), p, float(step), zeros, out)
+    _resample_loop(host_array(level), host_array(centres).astype(np.float64, copy=False), p, float(step), zeros, out)
     return torch.from_numpy(out)

@@ -63,6 +63,26 @@ def _half(x: torch.Tensor) -> torch.Tensor:
     return (x[..., 0:h:2, 0:w:2] + x[..., 1:h:2, 0:w:2] + x[..., 0:h:2, 1:w:2] + x[..., 1:h:2, 1:w:2]) * 0.25
 
 
+def _project(conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """A 1x1 convolution ``conv(x)`` of ``x (M,C,H,W)`` as one batched product, in the form each runtime runs
+    fastest:
+
+    - eager: with the bias fused in (``torch.baddbmm``), several times faster on CPU than a convolution or an
+      einsum for so few channels;
+    - exported (ONNX Runtime): the weight and the bias broadcast over the batch (``MatMul`` and ``Add``), the
+      same values as the expanded form in 5 % less time per patch (``benchmarks/descriptor_graph.py``).
+    """
+    m, c, h, w = x.shape
+    weight = conv.weight[:, :, 0, 0]
+    bias = cast(torch.Tensor, conv.bias)
+    flat = x.reshape(m, c, h * w)
+    if exporting():
+        return (torch.matmul(weight, flat) + bias[:, None]).view(m, len(weight), h, w)
+    return torch.baddbmm(bias[None, :, None].expand(m, -1, h * w), weight.expand(m, -1, -1), flat).view(
+        m, len(weight), h, w
+    )
+
+
 class _ConvBlock(nn.Module):
     def __init__(self, cin: int, cout: int) -> None:
         super().__init__()
@@ -216,13 +236,7 @@ class SELCDescriptor(nn.Module):
         weights = self.scale_weights.sqrt()
         out = []
         for i, (feat, head) in enumerate(zip(feats, self.heads)):
-            # a 1x1 convolution as one batched product with the bias fused in: several times faster on CPU
-            # than a convolution or an einsum for so few channels
-            conv = cast(nn.Conv2d, head)
-            m, c, hh, ww = feat.shape
-            weight = conv.weight[:, :, 0, 0]
-            bias = cast(torch.Tensor, conv.bias)[None, :, None].expand(m, -1, hh * ww)
-            h = torch.baddbmm(bias, weight.expand(m, -1, -1), feat.reshape(m, c, hh * ww)).view(m, len(weight), hh, ww)
+            h = _project(cast(nn.Conv2d, head), feat)
             out.append(h * (weights[i] * torch.rsqrt((h * h).sum(dim=1, keepdim=True) + 1e-12)))
         return tuple(out)
 

@@ -499,6 +499,10 @@ class MultiScaleMaps(DescriptorMaps):
         m = self.num
         if m == 0:
             return points.new_zeros((0, self.dim))
+        lost = torch.isnan(points).any(dim=1)
+        if bool(lost.any()):  # a NaN point: a NaN descriptor (and no index read from it); an infinite one clamps
+            out = self.sample(torch.where(lost[:, None], torch.zeros_like(points), points))
+            return out.masked_fill(lost[:, None], float("nan"))
         h, w = self.size
         # bilinear sampling of the full-resolution map with border padding: its four integer neighbours ...
         last = points.new_tensor([w - 1, h - 1])

@@ -30,6 +30,7 @@ from ._checks import (
     check_tensor,
     checks_enabled,
 )
+from ._compiled import inference_loops
 from ._graph import eager_cache, in_graph
 from .errors import ShapeError, ValueRangeError
 
@@ -245,14 +246,9 @@ def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.T
 
 def _patch_loops(image: torch.Tensor, centers: torch.Tensor) -> bool:
     """Whether numba's loops cut the patches (:mod:`kornia_selc._patches_kernel`): in inference mode, from a
-    float32 CPU image, where :func:`~kornia_selc.backends.use_numba`, outside a traced graph."""
-    if not torch.is_inference_mode_enabled() or image.dtype != torch.float32 or image.device.type != "cpu":
-        return False
-    if centers.device.type != "cpu":
-        return False
-    from .backends import use_numba  # here: the backends module imports this one
-
-    return use_numba() and not in_graph()
+    float32 CPU image, where :func:`~kornia_selc.backends.use_numba`, outside a traced graph
+    (:func:`~kornia_selc._compiled.inference_loops`)."""
+    return inference_loops(image, others=(centers,))
 
 
 def _gather_patches(image: torch.Tensor, centers: torch.Tensor, p: int, padding_mode: str) -> torch.Tensor:

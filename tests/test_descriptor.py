@@ -179,3 +179,19 @@ def test_half_pooling_is_the_same_in_eager_compiled_and_exported_form(size: tupl
     ops = {str(node.target) for node in program.graph.nodes if node.op == "call_function"}
     assert any("conv" in op for op in ops) and not any("avg_pool" in op for op in ops)
     torch.testing.assert_close(program.module()(x), ref, atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("batch", [0, 1, 5])
+def test_a_head_is_the_same_product_in_eager_and_in_export(batch: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    from kornia_selc import descriptor as module
+
+    generator = torch.Generator().manual_seed(batch)
+    head = torch.nn.Conv2d(4, 8, 1)
+    x = torch.randn(batch, 4, 6, 5, generator=generator)
+    want = head(x)
+    eager = module._project(head, x)  # noqa: SLF001
+    monkeypatch.setattr(module, "exporting", lambda: True)
+    exported = module._project(head, x)  # noqa: SLF001
+    assert eager.shape == exported.shape == (batch, 8, 6, 5)
+    torch.testing.assert_close(eager, want, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(exported, want, atol=1e-5, rtol=1e-5)

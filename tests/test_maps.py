@@ -1,7 +1,10 @@
 """The per-scale maps of SELCDescriptor give the values of the dense map they stand for."""
 
+import contextlib
+
 import pytest
 import torch
+import torch.nn.functional as F
 
 from kornia_selc import DenseMaps, MultiScaleMaps, SELCDescriptor, ShapeError, sample_descriptors, similarity_map
 
@@ -166,3 +169,17 @@ def test_sample_and_similarity_equal_the_interpolated_dense_map(size: int) -> No
     torch.testing.assert_close(maps.similarity(q), expected, atol=1e-5, rtol=0)
     rows = maps.select(torch.tensor([8, 2]))  # rows of checked maps: the same values
     torch.testing.assert_close(rows.similarity(q[[8, 2]]), expected[[8, 2]], atol=1e-5, rtol=0)
+
+
+def test_a_nan_point_samples_a_nan_descriptor() -> None:
+    generator = torch.Generator().manual_seed(9)
+    levels = [F.normalize(torch.randn(5, 8, s, s, generator=generator), dim=1) * 0.5 for s in (32, 16, 8, 4)]
+    maps = MultiScaleMaps(levels, squared_norms=(0.25,) * 4)
+    points = torch.tensor([[3.5, 4.0], [10.25, 20.0], [float("nan"), 3.0], [float("nan")] * 2, [4.0, 31.0]])
+    reference = maps.sample(points.nan_to_num(0.0))
+    points[4, 1] = float("inf")  # clamped to the last row, as any point outside
+    for mode in (torch.inference_mode(), torch.no_grad(), contextlib.nullcontext()):
+        with mode:
+            out = maps.sample(points)
+        assert bool(torch.isnan(out[2:4]).all())
+        torch.testing.assert_close(out[[0, 1, 4]], reference[[0, 1, 4]], atol=0, rtol=0)

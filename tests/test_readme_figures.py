@@ -98,11 +98,11 @@ def test_real_footage_figures_match_the_real_tracking_benchmark() -> None:
 
 
 def test_real_speed_figures_match_the_stage_benchmark() -> None:
-    rows = _load("tracker_stages_batched_default_onnxruntime_patchloops.json")["rows"]
+    rows = _load("tracker_stages_batched_default_onnxruntime_normmap.json")["rows"]
     want = [round(r["ratio_selc_over_lk"], 1) for r in rows] + [round(r["selc_ms"], 1) for r in rows]
     ratios = [r["ratio_selc_over_lk"] for r in rows]
     for rep in ("_rep2", "_rep3"):
-        again = _load(f"tracker_stages_batched_default_onnxruntime_patchloops{rep}.json")["rows"]
+        again = _load(f"tracker_stages_batched_default_onnxruntime_normmap{rep}.json")["rows"]
         want += [round(r["ratio_selc_over_lk"], 1) for r in again]
         ratios += [r["ratio_selc_over_lk"] for r in again]
     intro = " ".join((ROOT / "README.md").read_text().split("```")[0].split())
