@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 
 from ._checks import check_descriptor_maps, check_tensor, checks_enabled
-from ._graph import eager_cache
+from ._graph import eager_cache, in_graph
 from .errors import DTypeError, ShapeError
 from .patches import _pixel_to_grid
 
@@ -499,10 +499,10 @@ class MultiScaleMaps(DescriptorMaps):
         m = self.num
         if m == 0:
             return points.new_zeros((0, self.dim))
-        lost = torch.isnan(points).any(dim=1)
-        if bool(lost.any()):  # a NaN point: a NaN descriptor (and no index read from it); an infinite one clamps
+        lost = None if in_graph() else torch.isnan(points).any(dim=1)  # (a traced graph branches on no value)
+        if lost is not None and bool(lost.any()):  # a NaN point: a NaN descriptor, no index read from it
             out = self.sample(torch.where(lost[:, None], torch.zeros_like(points), points))
-            return out.masked_fill(lost[:, None], float("nan"))
+            return out.masked_fill(lost[:, None], float("nan"))  # (an infinite point is clamped, as any outside)
         h, w = self.size
         # bilinear sampling of the full-resolution map with border padding: its four integer neighbours ...
         last = points.new_tensor([w - 1, h - 1])
