@@ -51,23 +51,13 @@ RESULTS = Path(__file__).resolve().parent / "results"
 FORMS = ("convolution", "AveragePool", "expanded heads")
 
 
-def _expanded_head(conv: torch.nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
-    """A 1x1 head in eager mode's form: the weight and the bias expanded to the batch, one ``torch.baddbmm``."""
-    m, c, h, w = x.shape
-    weight, bias = conv.weight[:, :, 0, 0], conv.bias
-    assert bias is not None
-    flat = x.reshape(m, c, h * w)
-    product = torch.baddbmm(bias[None, :, None].expand(m, -1, h * w), weight.expand(m, -1, -1), flat)
-    return product.view(m, len(weight), h, w)
-
-
 def export(module: torch.nn.Module, form: str, patch: int) -> bytes:
     """The ONNX model of ``module`` in ``form``: the package's export, its pooling as ``F.avg_pool2d``, or its
     heads in eager mode's form."""
     buffer = io.BytesIO()
     forms = {
         "AveragePool": mock.patch.object(descriptor_module, "_half", lambda x: F.avg_pool2d(x, 2)),
-        "expanded heads": mock.patch.object(descriptor_module, "_project", _expanded_head),
+        "expanded heads": mock.patch.object(descriptor_module, "_project", descriptor_module._project_fused),
     }
     with forms.get(form, contextlib.nullcontext()):
         example = (torch.zeros(2, 1, patch, patch),)

@@ -16,6 +16,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from ._graph import in_graph
+
 __all__ = ["FirstCall", "host_array", "inference_loops"]
 
 logger = logging.getLogger("kornia_selc.backends")
@@ -54,7 +56,6 @@ def inference_loops(*floats: torch.Tensor, others: tuple[torch.Tensor, ...] = ()
         return False
     if any(t.device.type != "cpu" for t in others):
         return False
-    from ._graph import in_graph
     from .backends import use_numba  # here: the backends module imports the modules that call this
 
     return use_numba() and not in_graph()

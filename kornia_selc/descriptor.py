@@ -63,24 +63,28 @@ def _half(x: torch.Tensor) -> torch.Tensor:
     return (x[..., 0:h:2, 0:w:2] + x[..., 1:h:2, 0:w:2] + x[..., 0:h:2, 1:w:2] + x[..., 1:h:2, 1:w:2]) * 0.25
 
 
-def _project(conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
-    """A 1x1 convolution ``conv(x)`` of ``x (M,C,H,W)`` as one batched product, in the form each runtime runs
-    fastest:
-
-    - eager: with the bias fused in (``torch.baddbmm``), several times faster on CPU than a convolution or an
-      einsum for so few channels;
-    - exported (ONNX Runtime): the weight and the bias broadcast over the batch (``MatMul`` and ``Add``), the
-      same values as the expanded form in 5 % less time per patch (``benchmarks/descriptor_graph.py``).
-    """
+def _project_fused(conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """A 1x1 convolution ``conv(x)`` of ``x (M,C,H,W)`` as one ``torch.baddbmm`` with the weight and the bias
+    expanded to the batch: several times faster on CPU in eager mode than a convolution or an einsum for so
+    few channels."""
     m, c, h, w = x.shape
     weight = conv.weight[:, :, 0, 0]
     bias = cast(torch.Tensor, conv.bias)
-    flat = x.reshape(m, c, h * w)
-    if exporting():
-        return (torch.matmul(weight, flat) + bias[:, None]).view(m, len(weight), h, w)
-    return torch.baddbmm(bias[None, :, None].expand(m, -1, h * w), weight.expand(m, -1, -1), flat).view(
-        m, len(weight), h, w
-    )
+    product = torch.baddbmm(bias[None, :, None].expand(m, -1, h * w), weight.expand(m, -1, -1), x.reshape(m, c, h * w))
+    return product.view(m, len(weight), h, w)
+
+
+def _project(conv: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """A 1x1 convolution ``conv(x)`` of ``x (M,C,H,W)`` as one batched product, in the form each runtime runs
+    fastest: eager, :func:`_project_fused`; exported (ONNX Runtime), the weight and the bias broadcast over the
+    batch (``MatMul`` and ``Add``), the same values in 0.90-0.97 of the expanded form's time
+    (``benchmarks/descriptor_graph.py``)."""
+    if not exporting():
+        return _project_fused(conv, x)
+    m, c, h, w = x.shape
+    weight = conv.weight[:, :, 0, 0]
+    bias = cast(torch.Tensor, conv.bias)
+    return (torch.matmul(weight, x.reshape(m, c, h * w)) + bias[:, None]).view(m, len(weight), h, w)
 
 
 class _ConvBlock(nn.Module):

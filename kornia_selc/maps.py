@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 
 from ._checks import check_descriptor_maps, check_tensor, checks_enabled
-from ._graph import eager_cache, in_graph
+from ._graph import eager_cache
 from .errors import DTypeError, ShapeError
 from .patches import _pixel_to_grid
 
@@ -499,10 +499,9 @@ class MultiScaleMaps(DescriptorMaps):
         m = self.num
         if m == 0:
             return points.new_zeros((0, self.dim))
-        lost = None if in_graph() else torch.isnan(points).any(dim=1)  # (a traced graph branches on no value)
-        if lost is not None and bool(lost.any()):  # a NaN point: a NaN descriptor, no index read from it
-            out = self.sample(torch.where(lost[:, None], torch.zeros_like(points), points))
-            return out.masked_fill(lost[:, None], float("nan"))  # (an infinite point is clamped, as any outside)
+        # a NaN point gives a NaN descriptor and reads no index (an infinite one is clamped, as any outside)
+        lost = torch.isnan(points).any(dim=1, keepdim=True)
+        points = points.masked_fill(lost, 0.0)
         h, w = self.size
         # bilinear sampling of the full-resolution map with border padding: its four integer neighbours ...
         last = points.new_tensor([w - 1, h - 1])
@@ -538,7 +537,7 @@ class MultiScaleMaps(DescriptorMaps):
                 block = kernel[:, None, top : top + lh, left : left + lw]  # the level's own block
                 parts.append((level * block).sum(dim=(-2, -1)))
                 top, left = top + lh, left + lw
-        return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8)
+        return F.normalize(torch.cat(parts, dim=1), dim=1, eps=1e-8).masked_fill(lost, float("nan"))
 
     def select(self, rows: Rows) -> MultiScaleMaps:
         index = _row_index(rows, self.num)

@@ -244,17 +244,10 @@ def _sample(image: torch.Tensor, xy: torch.Tensor, padding_mode: str) -> torch.T
     return out.to(image.dtype)
 
 
-def _patch_loops(image: torch.Tensor, centers: torch.Tensor) -> bool:
-    """Whether numba's loops cut the patches (:mod:`kornia_selc._patches_kernel`): in inference mode, from a
-    float32 CPU image, where :func:`~kornia_selc.backends.use_numba`, outside a traced graph
-    (:func:`~kornia_selc._compiled.inference_loops`)."""
-    return inference_loops(image, others=(centers,))
-
-
 def _gather_patches(image: torch.Tensor, centers: torch.Tensor, p: int, padding_mode: str) -> torch.Tensor:
     """Patches at integer centres by indexing: exactly what bilinear sampling reads there, several times faster
     (in inference, numba's loop: the same values, several times faster again for a few dozen patches)."""
-    if _patch_loops(image, centers):
+    if inference_loops(image, others=(centers,)):  # numba's loop (kornia_selc._patches_kernel)
         from ._patches_kernel import gather_patches
 
         return gather_patches(image, centers, p, padding_mode == "zeros")
@@ -353,7 +346,7 @@ def _chunked(extract: Callable[[torch.Tensor], torch.Tensor], centers: torch.Ten
 def _resample(level: torch.Tensor, centers: torch.Tensor, p: int, step: float, padding_mode: str) -> torch.Tensor:
     """Bilinear patches ``(B,N,C,P,P)`` of ``level`` around ``centers`` (level pixels), ``step`` apart (in
     inference, for finite centres, numba's loop: the same samples within about 1e-4)."""
-    if _patch_loops(level, centers) and bool(np.isfinite(centers.numpy()).all()):
+    if inference_loops(level, others=(centers,)) and bool(np.isfinite(centers.numpy()).all()):
         from ._patches_kernel import resample_patches
 
         return resample_patches(level, centers, p, step, padding_mode == "zeros")
